@@ -1,0 +1,23 @@
+//! The robot: its URDF model, geometry, part table, forward kinematics and Jacobians.
+//!
+//! Conventions used across armpose (written down once, here):
+//! - A pose is the child frame expressed in the parent frame (`T_parent_child`), so
+//!   `p_parent = T_parent_child * p_child`.
+//! - Angles are radians, lengths metres, unless a name says otherwise (`_deg`, `_mm`).
+//! - A joint's position ("joint-axis point") is the origin of its URDF joint frame, a point on its axis.
+//! - The camera frame is optical: x right, y down, z forward; depth is z along the optical axis.
+
+pub mod description;
+pub mod error;
+pub mod geometry;
+pub mod hash;
+pub mod kinematics;
+pub mod model;
+pub mod spatial;
+mod urdf;
+
+pub use description::{Description, Part, PartTable, label};
+pub use error::RobotError;
+pub use geometry::{Shape, TriMesh, Visual};
+pub use kinematics::{Forward, JointConfig};
+pub use model::{Joint, JointId, JointKind, Link, LinkId, Mimic, Robot};
