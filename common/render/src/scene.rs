@@ -72,3 +72,16 @@ impl RenderScene {
         self.bodies.iter().map(|b| b.mesh.len()).sum()
     }
 }
+
+impl RenderScene {
+    /// Body poses for a scene without robot bodies; `None` if any body rides on a link.
+    pub fn static_poses(&self) -> Option<Vec<Isometry3<f64>>> {
+        self.bodies
+            .iter()
+            .map(|b| match b.owner {
+                Owner::World => Some(b.local),
+                Owner::Link(_) => None,
+            })
+            .collect()
+    }
+}

@@ -1,0 +1,157 @@
+//! The dataset header, `manifest.json`.
+
+use std::collections::BTreeSet;
+
+use serde::{Deserialize, Serialize};
+
+/// The `format` string every manifest carries.
+pub const FORMAT: &str = "armpose-dataset";
+/// The format version this build writes and the newest it reads.
+pub const FORMAT_VERSION: u32 = 1;
+/// The label value of pixels with no depth return.
+pub const LABEL_NO_RETURN: u8 = 0;
+/// The label value of background pixels (anything that is not the robot).
+pub const LABEL_BACKGROUND: u8 = 1;
+/// The label value of the robot's static body (links that never move relative to the base).
+pub const LABEL_STATIC_BODY: u8 = 2;
+/// The label value of part 0; part k has label `LABEL_FIRST_PART + k`.
+pub const LABEL_FIRST_PART: u8 = 3;
+/// The most part names a manifest can have (labels are 8-bit).
+pub const MAX_PARTS: usize = (u8::MAX - LABEL_FIRST_PART) as usize + 1;
+
+/// The dataset's header: what it shows, how it was made, how many frames it holds.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Manifest {
+    /// Always [`FORMAT`].
+    pub format: String,
+    /// The format version the dataset was written with ([`FORMAT_VERSION`]).
+    pub format_version: u32,
+    /// Which robot the data shows.
+    pub robot: RobotRef,
+    /// The depth camera's intrinsics and image size.
+    pub camera: CameraRecord,
+    /// Nominal frame rate of the sequence.
+    pub frame_rate_hz: f64,
+    /// Number of frames in frames.jsonl (set by `DatasetWriter::finish`).
+    pub frame_count: u64,
+    /// Whether every frame has a part-label image.
+    pub has_labels: bool,
+    /// Whether every frame has ground truth.
+    pub has_truth: bool,
+    /// The random seed the data was generated with, if any.
+    pub seed: Option<u64>,
+    /// Part names; part k has label value 3 + k (0 = no return, 1 = background, 2 = static robot body).
+    pub label_names: Vec<String>,
+    /// The estimated joints, in order.
+    pub joint_names: Vec<String>,
+    /// Every generation parameter (free-form; `Null` for recordings).
+    #[serde(default)]
+    pub generator: serde_json::Value,
+}
+
+/// Which robot a dataset shows.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct RobotRef {
+    /// The robot's name (e.g. "panda").
+    pub name: String,
+    /// Hex SHA-256 of the robot's joint/part table.
+    pub hash: String,
+    /// Where the robot description came from (e.g. a URDF path), if known.
+    pub source: Option<String>,
+}
+
+/// Pinhole intrinsics and image size of the depth camera.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct CameraRecord {
+    /// Image width in pixels.
+    pub width: u32,
+    /// Image height in pixels.
+    pub height: u32,
+    /// Focal length along x, pixels.
+    pub fx: f64,
+    /// Focal length along y, pixels.
+    pub fy: f64,
+    /// Principal point x, pixels.
+    pub cx: f64,
+    /// Principal point y, pixels.
+    pub cy: f64,
+}
+
+impl CameraRecord {
+    /// Pixels per image (`width * height`).
+    pub fn pixel_count(&self) -> u64 {
+        u64::from(self.width) * u64::from(self.height)
+    }
+}
+
+impl Manifest {
+    /// A manifest of the current format with no frames, no labels, no truth, no names and a `Null` generator.
+    pub fn new(robot: RobotRef, camera: CameraRecord, frame_rate_hz: f64) -> Manifest {
+        Manifest {
+            format: FORMAT.to_string(),
+            format_version: FORMAT_VERSION,
+            robot,
+            camera,
+            frame_rate_hz,
+            frame_count: 0,
+            has_labels: false,
+            has_truth: false,
+            seed: None,
+            label_names: Vec::new(),
+            joint_names: Vec::new(),
+            generator: serde_json::Value::Null,
+        }
+    }
+
+    /// The label value of part `k` (3 + k), if it fits in 8 bits.
+    pub fn part_label(k: usize) -> Option<u8> {
+        u8::try_from(k).ok().and_then(|k| k.checked_add(LABEL_FIRST_PART))
+    }
+
+    /// Checks the values a reader relies on; the message says what is wrong.
+    pub(crate) fn validate(&self) -> Result<(), String> {
+        let c = &self.camera;
+        if c.width == 0 || c.height == 0 {
+            return Err(format!("camera image size {}x{} is empty", c.width, c.height));
+        }
+        if usize::try_from(c.pixel_count()).is_err() {
+            return Err(format!("camera image size {}x{} is too large", c.width, c.height));
+        }
+        for (name, v) in [("fx", c.fx), ("fy", c.fy), ("cx", c.cx), ("cy", c.cy)] {
+            if !v.is_finite() {
+                return Err(format!("camera {name} is {v}, not a finite number"));
+            }
+        }
+        if c.fx <= 0.0 || c.fy <= 0.0 {
+            return Err(format!("camera focal lengths fx {} fy {} must be positive", c.fx, c.fy));
+        }
+        if !(self.frame_rate_hz.is_finite() && self.frame_rate_hz > 0.0) {
+            return Err(format!("frame_rate_hz is {}, expected a positive number", self.frame_rate_hz));
+        }
+        if self.label_names.len() > MAX_PARTS {
+            return Err(format!(
+                "{} label names, at most {MAX_PARTS} fit in 8-bit labels",
+                self.label_names.len()
+            ));
+        }
+        check_unique("label_names", &self.label_names)?;
+        check_unique("joint_names", &self.joint_names)?;
+        Ok(())
+    }
+
+    /// The largest valid label value under this manifest.
+    pub(crate) fn max_label(&self) -> usize {
+        usize::from(LABEL_FIRST_PART) + self.label_names.len() - 1
+    }
+}
+
+/// Fails when `names` holds a name twice.
+fn check_unique(what: &str, names: &[String]) -> Result<(), String> {
+    let mut seen = BTreeSet::new();
+    for name in names {
+        if !seen.insert(name.as_str()) {
+            return Err(format!("{what} lists '{name}' twice"));
+        }
+    }
+    Ok(())
+}
