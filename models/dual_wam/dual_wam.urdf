@@ -364,12 +364,12 @@
     <mimic joint="right_f3_prox" multiplier="0.333333" offset="0"/>
   </joint>
   <link name="head_pan_link">
-    <visual><origin xyz="0 0 0.05" rpy="0 0 0"/><geometry><cylinder radius="0.05" length="0.100000"/></geometry></visual>
+    <visual><origin xyz="0 0 0.15" rpy="0 0 0"/><geometry><cylinder radius="0.04" length="0.300000"/></geometry></visual>
   </link>
   <joint name="head_pan" type="revolute">
     <parent link="torso"/>
     <child link="head_pan_link"/>
-    <origin xyz="-0.08 0 1.22" rpy="0 0 0"/>
+    <origin xyz="-0.2 0 1.22" rpy="0 0 0"/>
     <axis xyz="0 0 1"/>
     <limit lower="-1.570796" upper="1.570796" effort="30" velocity="2"/>
   </joint>
@@ -379,7 +379,7 @@
   <joint name="head_tilt" type="revolute">
     <parent link="head_pan_link"/>
     <child link="head_tilt_link"/>
-    <origin xyz="0 0 0.14" rpy="0 0 0"/>
+    <origin xyz="0 0 0.35" rpy="0 0 0"/>
     <axis xyz="0 1 0"/>
     <limit lower="-0.523599" upper="1.396263" effort="30" velocity="2"/>
   </joint>

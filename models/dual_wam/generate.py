@@ -174,11 +174,13 @@ def main():
     arm(u, "left", (0.0, 0.30, 1.15))
     arm(u, "right", (0.0, -0.30, 1.15))
     # Head: pan about z, tilt about y (positive tilt looks down), camera in front of the tilt axis.
-    u.link("head_pan_link", [cyl((0, 0, 0), (0, 0, 0.1), 0.05)])
-    u.joint("head_pan", "revolute", "torso", "head_pan_link", origin((-0.08, 0, 1.22)), (0, 0, 1),
+    # The head stands behind and above the shoulders, so that the arms' workspace in front of the
+    # robot lies 0.5 to 1.5 m from the camera, inside the sensor's range.
+    u.link("head_pan_link", [cyl((0, 0, 0), (0, 0, 0.3), 0.04)])
+    u.joint("head_pan", "revolute", "torso", "head_pan_link", origin((-0.2, 0, 1.22)), (0, 0, 1),
             (math.radians(-90), math.radians(90)))
     u.link("head_tilt_link", [box((0.03, 0, 0.02), (0.08, 0.22, 0.07))])
-    u.joint("head_tilt", "revolute", "head_pan_link", "head_tilt_link", origin((0, 0, 0.14)), (0, 1, 0),
+    u.joint("head_tilt", "revolute", "head_pan_link", "head_tilt_link", origin((0, 0, 0.35)), (0, 1, 0),
             (math.radians(-30), math.radians(80)))
     u.link("camera_link", [box((-0.015, 0, 0), (0.03, 0.18, 0.03))])
     u.joint("camera_joint", "fixed", "head_tilt_link", "camera_link", origin((0.1, 0, 0.03)))

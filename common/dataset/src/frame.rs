@@ -15,7 +15,10 @@ pub struct PoseRecord {
 
 impl PoseRecord {
     /// The identity pose.
-    pub const IDENTITY: PoseRecord = PoseRecord { translation: [0.0; 3], rotation_xyzw: [0.0, 0.0, 0.0, 1.0] };
+    pub const IDENTITY: PoseRecord = PoseRecord {
+        translation: [0.0; 3],
+        rotation_xyzw: [0.0, 0.0, 0.0, 1.0],
+    };
 }
 
 /// Everything known about one frame besides its images.
@@ -78,8 +81,26 @@ pub(crate) struct FrameLine {
 impl FrameLine {
     /// Splits the line into the record and its (depth, labels) paths.
     pub fn into_parts(self) -> (FrameRecord, String, Option<String>) {
-        let FrameLine { seq, timestamp_s, depth, labels, encoders, camera_pose, truth } = self;
-        (FrameRecord { seq, timestamp_s, encoders, camera_pose, truth }, depth, labels)
+        let FrameLine {
+            seq,
+            timestamp_s,
+            depth,
+            labels,
+            encoders,
+            camera_pose,
+            truth,
+        } = self;
+        (
+            FrameRecord {
+                seq,
+                timestamp_s,
+                encoders,
+                camera_pose,
+                truth,
+            },
+            depth,
+            labels,
+        )
     }
 }
 
@@ -101,8 +122,16 @@ pub fn labels_rel_path(seq: u64) -> String {
 /// The first non-finite number in a record, as (what, value), e.g. ("encoder 'joint1'", NaN).
 pub(crate) fn first_non_finite(r: &FrameRecord) -> Option<(String, f64)> {
     fn pose(what: &str, p: &PoseRecord) -> Option<(String, f64)> {
-        let t = p.translation.iter().enumerate().map(|(i, &v)| (format!("{what} translation[{i}]"), v));
-        let q = p.rotation_xyzw.iter().enumerate().map(|(i, &v)| (format!("{what} rotation_xyzw[{i}]"), v));
+        let t = p
+            .translation
+            .iter()
+            .enumerate()
+            .map(|(i, &v)| (format!("{what} translation[{i}]"), v));
+        let q = p
+            .rotation_xyzw
+            .iter()
+            .enumerate()
+            .map(|(i, &v)| (format!("{what} rotation_xyzw[{i}]"), v));
         t.chain(q).find(|(_, v)| !v.is_finite())
     }
     if !r.timestamp_s.is_finite() {

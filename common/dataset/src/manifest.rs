@@ -105,17 +105,25 @@ impl Manifest {
 
     /// The label value of part `k` (3 + k), if it fits in 8 bits.
     pub fn part_label(k: usize) -> Option<u8> {
-        u8::try_from(k).ok().and_then(|k| k.checked_add(LABEL_FIRST_PART))
+        u8::try_from(k)
+            .ok()
+            .and_then(|k| k.checked_add(LABEL_FIRST_PART))
     }
 
     /// Checks the values a reader relies on; the message says what is wrong.
     pub(crate) fn validate(&self) -> Result<(), String> {
         let c = &self.camera;
         if c.width == 0 || c.height == 0 {
-            return Err(format!("camera image size {}x{} is empty", c.width, c.height));
+            return Err(format!(
+                "camera image size {}x{} is empty",
+                c.width, c.height
+            ));
         }
         if usize::try_from(c.pixel_count()).is_err() {
-            return Err(format!("camera image size {}x{} is too large", c.width, c.height));
+            return Err(format!(
+                "camera image size {}x{} is too large",
+                c.width, c.height
+            ));
         }
         for (name, v) in [("fx", c.fx), ("fy", c.fy), ("cx", c.cx), ("cy", c.cy)] {
             if !v.is_finite() {
@@ -123,10 +131,16 @@ impl Manifest {
             }
         }
         if c.fx <= 0.0 || c.fy <= 0.0 {
-            return Err(format!("camera focal lengths fx {} fy {} must be positive", c.fx, c.fy));
+            return Err(format!(
+                "camera focal lengths fx {} fy {} must be positive",
+                c.fx, c.fy
+            ));
         }
         if !(self.frame_rate_hz.is_finite() && self.frame_rate_hz > 0.0) {
-            return Err(format!("frame_rate_hz is {}, expected a positive number", self.frame_rate_hz));
+            return Err(format!(
+                "frame_rate_hz is {}, expected a positive number",
+                self.frame_rate_hz
+            ));
         }
         if self.label_names.len() > MAX_PARTS {
             return Err(format!(

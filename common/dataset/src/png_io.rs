@@ -13,9 +13,15 @@ pub(crate) fn encode_gray(
     depth: png::BitDepth,
     data: &[u8],
 ) -> Result<Vec<u8>, DatasetError> {
-    let err = |e: png::EncodingError| DatasetError::Encode { what, message: e.to_string() };
+    let err = |e: png::EncodingError| DatasetError::Encode {
+        what,
+        message: e.to_string(),
+    };
     if width == 0 || height == 0 {
-        return Err(DatasetError::Encode { what, message: format!("image size {width}x{height} is empty") });
+        return Err(DatasetError::Encode {
+            what,
+            message: format!("image size {width}x{height} is empty"),
+        });
     }
     let mut out = Vec::with_capacity(data.len() / 2 + 1024);
     let mut enc = png::Encoder::new(&mut out, width, height);
@@ -38,7 +44,10 @@ pub(crate) fn decode_gray(
     width: u32,
     height: u32,
 ) -> Result<Vec<u8>, DatasetError> {
-    let corrupt = |e: png::DecodingError| DatasetError::CorruptPng { path: path.to_path_buf(), message: e.to_string() };
+    let corrupt = |e: png::DecodingError| DatasetError::CorruptPng {
+        path: path.to_path_buf(),
+        message: e.to_string(),
+    };
     let decoder = png::Decoder::new(Cursor::new(bytes));
     let mut reader = decoder.read_info().map_err(corrupt)?;
     let info = reader.info();
@@ -51,12 +60,20 @@ pub(crate) fn decode_gray(
         });
     }
     if (found_width, found_height) != (width, height) {
-        return Err(DatasetError::ImageSize { path: path.to_path_buf(), width, height, found_width, found_height });
+        return Err(DatasetError::ImageSize {
+            path: path.to_path_buf(),
+            width,
+            height,
+            found_width,
+            found_height,
+        });
     }
-    let size = reader.output_buffer_size().ok_or_else(|| DatasetError::CorruptPng {
-        path: path.to_path_buf(),
-        message: "image too large".to_string(),
-    })?;
+    let size = reader
+        .output_buffer_size()
+        .ok_or_else(|| DatasetError::CorruptPng {
+            path: path.to_path_buf(),
+            message: "image too large".to_string(),
+        })?;
     let mut buf = vec![0u8; size];
     let out = reader.next_frame(&mut buf).map_err(corrupt)?;
     reader.finish().map_err(corrupt)?;

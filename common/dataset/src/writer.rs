@@ -50,7 +50,13 @@ pub fn encode_frame(
         if u64::try_from(got).ok() == Some(expected) {
             Ok(())
         } else {
-            Err(DatasetError::PixelCount { what, width, height, expected, got })
+            Err(DatasetError::PixelCount {
+                what,
+                width,
+                height,
+                expected,
+                got,
+            })
         }
     };
     check("depth", depth_mm.len())?;
@@ -59,8 +65,15 @@ pub fn encode_frame(
     }
     let bytes: Vec<u8> = depth_mm.iter().flat_map(|v| v.to_be_bytes()).collect();
     let depth_png = encode_gray("depth", width, height, png::BitDepth::Sixteen, &bytes)?;
-    let labels_png = labels.map(|l| encode_gray("labels", width, height, png::BitDepth::Eight, l)).transpose()?;
-    Ok(EncodedFrame { width, height, depth_png, labels_png })
+    let labels_png = labels
+        .map(|l| encode_gray("labels", width, height, png::BitDepth::Eight, l))
+        .transpose()?;
+    Ok(EncodedFrame {
+        width,
+        height,
+        depth_png,
+        labels_png,
+    })
 }
 
 /// Writes a dataset directory frame by frame; [`finish`](DatasetWriter::finish) writes the manifest last.
@@ -81,7 +94,10 @@ impl DatasetWriter {
         for name in [MANIFEST_FILE, FRAMES_FILE] {
             let p = dir.join(name);
             if fs::symlink_metadata(&p).is_ok() {
-                return Err(DatasetError::AlreadyExists { path: dir.to_path_buf(), found: name });
+                return Err(DatasetError::AlreadyExists {
+                    path: dir.to_path_buf(),
+                    found: name,
+                });
             }
         }
         Self::start(dir, manifest)
@@ -94,14 +110,18 @@ impl DatasetWriter {
         for name in [DEPTH_DIR, LABELS_DIR] {
             let p = dir.join(name);
             match fs::remove_dir_all(&p) {
-                Err(e) if e.kind() != std::io::ErrorKind::NotFound => return Err(DatasetError::io(p, e)),
+                Err(e) if e.kind() != std::io::ErrorKind::NotFound => {
+                    return Err(DatasetError::io(p, e));
+                }
                 _ => {}
             }
         }
         for name in [FRAMES_FILE, MANIFEST_FILE] {
             let p = dir.join(name);
             match fs::remove_file(&p) {
-                Err(e) if e.kind() != std::io::ErrorKind::NotFound => return Err(DatasetError::io(p, e)),
+                Err(e) if e.kind() != std::io::ErrorKind::NotFound => {
+                    return Err(DatasetError::io(p, e));
+                }
                 _ => {}
             }
         }
@@ -121,7 +141,13 @@ impl DatasetWriter {
         }
         let frames_path = dir.join(FRAMES_FILE);
         let file = File::create_new(&frames_path).map_err(|e| DatasetError::io(&frames_path, e))?;
-        Ok(DatasetWriter { dir: dir.to_path_buf(), frames_path, manifest, frames: BufWriter::new(file), next_seq: 0 })
+        Ok(DatasetWriter {
+            dir: dir.to_path_buf(),
+            frames_path,
+            manifest,
+            frames: BufWriter::new(file),
+            next_seq: 0,
+        })
     }
 
     /// The dataset directory.
@@ -141,10 +167,18 @@ impl DatasetWriter {
 
     /// Writes the frame's PNG files and appends its line to frames.jsonl; checks seq order,
     /// labels/truth presence against the manifest, image size and that every number is finite.
-    pub fn write_frame(&mut self, record: FrameRecord, encoded: &EncodedFrame) -> Result<(), DatasetError> {
+    pub fn write_frame(
+        &mut self,
+        record: FrameRecord,
+        encoded: &EncodedFrame,
+    ) -> Result<(), DatasetError> {
         let seq = record.seq;
         if seq != self.next_seq {
-            return Err(DatasetError::WriteSeq { path: self.frames_path.clone(), expected: self.next_seq, found: seq });
+            return Err(DatasetError::WriteSeq {
+                path: self.frames_path.clone(),
+                expected: self.next_seq,
+                found: seq,
+            });
         }
         let invalid = |message: &str| DatasetError::InvalidFrame {
             path: self.frames_path.clone(),
@@ -152,13 +186,27 @@ impl DatasetWriter {
             message: message.to_string(),
         };
         match (self.manifest.has_labels, encoded.labels_png.is_some()) {
-            (true, false) => return Err(invalid("no label image, but the manifest has has_labels = true")),
-            (false, true) => return Err(invalid("a label image, but the manifest has has_labels = false")),
+            (true, false) => {
+                return Err(invalid(
+                    "no label image, but the manifest has has_labels = true",
+                ));
+            }
+            (false, true) => {
+                return Err(invalid(
+                    "a label image, but the manifest has has_labels = false",
+                ));
+            }
             _ => {}
         }
         match (self.manifest.has_truth, record.truth.is_some()) {
-            (true, false) => return Err(invalid("no truth, but the manifest has has_truth = true")),
-            (false, true) => return Err(invalid("truth given, but the manifest has has_truth = false")),
+            (true, false) => {
+                return Err(invalid("no truth, but the manifest has has_truth = true"));
+            }
+            (false, true) => {
+                return Err(invalid(
+                    "truth given, but the manifest has has_truth = false",
+                ));
+            }
             _ => {}
         }
         let depth_rel = depth_rel_path(seq);
@@ -173,7 +221,12 @@ impl DatasetWriter {
             });
         }
         if let Some((what, value)) = first_non_finite(&record) {
-            return Err(DatasetError::NonFinite { path: self.frames_path.clone(), seq, what, value });
+            return Err(DatasetError::NonFinite {
+                path: self.frames_path.clone(),
+                seq,
+                what,
+                value,
+            });
         }
 
         let depth_path = self.dir.join(&depth_rel);
@@ -187,8 +240,22 @@ impl DatasetWriter {
             }
             None => None,
         };
-        let FrameRecord { seq, timestamp_s, encoders, camera_pose, truth } = record;
-        let line = FrameLine { seq, timestamp_s, depth: depth_rel, labels: labels_rel, encoders, camera_pose, truth };
+        let FrameRecord {
+            seq,
+            timestamp_s,
+            encoders,
+            camera_pose,
+            truth,
+        } = record;
+        let line = FrameLine {
+            seq,
+            timestamp_s,
+            depth: depth_rel,
+            labels: labels_rel,
+            encoders,
+            camera_pose,
+            truth,
+        };
         let io = |e: std::io::Error| DatasetError::io(&self.frames_path, e);
         serde_json::to_writer(&mut self.frames, &line).map_err(|e| io(e.into()))?;
         self.frames.write_all(b"\n").map_err(io)?;
@@ -199,18 +266,29 @@ impl DatasetWriter {
     /// Flushes frames.jsonl, then writes manifest.json (with the final frame_count) via a temporary
     /// file and a rename; returns the dataset directory.
     pub fn finish(self) -> Result<PathBuf, DatasetError> {
-        let DatasetWriter { dir, frames_path, mut manifest, frames, next_seq } = self;
-        let file = frames.into_inner().map_err(|e| DatasetError::io(&frames_path, e.into_error()))?;
-        file.sync_all().map_err(|e| DatasetError::io(&frames_path, e))?;
+        let DatasetWriter {
+            dir,
+            frames_path,
+            mut manifest,
+            frames,
+            next_seq,
+        } = self;
+        let file = frames
+            .into_inner()
+            .map_err(|e| DatasetError::io(&frames_path, e.into_error()))?;
+        file.sync_all()
+            .map_err(|e| DatasetError::io(&frames_path, e))?;
         drop(file);
 
         manifest.frame_count = next_seq;
         let manifest_path = dir.join(MANIFEST_FILE);
         let tmp_path = dir.join(format!("{MANIFEST_FILE}.tmp"));
-        let mut text = serde_json::to_string_pretty(&manifest).map_err(|e| DatasetError::io(&manifest_path, e.into()))?;
+        let mut text = serde_json::to_string_pretty(&manifest)
+            .map_err(|e| DatasetError::io(&manifest_path, e.into()))?;
         text.push('\n');
         let mut tmp = File::create(&tmp_path).map_err(|e| DatasetError::io(&tmp_path, e))?;
-        tmp.write_all(text.as_bytes()).map_err(|e| DatasetError::io(&tmp_path, e))?;
+        tmp.write_all(text.as_bytes())
+            .map_err(|e| DatasetError::io(&tmp_path, e))?;
         tmp.sync_all().map_err(|e| DatasetError::io(&tmp_path, e))?;
         drop(tmp);
         fs::rename(&tmp_path, &manifest_path).map_err(|e| DatasetError::io(&manifest_path, e))?;
@@ -222,13 +300,20 @@ impl DatasetWriter {
 fn check_manifest(dir: &Path, m: &Manifest) -> Result<(), DatasetError> {
     let path = dir.join(MANIFEST_FILE);
     if m.format != FORMAT {
-        return Err(DatasetError::WrongFormat { path, found: m.format.clone() });
+        return Err(DatasetError::WrongFormat {
+            path,
+            found: m.format.clone(),
+        });
     }
     if m.format_version != FORMAT_VERSION {
         return Err(DatasetError::InvalidManifest {
             path,
-            message: format!("format_version is {}, this build writes version {FORMAT_VERSION}", m.format_version),
+            message: format!(
+                "format_version is {}, this build writes version {FORMAT_VERSION}",
+                m.format_version
+            ),
         });
     }
-    m.validate().map_err(|message| DatasetError::InvalidManifest { path, message })
+    m.validate()
+        .map_err(|message| DatasetError::InvalidManifest { path, message })
 }

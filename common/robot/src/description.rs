@@ -126,6 +126,23 @@ pub(crate) fn load_robot(path: &Path) -> Result<Robot, RobotError> {
     Ok(robot)
 }
 
+/// Loads a robot from URDF and description text (for models compiled into a binary). `source`
+/// names the files in errors: `source/<urdf>` and `source/armpose.toml`.
+pub(crate) fn load_robot_from_text(source: &str, urdf_text: &str, description: Option<&str>) -> Result<Robot, RobotError> {
+    let base = Path::new(source);
+    let desc_path = base.join("armpose.toml");
+    let desc: Description = match description {
+        Some(text) => toml::from_str(text).map_err(|e| RobotError::Description { path: desc_path.clone(), message: e.to_string() })?,
+        None => Description::default(),
+    };
+    let urdf_path = base.join(if desc.urdf.as_os_str().is_empty() { Path::new("robot.urdf") } else { desc.urdf.as_path() });
+    let packages: HashMap<String, PathBuf> = desc.packages.iter().map(|(k, v)| (k.clone(), base.join(v))).collect();
+    let mut robot = crate::urdf::parse_urdf(&urdf_path, urdf_text, &packages)?;
+    apply(&mut robot, &desc, if description.is_some() { &desc_path } else { &urdf_path })?;
+    robot.synth_hints = desc.synth.clone();
+    Ok(robot)
+}
+
 fn read_description(path: &Path) -> Result<Description, RobotError> {
     let text = std::fs::read_to_string(path).map_err(|source| RobotError::Io { path: path.to_path_buf(), source })?;
     toml::from_str(&text).map_err(|e| RobotError::Description { path: path.to_path_buf(), message: e.to_string() })

@@ -123,6 +123,12 @@ impl Robot {
         crate::description::load_robot(path.as_ref())
     }
 
+    /// Loads a robot from URDF text and optional description text (models compiled into a binary);
+    /// `source` names them in errors. Mesh paths resolve relative to `source`.
+    pub fn from_text(source: &str, urdf: &str, description: Option<&str>) -> Result<Robot, RobotError> {
+        crate::description::load_robot_from_text(source, urdf, description)
+    }
+
     /// Builds the derived tables; called by the loader once links and joints are known.
     pub(crate) fn assemble(
         name: String,

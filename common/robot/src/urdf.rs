@@ -15,8 +15,13 @@ use crate::spatial::pose_from_xyz_rpy;
 /// (package name to directory), `ROS_PACKAGE_PATH`, and the URDF's own folder and its parents.
 pub(crate) fn load_urdf(path: &Path, package_dirs: &HashMap<String, PathBuf>) -> Result<Robot, RobotError> {
     let text = std::fs::read_to_string(path).map_err(|source| RobotError::Io { path: path.to_path_buf(), source })?;
-    check_joint_types(path, &text)?;
-    let urdf = urdf_rs::read_from_string(&text)
+    parse_urdf(path, &text, package_dirs)
+}
+
+/// Parses URDF text; `path` names it in errors and anchors relative mesh paths.
+pub(crate) fn parse_urdf(path: &Path, text: &str, package_dirs: &HashMap<String, PathBuf>) -> Result<Robot, RobotError> {
+    check_joint_types(path, text)?;
+    let urdf = urdf_rs::read_from_string(text)
         .map_err(|e| RobotError::Urdf { path: path.to_path_buf(), message: e.to_string() })?;
 
     let mut link_index = HashMap::new();

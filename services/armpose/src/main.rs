@@ -1,1 +1,47 @@
-fn main(){}
+//! `armpose`: the command line of the armpose pose-estimation pipeline.
+
+mod robot_arg;
+mod synth;
+
+use clap::{Parser, Subcommand};
+
+/// Marker-less robot arm pose estimation from a single depth image.
+#[derive(Parser)]
+#[command(name = "armpose", version, about)]
+struct Cli {
+    /// Worker threads for parallel work (default: all cores).
+    #[arg(long, global = true)]
+    threads: Option<usize>,
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Render a labelled synthetic depth dataset of a robot from its URDF.
+    Synth(synth::SynthArgs),
+}
+
+fn main() -> std::process::ExitCode {
+    tracing_subscriber::fmt()
+        .with_env_filter(tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "info".into()))
+        .with_writer(std::io::stderr)
+        .init();
+    let cli = Cli::parse();
+    if let Some(n) = cli.threads {
+        if let Err(e) = rayon::ThreadPoolBuilder::new().num_threads(n).build_global() {
+            eprintln!("error: cannot set up {n} threads: {e}");
+            return std::process::ExitCode::from(2);
+        }
+    }
+    let result = match cli.command {
+        Command::Synth(args) => synth::run(args),
+    };
+    match result {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            std::process::ExitCode::FAILURE
+        }
+    }
+}

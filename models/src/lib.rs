@@ -1,0 +1,15 @@
+//! The project's own models, compiled into the binaries so that the defaults work from anywhere.
+
+use armpose_robot::{Robot, RobotError};
+
+/// The default robot's URDF (a dual-arm robot on the published WAM kinematics; see dual_wam/generate.py).
+pub const DEFAULT_ROBOT_URDF: &str = include_str!("../dual_wam/dual_wam.urdf");
+/// The default robot's armpose description (parts, estimated joints, roles, camera).
+pub const DEFAULT_ROBOT_DESCRIPTION: &str = include_str!("../dual_wam/armpose.toml");
+/// Where the default robot lives in the source tree (for messages and manifests).
+pub const DEFAULT_ROBOT_SOURCE: &str = "models/dual_wam";
+
+/// The default robot, from the embedded files.
+pub fn default_robot() -> Result<Robot, RobotError> {
+    Robot::from_text(DEFAULT_ROBOT_SOURCE, DEFAULT_ROBOT_URDF, Some(DEFAULT_ROBOT_DESCRIPTION))
+}

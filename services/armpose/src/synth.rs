@@ -1,0 +1,189 @@
+//! `armpose synth`: render a synthetic dataset.
+
+use std::path::PathBuf;
+use std::time::Instant;
+
+use anyhow::{Context, bail};
+use armpose_render::{Intrinsics, SensorModel};
+use armpose_synth::{Background, CameraSpec, SynthConfig};
+use clap::{Args, ValueEnum};
+use indicatif::{ProgressBar, ProgressStyle};
+
+#[derive(Clone, Copy, ValueEnum)]
+enum BackgroundArg {
+    /// A room with furniture placed at random.
+    Room,
+    /// The isolated robot.
+    None,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum SensorArg {
+    /// The structured-light (Kinect / Xtion) model.
+    Kinect,
+    /// Exact depth, no effects.
+    Ideal,
+}
+
+/// Arguments of `armpose synth`.
+#[derive(Args)]
+pub struct SynthArgs {
+    /// Robot: a .urdf, an armpose.toml description, or a directory with either (default: the
+    /// project's dual-arm robot).
+    #[arg(long)]
+    robot: Option<PathBuf>,
+    /// Number of frames.
+    #[arg(long, default_value_t = 100)]
+    frames: u64,
+    /// Output dataset directory.
+    #[arg(long)]
+    out: PathBuf,
+    /// Seed: the same seed gives the same files.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// What surrounds the robot [default: room].
+    #[arg(long, value_enum)]
+    background: Option<BackgroundArg>,
+    /// Sensor model [default: kinect].
+    #[arg(long, value_enum)]
+    sensor: Option<SensorArg>,
+    /// Frame rate of the sequence (the motion's time base): lower it for more varied poses per frame.
+    #[arg(long)]
+    fps: Option<f64>,
+    /// Image width and height in pixels (focal length scales with the width).
+    #[arg(long, num_args = 2, value_names = ["W", "H"])]
+    size: Option<Vec<u32>>,
+    /// Camera: `link:NAME` (a camera link of the robot), `look-at:EX,EY,EZ:TX,TY,TZ` (fixed, base
+    /// frame, metres) or `orbit` / `orbit:DMIN,DMAX` (around the robot). Default: the robot's camera
+    /// link if its description names one, else orbit.
+    #[arg(long)]
+    camera: Option<String>,
+    /// Frames per camera pose.
+    #[arg(long)]
+    camera_every: Option<u64>,
+    /// Frames per furniture layout.
+    #[arg(long)]
+    layout_every: Option<u64>,
+    /// Standard deviation of the simulated encoders' constant bias, degrees.
+    #[arg(long)]
+    encoder_bias_deg: Option<f64>,
+    /// A configuration file (JSON): a full synthetic-data configuration, or a dataset's manifest.json
+    /// to make that dataset again. Command-line options override it.
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// Replace an existing dataset in --out.
+    #[arg(long)]
+    overwrite: bool,
+}
+
+fn parse_triple(s: &str) -> anyhow::Result<[f64; 3]> {
+    let v: Vec<f64> = s.split(',').map(|x| x.trim().parse::<f64>()).collect::<Result<_, _>>().with_context(|| format!("'{s}' is not three numbers"))?;
+    match v.as_slice() {
+        [a, b, c] => Ok([*a, *b, *c]),
+        _ => bail!("'{s}' is not three comma-separated numbers"),
+    }
+}
+
+fn parse_camera(s: &str, robot: &armpose_robot::Robot) -> anyhow::Result<CameraSpec> {
+    if let Some(link) = s.strip_prefix("link:") {
+        return Ok(CameraSpec::Link { link: link.to_string() });
+    }
+    if let Some(rest) = s.strip_prefix("look-at:") {
+        let (eye, target) = rest.split_once(':').context("look-at needs EX,EY,EZ:TX,TY,TZ")?;
+        return Ok(CameraSpec::LookAt { eye: parse_triple(eye)?, target: parse_triple(target)? });
+    }
+    if s == "orbit" || s.starts_with("orbit:") {
+        let mut spec = armpose_synth::camera::default_orbit(robot);
+        if let (Some(d), CameraSpec::Orbit { distance_m, .. }) = (s.strip_prefix("orbit:"), &mut spec) {
+            let (a, b) = d.split_once(',').context("orbit distances are DMIN,DMAX")?;
+            *distance_m = [a.trim().parse()?, b.trim().parse()?];
+        }
+        return Ok(spec);
+    }
+    bail!("unknown camera '{s}': use link:NAME, look-at:EX,EY,EZ:TX,TY,TZ or orbit[:DMIN,DMAX]")
+}
+
+fn read_config(path: &PathBuf) -> anyhow::Result<SynthConfig> {
+    let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    let value: serde_json::Value = serde_json::from_str(&text).with_context(|| format!("{}: not JSON", path.display()))?;
+    // A dataset manifest carries the configuration under "generator".
+    let cfg = value.get("generator").cloned().unwrap_or(value);
+    serde_json::from_value(cfg).with_context(|| format!("{}: not a synthetic-data configuration", path.display()))
+}
+
+/// Runs `armpose synth`.
+pub fn run(args: SynthArgs) -> anyhow::Result<()> {
+    let robot = crate::robot_arg::load(args.robot.as_ref())?;
+    let mut cfg = match &args.config {
+        Some(p) => read_config(p)?,
+        None => SynthConfig::defaults_for(&robot),
+    };
+    cfg.frames = args.frames;
+    cfg.seed = args.seed;
+    match args.background {
+        Some(BackgroundArg::Room) => cfg.background = Background::Room,
+        Some(BackgroundArg::None) => cfg.background = Background::None,
+        None => {}
+    }
+    match args.sensor {
+        Some(SensorArg::Kinect) => cfg.sensor = SensorModel::kinect(),
+        Some(SensorArg::Ideal) => cfg.sensor = SensorModel::ideal(),
+        None => {}
+    }
+    if let Some(fps) = args.fps {
+        cfg.fps = fps;
+    }
+    if let Some(size) = &args.size {
+        cfg.intrinsics = Intrinsics::xtion_scaled(size[0], size[1]);
+    }
+    if let Some(c) = &args.camera {
+        cfg.camera = parse_camera(c, &robot)?;
+    }
+    if let Some(n) = args.camera_every {
+        cfg.camera_every = n;
+    }
+    if let Some(n) = args.layout_every {
+        cfg.layout_every = n;
+    }
+    if let Some(b) = args.encoder_bias_deg {
+        cfg.encoders.bias_sigma_deg = b;
+    }
+
+    eprintln!(
+        "robot '{}' ({} links, {} actuated joints, {} parts, {} estimated joints, {} mesh triangles), table hash {}",
+        robot.name,
+        robot.links.len(),
+        robot.actuated.len(),
+        robot.parts.parts.len(),
+        robot.parts.estimated.len(),
+        robot.mesh_triangles(),
+        &robot.table_hash()[..12]
+    );
+    let bar = ProgressBar::new(cfg.frames);
+    bar.set_style(
+        ProgressStyle::with_template("{spinner} rendering [{bar:40}] {pos}/{len} frames, {per_sec}, eta {eta}")
+            .unwrap_or_else(|_| ProgressStyle::default_bar())
+            .progress_chars("=> "),
+    );
+    let start = Instant::now();
+    let summary = armpose_synth::write_dataset(&robot, &cfg, &args.out, args.overwrite, &|n| bar.set_position(n))
+        .with_context(|| format!("writing dataset {}", args.out.display()))?;
+    bar.finish_and_clear();
+    let secs = start.elapsed().as_secs_f64();
+    println!(
+        "wrote {} frames of '{}' ({}x{}, {} background, {} sensor) to {} in {:.1} s ({:.1} frames/s)",
+        summary.frames,
+        robot.name,
+        cfg.intrinsics.width,
+        cfg.intrinsics.height,
+        match cfg.background {
+            Background::Room => "room",
+            Background::None => "no",
+        },
+        if cfg.sensor == SensorModel::ideal() { "ideal" } else { "structured-light" },
+        summary.dir.display(),
+        secs,
+        summary.frames as f64 / secs.max(1e-9)
+    );
+    Ok(())
+}
