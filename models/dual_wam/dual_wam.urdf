@@ -121,7 +121,7 @@
     <parent link="left_f1_link1"/>
     <child link="left_f1_link2"/>
     <origin xyz="0.02 0 0.02" rpy="0 0 0"/>
-    <axis xyz="0 -1 0"/>
+    <axis xyz="0 1 0"/>
     <limit lower="0.000000" upper="2.443461" effort="30" velocity="2"/>
   </joint>
   <link name="left_f1_link3">
@@ -131,9 +131,9 @@
     <parent link="left_f1_link2"/>
     <child link="left_f1_link3"/>
     <origin xyz="0 0 0.07" rpy="0 0 0"/>
-    <axis xyz="0 -1 0"/>
+    <axis xyz="0 1 0"/>
     <limit lower="0.000000" upper="0.837758" effort="30" velocity="2"/>
-    <mimic joint="left_f1_prox" multiplier="0.333333" offset="0"/>
+    <mimic joint="left_f1_prox" multiplier="0.33333333333333331" offset="0"/>
   </joint>
   <link name="left_f2_link1">
     <visual><origin xyz="0.01 0 0.01" rpy="0 0 0"/><geometry><box size="0.04 0.025 0.02"/></geometry></visual>
@@ -144,7 +144,7 @@
     <origin xyz="0.025 -0.025 0.09" rpy="0 0 3.14159265"/>
     <axis xyz="0 0 1"/>
     <limit lower="-3.141593" upper="0.000000" effort="30" velocity="2"/>
-    <mimic joint="left_f1_spread" multiplier="-1.000000" offset="0"/>
+    <mimic joint="left_f1_spread" multiplier="-1" offset="0"/>
   </joint>
   <link name="left_f2_link2">
     <visual><origin xyz="0 0 0.035" rpy="0 0 0"/><geometry><box size="0.022 0.022 0.07"/></geometry></visual>
@@ -153,7 +153,7 @@
     <parent link="left_f2_link1"/>
     <child link="left_f2_link2"/>
     <origin xyz="0.02 0 0.02" rpy="0 0 0"/>
-    <axis xyz="0 -1 0"/>
+    <axis xyz="0 1 0"/>
     <limit lower="0.000000" upper="2.443461" effort="30" velocity="2"/>
   </joint>
   <link name="left_f2_link3">
@@ -163,9 +163,9 @@
     <parent link="left_f2_link2"/>
     <child link="left_f2_link3"/>
     <origin xyz="0 0 0.07" rpy="0 0 0"/>
-    <axis xyz="0 -1 0"/>
+    <axis xyz="0 1 0"/>
     <limit lower="0.000000" upper="0.837758" effort="30" velocity="2"/>
-    <mimic joint="left_f2_prox" multiplier="0.333333" offset="0"/>
+    <mimic joint="left_f2_prox" multiplier="0.33333333333333331" offset="0"/>
   </joint>
   <link name="left_f3_link2">
     <visual><origin xyz="0 0 0.035" rpy="0 0 0"/><geometry><box size="0.022 0.022 0.07"/></geometry></visual>
@@ -174,7 +174,7 @@
     <parent link="left_palm_link"/>
     <child link="left_f3_link2"/>
     <origin xyz="-0.03 0 0.09" rpy="0 0 0"/>
-    <axis xyz="0 -1 0"/>
+    <axis xyz="0 1 0"/>
     <limit lower="0.000000" upper="2.443461" effort="30" velocity="2"/>
   </joint>
   <link name="left_f3_link3">
@@ -184,9 +184,9 @@
     <parent link="left_f3_link2"/>
     <child link="left_f3_link3"/>
     <origin xyz="0 0 0.07" rpy="0 0 0"/>
-    <axis xyz="0 -1 0"/>
+    <axis xyz="0 1 0"/>
     <limit lower="0.000000" upper="0.837758" effort="30" velocity="2"/>
-    <mimic joint="left_f3_prox" multiplier="0.333333" offset="0"/>
+    <mimic joint="left_f3_prox" multiplier="0.33333333333333331" offset="0"/>
   </joint>
   <link name="right_arm_mount">
     <visual><origin xyz="0 0 -0.06" rpy="0 0 0"/><geometry><box size="0.16 0.16 0.12"/></geometry></visual>
@@ -296,7 +296,7 @@
     <parent link="right_f1_link1"/>
     <child link="right_f1_link2"/>
     <origin xyz="0.02 0 0.02" rpy="0 0 0"/>
-    <axis xyz="0 -1 0"/>
+    <axis xyz="0 1 0"/>
     <limit lower="0.000000" upper="2.443461" effort="30" velocity="2"/>
   </joint>
   <link name="right_f1_link3">
@@ -306,9 +306,9 @@
     <parent link="right_f1_link2"/>
     <child link="right_f1_link3"/>
     <origin xyz="0 0 0.07" rpy="0 0 0"/>
-    <axis xyz="0 -1 0"/>
+    <axis xyz="0 1 0"/>
     <limit lower="0.000000" upper="0.837758" effort="30" velocity="2"/>
-    <mimic joint="right_f1_prox" multiplier="0.333333" offset="0"/>
+    <mimic joint="right_f1_prox" multiplier="0.33333333333333331" offset="0"/>
   </joint>
   <link name="right_f2_link1">
     <visual><origin xyz="0.01 0 0.01" rpy="0 0 0"/><geometry><box size="0.04 0.025 0.02"/></geometry></visual>
@@ -319,7 +319,7 @@
     <origin xyz="0.025 -0.025 0.09" rpy="0 0 3.14159265"/>
     <axis xyz="0 0 1"/>
     <limit lower="-3.141593" upper="0.000000" effort="30" velocity="2"/>
-    <mimic joint="right_f1_spread" multiplier="-1.000000" offset="0"/>
+    <mimic joint="right_f1_spread" multiplier="-1" offset="0"/>
   </joint>
   <link name="right_f2_link2">
     <visual><origin xyz="0 0 0.035" rpy="0 0 0"/><geometry><box size="0.022 0.022 0.07"/></geometry></visual>
@@ -328,7 +328,7 @@
     <parent link="right_f2_link1"/>
     <child link="right_f2_link2"/>
     <origin xyz="0.02 0 0.02" rpy="0 0 0"/>
-    <axis xyz="0 -1 0"/>
+    <axis xyz="0 1 0"/>
     <limit lower="0.000000" upper="2.443461" effort="30" velocity="2"/>
   </joint>
   <link name="right_f2_link3">
@@ -338,9 +338,9 @@
     <parent link="right_f2_link2"/>
     <child link="right_f2_link3"/>
     <origin xyz="0 0 0.07" rpy="0 0 0"/>
-    <axis xyz="0 -1 0"/>
+    <axis xyz="0 1 0"/>
     <limit lower="0.000000" upper="0.837758" effort="30" velocity="2"/>
-    <mimic joint="right_f2_prox" multiplier="0.333333" offset="0"/>
+    <mimic joint="right_f2_prox" multiplier="0.33333333333333331" offset="0"/>
   </joint>
   <link name="right_f3_link2">
     <visual><origin xyz="0 0 0.035" rpy="0 0 0"/><geometry><box size="0.022 0.022 0.07"/></geometry></visual>
@@ -349,7 +349,7 @@
     <parent link="right_palm_link"/>
     <child link="right_f3_link2"/>
     <origin xyz="-0.03 0 0.09" rpy="0 0 0"/>
-    <axis xyz="0 -1 0"/>
+    <axis xyz="0 1 0"/>
     <limit lower="0.000000" upper="2.443461" effort="30" velocity="2"/>
   </joint>
   <link name="right_f3_link3">
@@ -359,9 +359,9 @@
     <parent link="right_f3_link2"/>
     <child link="right_f3_link3"/>
     <origin xyz="0 0 0.07" rpy="0 0 0"/>
-    <axis xyz="0 -1 0"/>
+    <axis xyz="0 1 0"/>
     <limit lower="0.000000" upper="0.837758" effort="30" velocity="2"/>
-    <mimic joint="right_f3_prox" multiplier="0.333333" offset="0"/>
+    <mimic joint="right_f3_prox" multiplier="0.33333333333333331" offset="0"/>
   </joint>
   <link name="head_pan_link">
     <visual><origin xyz="0 0 0.15" rpy="0 0 0"/><geometry><cylinder radius="0.04" length="0.300000"/></geometry></visual>

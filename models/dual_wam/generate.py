@@ -83,7 +83,8 @@ class Urdf:
         if limits is not None:
             s += f'\n    <limit lower="{limits[0]:.6f}" upper="{limits[1]:.6f}" effort="30" velocity="2"/>'
         if mimic is not None:
-            s += f'\n    <mimic joint="{mimic[0]}" multiplier="{mimic[1]:.6f}" offset="0"/>'
+            # Full precision: a multiplier of 1/3 written as 0.333333 would make the distal joints lag.
+            s += f'\n    <mimic joint="{mimic[0]}" multiplier="{mimic[1]:.17g}" offset="0"/>'
         self.parts.append(s + "\n  </joint>")
 
     def text(self):
@@ -152,9 +153,12 @@ def finger_links(u, p, f, attach, joint_prefix_has_spread, knuckle_xyz, yaw):
     else:
         prox_org = origin(knuckle_xyz, (0, 0, yaw))
     u.link(p + f"{f}_link2", [box((0, 0, 0.035), (0.022, 0.022, 0.07))])
-    u.joint(p + f"{f}_prox", "revolute", prox_parent, p + f"{f}_link2", prox_org, (0, -1, 0), (0.0, math.radians(140)))
+    # Every finger frame has x towards the palm centre (yaw pi for fingers 1 and 2 on the palm's +x
+    # side, yaw 0 for finger 3 on its -x side), so flexion about +y (Ry(q) z = (sin q, 0, cos q))
+    # curls the finger over the palm: positive proximal and distal angles close the hand.
+    u.joint(p + f"{f}_prox", "revolute", prox_parent, p + f"{f}_link2", prox_org, (0, 1, 0), (0.0, math.radians(140)))
     u.link(p + f"{f}_link3", [box((0, 0, 0.028), (0.018, 0.02, 0.056))])
-    u.joint(p + f"{f}_dist", "revolute", p + f"{f}_link2", p + f"{f}_link3", origin((0, 0, 0.07)), (0, -1, 0),
+    u.joint(p + f"{f}_dist", "revolute", p + f"{f}_link2", p + f"{f}_link3", origin((0, 0, 0.07)), (0, 1, 0),
             (0.0, math.radians(48)), (p + f"{f}_prox", 1.0 / 3.0))
 
 

@@ -4,8 +4,9 @@ use sha2::{Digest, Sha256};
 
 use crate::model::Robot;
 
-/// The canonical text that the hash digests: joint names, types, axes, limits and mimics in URDF
-/// order, then the estimated joints and the part table. Numbers are written with fixed precision so
+/// The canonical text that the hash digests: joint names, types, axes, limits, mimics and origins
+/// (the link lengths: a forest's votes depend on them) in URDF order, then the estimated joints and
+/// the part table. Numbers are written with fixed precision so
 /// that the text does not depend on float formatting.
 pub fn canonical_table(robot: &Robot) -> String {
     let mut s = String::from("armpose-robot-table v1\n");
@@ -23,6 +24,12 @@ pub fn canonical_table(robot: &Robot) -> String {
         ));
         if let Some(m) = j.mimic {
             s.push_str(&format!(" mimic {} {:.6} {:.6}", robot.joints[m.target].name, m.multiplier, m.offset));
+        }
+        let (t, r) = (j.origin.translation.vector, j.origin.rotation.to_rotation_matrix());
+        let r = r.matrix();
+        s.push_str(&format!(" origin {:.6} {:.6} {:.6}", t.x, t.y, t.z));
+        for v in r.iter() {
+            s.push_str(&format!(" {:.6}", v + 0.0));
         }
         s.push('\n');
     }

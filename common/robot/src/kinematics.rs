@@ -25,6 +25,9 @@ impl JointConfig {
     /// A configuration from joint names; actuated joints not named stay at `base`'s value.
     /// Names of mimic joints are refused: set the joint they follow.
     pub fn from_named(robot: &Robot, base: &JointConfig, values: &BTreeMap<String, f64>) -> Result<Self, RobotError> {
+        if base.0.len() != robot.actuated.len() {
+            return Err(RobotError::ConfigLength { expected: robot.actuated.len(), got: base.0.len() });
+        }
         let mut q = base.clone();
         for (name, &v) in values {
             let j = robot.require_joint(name)?;
