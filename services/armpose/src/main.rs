@@ -1,7 +1,9 @@
 //! `armpose`: the command line of the armpose pose-estimation pipeline.
 
+mod eval;
 mod robot_arg;
 mod synth;
+mod train;
 
 use clap::{Parser, Subcommand};
 
@@ -20,6 +22,10 @@ struct Cli {
 enum Command {
     /// Render a labelled synthetic depth dataset of a robot from its URDF.
     Synth(synth::SynthArgs),
+    /// Train a random decision forest (parts and joint votes) on synthetic datasets.
+    Train(train::TrainArgs),
+    /// Evaluate a forest on a dataset as the paper does: per-part F1, per-joint AP, mAP curve.
+    Eval(eval::EvalArgs),
 }
 
 fn main() -> std::process::ExitCode {
@@ -36,6 +42,8 @@ fn main() -> std::process::ExitCode {
     }
     let result = match cli.command {
         Command::Synth(args) => synth::run(args),
+        Command::Train(args) => train::run(args),
+        Command::Eval(args) => eval::run(args),
     };
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,

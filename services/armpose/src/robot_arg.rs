@@ -1,8 +1,10 @@
-//! The `--robot` argument: a path, or the project's default robot when none is given.
+//! The `--robot` argument: a path, the project's default robot, or the robot a dataset names.
 
 use std::path::PathBuf;
 
-use anyhow::Context;
+use anyhow::{Context, bail};
+use armpose_dataset::Manifest;
+use armpose_forest::ClassTable;
 use armpose_robot::Robot;
 
 /// Loads the robot named on the command line, or the embedded default robot.
@@ -11,4 +13,46 @@ pub fn load(path: Option<&PathBuf>) -> anyhow::Result<Robot> {
         Some(p) => Robot::load(p).with_context(|| format!("loading robot from {}", p.display())),
         None => armpose_models::default_robot().context("loading the default robot"),
     }
+}
+
+/// The robot of a dataset: `--robot` if given, else the default robot if the dataset shows it,
+/// else the URDF the manifest names. The robot must match the manifest's name and table hash.
+pub fn for_dataset(path: Option<&PathBuf>, manifest: &Manifest, dataset: &std::path::Path) -> anyhow::Result<Robot> {
+    let robot = match path {
+        Some(_) => load(path)?,
+        None => {
+            let default = load(None)?;
+            if default.name == manifest.robot.name && default.table_hash() == manifest.robot.hash {
+                default
+            } else if let Some(src) = &manifest.robot.source {
+                Robot::load(src).with_context(|| format!("loading the robot that {} names ({src}); pass --robot", dataset.display()))?
+            } else {
+                bail!("{} shows robot '{}', which is not the default robot: pass --robot", dataset.display(), manifest.robot.name);
+            }
+        }
+    };
+    if robot.name != manifest.robot.name || robot.table_hash() != manifest.robot.hash {
+        bail!(
+            "{}: dataset of robot '{}' (table hash {:.12}…), but the robot given is '{}' ({:.12}…)",
+            dataset.display(),
+            manifest.robot.name,
+            manifest.robot.hash,
+            robot.name,
+            robot.table_hash()
+        );
+    }
+    Ok(robot)
+}
+
+/// The forest's class table for a robot: background, then its parts; its estimated joints; and per
+/// class the joints it votes for.
+pub fn class_table(robot: &Robot) -> ClassTable {
+    let est = &robot.parts.estimated;
+    let mut class_names = vec!["background".to_string()];
+    let mut votes_for = vec![Vec::new()];
+    for p in &robot.parts.parts {
+        class_names.push(p.name.clone());
+        votes_for.push(p.votes_for.iter().filter_map(|j| est.iter().position(|e| e == j)).map(|i| i as u16).collect());
+    }
+    ClassTable { class_names, joint_names: est.iter().map(|&j| robot.joints[j].name.clone()).collect(), votes_for }
 }

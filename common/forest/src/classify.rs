@@ -1,0 +1,153 @@
+//! Per-pixel inference: every tree walked for every (strided) pixel of a padded depth image, the
+//! class histograms averaged, the leaves kept for voting.
+
+use rayon::prelude::*;
+
+use crate::depth::PaddedDepth;
+use crate::error::ForestError;
+use crate::model::{Forest, LEAF_BIT};
+
+/// A split node compiled for one image layout: probe offsets as flat indices into the padded image.
+#[derive(Debug, Clone, Copy)]
+#[repr(C)]
+struct CNode {
+    off_u: i32,
+    off_v: i32,
+    threshold: i32,
+    child: u32,
+}
+
+/// The per-pixel result of a frame.
+#[derive(Debug, Clone, Default)]
+pub struct Classification {
+    /// Size of the classified grid (the image size divided by the stride, rounded up).
+    pub width: u32,
+    pub height: u32,
+    pub stride: u32,
+    /// Dataset label values per grid pixel: 0 no return, 1 background, 3 + k part k.
+    pub labels: Vec<u8>,
+    /// Mean probability of the chosen class, 0..=255.
+    pub confidence: Vec<u8>,
+    /// Per grid pixel and tree, the leaf reached (`u32::MAX` for pixels not classified).
+    pub leaves: Vec<u32>,
+    pub n_trees: usize,
+}
+
+/// A forest compiled for one image size and stride.
+#[derive(Debug, Clone)]
+pub struct Classifier {
+    pub forest: Forest,
+    width: u32,
+    height: u32,
+    stride: u32,
+    trees: Vec<Vec<CNode>>,
+    padded: PaddedDepth,
+}
+
+impl Classifier {
+    /// Compiles the forest for `width x height` frames, classifying every `stride`-th pixel.
+    pub fn new(forest: Forest, width: u32, height: u32, stride: u32) -> Self {
+        let f = &forest.header.features;
+        // Probes never reach farther than the window (scaled by at most 1000/min depth when normalised).
+        let mut reach = forest.trees.iter().flat_map(|t| &t.nodes).map(|n| n.du.iter().chain(&n.dv).map(|v| v.unsigned_abs()).max().unwrap_or(0)).max().unwrap_or(0) as u32;
+        if f.normalize {
+            reach = reach * 1000 / 300 + 1;
+        }
+        let padded = PaddedDepth::new(width, height, reach + 1, f.d_max_mm);
+        let s = padded.stride as i32;
+        let trees = forest
+            .trees
+            .iter()
+            .map(|t| {
+                t.nodes
+                    .iter()
+                    .map(|n| CNode {
+                        off_u: n.du[1] as i32 * s + n.du[0] as i32,
+                        off_v: n.dv[1] as i32 * s + n.dv[0] as i32,
+                        threshold: n.threshold as i32,
+                        child: n.child,
+                    })
+                    .collect()
+            })
+            .collect();
+        Classifier { forest, width, height, stride: stride.max(1), trees, padded }
+    }
+
+    /// The frame size this classifier is set up for.
+    pub fn size(&self) -> (u32, u32) {
+        (self.width, self.height)
+    }
+
+    /// Classifies a frame of depth in millimetres (0 = invalid).
+    pub fn classify(&mut self, depth_mm: &[u16]) -> Result<Classification, ForestError> {
+        if depth_mm.len() != (self.width * self.height) as usize {
+            return Err(ForestError::FrameSize { width: self.width, height: self.height, got: depth_mm.len() });
+        }
+        self.padded.fill(depth_mm);
+        let st = self.stride;
+        let (gw, gh) = (self.width.div_ceil(st), self.height.div_ceil(st));
+        let nt = self.trees.len();
+        let nc = self.forest.header.classes.n_classes();
+        let with_bg = self.forest.header.with_background;
+        let mut out = Classification {
+            width: gw,
+            height: gh,
+            stride: st,
+            labels: vec![0; (gw * gh) as usize],
+            confidence: vec![0; (gw * gh) as usize],
+            leaves: vec![u32::MAX; (gw * gh) as usize * nt],
+            n_trees: nt,
+        };
+        let padded = &self.padded;
+        let trees = &self.trees;
+        let forest = &self.forest;
+        let width = self.width;
+        out.labels
+            .par_chunks_mut(gw as usize)
+            .zip(out.confidence.par_chunks_mut(gw as usize))
+            .zip(out.leaves.par_chunks_mut(gw as usize * nt))
+            .enumerate()
+            .for_each(|(gy, ((lrow, crow), leafrow))| {
+                let y = gy as u32 * st;
+                let mut acc = vec![0u32; nc];
+                for gx in 0..gw as usize {
+                    let x = gx as u32 * st;
+                    if x >= width || depth_mm[(y * width + x) as usize] == 0 {
+                        continue;
+                    }
+                    let base = padded.index(x, y);
+                    let data = &padded.data;
+                    acc.iter_mut().for_each(|a| *a = 0);
+                    for (t, nodes) in trees.iter().enumerate() {
+                        let mut n = 0usize;
+                        loop {
+                            let node = nodes[n];
+                            if node.child & LEAF_BIT != 0 {
+                                break;
+                            }
+                            let v = data[(base as i64 + node.off_u as i64) as usize] as i32 - data[(base as i64 + node.off_v as i64) as usize] as i32;
+                            n = node.child as usize + (v >= node.threshold) as usize;
+                        }
+                        let leaf = nodes[n].child & !LEAF_BIT;
+                        leafrow[gx * nt + t] = leaf;
+                        let h = &forest.trees[t].leaf_hist[leaf as usize * nc..(leaf as usize + 1) * nc];
+                        for (a, &p) in acc.iter_mut().zip(h) {
+                            *a += p as u32;
+                        }
+                    }
+                    // Argmax; with no background class every valid pixel is a part.
+                    let first = if with_bg { 0 } else { 1 };
+                    let (mut best, mut bv) = (first, 0u32);
+                    for (c, &a) in acc.iter().enumerate().skip(first) {
+                        if a > bv {
+                            best = c;
+                            bv = a;
+                        }
+                    }
+                    lrow[gx] = crate::label_of_class(best);
+                    crow[gx] = (bv / nt as u32).min(255) as u8;
+                }
+            });
+        Ok(out)
+    }
+}

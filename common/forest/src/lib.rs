@@ -1,0 +1,41 @@
+//! The random decision forest of the paper: depth-difference features, breadth-first training with
+//! Gini impurity, per-leaf 3D offset votes for the joints (mean-shift of the training offsets), a
+//! compact model file, per-pixel inference, and mean-shift pooling of the votes into joint estimates.
+//!
+//! Classes: class 0 is background; class k + 1 is part k of the robot's part table. Label images use
+//! the dataset's values (0 no return, 1 background, 2 static robot body, 3 + k part k).
+
+pub mod classify;
+pub mod depth;
+pub mod error;
+pub mod feature;
+pub mod meanshift;
+pub mod model;
+pub mod model_file;
+pub mod train;
+pub mod training_set;
+pub mod vote;
+
+pub use classify::{Classification, Classifier};
+pub use error::ForestError;
+pub use feature::{FeatureParams, Probe};
+pub use model::{ClassTable, Forest, ForestHeader, Tree};
+pub use train::{TrainParams, train_forest};
+pub use training_set::{TrainingImage, TrainingSet};
+pub use vote::{JointEstimate, VoteParams, Votes};
+
+/// The class index of background.
+pub const BACKGROUND: usize = 0;
+
+/// The class of a dataset label value: background (no return, background, static robot body) is
+/// class 0, part k is class k + 1.
+#[inline]
+pub fn class_of_label(label: u8) -> usize {
+    if label >= 3 { (label - 2) as usize } else { BACKGROUND }
+}
+
+/// The dataset label value of a class (background is 1).
+#[inline]
+pub fn label_of_class(class: usize) -> u8 {
+    if class == BACKGROUND { 1 } else { (class + 2) as u8 }
+}

@@ -1,0 +1,152 @@
+//! Weighted mean-shift with a Gaussian kernel and bin seeding: the leaf votes (offsets of the
+//! training samples, b* = 0.05 m) and the run-time joint estimates (votes, b = 0.07 m) both use it.
+
+use std::collections::HashMap;
+
+/// How to run mean-shift.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MeanShiftParams {
+    /// Kernel bandwidth b (metres): K(d) = exp(-d^2 / (2 b^2)), cut off at 3 b.
+    pub bandwidth: f32,
+    /// Seeds are the weighted means of the points in voxels of this size (2 b in the paper).
+    pub seed_voxel: f32,
+    /// A voxel seeds a search when its points' total weight reaches this.
+    pub seed_min_weight: f32,
+    /// Iterations per seed at most.
+    pub max_iter: u32,
+}
+
+impl MeanShiftParams {
+    /// Bandwidth `b`, voxels of 2 b, every occupied voxel a seed.
+    pub fn with_bandwidth(b: f32) -> Self {
+        MeanShiftParams { bandwidth: b, seed_voxel: 2.0 * b, seed_min_weight: 0.0, max_iter: 50 }
+    }
+}
+
+/// A mode of the density: where it is, and the points that belong to it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Mode {
+    pub position: [f32; 3],
+    /// Total weight of the points nearest to this mode (within the kernel's reach).
+    pub weight: f32,
+    /// Number of those points.
+    pub count: u32,
+}
+
+type Cell = (i32, i32, i32);
+
+fn cell_of(p: &[f32; 3], size: f32) -> Cell {
+    ((p[0] / size).floor() as i32, (p[1] / size).floor() as i32, (p[2] / size).floor() as i32)
+}
+
+fn dist2(a: &[f32; 3], b: &[f32; 3]) -> f32 {
+    (a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)
+}
+
+/// The modes of weighted points (all weights 1 when `weights` is `None`), strongest (by weight)
+/// first. Modes closer than the bandwidth are merged. Non-finite points are ignored.
+pub fn mean_shift(points: &[[f32; 3]], weights: Option<&[f32]>, params: &MeanShiftParams) -> Vec<Mode> {
+    let w = |i: usize| weights.map_or(1.0, |w| w[i]);
+    let b = params.bandwidth.max(1e-6);
+    let reach = 3.0 * b;
+    let inv_2b2 = 1.0 / (2.0 * b * b);
+    let valid = |i: usize| points[i].iter().all(|c| c.is_finite()) && w(i).is_finite() && w(i) > 0.0;
+
+    // Neighbour grid with cells of the kernel's reach.
+    let mut grid: HashMap<Cell, Vec<u32>> = HashMap::new();
+    for i in (0..points.len()).filter(|&i| valid(i)) {
+        grid.entry(cell_of(&points[i], reach)).or_default().push(i as u32);
+    }
+    if grid.is_empty() {
+        return Vec::new();
+    }
+    let neighbours = |x: &[f32; 3], f: &mut dyn FnMut(usize)| {
+        let c = cell_of(x, reach);
+        for dx in -1..=1 {
+            for dy in -1..=1 {
+                for dz in -1..=1 {
+                    if let Some(list) = grid.get(&(c.0 + dx, c.1 + dy, c.2 + dz)) {
+                        for &i in list {
+                            f(i as usize);
+                        }
+                    }
+                }
+            }
+        }
+    };
+
+    // Bin seeding.
+    let mut bins: HashMap<Cell, ([f64; 3], f64)> = HashMap::new();
+    for i in (0..points.len()).filter(|&i| valid(i)) {
+        let e = bins.entry(cell_of(&points[i], params.seed_voxel.max(1e-6))).or_insert(([0.0; 3], 0.0));
+        let wi = w(i) as f64;
+        for k in 0..3 {
+            e.0[k] += points[i][k] as f64 * wi;
+        }
+        e.1 += wi;
+    }
+    let mut seeds: Vec<([f32; 3], f64)> = bins
+        .into_values()
+        .filter(|(_, sw)| *sw >= params.seed_min_weight as f64 && *sw > 0.0)
+        .map(|(s, sw)| ([(s[0] / sw) as f32, (s[1] / sw) as f32, (s[2] / sw) as f32], sw))
+        .collect();
+    // A fixed order whatever the hash map did.
+    seeds.sort_by(|a, b| b.1.total_cmp(&a.1).then(a.0[0].total_cmp(&b.0[0])).then(a.0[1].total_cmp(&b.0[1])).then(a.0[2].total_cmp(&b.0[2])));
+
+    // Climb from every seed; remember where it ended and the density there.
+    let mut peaks: Vec<([f32; 3], f64)> = Vec::with_capacity(seeds.len());
+    for (seed, _) in seeds {
+        let mut x = seed;
+        let mut density = 0.0f64;
+        for _ in 0..params.max_iter {
+            let (mut acc, mut sw) = ([0f64; 3], 0f64);
+            neighbours(&x, &mut |i| {
+                let d2 = dist2(&points[i], &x);
+                if d2 <= reach * reach {
+                    let k = (-(d2 * inv_2b2)).exp() as f64 * w(i) as f64;
+                    for c in 0..3 {
+                        acc[c] += points[i][c] as f64 * k;
+                    }
+                    sw += k;
+                }
+            });
+            if sw <= 0.0 {
+                break;
+            }
+            let nx = [(acc[0] / sw) as f32, (acc[1] / sw) as f32, (acc[2] / sw) as f32];
+            let moved = dist2(&nx, &x).sqrt();
+            x = nx;
+            density = sw;
+            if moved < 1e-3 * b {
+                break;
+            }
+        }
+        peaks.push((x, density));
+    }
+    // Merge close peaks, densest first.
+    peaks.sort_by(|a, b| b.1.total_cmp(&a.1));
+    let mut modes: Vec<[f32; 3]> = Vec::new();
+    for (p, _) in peaks {
+        if modes.iter().all(|m| dist2(m, &p) > b * b) {
+            modes.push(p);
+        }
+    }
+    // Each point belongs to its nearest mode within reach.
+    let mut out: Vec<Mode> = modes.iter().map(|&m| Mode { position: m, weight: 0.0, count: 0 }).collect();
+    for i in (0..points.len()).filter(|&i| valid(i)) {
+        let mut best = (f32::INFINITY, usize::MAX);
+        for (k, m) in modes.iter().enumerate() {
+            let d = dist2(m, &points[i]);
+            if d < best.0 {
+                best = (d, k);
+            }
+        }
+        if best.1 != usize::MAX && best.0 <= reach * reach {
+            out[best.1].weight += w(i);
+            out[best.1].count += 1;
+        }
+    }
+    out.retain(|m| m.count > 0);
+    out.sort_by(|a, b| b.weight.total_cmp(&a.weight).then(b.count.cmp(&a.count)));
+    out
+}

@@ -1,0 +1,121 @@
+//! The forest file: magic, format version, a header that can be read on its own, and a checksummed
+//! body. A truncated, corrupt, wrong-version or other-robot file is a clear error.
+//!
+//! Layout: `ARMPFRST` | version (u32 LE) | header length (u32 LE) | header (bincode) |
+//! body length (u64 LE) | SHA-256 of the body | body (bincode: the trees).
+
+use std::io::Write;
+use std::path::Path;
+
+use sha2::{Digest, Sha256};
+
+use crate::error::ForestError;
+use crate::model::{Forest, ForestHeader, Tree};
+
+/// The first bytes of every forest file.
+pub const MAGIC: &[u8; 8] = b"ARMPFRST";
+/// The version this build writes and reads.
+pub const FORMAT_VERSION: u32 = 1;
+/// Largest body this build will decode (bytes).
+const MAX_BODY: u64 = 1 << 31;
+
+fn config() -> impl bincode::config::Config {
+    bincode::config::standard().with_little_endian().with_limit::<{ 1 << 31 }>()
+}
+
+/// Writes the forest (atomically: a temporary file renamed into place). Returns the file size.
+pub fn save(forest: &Forest, path: &Path) -> Result<u64, ForestError> {
+    let werr = |m: String| ForestError::Write { path: path.to_path_buf(), message: m };
+    let header = bincode::serde::encode_to_vec(&forest.header, config()).map_err(|e| werr(e.to_string()))?;
+    let body = bincode::serde::encode_to_vec(&forest.trees, config()).map_err(|e| werr(e.to_string()))?;
+    let mut out = Vec::with_capacity(header.len() + body.len() + 64);
+    out.extend_from_slice(MAGIC);
+    out.extend_from_slice(&FORMAT_VERSION.to_le_bytes());
+    out.extend_from_slice(&(header.len() as u32).to_le_bytes());
+    out.extend_from_slice(&header);
+    out.extend_from_slice(&(body.len() as u64).to_le_bytes());
+    out.extend_from_slice(&Sha256::digest(&body));
+    out.extend_from_slice(&body);
+    let tmp = path.with_extension("tmp-write");
+    let mut f = std::fs::File::create(&tmp).map_err(|e| werr(e.to_string()))?;
+    f.write_all(&out).and_then(|_| f.sync_all()).map_err(|e| werr(e.to_string()))?;
+    std::fs::rename(&tmp, path).map_err(|e| werr(e.to_string()))?;
+    Ok(out.len() as u64)
+}
+
+/// Splits a file's bytes into the header and the body, checking magic, version and lengths.
+fn parse<'a>(path: &Path, bytes: &'a [u8]) -> Result<(ForestHeader, &'a [u8], &'a [u8]), ForestError> {
+    let trunc = |what: &str| ForestError::Truncated { path: path.to_path_buf(), what: what.to_string() };
+    let corrupt = |what: String| ForestError::Corrupt { path: path.to_path_buf(), what };
+    if bytes.len() < 8 {
+        return if MAGIC.starts_with(bytes) { Err(trunc("shorter than the magic bytes")) } else { Err(ForestError::NotAForest { path: path.to_path_buf() }) };
+    }
+    if &bytes[..8] != MAGIC {
+        return Err(ForestError::NotAForest { path: path.to_path_buf() });
+    }
+    let u32_at = |o: usize| bytes.get(o..o + 4).map(|b| u32::from_le_bytes(b.try_into().expect("4 bytes")));
+    let version = u32_at(8).ok_or_else(|| trunc("no version"))?;
+    if version != FORMAT_VERSION {
+        return Err(ForestError::Version { path: path.to_path_buf(), found: version, expected: FORMAT_VERSION });
+    }
+    let hlen = u32_at(12).ok_or_else(|| trunc("no header length"))? as usize;
+    let hbytes = bytes.get(16..16 + hlen).ok_or_else(|| trunc("header cut short"))?;
+    let (header, used): (ForestHeader, usize) =
+        bincode::serde::decode_from_slice(hbytes, config()).map_err(|e| corrupt(format!("header: {e}")))?;
+    if used != hlen {
+        return Err(corrupt("header length does not match its content".into()));
+    }
+    let o = 16 + hlen;
+    let blen = bytes.get(o..o + 8).map(|b| u64::from_le_bytes(b.try_into().expect("8 bytes"))).ok_or_else(|| trunc("no body length"))?;
+    if blen > MAX_BODY {
+        return Err(corrupt(format!("body length {blen} is implausible")));
+    }
+    let sum = bytes.get(o + 8..o + 40).ok_or_else(|| trunc("no checksum"))?;
+    let body = bytes.get(o + 40..o + 40 + blen as usize).ok_or_else(|| trunc(&format!("body of {blen} bytes cut short")))?;
+    if bytes.len() > o + 40 + blen as usize {
+        return Err(corrupt("trailing bytes after the body".into()));
+    }
+    Ok((header, sum, body))
+}
+
+fn read(path: &Path) -> Result<Vec<u8>, ForestError> {
+    std::fs::read(path).map_err(|source| ForestError::Io { path: path.to_path_buf(), source })
+}
+
+/// Reads only the header (robot, classes, parameters).
+pub fn read_header(path: &Path) -> Result<ForestHeader, ForestError> {
+    let bytes = read(path)?;
+    parse(path, &bytes).map(|(h, _, _)| h)
+}
+
+/// Reads and checks a whole forest.
+pub fn load(path: &Path) -> Result<Forest, ForestError> {
+    let bytes = read(path)?;
+    let (header, sum, body) = parse(path, &bytes)?;
+    let corrupt = |what: String| ForestError::Corrupt { path: path.to_path_buf(), what };
+    if Sha256::digest(body).as_slice() != sum {
+        return Err(corrupt("checksum mismatch: the trees are damaged".into()));
+    }
+    let (trees, used): (Vec<Tree>, usize) = bincode::serde::decode_from_slice(body, config()).map_err(|e| corrupt(format!("trees: {e}")))?;
+    if used != body.len() {
+        return Err(corrupt("body length does not match its content".into()));
+    }
+    let forest = Forest { header, trees };
+    forest.validate().map_err(corrupt)?;
+    Ok(forest)
+}
+
+/// Reads a forest and checks that it was trained for this robot (name and table hash).
+pub fn load_for_robot(path: &Path, name: &str, hash: &str) -> Result<Forest, ForestError> {
+    let forest = load(path)?;
+    if forest.header.robot_name != name || !forest.header.robot_hash.eq_ignore_ascii_case(hash) {
+        return Err(ForestError::WrongRobot {
+            path: path.to_path_buf(),
+            found: forest.header.robot_name.clone(),
+            found_hash: forest.header.robot_hash.clone(),
+            expected: name.to_string(),
+            expected_hash: hash.to_string(),
+        });
+    }
+    Ok(forest)
+}

@@ -1,0 +1,158 @@
+//! Training data: depth images with their sampled pixels and the joints' true 3D positions.
+
+use std::path::PathBuf;
+
+use armpose_dataset::Dataset;
+use rand::SeedableRng;
+use rand::seq::SliceRandom;
+use rand_chacha::ChaCha8Rng;
+use rayon::prelude::*;
+
+use crate::error::ForestError;
+use crate::model::ClassTable;
+
+/// A pixel chosen for training.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct PixelSample {
+    pub x: u16,
+    pub y: u16,
+    pub class: u8,
+}
+
+/// One training image: depth, the sampled pixels, and each joint's true position in the camera frame.
+#[derive(Debug, Clone)]
+pub struct TrainingImage {
+    pub depth_mm: Vec<u16>,
+    pub samples: Vec<PixelSample>,
+    pub joints: Vec<Option<[f32; 3]>>,
+}
+
+/// Pinhole intrinsics of the training images.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Camera {
+    pub width: u32,
+    pub height: u32,
+    pub fx: f64,
+    pub fy: f64,
+    pub cx: f64,
+    pub cy: f64,
+}
+
+impl Camera {
+    /// The 3D point (camera frame, metres) of pixel (x, y) at depth `d_mm`.
+    #[inline]
+    pub fn back_project(&self, x: f64, y: f64, d_mm: u16) -> [f32; 3] {
+        let z = d_mm as f64 * 1e-3;
+        [((x - self.cx) / self.fx * z) as f32, ((y - self.cy) / self.fy * z) as f32, z as f32]
+    }
+}
+
+/// How many pixels to sample per image.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Sampling {
+    pub foreground: u32,
+    pub background: u32,
+    pub seed: u64,
+}
+
+/// The images a forest is trained on.
+#[derive(Debug, Clone)]
+pub struct TrainingSet {
+    pub camera: Camera,
+    pub classes: ClassTable,
+    pub images: Vec<TrainingImage>,
+    /// Frames that could not be read, with the reason (reported, not silently dropped).
+    pub skipped: Vec<String>,
+}
+
+/// Samples up to `fg` part pixels and `bg` background pixels (valid depth only) of one image.
+pub fn sample_pixels(width: u32, depth: &[u16], labels: &[u8], fg: u32, bg: u32, rng: &mut ChaCha8Rng) -> Vec<PixelSample> {
+    let mut fgs = Vec::new();
+    let mut bgs = Vec::new();
+    for (i, (&d, &l)) in depth.iter().zip(labels).enumerate() {
+        if d == 0 {
+            continue;
+        }
+        let s = PixelSample { x: (i % width as usize) as u16, y: (i / width as usize) as u16, class: crate::class_of_label(l) as u8 };
+        if s.class as usize == crate::BACKGROUND { bgs.push(s) } else { fgs.push(s) }
+    }
+    fgs.shuffle(rng);
+    bgs.shuffle(rng);
+    fgs.truncate(fg as usize);
+    bgs.truncate(bg as usize);
+    fgs.extend(bgs);
+    fgs.sort_by_key(|s| (s.y, s.x));
+    fgs
+}
+
+impl TrainingSet {
+    /// Reads datasets of the robot (`name`, `hash`), sampling pixels per image. Frames that fail to
+    /// read are listed in `skipped`; a dataset of another robot is an error.
+    pub fn load(
+        dirs: &[PathBuf],
+        classes: ClassTable,
+        robot: (&str, &str),
+        sampling: Sampling,
+        progress: &(dyn Fn(usize, usize) + Sync),
+    ) -> Result<TrainingSet, ForestError> {
+        let mut camera: Option<Camera> = None;
+        let mut images = Vec::new();
+        let mut skipped = Vec::new();
+        let datasets: Vec<Dataset> = dirs.iter().map(Dataset::open).collect::<Result<_, _>>()?;
+        let total: usize = datasets.iter().map(|d| d.len()).sum();
+        let done = std::sync::atomic::AtomicUsize::new(0);
+        for (di, ds) in datasets.iter().enumerate() {
+            ds.check_robot(robot.0, robot.1)?;
+            let m = ds.manifest();
+            if !m.has_labels || !m.has_truth {
+                return Err(ForestError::Data(format!("{}: training needs labels and ground truth", ds.dir().display())));
+            }
+            let c = Camera { width: m.camera.width, height: m.camera.height, fx: m.camera.fx, fy: m.camera.fy, cx: m.camera.cx, cy: m.camera.cy };
+            match camera {
+                None => camera = Some(c),
+                Some(prev) if prev != c => {
+                    return Err(ForestError::Data(format!("{}: camera {c:?} differs from the first dataset's {prev:?}", ds.dir().display())));
+                }
+                _ => {}
+            }
+            let results: Vec<Result<TrainingImage, String>> = (0..ds.len())
+                .into_par_iter()
+                .map(|i| {
+                    let f = ds.frame(i).map_err(|e| e.to_string())?;
+                    let labels = f.labels.ok_or_else(|| format!("{}: frame {i} has no labels", ds.dir().display()))?;
+                    let truth = f.record.truth.ok_or_else(|| format!("{}: frame {i} has no truth", ds.dir().display()))?;
+                    let mut rng = ChaCha8Rng::seed_from_u64(sampling.seed);
+                    rng.set_stream(((di as u64) << 32) | i as u64);
+                    let samples = sample_pixels(c.width, &f.depth_mm, &labels, sampling.foreground, sampling.background, &mut rng);
+                    let joints = classes
+                        .joint_names
+                        .iter()
+                        .map(|n| truth.joint_positions.get(n).map(|p| [p[0] as f32, p[1] as f32, p[2] as f32]))
+                        .collect();
+                    let n = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
+                    progress(n, total);
+                    Ok(TrainingImage { depth_mm: f.depth_mm, samples, joints })
+                })
+                .collect();
+            for r in results {
+                match r {
+                    Ok(img) => images.push(img),
+                    Err(e) => {
+                        tracing::warn!("skipping a frame: {e}");
+                        skipped.push(e);
+                    }
+                }
+            }
+        }
+        let camera = camera.ok_or_else(|| ForestError::Data("no dataset given".into()))?;
+        if images.is_empty() {
+            return Err(ForestError::Data("no readable training frame".into()));
+        }
+        Ok(TrainingSet { camera, classes, images, skipped })
+    }
+
+    /// Total sampled pixels.
+    pub fn n_samples(&self) -> usize {
+        self.images.iter().map(|i| i.samples.len()).sum()
+    }
+}

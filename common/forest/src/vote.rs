@@ -1,0 +1,110 @@
+//! Joint voting at run time: every foreground pixel casts its leaves' votes (3D point plus offset,
+//! weight times depth squared), at most K per joint, pooled per joint by weighted mean-shift.
+
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use crate::classify::Classification;
+use crate::meanshift::{MeanShiftParams, mean_shift};
+use crate::model::Forest;
+use crate::training_set::Camera;
+
+/// Voting parameters.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct VoteParams {
+    /// Votes kept per joint at most (evenly sub-sampled), so that they fit a fixed-size message.
+    pub max_votes_per_joint: usize,
+    /// Mean-shift bandwidth b, metres.
+    pub bandwidth: f32,
+    /// Weight votes by the pixel's depth squared (Girshick et al.) so far parts are not outvoted.
+    pub depth_squared: bool,
+}
+
+impl Default for VoteParams {
+    fn default() -> Self {
+        VoteParams { max_votes_per_joint: 1024, bandwidth: 0.07, depth_squared: true }
+    }
+}
+
+/// One vote: a 3D point in the camera frame and its weight.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Vote {
+    pub point: [f32; 3],
+    pub weight: f32,
+}
+
+/// The votes of a frame, per joint.
+#[derive(Debug, Clone, Default)]
+pub struct Votes {
+    pub per_joint: Vec<Vec<Vote>>,
+}
+
+/// A joint's estimate: the strongest mode of its votes and that mode's weight.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct JointEstimate {
+    pub position: [f32; 3],
+    pub confidence: f32,
+    /// Votes in the mode.
+    pub support: u32,
+}
+
+/// Casts the votes of every pixel classified as a robot part. `depth_mm` is the full-resolution frame.
+pub fn cast_votes(forest: &Forest, c: &Classification, depth_mm: &[u16], camera: &Camera, params: &VoteParams) -> Votes {
+    let nj = forest.header.classes.n_joints();
+    let mut per_joint: Vec<Vec<Vote>> = vec![Vec::new(); nj];
+    let nt = c.n_trees;
+    for gy in 0..c.height {
+        for gx in 0..c.width {
+            let g = (gy * c.width + gx) as usize;
+            if c.labels[g] < 3 {
+                continue;
+            }
+            let (x, y) = (gx * c.stride, gy * c.stride);
+            let d = depth_mm[(y * camera.width + x) as usize];
+            let p = camera.back_project(x as f64, y as f64, d);
+            let zw = if params.depth_squared { p[2] * p[2] } else { 1.0 };
+            for t in 0..nt {
+                let leaf = c.leaves[g * nt + t];
+                if leaf == u32::MAX {
+                    continue;
+                }
+                for v in forest.trees[t].leaf_votes(leaf) {
+                    let o = v.offset_mm;
+                    per_joint[v.joint as usize].push(Vote {
+                        point: [p[0] + o[0] as f32 * 1e-3, p[1] + o[1] as f32 * 1e-3, p[2] + o[2] as f32 * 1e-3],
+                        weight: v.weight as f32 * zw,
+                    });
+                }
+            }
+        }
+    }
+    for votes in per_joint.iter_mut() {
+        if votes.len() > params.max_votes_per_joint {
+            let n = votes.len();
+            let k = params.max_votes_per_joint;
+            // Evenly spaced over the image: keeps the spatial spread.
+            let kept: Vec<Vote> = (0..k).map(|i| votes[i * n / k]).collect();
+            *votes = kept;
+        }
+    }
+    Votes { per_joint }
+}
+
+/// Pools each joint's votes by weighted mean-shift (seeds: voxels of 2 b whose weight reaches the
+/// mean vote weight); the strongest mode is the estimate.
+pub fn estimate_joints(votes: &Votes, params: &VoteParams) -> Vec<Option<JointEstimate>> {
+    votes
+        .per_joint
+        .par_iter()
+        .map(|vs| {
+            if vs.is_empty() {
+                return None;
+            }
+            let points: Vec<[f32; 3]> = vs.iter().map(|v| v.point).collect();
+            let weights: Vec<f32> = vs.iter().map(|v| v.weight).collect();
+            let mean = weights.iter().sum::<f32>() / weights.len() as f32;
+            let ms = MeanShiftParams { seed_min_weight: mean, ..MeanShiftParams::with_bandwidth(params.bandwidth) };
+            mean_shift(&points, Some(&weights), &ms).first().map(|m| JointEstimate { position: m.position, confidence: m.weight, support: m.count })
+        })
+        .collect()
+}

@@ -1,0 +1,210 @@
+//! `armpose eval`: the paper's evaluation of a forest on a dataset, with pictures.
+
+use std::path::PathBuf;
+use std::time::Instant;
+
+use anyhow::{Context, bail};
+use armpose_dataset::Dataset;
+use armpose_forest::classify::Classifier;
+use armpose_forest::training_set::Camera;
+use armpose_forest::vote::{VoteParams, cast_votes, estimate_joints};
+use armpose_forest::{class_of_label, model_file};
+use armpose_metrics::ap::{JointFrame, average_precision, default_thresholds, map_curve};
+use armpose_metrics::confusion::Confusion;
+use armpose_metrics::parts::{mean_f1, part_scores};
+use clap::Args;
+use indicatif::{ProgressBar, ProgressStyle};
+
+/// Arguments of `armpose eval`.
+#[derive(Args)]
+pub struct EvalArgs {
+    /// The test dataset.
+    #[arg(long)]
+    data: PathBuf,
+    /// The forest file.
+    #[arg(long)]
+    forest: PathBuf,
+    /// Output directory for report.json and the pictures.
+    #[arg(long)]
+    out: PathBuf,
+    /// The robot (default: the one the dataset shows).
+    #[arg(long)]
+    robot: Option<PathBuf>,
+    /// Classify every n-th pixel in x and y.
+    #[arg(long, default_value_t = 1)]
+    stride: u32,
+    /// Votes kept per joint at most.
+    #[arg(long, default_value_t = 1024)]
+    max_votes: usize,
+    /// Label overlays written for the first frames.
+    #[arg(long, default_value_t = 4)]
+    overlays: usize,
+    /// Evaluate at most this many frames.
+    #[arg(long)]
+    frames: Option<usize>,
+}
+
+fn median(v: &mut [f64]) -> f64 {
+    if v.is_empty() {
+        return 0.0;
+    }
+    v.sort_by(f64::total_cmp);
+    v[v.len() / 2]
+}
+
+/// Runs `armpose eval`.
+pub fn run(args: EvalArgs) -> anyhow::Result<()> {
+    let ds = Dataset::open(&args.data).with_context(|| format!("opening {}", args.data.display()))?;
+    let m = ds.manifest().clone();
+    if !m.has_labels || !m.has_truth {
+        bail!("{}: evaluation needs labels and ground truth", args.data.display());
+    }
+    let robot = crate::robot_arg::for_dataset(args.robot.as_ref(), &m, &args.data)?;
+    let forest = model_file::load_for_robot(&args.forest, &robot.name, &robot.table_hash())?;
+    let classes = forest.header.classes.clone();
+    if classes != crate::robot_arg::class_table(&robot) {
+        bail!("{}: the forest's class table differs from the robot's", args.forest.display());
+    }
+    let with_bg = forest.header.with_background;
+    std::fs::create_dir_all(&args.out).with_context(|| format!("creating {}", args.out.display()))?;
+    let camera = Camera { width: m.camera.width, height: m.camera.height, fx: m.camera.fx, fy: m.camera.fy, cx: m.camera.cx, cy: m.camera.cy };
+    let mut classifier = Classifier::new(forest, camera.width, camera.height, args.stride);
+    let vote_params = VoteParams { max_votes_per_joint: args.max_votes, ..VoteParams::default() };
+    let n = args.frames.unwrap_or(ds.len()).min(ds.len());
+    let nj = classes.n_joints();
+    let mut conf = Confusion::new(classes.n_classes());
+    let mut per_joint: Vec<Vec<JointFrame>> = vec![Vec::with_capacity(n); nj];
+    let (mut t_class, mut t_votes, mut t_ms) = (Vec::new(), Vec::new(), Vec::new());
+    let mut skipped = Vec::new();
+    let bar = ProgressBar::new(n as u64);
+    bar.set_style(ProgressStyle::with_template("{spinner} evaluating [{bar:40}] {pos}/{len} frames, eta {eta}").unwrap_or_else(|_| ProgressStyle::default_bar()).progress_chars("=> "));
+    for i in 0..n {
+        bar.set_position(i as u64);
+        let f = match ds.frame(i) {
+            Ok(f) => f,
+            Err(e) => {
+                eprintln!("skipping frame {i}: {e}");
+                skipped.push(e.to_string());
+                continue;
+            }
+        };
+        let (Some(labels), Some(truth)) = (f.labels.as_ref(), f.record.truth.as_ref()) else {
+            skipped.push(format!("frame {i}: no labels or truth"));
+            continue;
+        };
+        let t0 = Instant::now();
+        let c = classifier.classify(&f.depth_mm)?;
+        let t1 = Instant::now();
+        let votes = cast_votes(&classifier.forest, &c, &f.depth_mm, &camera, &vote_params);
+        let t2 = Instant::now();
+        let est = estimate_joints(&votes, &vote_params);
+        let t3 = Instant::now();
+        t_class.push((t1 - t0).as_secs_f64() * 1e3);
+        t_votes.push((t2 - t1).as_secs_f64() * 1e3);
+        t_ms.push((t3 - t2).as_secs_f64() * 1e3);
+        for gy in 0..c.height {
+            for gx in 0..c.width {
+                let (x, y) = (gx * c.stride, gy * c.stride);
+                let p = (y * camera.width + x) as usize;
+                if f.depth_mm[p] == 0 {
+                    continue;
+                }
+                let truth_class = class_of_label(labels[p]);
+                if !with_bg && truth_class == armpose_forest::BACKGROUND {
+                    continue;
+                }
+                conf.add(truth_class, class_of_label(c.labels[(gy * c.width + gx) as usize]));
+            }
+        }
+        for (j, name) in classes.joint_names.iter().enumerate() {
+            let visible = truth.visible_pixels.get(name).copied().unwrap_or(0) > 10;
+            let proposal = match (est[j], truth.joint_positions.get(name)) {
+                (Some(e), Some(t)) => {
+                    let d = ((e.position[0] as f64 - t[0]).powi(2) + (e.position[1] as f64 - t[1]).powi(2) + (e.position[2] as f64 - t[2]).powi(2)).sqrt();
+                    Some((e.confidence as f64, d))
+                }
+                _ => None,
+            };
+            per_joint[j].push(JointFrame { visible, proposal });
+        }
+        if i < args.overlays {
+            // Predicted labels at full resolution (nearest grid pixel).
+            let pred: Vec<u8> = (0..camera.height)
+                .flat_map(|y| (0..camera.width).map(move |x| (x, y)))
+                .map(|(x, y)| {
+                    if f.depth_mm[(y * camera.width + x) as usize] == 0 {
+                        0
+                    } else {
+                        c.labels[((y / c.stride).min(c.height - 1) * c.width + (x / c.stride).min(c.width - 1)) as usize]
+                    }
+                })
+                .collect();
+            let path = args.out.join(format!("overlay_{i:04}.png"));
+            armpose_metrics::overlay::label_overlay_png(&path, camera.width, camera.height, &f.depth_mm, labels, &pred)?;
+        }
+    }
+    bar.finish_and_clear();
+
+    let scores = part_scores(&conf, &classes.class_names);
+    let fg_f1 = mean_f1(&scores, &[armpose_forest::BACKGROUND]);
+    let joint_ap: Vec<Option<f64>> = per_joint.iter().map(|fr| average_precision(fr, 0.05)).collect();
+    let thresholds = default_thresholds();
+    let curve = map_curve(&per_joint, &thresholds);
+    let map05 = curve.iter().find(|(t, _)| (*t - 0.05).abs() < 1e-9).and_then(|(_, m)| *m);
+    let roles: serde_json::Value = robot
+        .parts
+        .roles
+        .iter()
+        .map(|(role, js)| {
+            let aps: Vec<serde_json::Value> = js
+                .iter()
+                .filter_map(|j| robot.parts.estimated.iter().position(|e| e == j))
+                .map(|k| serde_json::json!({"joint": classes.joint_names[k], "ap": joint_ap[k]}))
+                .collect();
+            (role.clone(), serde_json::Value::Array(aps))
+        })
+        .collect::<serde_json::Map<_, _>>()
+        .into();
+    let report = serde_json::json!({
+        "dataset": args.data.display().to_string(),
+        "forest": args.forest.display().to_string(),
+        "robot": robot.name,
+        "frames": n - skipped.len(),
+        "skipped_frames": skipped,
+        "stride": args.stride,
+        "with_background": with_bg,
+        "mean_f1": fg_f1,
+        "parts": scores,
+        "joints": classes.joint_names.iter().zip(&joint_ap).map(|(n, ap)| serde_json::json!({"name": n, "ap": ap})).collect::<Vec<_>>(),
+        "roles": roles,
+        "map_0.05": map05,
+        "map_curve": curve.iter().map(|(t, m)| serde_json::json!({"threshold": t, "map": m})).collect::<Vec<_>>(),
+        "confusion": {"classes": classes.class_names, "rows_truth_cols_predicted": conf.to_rows()},
+        "timings_ms": {
+            "classify_median": median(&mut t_class.clone()),
+            "votes_median": median(&mut t_votes.clone()),
+            "meanshift_median": median(&mut t_ms.clone()),
+            "threads": rayon::current_num_threads(),
+        },
+    });
+    let report_path = args.out.join("report.json");
+    std::fs::write(&report_path, serde_json::to_string_pretty(&report)?).with_context(|| format!("writing {}", report_path.display()))?;
+
+    let part_names: Vec<String> = scores.iter().map(|s| s.name.clone()).collect();
+    armpose_metrics::plots::bar_chart(&args.out.join("part_f1.png"), "Per-part F1", "F1", &part_names, &scores.iter().map(|s| s.f1).collect::<Vec<_>>(), (0.0, 1.0))?;
+    armpose_metrics::plots::bar_chart(&args.out.join("joint_ap.png"), "Per-joint AP at 0.05 m", "AP", &classes.joint_names, &joint_ap, (0.0, 1.0))?;
+    let series: Vec<(f64, f64)> = curve.iter().filter_map(|(t, m)| m.map(|m| (*t, m))).collect();
+    armpose_metrics::plots::line_chart(&args.out.join("map_curve.png"), "Mean AP vs distance threshold", "threshold (m)", "mAP", &[("mAP".to_string(), series)])?;
+
+    println!(
+        "{} frames: mean part F1 {}, mAP@0.05 {}; classify {:.1} ms, votes {:.1} ms, mean-shift {:.1} ms (median); report in {}",
+        n - skipped.len(),
+        fg_f1.map_or("n/a".into(), |v| format!("{v:.3}")),
+        map05.map_or("n/a".into(), |v| format!("{v:.3}")),
+        median(&mut t_class),
+        median(&mut t_votes),
+        median(&mut t_ms),
+        report_path.display()
+    );
+    Ok(())
+}
