@@ -5,8 +5,8 @@
     <visual><origin xyz="0 0 0.02" rpy="0 0 0"/><geometry><box size="0.6 0.6 0.04"/></geometry></visual>
   </link>
   <link name="torso">
-    <visual><origin xyz="-0.05 0 0.6" rpy="0 0 0"/><geometry><box size="0.26 0.34 1.2"/></geometry></visual>
-    <visual><origin xyz="-0.05 0 1.17" rpy="0 0 0"/><geometry><box size="0.2 0.56 0.1"/></geometry></visual>
+    <visual><origin xyz="-0.05 0 0.5" rpy="0 0 0"/><geometry><box size="0.26 0.34 1"/></geometry></visual>
+    <visual><origin xyz="-0.05 0 1.03" rpy="0 0 0"/><geometry><box size="0.16 0.56 0.06"/></geometry></visual>
   </link>
   <joint name="torso_joint" type="fixed">
     <parent link="base_link"/>
@@ -14,7 +14,7 @@
     <origin xyz="0 0 0" rpy="0 0 0"/>
   </joint>
   <link name="left_arm_mount">
-    <visual><origin xyz="0 0 -0.06" rpy="0 0 0"/><geometry><box size="0.16 0.16 0.12"/></geometry></visual>
+    <visual><origin xyz="0 0 0.05" rpy="0 0 0"/><geometry><cylinder radius="0.035" length="0.100000"/></geometry></visual>
   </link>
   <joint name="left_arm_mount_joint" type="fixed">
     <parent link="torso"/>
@@ -189,7 +189,7 @@
     <mimic joint="left_f3_prox" multiplier="0.33333333333333331" offset="0"/>
   </joint>
   <link name="right_arm_mount">
-    <visual><origin xyz="0 0 -0.06" rpy="0 0 0"/><geometry><box size="0.16 0.16 0.12"/></geometry></visual>
+    <visual><origin xyz="0 0 0.05" rpy="0 0 0"/><geometry><cylinder radius="0.035" length="0.100000"/></geometry></visual>
   </link>
   <joint name="right_arm_mount_joint" type="fixed">
     <parent link="torso"/>
@@ -363,13 +363,21 @@
     <limit lower="0.000000" upper="0.837758" effort="30" velocity="2"/>
     <mimic joint="right_f3_prox" multiplier="0.33333333333333331" offset="0"/>
   </joint>
+  <link name="head_mast">
+    <visual><origin xyz="-0.33 0 0" rpy="0 0 0"/><geometry><box size="0.3 0.06 0.06"/></geometry></visual>
+  </link>
+  <joint name="head_mast_joint" type="fixed">
+    <parent link="torso"/>
+    <child link="head_mast"/>
+    <origin xyz="0 0 1.03" rpy="0 0 0"/>
+  </joint>
   <link name="head_pan_link">
-    <visual><origin xyz="0 0 0.15" rpy="0 0 0"/><geometry><cylinder radius="0.04" length="0.300000"/></geometry></visual>
+    <visual><origin xyz="0 0 0.3" rpy="0 0 0"/><geometry><cylinder radius="0.04" length="0.600000"/></geometry></visual>
   </link>
   <joint name="head_pan" type="revolute">
-    <parent link="torso"/>
+    <parent link="head_mast"/>
     <child link="head_pan_link"/>
-    <origin xyz="-0.2 0 1.22" rpy="0 0 0"/>
+    <origin xyz="-0.45 0 0.03" rpy="0 0 0"/>
     <axis xyz="0 0 1"/>
     <limit lower="-1.570796" upper="1.570796" effort="30" velocity="2"/>
   </joint>
@@ -379,7 +387,7 @@
   <joint name="head_tilt" type="revolute">
     <parent link="head_pan_link"/>
     <child link="head_tilt_link"/>
-    <origin xyz="0 0 0.35" rpy="0 0 0"/>
+    <origin xyz="0 0 0.6" rpy="0 0 0"/>
     <axis xyz="0 1 0"/>
     <limit lower="-0.523599" upper="1.396263" effort="30" velocity="2"/>
   </joint>

@@ -106,7 +106,8 @@ def box(c, size, rpy=(0, 0, 0)):
 
 def arm(u, side, mount_xyz):
     p = side + "_"
-    u.link(p + "arm_mount", [box((0, 0, -0.06), (0.16, 0.16, 0.12))])
+    # A short post from the shoulder bar up to the shoulder (the mount frame is flipped: +z is down).
+    u.link(p + "arm_mount", [cyl((0, 0, 0.0), (0, 0, 0.1), 0.035)])
     u.joint(p + "arm_mount_joint", "fixed", "torso", p + "arm_mount", origin(mount_xyz, (PI, 0, 0)))
     names = ["shoulder_link", "upper_arm_link", "inner_upper_arm_link", "forearm_link",
              "lower_wrist_link", "upper_wrist_pitch_link", "upper_wrist_yaw_link"]
@@ -173,18 +174,22 @@ def hand(u, p):
 def main():
     u = Urdf("dual_wam")
     u.link("base_link", [box((0, 0, 0.02), (0.6, 0.6, 0.04))])
-    u.link("torso", [box((-0.05, 0, 0.6), (0.26, 0.34, 1.2)), box((-0.05, 0, 1.17), (0.2, 0.56, 0.1))])
+    # A torso below the shoulders, with a low shoulder bar, so that the head camera sees the shoulders.
+    u.link("torso", [box((-0.05, 0, 0.5), (0.26, 0.34, 1.0)), box((-0.05, 0, 1.03), (0.16, 0.56, 0.06))])
     u.joint("torso_joint", "fixed", "base_link", "torso", origin())
     arm(u, "left", (0.0, 0.30, 1.15))
     arm(u, "right", (0.0, -0.30, 1.15))
     # Head: pan about z, tilt about y (positive tilt looks down), camera in front of the tilt axis.
-    # The head stands behind and above the shoulders, so that the arms' workspace in front of the
-    # robot lies 0.5 to 1.5 m from the camera, inside the sensor's range.
-    u.link("head_pan_link", [cyl((0, 0, 0), (0, 0, 0.3), 0.04)])
-    u.joint("head_pan", "revolute", "torso", "head_pan_link", origin((-0.2, 0, 1.22)), (0, 0, 1),
+    # The head stands on a mast behind and above the shoulders, so that the camera sees both
+    # shoulders and the arms' workspace in front of the robot 0.8 to 1.6 m away, inside the sensor's
+    # range.
+    u.link("head_mast", [box((-0.33, 0, 0.0), (0.3, 0.06, 0.06))])
+    u.joint("head_mast_joint", "fixed", "torso", "head_mast", origin((0, 0, 1.03)))
+    u.link("head_pan_link", [cyl((0, 0, 0), (0, 0, 0.6), 0.04)])
+    u.joint("head_pan", "revolute", "head_mast", "head_pan_link", origin((-0.45, 0, 0.03)), (0, 0, 1),
             (math.radians(-90), math.radians(90)))
     u.link("head_tilt_link", [box((0.03, 0, 0.02), (0.08, 0.22, 0.07))])
-    u.joint("head_tilt", "revolute", "head_pan_link", "head_tilt_link", origin((0, 0, 0.35)), (0, 1, 0),
+    u.joint("head_tilt", "revolute", "head_pan_link", "head_tilt_link", origin((0, 0, 0.6)), (0, 1, 0),
             (math.radians(-30), math.radians(80)))
     u.link("camera_link", [box((-0.015, 0, 0), (0.03, 0.18, 0.03))])
     u.joint("camera_joint", "fixed", "head_tilt_link", "camera_link", origin((0.1, 0, 0.03)))

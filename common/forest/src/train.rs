@@ -181,13 +181,16 @@ fn train_tree(set: &TrainingSet, params: &TrainParams, features: &FeatureParams,
     let mut depth = 0u32;
     while !frontier.is_empty() {
         progress(t, depth, frontier.len());
-        // Disjoint slices, one per frontier node (frontier ranges are ordered and adjacent).
+        // Disjoint slices, one per frontier node (ranges are ordered; leaves leave gaps between them).
         let mut slices: Vec<&mut [Sample]> = Vec::with_capacity(frontier.len());
-        let mut rest: &mut [Sample] = &mut samples[frontier[0].1..frontier[frontier.len() - 1].2];
+        let mut rest: &mut [Sample] = &mut samples[..];
+        let mut pos = 0;
         for &(_, s, e) in &frontier {
-            let (head, tail) = rest.split_at_mut(e - s);
+            let (_, from_s) = rest.split_at_mut(s - pos);
+            let (head, tail) = from_s.split_at_mut(e - s);
             slices.push(head);
             rest = tail;
+            pos = e;
         }
         let decisions: Vec<Decision> = slices
             .into_par_iter()
