@@ -55,7 +55,7 @@
   </joint>
   <link name="left_forearm_link">
     <visual><origin xyz="-0.02 0 0" rpy="0 0 0"/><geometry><sphere radius="0.055"/></geometry></visual>
-    <visual><origin xyz="-0.045 -0.1 0" rpy="0 1.57079633 -1.57079633"/><geometry><cylinder radius="0.042" length="0.200000"/></geometry></visual>
+    <visual><origin xyz="-0.045 -0.1 0" rpy="0 1.57079633 -1.57079633"/><geometry><cylinder radius="0.03" length="0.200000"/></geometry></visual>
   </link>
   <joint name="left_j4" type="revolute">
     <parent link="left_inner_upper_arm_link"/>
@@ -65,8 +65,8 @@
     <limit lower="-0.872665" upper="3.141593" effort="30" velocity="2"/>
   </joint>
   <link name="left_lower_wrist_link">
-    <visual><origin xyz="0 0 0.035" rpy="0 0 0"/><geometry><cylinder radius="0.042" length="0.070000"/></geometry></visual>
-    <visual><origin xyz="0 0 0.1" rpy="0 0 0"/><geometry><sphere radius="0.05"/></geometry></visual>
+    <visual><origin xyz="0 0 0.02" rpy="0 0 0"/><geometry><cylinder radius="0.03" length="0.040000"/></geometry></visual>
+    <visual><origin xyz="0 0 0.0875" rpy="0 0 0"/><geometry><cylinder radius="0.055" length="0.095000"/></geometry></visual>
   </link>
   <joint name="left_j5" type="revolute">
     <parent link="left_forearm_link"/>
@@ -76,7 +76,7 @@
     <limit lower="-4.799655" upper="1.308997" effort="30" velocity="2"/>
   </joint>
   <link name="left_upper_wrist_pitch_link">
-    <visual><origin xyz="0 0 0" rpy="0 0 0"/><geometry><sphere radius="0.045"/></geometry></visual>
+    <visual><origin xyz="0 0 0" rpy="0 0 0"/><geometry><box size="0.075 0.1 0.075"/></geometry></visual>
   </link>
   <joint name="left_j6" type="revolute">
     <parent link="left_lower_wrist_link"/>
@@ -86,7 +86,7 @@
     <limit lower="-1.570796" upper="1.570796" effort="30" velocity="2"/>
   </joint>
   <link name="left_upper_wrist_yaw_link">
-    <visual><origin xyz="0 0 0.03" rpy="0 0 0"/><geometry><cylinder radius="0.042" length="0.060000"/></geometry></visual>
+    <visual><origin xyz="0 0 0.045" rpy="0 0 0"/><geometry><cylinder radius="0.038" length="0.030000"/></geometry></visual>
   </link>
   <joint name="left_j7" type="revolute">
     <parent link="left_upper_wrist_pitch_link"/>
@@ -230,7 +230,7 @@
   </joint>
   <link name="right_forearm_link">
     <visual><origin xyz="-0.02 0 0" rpy="0 0 0"/><geometry><sphere radius="0.055"/></geometry></visual>
-    <visual><origin xyz="-0.045 -0.1 0" rpy="0 1.57079633 -1.57079633"/><geometry><cylinder radius="0.042" length="0.200000"/></geometry></visual>
+    <visual><origin xyz="-0.045 -0.1 0" rpy="0 1.57079633 -1.57079633"/><geometry><cylinder radius="0.03" length="0.200000"/></geometry></visual>
   </link>
   <joint name="right_j4" type="revolute">
     <parent link="right_inner_upper_arm_link"/>
@@ -240,8 +240,8 @@
     <limit lower="-0.872665" upper="3.141593" effort="30" velocity="2"/>
   </joint>
   <link name="right_lower_wrist_link">
-    <visual><origin xyz="0 0 0.035" rpy="0 0 0"/><geometry><cylinder radius="0.042" length="0.070000"/></geometry></visual>
-    <visual><origin xyz="0 0 0.1" rpy="0 0 0"/><geometry><sphere radius="0.05"/></geometry></visual>
+    <visual><origin xyz="0 0 0.02" rpy="0 0 0"/><geometry><cylinder radius="0.03" length="0.040000"/></geometry></visual>
+    <visual><origin xyz="0 0 0.0875" rpy="0 0 0"/><geometry><cylinder radius="0.055" length="0.095000"/></geometry></visual>
   </link>
   <joint name="right_j5" type="revolute">
     <parent link="right_forearm_link"/>
@@ -251,7 +251,7 @@
     <limit lower="-4.799655" upper="1.308997" effort="30" velocity="2"/>
   </joint>
   <link name="right_upper_wrist_pitch_link">
-    <visual><origin xyz="0 0 0" rpy="0 0 0"/><geometry><sphere radius="0.045"/></geometry></visual>
+    <visual><origin xyz="0 0 0" rpy="0 0 0"/><geometry><box size="0.075 0.1 0.075"/></geometry></visual>
   </link>
   <joint name="right_j6" type="revolute">
     <parent link="right_lower_wrist_link"/>
@@ -261,7 +261,7 @@
     <limit lower="-1.570796" upper="1.570796" effort="30" velocity="2"/>
   </joint>
   <link name="right_upper_wrist_yaw_link">
-    <visual><origin xyz="0 0 0.03" rpy="0 0 0"/><geometry><cylinder radius="0.042" length="0.060000"/></geometry></visual>
+    <visual><origin xyz="0 0 0.045" rpy="0 0 0"/><geometry><cylinder radius="0.038" length="0.030000"/></geometry></visual>
   </link>
   <joint name="right_j7" type="revolute">
     <parent link="right_upper_wrist_pitch_link"/>

@@ -120,10 +120,13 @@ def arm(u, side, mount_xyz):
         [sphere((0, 0, 0), 0.09), cyl((0, 0, -0.06), (0, 0, 0.06), 0.08)],
         [cyl((0, 0, 0), (0, -0.3, 0), 0.05)],
         [cyl((0, 0, 0), (0, 0, 0.2), 0.048), sphere((0.025, 0, 0.25), 0.06)],
-        [sphere((-0.02, 0, 0), 0.055), cyl((-0.045, 0, 0), (-0.045, -0.2, 0), 0.042)],
-        [cyl((0, 0, 0), (0, 0, 0.07), 0.042), sphere((0, 0, 0.1), 0.05)],
-        [sphere((0, 0, 0), 0.045)],
-        [cyl((0, 0, 0), (0, 0, 0.06), 0.042)],
+        # Forearm: the elbow housing and a slim tube, as on the WAM.
+        [sphere((-0.02, 0, 0), 0.055), cyl((-0.045, 0, 0), (-0.045, -0.2, 0), 0.03)],
+        # Lower wrist: the end of the tube and the bulky wrist housing around J6.
+        [cyl((0, 0, 0), (0, 0, 0.04), 0.03), cyl((0, 0, 0.04), (0, 0, 0.135), 0.055)],
+        # Upper wrist, pitch and yaw links: a block, then a short round flange.
+        [box((0, 0, 0), (0.075, 0.1, 0.075))],
+        [cyl((0, 0, 0.03), (0, 0, 0.06), 0.038)],
     ]
     parent, org = p + "arm_mount", origin()
     for i in range(7):

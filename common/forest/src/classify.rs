@@ -7,6 +7,9 @@ use crate::depth::PaddedDepth;
 use crate::error::ForestError;
 use crate::model::{Forest, LEAF_BIT};
 
+/// Pixels walked through a tree together.
+const LANES: usize = 16;
+
 /// A split node compiled for one image layout: probe offsets as flat indices into the padded image.
 #[derive(Debug, Clone, Copy)]
 #[repr(C)]
@@ -109,43 +112,57 @@ impl Classifier {
             .enumerate()
             .for_each(|(gy, ((lrow, crow), leafrow))| {
                 let y = gy as u32 * st;
-                let mut acc = vec![0u32; nc];
-                for gx in 0..gw as usize {
-                    let x = gx as u32 * st;
-                    if x >= width || depth_mm[(y * width + x) as usize] == 0 {
-                        continue;
-                    }
-                    let base = padded.index(x, y);
-                    let data = &padded.data;
-                    acc.iter_mut().for_each(|a| *a = 0);
-                    for (t, nodes) in trees.iter().enumerate() {
-                        let mut n = 0usize;
+                // The row's valid pixels, walked through each tree 16 at a time in lockstep so that
+                // their node loads overlap instead of waiting on each other.
+                let xs: Vec<u32> = (0..gw).filter(|&gx| depth_mm[(y * width + gx * st) as usize] != 0).collect();
+                let mut acc = vec![0u32; xs.len() * nc];
+                let data = &padded.data;
+                for (t, nodes) in trees.iter().enumerate() {
+                    let hist = &forest.trees[t].leaf_hist;
+                    for (ci, chunk) in xs.chunks(LANES).enumerate() {
+                        let mut base = [0i64; LANES];
+                        let mut node = [0u32; LANES];
+                        for (i, &gx) in chunk.iter().enumerate() {
+                            base[i] = padded.index(gx * st, y) as i64;
+                        }
                         loop {
-                            let node = nodes[n];
-                            if node.child & LEAF_BIT != 0 {
+                            let mut moving = false;
+                            for i in 0..chunk.len() {
+                                let nd = nodes[node[i] as usize];
+                                if nd.child & LEAF_BIT == 0 {
+                                    let v = data[(base[i] + nd.off_u as i64) as usize] as i32 - data[(base[i] + nd.off_v as i64) as usize] as i32;
+                                    node[i] = nd.child + (v >= nd.threshold) as u32;
+                                    moving = true;
+                                }
+                            }
+                            if !moving {
                                 break;
                             }
-                            let v = data[(base as i64 + node.off_u as i64) as usize] as i32 - data[(base as i64 + node.off_v as i64) as usize] as i32;
-                            n = node.child as usize + (v >= node.threshold) as usize;
                         }
-                        let leaf = nodes[n].child & !LEAF_BIT;
-                        leafrow[gx * nt + t] = leaf;
-                        let h = &forest.trees[t].leaf_hist[leaf as usize * nc..(leaf as usize + 1) * nc];
-                        for (a, &p) in acc.iter_mut().zip(h) {
-                            *a += p as u32;
+                        for (i, &gx) in chunk.iter().enumerate() {
+                            let leaf = nodes[node[i] as usize].child & !LEAF_BIT;
+                            leafrow[gx as usize * nt + t] = leaf;
+                            let k = ci * LANES + i;
+                            let h = &hist[leaf as usize * nc..(leaf as usize + 1) * nc];
+                            for (a, &p) in acc[k * nc..(k + 1) * nc].iter_mut().zip(h) {
+                                *a += p as u32;
+                            }
                         }
                     }
-                    // Argmax; with no background class every valid pixel is a part.
-                    let first = if with_bg { 0 } else { 1 };
+                }
+                // Argmax; with no background class every valid pixel is a part.
+                let first = if with_bg { 0 } else { 1 };
+                for (k, &gx) in xs.iter().enumerate() {
+                    let a = &acc[k * nc..(k + 1) * nc];
                     let (mut best, mut bv) = (first, 0u32);
-                    for (c, &a) in acc.iter().enumerate().skip(first) {
-                        if a > bv {
+                    for (c, &v) in a.iter().enumerate().skip(first) {
+                        if v > bv {
                             best = c;
-                            bv = a;
+                            bv = v;
                         }
                     }
-                    lrow[gx] = crate::label_of_class(best);
-                    crow[gx] = (bv / nt as u32).min(255) as u8;
+                    lrow[gx as usize] = crate::label_of_class(best);
+                    crow[gx as usize] = (bv / nt as u32).min(255) as u8;
                 }
             });
         Ok(out)

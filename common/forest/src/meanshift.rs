@@ -117,7 +117,7 @@ pub fn mean_shift(points: &[[f32; 3]], weights: Option<&[f32]>, params: &MeanShi
             let moved = dist2(&nx, &x).sqrt();
             x = nx;
             density = sw;
-            if moved < 1e-3 * b {
+            if moved < 1e-2 * b {
                 break;
             }
         }

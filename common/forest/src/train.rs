@@ -40,6 +40,19 @@ pub struct TrainParams {
     pub min_vote_weight: u32,
     /// Votes longer than this (metres) are dropped.
     pub max_vote_offset_m: f32,
+    /// How a leaf vote's weight is computed.
+    pub vote_weighting: VoteWeighting,
+}
+
+/// The weight of a leaf's vote for a joint.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum VoteWeighting {
+    /// The number of training offsets in the largest mode (the paper).
+    Count,
+    /// That number times the fraction of the leaf's offsets in the mode.
+    #[default]
+    Agreement,
 }
 
 impl Default for TrainParams {
@@ -58,7 +71,8 @@ impl Default for TrainParams {
             vote_bandwidth: 0.05,
             max_vote_samples: 400,
             min_vote_weight: 3,
-            max_vote_offset_m: 1.0,
+            max_vote_offset_m: 0.3,
+            vote_weighting: VoteWeighting::Agreement,
         }
     }
 }
@@ -379,9 +393,16 @@ fn leaf_stats(set: &TrainingSet, ctx: &Ctx, samples: &[Sample]) -> (Vec<u8>, Vec
             })
             .collect();
         let modes = mean_shift(&offsets, None, &ms);
-        // The mode of largest cardinality, its count scaled back to all voters.
+        // The mode of largest cardinality. Its weight is its count times the fraction of the leaf's
+        // voters that agree with it, so that a leaf whose offsets scatter (a pixel that cannot tell
+        // where along a link it is) counts for less than one whose offsets agree.
         let Some(best) = modes.iter().max_by(|a, b| a.count.cmp(&b.count).then(b.weight.total_cmp(&a.weight))) else { continue };
-        let weight = (best.count as usize * step).min(u16::MAX as usize);
+        let count = best.count as usize * step;
+        let weight = match p.vote_weighting {
+            VoteWeighting::Count => count,
+            VoteWeighting::Agreement => count * best.count as usize / offsets.len().max(1),
+        }
+        .min(u16::MAX as usize);
         let o = best.position;
         if weight < p.min_vote_weight as usize || (o[0] * o[0] + o[1] * o[1] + o[2] * o[2]).sqrt() > p.max_vote_offset_m {
             continue;

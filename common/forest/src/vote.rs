@@ -44,27 +44,46 @@ pub struct Votes {
 pub struct JointEstimate {
     pub position: [f32; 3],
     pub confidence: f32,
-    /// Votes in the mode.
+    /// Vote bins (voxels of a quarter bandwidth) in the mode.
     pub support: u32,
 }
 
-/// Casts the votes of every pixel classified as a robot part. `depth_mm` is the full-resolution frame.
+/// Casts the votes of the pixels classified as robot parts. Each class's pixels are sub-sampled
+/// evenly (every m-th in scan order) so that a class casts about `max_votes_per_joint` votes per
+/// joint; then each joint's votes are thinned evenly to at most `max_votes_per_joint`.
+/// `depth_mm` is the full-resolution frame.
 pub fn cast_votes(forest: &Forest, c: &Classification, depth_mm: &[u16], camera: &Camera, params: &VoteParams) -> Votes {
     let nj = forest.header.classes.n_joints();
+    let nc = forest.header.classes.n_classes();
+    let nt = c.n_trees.max(1);
+    let k = params.max_votes_per_joint.max(1);
+    // Pixels per class, and the sub-sampling step of each class.
+    let mut per_class = vec![0usize; nc + 3];
+    for &l in &c.labels {
+        if l >= 3 {
+            per_class[crate::class_of_label(l).min(nc + 2)] += 1;
+        }
+    }
+    let step: Vec<usize> = per_class.iter().map(|&n| (n * nt).div_ceil(k).max(1)).collect();
+    let mut seen = vec![0usize; nc + 3];
     let mut per_joint: Vec<Vec<Vote>> = vec![Vec::new(); nj];
-    let nt = c.n_trees;
     for gy in 0..c.height {
         for gx in 0..c.width {
             let g = (gy * c.width + gx) as usize;
             if c.labels[g] < 3 {
                 continue;
             }
+            let class = crate::class_of_label(c.labels[g]).min(nc + 2);
+            seen[class] += 1;
+            if seen[class] % step[class] != 0 {
+                continue;
+            }
             let (x, y) = (gx * c.stride, gy * c.stride);
             let d = depth_mm[(y * camera.width + x) as usize];
             let p = camera.back_project(x as f64, y as f64, d);
             let zw = if params.depth_squared { p[2] * p[2] } else { 1.0 };
-            for t in 0..nt {
-                let leaf = c.leaves[g * nt + t];
+            for t in 0..c.n_trees {
+                let leaf = c.leaves[g * c.n_trees + t];
                 if leaf == u32::MAX {
                     continue;
                 }
@@ -79,15 +98,36 @@ pub fn cast_votes(forest: &Forest, c: &Classification, depth_mm: &[u16], camera:
         }
     }
     for votes in per_joint.iter_mut() {
-        if votes.len() > params.max_votes_per_joint {
+        if votes.len() > k {
             let n = votes.len();
-            let k = params.max_votes_per_joint;
             // Evenly spaced over the image: keeps the spatial spread.
             let kept: Vec<Vote> = (0..k).map(|i| votes[i * n / k]).collect();
             *votes = kept;
         }
     }
     Votes { per_joint }
+}
+
+/// Merges votes that fall in the same small voxel (a quarter of the bandwidth) into their weighted
+/// centroid: the density mean-shift sees is the same to well under a centimetre, with far fewer points.
+fn bin_votes(votes: &[Vote], cell: f32) -> (Vec<[f32; 3]>, Vec<f32>) {
+    let mut bins: std::collections::HashMap<(i32, i32, i32), ([f64; 3], f64)> = std::collections::HashMap::new();
+    for v in votes {
+        if !(v.weight > 0.0) || !v.point.iter().all(|c| c.is_finite()) {
+            continue;
+        }
+        let key = ((v.point[0] / cell).floor() as i32, (v.point[1] / cell).floor() as i32, (v.point[2] / cell).floor() as i32);
+        let e = bins.entry(key).or_insert(([0.0; 3], 0.0));
+        for i in 0..3 {
+            e.0[i] += v.point[i] as f64 * v.weight as f64;
+        }
+        e.1 += v.weight as f64;
+    }
+    let mut cells: Vec<((i32, i32, i32), ([f64; 3], f64))> = bins.into_iter().collect();
+    cells.sort_by_key(|(k, _)| *k);
+    let points = cells.iter().map(|(_, (s, w))| [(s[0] / w) as f32, (s[1] / w) as f32, (s[2] / w) as f32]).collect();
+    let weights = cells.iter().map(|(_, (_, w))| *w as f32).collect();
+    (points, weights)
 }
 
 /// Pools each joint's votes by weighted mean-shift (seeds: voxels of 2 b whose weight reaches the
@@ -100,9 +140,8 @@ pub fn estimate_joints(votes: &Votes, params: &VoteParams) -> Vec<Option<JointEs
             if vs.is_empty() {
                 return None;
             }
-            let points: Vec<[f32; 3]> = vs.iter().map(|v| v.point).collect();
-            let weights: Vec<f32> = vs.iter().map(|v| v.weight).collect();
-            let mean = weights.iter().sum::<f32>() / weights.len() as f32;
+            let mean = vs.iter().map(|v| v.weight).sum::<f32>() / vs.len() as f32;
+            let (points, weights) = bin_votes(vs, params.bandwidth / 4.0);
             let ms = MeanShiftParams { seed_min_weight: mean, ..MeanShiftParams::with_bandwidth(params.bandwidth) };
             mean_shift(&points, Some(&weights), &ms).first().map(|m| JointEstimate { position: m.position, confidence: m.weight, support: m.count })
         })

@@ -175,7 +175,12 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
         "with_background": with_bg,
         "mean_f1": fg_f1,
         "parts": scores,
-        "joints": classes.joint_names.iter().zip(&joint_ap).map(|(n, ap)| serde_json::json!({"name": n, "ap": ap})).collect::<Vec<_>>(),
+        "joints": classes.joint_names.iter().zip(&joint_ap).zip(&per_joint).map(|((n, ap), fr)| {
+            // Median distance of the strongest proposal where the joint is visible.
+            let mut d: Vec<f64> = fr.iter().filter(|f| f.visible).filter_map(|f| f.proposal.map(|p| p.1)).collect();
+            let visible = fr.iter().filter(|f| f.visible).count();
+            serde_json::json!({"name": n, "ap": ap, "median_error_m": (!d.is_empty()).then(|| median(&mut d)), "visible_frames": visible, "proposals": d.len()})
+        }).collect::<Vec<_>>(),
         "roles": roles,
         "map_0.05": map05,
         "map_curve": curve.iter().map(|(t, m)| serde_json::json!({"threshold": t, "map": m})).collect::<Vec<_>>(),

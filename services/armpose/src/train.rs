@@ -61,6 +61,15 @@ pub struct TrainArgs {
     /// Train on pre-segmented data: robot pixels only, no background class.
     #[arg(long)]
     no_background: bool,
+    /// Leaf votes longer than this are dropped (metres): far pixels vote unreliably.
+    #[arg(long, default_value_t = 0.3)]
+    max_vote_offset: f32,
+    /// Weigh each leaf vote by its mode's count alone (the paper) instead of count x agreement.
+    #[arg(long)]
+    count_weights: bool,
+    /// Leaf-vote mean-shift bandwidth b*, metres.
+    #[arg(long, default_value_t = 0.05)]
+    vote_bandwidth: f32,
     #[arg(long, default_value_t = 1)]
     seed: u64,
 }
@@ -110,6 +119,9 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
         max_split_samples: args.max_split_samples,
         class_weighting: args.class_weighting,
         seed: args.seed,
+        max_vote_offset_m: args.max_vote_offset,
+        vote_bandwidth: args.vote_bandwidth,
+        vote_weighting: if args.count_weights { armpose_forest::train::VoteWeighting::Count } else { armpose_forest::train::VoteWeighting::Agreement },
         ..TrainParams::default()
     };
     let features = FeatureParams { window_px: args.window, normalize: args.normalize, d_max_mm: args.d_max_mm };
