@@ -1,5 +1,9 @@
-//! The project's own models, compiled into the binaries so that the defaults work from anywhere.
+//! The project's own models, compiled into the binaries so that the defaults work from anywhere:
+//! the default robot and the forest trained for it (see models/README.md for how it was made).
 
+use std::path::Path;
+
+use armpose_forest::{Forest, ForestError};
 use armpose_robot::{Robot, RobotError};
 
 /// The default robot's URDF (a dual-arm robot on the published WAM kinematics; see dual_wam/generate.py).
@@ -8,8 +12,17 @@ pub const DEFAULT_ROBOT_URDF: &str = include_str!("../dual_wam/dual_wam.urdf");
 pub const DEFAULT_ROBOT_DESCRIPTION: &str = include_str!("../dual_wam/armpose.toml");
 /// Where the default robot lives in the source tree (for messages and manifests).
 pub const DEFAULT_ROBOT_SOURCE: &str = "models/dual_wam";
+/// The shipped forest file of the default robot.
+pub const DEFAULT_FOREST_BYTES: &[u8] = include_bytes!("../dual_wam/dual_wam.forest");
+/// Its path in the source tree (for messages).
+pub const DEFAULT_FOREST_SOURCE: &str = "models/dual_wam/dual_wam.forest";
 
 /// The default robot, from the embedded files.
 pub fn default_robot() -> Result<Robot, RobotError> {
     Robot::from_text(DEFAULT_ROBOT_SOURCE, DEFAULT_ROBOT_URDF, Some(DEFAULT_ROBOT_DESCRIPTION))
+}
+
+/// The shipped forest of the default robot, from the embedded file.
+pub fn default_forest() -> Result<Forest, ForestError> {
+    armpose_forest::model_file::decode(DEFAULT_FOREST_BYTES, Path::new(DEFAULT_FOREST_SOURCE))
 }

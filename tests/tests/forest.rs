@@ -31,12 +31,11 @@ fn a_forest_for_a_simple_robot_labels_its_parts_and_finds_its_joints() {
         ]);
         assert_success(&run, "armpose synth");
     };
-    synth("train", "80", "3");
+    synth("train", "150", "3");
     synth("test", "20", "4");
     let train = armpose(&[
         "train", "--data", &p("train"), "--robot", urdf.to_str().unwrap(), "--out", &p("simple.forest"),
-        "--trees", "3", "--max-depth", "16", "--fg-pixels", "600", "--bg-pixels", "400", "--window", "40",
-        "--max-vote-offset", "0.5",
+        "--trees", "3", "--max-depth", "18", "--fg-pixels", "1000", "--bg-pixels", "500", "--window", "40",
     ]);
     assert_success(&train, "armpose train");
     assert!(String::from_utf8_lossy(&train.stdout).contains("trained 3 trees"));

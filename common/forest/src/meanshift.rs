@@ -95,10 +95,14 @@ pub fn mean_shift(points: &[[f32; 3]], weights: Option<&[f32]>, params: &MeanShi
 
     // Climb from every seed; remember where it ended and the density there.
     let mut peaks: Vec<([f32; 3], f64)> = Vec::with_capacity(seeds.len());
-    for (seed, _) in seeds {
+    'seeds: for (seed, _) in seeds {
         let mut x = seed;
         let mut density = 0.0f64;
         for _ in 0..params.max_iter {
+            // A climb that reaches a peak already found would end there: stop it early.
+            if peaks.iter().any(|(p, _)| dist2(p, &x) < 0.25 * b * b) {
+                continue 'seeds;
+            }
             let (mut acc, mut sw) = ([0f64; 3], 0f64);
             neighbours(&x, &mut |i| {
                 let d2 = dist2(&points[i], &x);

@@ -90,8 +90,13 @@ pub fn read_header(path: &Path) -> Result<ForestHeader, ForestError> {
 
 /// Reads and checks a whole forest.
 pub fn load(path: &Path) -> Result<Forest, ForestError> {
-    let bytes = read(path)?;
-    let (header, sum, body) = parse(path, &bytes)?;
+    decode(&read(path)?, path)
+}
+
+/// Decodes and checks a forest from the bytes of a forest file (for example one compiled into a
+/// binary); `path` names it in errors.
+pub fn decode(bytes: &[u8], path: &Path) -> Result<Forest, ForestError> {
+    let (header, sum, body) = parse(path, bytes)?;
     let corrupt = |what: String| ForestError::Corrupt { path: path.to_path_buf(), what };
     if Sha256::digest(body).as_slice() != sum {
         return Err(corrupt("checksum mismatch: the trees are damaged".into()));

@@ -42,6 +42,10 @@ pub struct TrainParams {
     pub max_vote_offset_m: f32,
     /// How a leaf vote's weight is computed.
     pub vote_weighting: VoteWeighting,
+    /// Keep splitting nodes that hold one part only, by the spread of their offsets to that part's
+    /// joints (as Hough forests do), so that leaves localise joints and not only classes. Off: the
+    /// paper's pure-Gini trees, which stop at pure nodes.
+    pub split_pure_by_offsets: bool,
 }
 
 /// The weight of a leaf's vote for a joint.
@@ -73,6 +77,7 @@ impl Default for TrainParams {
             min_vote_weight: 3,
             max_vote_offset_m: 0.3,
             vote_weighting: VoteWeighting::Agreement,
+            split_pure_by_offsets: true,
         }
     }
 }
@@ -187,7 +192,7 @@ fn train_tree(set: &TrainingSet, params: &TrainParams, features: &FeatureParams,
     let class_w: Vec<f64> = counts.iter().map(|&c| if params.class_weighting && c > 0.0 { total / (present * c) } else { 1.0 }).collect();
 
     let views: Vec<DepthView> = set.images.iter().map(|i| DepthView { width: set.camera.width, height: set.camera.height, depth_mm: &i.depth_mm }).collect();
-    let ctx = Ctx { views: &views, features, params, class_w: &class_w, nc };
+    let ctx = Ctx { views: &views, features, params, class_w: &class_w, nc, set };
 
     let mut nodes: Vec<Node> = vec![Node::leaf(0)];
     let mut leaves: Vec<(usize, usize)> = Vec::new(); // sample range per leaf
@@ -248,6 +253,7 @@ fn train_tree(set: &TrainingSet, params: &TrainParams, features: &FeatureParams,
 }
 
 struct Ctx<'a> {
+    set: &'a TrainingSet,
     views: &'a [DepthView<'a>],
     features: &'a FeatureParams,
     params: &'a TrainParams,
@@ -279,7 +285,15 @@ fn decide(ctx: &Ctx, slice: &mut [Sample], depth: u32, r: &mut ChaCha8Rng) -> De
     }
     let n = slice.len();
     let min_leaf = p.min_samples_leaf as usize;
-    if depth >= p.max_depth || n < 2 * min_leaf || hist.iter().filter(|&&c| c > 0.0).count() <= 1 {
+    if depth >= p.max_depth || n < 2 * min_leaf {
+        return Decision::Leaf;
+    }
+    let present: Vec<usize> = (0..nc).filter(|&c| hist[c] > 0.0).collect();
+    if present.len() <= 1 {
+        let c = present.first().copied().unwrap_or(crate::BACKGROUND);
+        if p.split_pure_by_offsets && c != crate::BACKGROUND && !ctx.set.classes.votes_for[c].is_empty() {
+            return decide_by_offsets(ctx, slice, c, r);
+        }
         return Decision::Leaf;
     }
     let (g_parent, _) = gini(&hist);
@@ -340,7 +354,105 @@ fn decide(ctx: &Ctx, slice: &mut [Sample], depth: u32, r: &mut ChaCha8Rng) -> De
     if !(gain > p.min_gain) {
         return Decision::Leaf;
     }
-    // Stable partition of all the node's samples: left (phi < threshold) first.
+    partition(ctx, slice, probe, threshold, min_leaf)
+}
+
+/// The offsets (metres, flattened per joint) from a sample's 3D point to the joints of `joints`.
+fn offsets(ctx: &Ctx, s: &Sample, joints: &[u16], out: &mut Vec<f32>) {
+    let set = ctx.set;
+    let img = &set.images[s.img as usize];
+    let d = img.depth_mm[s.y as usize * set.camera.width as usize + s.x as usize];
+    let x = set.camera.back_project(s.x as f64, s.y as f64, d);
+    for &j in joints {
+        match img.joints[j as usize] {
+            Some(t) => out.extend_from_slice(&[t[0] - x[0], t[1] - x[1], t[2] - x[2]]),
+            None => out.extend_from_slice(&[0.0; 3]),
+        }
+    }
+}
+
+/// Splits a node that holds one part only by the reduction of the squared spread of its samples'
+/// offsets to the joints that part votes for.
+fn decide_by_offsets(ctx: &Ctx, slice: &mut [Sample], class: usize, r: &mut ChaCha8Rng) -> Decision {
+    let p = ctx.params;
+    let n = slice.len();
+    let min_leaf = p.min_samples_leaf as usize;
+    let joints = &ctx.set.classes.votes_for[class];
+    let dim = joints.len() * 3;
+    let step = n.div_ceil(p.max_split_samples.max(1) as usize).max(1);
+    let eval: Vec<Sample> = slice.iter().step_by(step).copied().collect();
+    let min_leaf_eval = (min_leaf / step).max(1);
+    let mut targets = Vec::with_capacity(eval.len() * dim);
+    for s in &eval {
+        offsets(ctx, s, joints, &mut targets);
+    }
+    // Sum of squared deviations from the mean: sum |t|^2 - |sum t|^2 / n.
+    let sse = |sum: &[f64], sq: f64, cnt: f64| if cnt > 0.0 { sq - sum.iter().map(|v| v * v).sum::<f64>() / cnt } else { 0.0 };
+    let mut total = vec![0f64; dim];
+    let mut total_sq = 0f64;
+    for t in targets.chunks_exact(dim) {
+        for (a, &v) in total.iter_mut().zip(t) {
+            *a += v as f64;
+        }
+        total_sq += t.iter().map(|&v| (v as f64) * (v as f64)).sum::<f64>();
+    }
+    let parent = sse(&total, total_sq, eval.len() as f64);
+    let probes: Vec<(Probe, u64)> = (0..p.candidates).map(|_| (random_probe(r, ctx.features.window_px), r.random())).collect();
+    let score = |(probe, tseed): &(Probe, u64)| -> (f64, Probe, i16) {
+        let vals: Vec<i32> = eval.iter().map(|s| ctx.value(probe, s)).collect();
+        let mut tr = ChaCha8Rng::seed_from_u64(*tseed);
+        let mut thr: Vec<i32> = (0..p.thresholds).map(|_| vals[tr.random_range(0..vals.len())]).collect();
+        thr.sort_unstable();
+        thr.dedup();
+        let nb = thr.len() + 1;
+        let mut sums = vec![0f64; nb * dim];
+        let mut sqs = vec![0f64; nb];
+        let mut cnt = vec![0usize; nb];
+        for (v, t) in vals.iter().zip(targets.chunks_exact(dim)) {
+            let b = thr.partition_point(|&x| x <= *v);
+            for (a, &x) in sums[b * dim..(b + 1) * dim].iter_mut().zip(t) {
+                *a += x as f64;
+            }
+            sqs[b] += t.iter().map(|&x| (x as f64) * (x as f64)).sum::<f64>();
+            cnt[b] += 1;
+        }
+        let (mut ls, mut lq, mut ln) = (vec![0f64; dim], 0f64, 0usize);
+        let mut best = (f64::NEG_INFINITY, 0i32);
+        for (t, &th) in thr.iter().enumerate() {
+            for (a, &x) in ls.iter_mut().zip(&sums[t * dim..(t + 1) * dim]) {
+                *a += x;
+            }
+            lq += sqs[t];
+            ln += cnt[t];
+            if ln < min_leaf_eval || eval.len() - ln < min_leaf_eval {
+                continue;
+            }
+            let rs: Vec<f64> = total.iter().zip(&ls).map(|(a, b)| a - b).collect();
+            let gain = parent - sse(&ls, lq, ln as f64) - sse(&rs, total_sq - lq, (eval.len() - ln) as f64);
+            if gain > best.0 {
+                best = (gain, th);
+            }
+        }
+        (best.0, *probe, best.1.clamp(i16::MIN as i32, i16::MAX as i32) as i16)
+    };
+    let scored: Vec<(f64, Probe, i16)> = if eval.len() >= 4096 { probes.par_iter().map(score).collect() } else { probes.iter().map(score).collect() };
+    let mut best: Option<(f64, Probe, i16)> = None;
+    for s in scored {
+        if best.is_none_or(|b| s.0 > b.0) {
+            best = Some(s);
+        }
+    }
+    // Stop when no split reduces the spread by a meaningful amount (1 mm^2 per sample).
+    let Some((gain, probe, threshold)) = best else { return Decision::Leaf };
+    if !(gain > 1e-6 * eval.len() as f64) {
+        return Decision::Leaf;
+    }
+    partition(ctx, slice, probe, threshold, min_leaf)
+}
+
+/// Stable partition of a node's samples, left (phi < threshold) first; a leaf if a side is too small.
+fn partition(ctx: &Ctx, slice: &mut [Sample], probe: Probe, threshold: i16, min_leaf: usize) -> Decision {
+    let n = slice.len();
     let goes_left: Vec<bool> = slice.iter().map(|s| ctx.value(&probe, s) < threshold as i32).collect();
     let n_left = goes_left.iter().filter(|&&l| l).count();
     if n_left < min_leaf || n - n_left < min_leaf {

@@ -74,7 +74,7 @@ fn toy_set() -> TrainingSet {
 }
 
 fn toy_params(trees: u32, depth: u32) -> TrainParams {
-    TrainParams { trees, max_depth: depth, min_samples_leaf: 5, candidates: 50, image_fraction: 1.0, ..TrainParams::default() }
+    TrainParams { trees, max_depth: depth, min_samples_leaf: 5, candidates: 50, image_fraction: 1.0, max_vote_offset_m: 1.0, ..TrainParams::default() }
 }
 
 /// A 64 x 48 image split in two: a "part" at 1 m left of x = 32, background at 2 m right of it.

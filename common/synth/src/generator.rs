@@ -52,7 +52,7 @@ impl<'a> Generator<'a> {
         let rig = CameraRig::new(robot, &cfg.camera, cfg.camera_every, cfg.camera_jitter_deg, cfg.seed)?;
         let trajectory = Trajectory::new(robot, &cfg.motion, cfg.seed, rig.held_joints());
         let encoders = Encoders::new(robot, &cfg.encoders, cfg.seed);
-        let keep_out = reach(robot, &trajectory) + 0.25;
+        let keep_out = (reach(robot, &trajectory) + 0.25).max(camera_clearance(&cfg.camera));
         Ok(Generator {
             robot,
             robot_scene: RenderScene::robot(robot),
@@ -139,4 +139,18 @@ fn reach(robot: &Robot, trajectory: &Trajectory) -> f64 {
         }
     }
     r
+}
+
+/// How far from the robot's base the furniture must stay so that an external camera is never inside
+/// a piece of furniture or behind one: beyond the farthest camera position, plus a margin.
+fn camera_clearance(spec: &crate::config::CameraSpec) -> f64 {
+    use crate::config::CameraSpec;
+    match spec {
+        CameraSpec::Link { .. } => 0.0,
+        CameraSpec::LookAt { eye, .. } => eye[0].hypot(eye[1]) + 0.5,
+        CameraSpec::Orbit { target, distance_m, elevation_deg, .. } => {
+            let horizontal = distance_m[1] * elevation_deg[0].to_radians().cos().abs().max(elevation_deg[1].to_radians().cos().abs());
+            target[0].hypot(target[1]) + horizontal + 0.5
+        }
+    }
 }

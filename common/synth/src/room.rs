@@ -46,15 +46,17 @@ fn shelf() -> Piece {
 }
 
 /// The room's static shapes in the robot's base frame (robot at the origin on the floor, z up).
-/// `keep_out` is the radius around the robot that furniture must not enter.
+/// `keep_out` is the radius around the robot that furniture must not enter (the robot's reach, and
+/// any external camera with its line of sight); walls stand beyond it.
 pub fn sample_room(rng: &mut impl Rng, keep_out: f64) -> Vec<Visual> {
     let mut shapes = Vec::new();
     let bx = |c: [f64; 3], s: [f64; 3]| Visual { origin: pose_from_xyz_rpy(c, [0.0; 3]), shape: Shape::Box { size: s } };
     // Floor, top face at z = 0.
     shapes.push(bx([0.0, 0.0, -0.05], [16.0, 16.0, 0.1]));
-    // Four walls at random distances.
-    let (front, back) = (rng.random_range(2.6..4.5), rng.random_range(1.5..3.0));
-    let (left, right) = (rng.random_range(2.0..4.0), rng.random_range(2.0..4.0));
+    // Four walls at random distances, beyond the keep-out radius.
+    let beyond = |d: f64| d.max(keep_out + 0.8);
+    let (front, back) = (beyond(rng.random_range(2.6..4.5)), beyond(rng.random_range(1.5..3.0)));
+    let (left, right) = (beyond(rng.random_range(2.0..4.0)), beyond(rng.random_range(2.0..4.0)));
     let height = 2.8;
     shapes.push(bx([front + 0.05, 0.0, height / 2.0], [0.1, 16.0, height]));
     shapes.push(bx([-back - 0.05, 0.0, height / 2.0], [0.1, 16.0, height]));

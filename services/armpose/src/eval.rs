@@ -8,7 +8,7 @@ use armpose_dataset::Dataset;
 use armpose_forest::classify::Classifier;
 use armpose_forest::training_set::Camera;
 use armpose_forest::vote::{VoteParams, cast_votes, estimate_joints};
-use armpose_forest::{class_of_label, model_file};
+use armpose_forest::class_of_label;
 use armpose_metrics::ap::{JointFrame, average_precision, default_thresholds, map_curve};
 use armpose_metrics::confusion::Confusion;
 use armpose_metrics::parts::{mean_f1, part_scores};
@@ -21,9 +21,9 @@ pub struct EvalArgs {
     /// The test dataset.
     #[arg(long)]
     data: PathBuf,
-    /// The forest file.
+    /// The forest file (default: the shipped forest of the default robot).
     #[arg(long)]
-    forest: PathBuf,
+    forest: Option<PathBuf>,
     /// Output directory for report.json and the pictures.
     #[arg(long)]
     out: PathBuf,
@@ -60,10 +60,10 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
         bail!("{}: evaluation needs labels and ground truth", args.data.display());
     }
     let robot = crate::robot_arg::for_dataset(args.robot.as_ref(), &m, &args.data)?;
-    let forest = model_file::load_for_robot(&args.forest, &robot.name, &robot.table_hash())?;
+    let (forest, forest_name) = crate::robot_arg::forest_for(args.forest.as_ref(), &robot)?;
     let classes = forest.header.classes.clone();
     if classes != crate::robot_arg::class_table(&robot) {
-        bail!("{}: the forest's class table differs from the robot's", args.forest.display());
+        bail!("{forest_name}: the forest's class table differs from the robot's");
     }
     let with_bg = forest.header.with_background;
     std::fs::create_dir_all(&args.out).with_context(|| format!("creating {}", args.out.display()))?;
@@ -167,7 +167,7 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
         .into();
     let report = serde_json::json!({
         "dataset": args.data.display().to_string(),
-        "forest": args.forest.display().to_string(),
+        "forest": forest_name,
         "robot": robot.name,
         "frames": n - skipped.len(),
         "skipped_frames": skipped,

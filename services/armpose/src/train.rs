@@ -67,11 +67,19 @@ pub struct TrainArgs {
     /// Weigh each leaf vote by its mode's count alone (the paper) instead of count x agreement.
     #[arg(long)]
     count_weights: bool,
+    /// Stop at nodes that hold one part (the paper's pure-Gini trees) instead of splitting them further
+    /// by the spread of their joint offsets.
+    #[arg(long)]
+    gini_only: bool,
     /// Leaf-vote mean-shift bandwidth b*, metres.
     #[arg(long, default_value_t = 0.05)]
     vote_bandwidth: f32,
     #[arg(long, default_value_t = 1)]
     seed: u64,
+    /// Also write the sampled training pixels as CSV (image, x, y, class), for comparisons
+    /// with other learners on exactly the same data (benches/forest_vs_sklearn.py).
+    #[arg(long)]
+    export_samples: Option<PathBuf>,
 }
 
 /// Runs `armpose train`.
@@ -109,6 +117,9 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
     for s in &set.skipped {
         eprintln!("  skipped: {s}");
     }
+    if let Some(path) = &args.export_samples {
+        write_samples(path, &set).with_context(|| format!("writing {}", path.display()))?;
+    }
     let params = TrainParams {
         trees: args.trees,
         max_depth: args.max_depth,
@@ -120,6 +131,7 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
         class_weighting: args.class_weighting,
         seed: args.seed,
         max_vote_offset_m: args.max_vote_offset,
+        split_pure_by_offsets: !args.gini_only,
         vote_bandwidth: args.vote_bandwidth,
         vote_weighting: if args.count_weights { armpose_forest::train::VoteWeighting::Count } else { armpose_forest::train::VoteWeighting::Agreement },
         ..TrainParams::default()
@@ -147,4 +159,17 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
         bytes as f64 / 1e6
     );
     Ok(())
+}
+
+/// Writes every sampled pixel as `image,x,y,class` (image: index over all datasets' readable frames).
+fn write_samples(path: &std::path::Path, set: &TrainingSet) -> std::io::Result<()> {
+    use std::io::Write;
+    let mut w = std::io::BufWriter::new(std::fs::File::create(path)?);
+    writeln!(w, "image,x,y,class")?;
+    for (i, img) in set.images.iter().enumerate() {
+        for s in &img.samples {
+            writeln!(w, "{i},{},{},{}", s.x, s.y, s.class)?;
+        }
+    }
+    w.flush()
 }

@@ -1,0 +1,66 @@
+//! Classification, voting and mean-shift on the shipped forest, on frames of the default robot in
+//! the room with the structured-light model. Run: cargo bench -p armpose-benches --bench classify
+
+use armpose_forest::classify::Classifier;
+use armpose_forest::training_set::Camera;
+use armpose_forest::vote::{VoteParams, cast_votes, estimate_joints};
+use armpose_synth::{Generator, SynthConfig};
+use criterion::{Criterion, criterion_group, criterion_main};
+
+fn with_threads<R: Send>(n: usize, f: impl FnOnce() -> R + Send) -> R {
+    rayon::ThreadPoolBuilder::new().num_threads(n).build().expect("pool").install(f)
+}
+
+fn bench_classify(c: &mut Criterion) {
+    let robot = armpose_models::default_robot().expect("default robot");
+    let forest = armpose_models::default_forest().expect("the shipped forest");
+    let mut cfg = SynthConfig::defaults_for(&robot);
+    cfg.seed = 99;
+    cfg.fps = 1.0;
+    let generator = Generator::new(&robot, cfg.clone()).expect("generator");
+    let frames: Vec<Vec<u16>> = (0..8).map(|i| generator.frame(i * 7).expect("frame").image.depth_mm()).collect();
+    let intr = cfg.intrinsics;
+    let camera = Camera { width: intr.width, height: intr.height, fx: intr.fx, fy: intr.fy, cx: intr.cx, cy: intr.cy };
+    let mut g = c.benchmark_group("classify");
+    g.sample_size(20);
+    for stride in [1u32, 2] {
+        for threads in [1, 2] {
+            let mut classifier = Classifier::new(forest.clone(), intr.width, intr.height, stride);
+            let mut i = 0;
+            g.bench_function(format!("full_frame_stride{stride}_{threads}t"), |b| {
+                with_threads(threads, || {
+                    b.iter(|| {
+                        i = (i + 1) % frames.len();
+                        classifier.classify(&frames[i]).expect("classify")
+                    })
+                })
+            });
+        }
+    }
+    // Votes and mean-shift for all joints on 2 threads.
+    let params = VoteParams::default();
+    let mut classifier = Classifier::new(forest.clone(), intr.width, intr.height, 1);
+    let classified: Vec<_> = frames.iter().map(|f| classifier.classify(f).expect("classify")).collect();
+    let mut i = 0;
+    g.bench_function("votes_2t", |b| {
+        with_threads(2, || {
+            b.iter(|| {
+                i = (i + 1) % frames.len();
+                cast_votes(&forest, &classified[i], &frames[i], &camera, &params)
+            })
+        })
+    });
+    let votes: Vec<_> = frames.iter().zip(&classified).map(|(f, c)| cast_votes(&forest, c, f, &camera, &params)).collect();
+    g.bench_function("meanshift_all_joints_2t", |b| {
+        with_threads(2, || {
+            b.iter(|| {
+                i = (i + 1) % votes.len();
+                estimate_joints(&votes[i], &params)
+            })
+        })
+    });
+    g.finish();
+}
+
+criterion_group!(benches, bench_classify);
+criterion_main!(benches);
