@@ -263,7 +263,7 @@ READ_LINE = re.compile(r"(\d+) images \((\d+) skipped\), (\d+) sampled pixels, (
 def train_ours(args, train_dir, forest, samples):
     """`armpose train` with --export-samples; its printed times, tree sizes and wall-clock time."""
     cmd = [args.armpose, "train", "--data", train_dir, "--out", forest, "--export-samples", samples,
-           "--window", str(args.window), "--seed", "1"]
+           "--window", str(args.window), "--seed", "1"] + shlex.split(args.train_args)
     out, err, wall = run(cmd, "armpose train", log=os.path.join(args.work, "train.log"))
     m, r = TRAIN_LINE.search(out), READ_LINE.search(err)
     if not m or not r:
@@ -367,6 +367,7 @@ def main():
     ap.add_argument("--probes", type=int, default=500, help="size of scikit-learn's fixed feature pool [%(default)s]")
     ap.add_argument("--probe-seed", type=int, default=0, help="numpy seed of the feature pool [%(default)s]")
     ap.add_argument("--chunk", type=int, default=50_000, help="test pixels per scikit-learn feature/predict chunk [%(default)s]")
+    ap.add_argument("--train-args", default="", help="extra options for `armpose train`, e.g. \"--max-depth 30\" [none]")
     ap.add_argument("--armpose", default=DEFAULT_BIN, help="the armpose binary [%(default)s]")
     ap.add_argument("--no-build", action="store_true", help="do not run `cargo build --release -p armpose` first")
     ap.add_argument("--out", default=DEFAULT_OUT, help="results JSON [%(default)s]")

@@ -78,6 +78,13 @@ pub struct CameraRecord {
 }
 
 impl CameraRecord {
+    /// The 3D point (camera frame, metres) seen at pixel (x, y) with depth `d_mm` millimetres.
+    #[inline]
+    pub fn back_project(&self, x: f64, y: f64, d_mm: u16) -> [f32; 3] {
+        let z = d_mm as f64 * 1e-3;
+        [((x - self.cx) / self.fx * z) as f32, ((y - self.cy) / self.fy * z) as f32, z as f32]
+    }
+
     /// Pixels per image (`width * height`).
     pub fn pixel_count(&self) -> u64 {
         u64::from(self.width) * u64::from(self.height)

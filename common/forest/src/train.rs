@@ -42,10 +42,12 @@ pub struct TrainParams {
     pub max_vote_offset_m: f32,
     /// How a leaf vote's weight is computed.
     pub vote_weighting: VoteWeighting,
-    /// Keep splitting nodes that hold one part only, by the spread of their offsets to that part's
+    /// Split nodes that hold (95 % or more) one part by the spread of their offsets to that part's
     /// joints (as Hough forests do), so that leaves localise joints and not only classes. Off: the
     /// paper's pure-Gini trees, which stop at pure nodes.
     pub split_pure_by_offsets: bool,
+    /// The share of a node's weight its main part must hold for the node to be split by offsets.
+    pub offset_split_purity: f64,
 }
 
 /// The weight of a leaf's vote for a joint.
@@ -78,6 +80,7 @@ impl Default for TrainParams {
             max_vote_offset_m: 0.3,
             vote_weighting: VoteWeighting::Agreement,
             split_pure_by_offsets: true,
+            offset_split_purity: 0.95,
         }
     }
 }
@@ -100,6 +103,9 @@ impl TrainParams {
         }
         if !(self.vote_bandwidth > 0.0) {
             return bad("vote_bandwidth must be positive");
+        }
+        if !(self.offset_split_purity > 0.0 && self.offset_split_purity <= 1.0) {
+            return bad("offset_split_purity must be in (0, 1]");
         }
         Ok(())
     }
@@ -276,6 +282,28 @@ fn random_probe(r: &mut ChaCha8Rng, w: i16) -> Probe {
     if r.random::<bool>() { Probe { du, dv: [0, 0] } } else { Probe { du, dv } }
 }
 
+/// Up to `n` distinct thresholds drawn from a candidate feature's values, ascending.
+fn candidate_thresholds(vals: &[i32], seed: u64, n: u32) -> Vec<i32> {
+    let mut tr = ChaCha8Rng::seed_from_u64(seed);
+    let mut thr: Vec<i32> = (0..n).map(|_| vals[tr.random_range(0..vals.len())]).collect();
+    thr.sort_unstable();
+    thr.dedup();
+    thr
+}
+
+/// Scores every candidate (in parallel for large nodes) and keeps the first best, so that the
+/// choice does not depend on scheduling.
+fn best_candidate(probes: &[(Probe, u64)], n_eval: usize, score: impl Fn(&(Probe, u64)) -> (f64, Probe, i16) + Sync) -> Option<(f64, Probe, i16)> {
+    let scored: Vec<(f64, Probe, i16)> = if n_eval >= 4096 { probes.par_iter().map(&score).collect() } else { probes.iter().map(&score).collect() };
+    let mut best: Option<(f64, Probe, i16)> = None;
+    for s in scored {
+        if best.is_none_or(|b| s.0 > b.0) {
+            best = Some(s);
+        }
+    }
+    best
+}
+
 fn decide(ctx: &Ctx, slice: &mut [Sample], depth: u32, r: &mut ChaCha8Rng) -> Decision {
     let p = ctx.params;
     let nc = ctx.nc;
@@ -288,13 +316,16 @@ fn decide(ctx: &Ctx, slice: &mut [Sample], depth: u32, r: &mut ChaCha8Rng) -> De
     if depth >= p.max_depth || n < 2 * min_leaf {
         return Decision::Leaf;
     }
-    let present: Vec<usize> = (0..nc).filter(|&c| hist[c] > 0.0).collect();
-    if present.len() <= 1 {
-        let c = present.first().copied().unwrap_or(crate::BACKGROUND);
-        if p.split_pure_by_offsets && c != crate::BACKGROUND && !ctx.set.classes.votes_for[c].is_empty() {
-            return decide_by_offsets(ctx, slice, c, r);
+    // A node (nearly) of one part: split it by the spread of that part's joint offsets.
+    let total: f64 = hist.iter().sum();
+    let (dominant, share) = (0..nc).map(|c| (c, hist[c] / total.max(1e-12))).fold((0, 0.0), |a, b| if b.1 > a.1 { b } else { a });
+    if share >= 1.0 - 1e-12 || (p.split_pure_by_offsets && share >= p.offset_split_purity) {
+        if p.split_pure_by_offsets && dominant != crate::BACKGROUND && !ctx.set.classes.votes_for[dominant].is_empty() {
+            return decide_by_offsets(ctx, slice, dominant, r);
         }
-        return Decision::Leaf;
+        if share >= 1.0 - 1e-12 {
+            return Decision::Leaf;
+        }
     }
     let (g_parent, _) = gini(&hist);
     // Score on an evenly spaced subset of large nodes.
@@ -304,10 +335,7 @@ fn decide(ctx: &Ctx, slice: &mut [Sample], depth: u32, r: &mut ChaCha8Rng) -> De
     let probes: Vec<(Probe, u64)> = (0..p.candidates).map(|_| (random_probe(r, ctx.features.window_px), r.random())).collect();
     let score = |(probe, tseed): &(Probe, u64)| -> (f64, Probe, i16) {
         let vals: Vec<i32> = eval.iter().map(|s| ctx.value(probe, s)).collect();
-        let mut tr = ChaCha8Rng::seed_from_u64(*tseed);
-        let mut thr: Vec<i32> = (0..p.thresholds).map(|_| vals[tr.random_range(0..vals.len())]).collect();
-        thr.sort_unstable();
-        thr.dedup();
+        let thr = candidate_thresholds(&vals, *tseed, p.thresholds);
         // bins[b] holds samples with thr[b-1] <= v < thr[b]; left of threshold t: bins 0..=t.
         let nb = thr.len() + 1;
         let mut bins = vec![0f64; nb * nc];
@@ -342,15 +370,7 @@ fn decide(ctx: &Ctx, slice: &mut [Sample], depth: u32, r: &mut ChaCha8Rng) -> De
         }
         (best.0, *probe, best.1.clamp(i16::MIN as i32, i16::MAX as i32) as i16)
     };
-    let scored: Vec<(f64, Probe, i16)> = if eval.len() >= 4096 { probes.par_iter().map(score).collect() } else { probes.iter().map(score).collect() };
-    // The first best, so the choice does not depend on scheduling.
-    let mut best: Option<(f64, Probe, i16)> = None;
-    for s in scored {
-        if best.is_none_or(|b| s.0 > b.0) {
-            best = Some(s);
-        }
-    }
-    let Some((gain, probe, threshold)) = best else { return Decision::Leaf };
+    let Some((gain, probe, threshold)) = best_candidate(&probes, eval.len(), score) else { return Decision::Leaf };
     if !(gain > p.min_gain) {
         return Decision::Leaf;
     }
@@ -371,8 +391,8 @@ fn offsets(ctx: &Ctx, s: &Sample, joints: &[u16], out: &mut Vec<f32>) {
     }
 }
 
-/// Splits a node that holds one part only by the reduction of the squared spread of its samples'
-/// offsets to the joints that part votes for.
+/// Splits a node that holds (nearly) one part by the reduction of the squared spread of that part's
+/// samples' offsets to the joints the part votes for.
 fn decide_by_offsets(ctx: &Ctx, slice: &mut [Sample], class: usize, r: &mut ChaCha8Rng) -> Decision {
     let p = ctx.params;
     let n = slice.len();
@@ -380,7 +400,11 @@ fn decide_by_offsets(ctx: &Ctx, slice: &mut [Sample], class: usize, r: &mut ChaC
     let joints = &ctx.set.classes.votes_for[class];
     let dim = joints.len() * 3;
     let step = n.div_ceil(p.max_split_samples.max(1) as usize).max(1);
-    let eval: Vec<Sample> = slice.iter().step_by(step).copied().collect();
+    // Only the part's own samples have offsets to fit.
+    let eval: Vec<Sample> = slice.iter().step_by(step).filter(|s| s.class as usize == class).copied().collect();
+    if eval.len() < 2 {
+        return Decision::Leaf;
+    }
     let min_leaf_eval = (min_leaf / step).max(1);
     let mut targets = Vec::with_capacity(eval.len() * dim);
     for s in &eval {
@@ -400,10 +424,7 @@ fn decide_by_offsets(ctx: &Ctx, slice: &mut [Sample], class: usize, r: &mut ChaC
     let probes: Vec<(Probe, u64)> = (0..p.candidates).map(|_| (random_probe(r, ctx.features.window_px), r.random())).collect();
     let score = |(probe, tseed): &(Probe, u64)| -> (f64, Probe, i16) {
         let vals: Vec<i32> = eval.iter().map(|s| ctx.value(probe, s)).collect();
-        let mut tr = ChaCha8Rng::seed_from_u64(*tseed);
-        let mut thr: Vec<i32> = (0..p.thresholds).map(|_| vals[tr.random_range(0..vals.len())]).collect();
-        thr.sort_unstable();
-        thr.dedup();
+        let thr = candidate_thresholds(&vals, *tseed, p.thresholds);
         let nb = thr.len() + 1;
         let mut sums = vec![0f64; nb * dim];
         let mut sqs = vec![0f64; nb];
@@ -435,15 +456,8 @@ fn decide_by_offsets(ctx: &Ctx, slice: &mut [Sample], class: usize, r: &mut ChaC
         }
         (best.0, *probe, best.1.clamp(i16::MIN as i32, i16::MAX as i32) as i16)
     };
-    let scored: Vec<(f64, Probe, i16)> = if eval.len() >= 4096 { probes.par_iter().map(score).collect() } else { probes.iter().map(score).collect() };
-    let mut best: Option<(f64, Probe, i16)> = None;
-    for s in scored {
-        if best.is_none_or(|b| s.0 > b.0) {
-            best = Some(s);
-        }
-    }
     // Stop when no split reduces the spread by a meaningful amount (1 mm^2 per sample).
-    let Some((gain, probe, threshold)) = best else { return Decision::Leaf };
+    let Some((gain, probe, threshold)) = best_candidate(&probes, eval.len(), score) else { return Decision::Leaf };
     if !(gain > 1e-6 * eval.len() as f64) {
         return Decision::Leaf;
     }

@@ -27,25 +27,8 @@ pub struct TrainingImage {
     pub joints: Vec<Option<[f32; 3]>>,
 }
 
-/// Pinhole intrinsics of the training images.
-#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
-pub struct Camera {
-    pub width: u32,
-    pub height: u32,
-    pub fx: f64,
-    pub fy: f64,
-    pub cx: f64,
-    pub cy: f64,
-}
-
-impl Camera {
-    /// The 3D point (camera frame, metres) of pixel (x, y) at depth `d_mm`.
-    #[inline]
-    pub fn back_project(&self, x: f64, y: f64, d_mm: u16) -> [f32; 3] {
-        let z = d_mm as f64 * 1e-3;
-        [((x - self.cx) / self.fx * z) as f32, ((y - self.cy) / self.fy * z) as f32, z as f32]
-    }
-}
+/// Pinhole intrinsics of the images: the dataset's camera record.
+pub type Camera = armpose_dataset::CameraRecord;
 
 /// How many pixels to sample per image.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -107,7 +90,7 @@ impl TrainingSet {
             if !m.has_labels || !m.has_truth {
                 return Err(ForestError::Data(format!("{}: training needs labels and ground truth", ds.dir().display())));
             }
-            let c = Camera { width: m.camera.width, height: m.camera.height, fx: m.camera.fx, fy: m.camera.fy, cx: m.camera.cx, cy: m.camera.cy };
+            let c = m.camera;
             match camera {
                 None => camera = Some(c),
                 Some(prev) if prev != c => {

@@ -134,14 +134,16 @@ fn head_camera_optical_frame() {
     let cam = robot.camera_link.expect("the default robot has a camera");
     assert_eq!(robot.links[cam].name, "camera_optical");
 
-    // Head geometry (generate.py): pan joint at (-0.2, 0, 1.22) in the torso (= base), tilt joint
-    // 0.35 above it, camera 0.1 forward and 0.03 up from the tilt axis. The tripwire below says
-    // which numbers the hand computation uses if the head is moved again.
+    // Head geometry (generate.py): a mast fixed at (0, 0, 1.03) in the torso (= base), the pan joint
+    // at (-0.45, 0, 0.03) on the mast, the tilt joint 0.6 above it, the camera 0.1 forward and 0.03 up
+    // from the tilt axis. The tripwire below says which numbers the hand computation uses if the head
+    // is moved again.
     let origin = |n: &str| robot.joints[robot.joint(n).unwrap()].origin.translation.vector;
-    assert_vec("head_pan origin (update this test if the head moved)", origin("head_pan"), [-0.2, 0.0, 1.22], 1e-12);
-    assert_vec("head_tilt origin (update this test if the head moved)", origin("head_tilt"), [0.0, 0.0, 0.35], 1e-12);
+    assert_vec("head_mast_joint origin (update this test if the head moved)", origin("head_mast_joint"), [0.0, 0.0, 1.03], 1e-12);
+    assert_vec("head_pan origin (update this test if the head moved)", origin("head_pan"), [-0.45, 0.0, 0.03], 1e-12);
+    assert_vec("head_tilt origin (update this test if the head moved)", origin("head_tilt"), [0.0, 0.0, 0.6], 1e-12);
     assert_vec("camera_joint origin (update this test if the head moved)", origin("camera_joint"), [0.1, 0.0, 0.03], 1e-12);
-    // Zero: camera at (-0.2 + 0.1, 0, 1.22 + 0.35 + 0.03) = (-0.1, 0, 1.6).
+    // Zero: camera at (-0.45 + 0.1, 0, 1.03 + 0.03 + 0.6 + 0.03) = (-0.35, 0, 1.69).
     // Optical rpy (-pi/2, 0, -pi/2): R = Rz(-pi/2) Rx(-pi/2):
     //   z: Rx(-pi/2) z = (0, 1, 0), Rz(-pi/2) (0, 1, 0) = (1, 0, 0)
     //   x: Rx(-pi/2) x = x,         Rz(-pi/2) (1, 0, 0) = (0, -1, 0)
@@ -149,18 +151,18 @@ fn head_camera_optical_frame() {
     let fwd = robot.forward(&JointConfig::zeros(&robot)).unwrap();
     let t = fwd.links[cam];
     let r = t.rotation.to_rotation_matrix();
-    assert_point("camera origin", Point3::from(t.translation.vector), [-0.1, 0.0, 1.6], TOL);
+    assert_point("camera origin", Point3::from(t.translation.vector), [-0.35, 0.0, 1.69], TOL);
     assert_vec("optical x", r.matrix().column(0).into(), [0.0, -1.0, 0.0], TOL);
     assert_vec("optical y", r.matrix().column(1).into(), [0.0, 0.0, -1.0], TOL);
     assert_vec("optical z", r.matrix().column(2).into(), [1.0, 0.0, 0.0], TOL);
 
-    // The left elbow (0.045, 0.3, 0.6) seen from the camera: rel = (0.145, 0.3, -1.0);
-    // camera x = rel . (0,-1,0) = -0.3, y = rel . (0,0,-1) = 1.0, z = rel . (1,0,0) = 0.145.
+    // The left elbow (0.045, 0.3, 0.6) seen from the camera: rel = (0.395, 0.3, -1.09);
+    // camera x = rel . (0,-1,0) = -0.3, y = rel . (0,0,-1) = 1.09, z = rel . (1,0,0) = 0.395.
     let elbow_cam = t.inverse() * fwd.joint_point(robot.joint("left_j4").unwrap());
-    assert_point("left elbow in camera", elbow_cam, [-0.3, 1.0, 0.145], TOL);
+    assert_point("left elbow in camera", elbow_cam, [-0.3, 1.09, 0.395], TOL);
 
     // Tilt +30 deg about +y (Ry(30 deg): x -> (cos 30, 0, -sin 30)): looks forward and down.
-    // Camera offset (0.1, 0, 0.03) from the tilt axis at (-0.2, 0, 1.57) becomes
+    // Camera offset (0.1, 0, 0.03) from the tilt axis at (-0.45, 0, 1.66) becomes
     // (0.1 cos30 + 0.03 sin30, 0, -0.1 sin30 + 0.03 cos30) = (0.1016025, 0, -0.0240192).
     let q = config_deg(&robot, &[("head_tilt", 30.0)]);
     let t = robot.forward(&q).unwrap().links[cam];
@@ -170,15 +172,15 @@ fn head_camera_optical_frame() {
     assert_vec("tilted optical x", r.matrix().column(0).into(), [0.0, -1.0, 0.0], TOL);
     // y = z x x = (c, 0, -s) x (0, -1, 0) = (-s, 0, -c)
     assert_vec("tilted optical y", r.matrix().column(1).into(), [-s, 0.0, -c], TOL);
-    assert_point("tilted camera origin", Point3::from(t.translation.vector), [-0.2 + 0.1016025, 0.0, 1.57 - 0.0240192], 1e-6);
+    assert_point("tilted camera origin", Point3::from(t.translation.vector), [-0.45 + 0.1016025, 0.0, 1.66 - 0.0240192], 1e-6);
 
     // Pan +30 deg about +z turns the view to the left: z = (cos 30, sin 30, 0).
-    // Camera offset from the pan axis (0.1, 0, 0.38) -> (0.1 cos30, 0.1 sin30, 0.38).
+    // Camera offset from the pan axis at (-0.45, 0, 1.06): (0.1, 0, 0.63) -> (0.1 cos30, 0.1 sin30, 0.63).
     let q = config_deg(&robot, &[("head_pan", 30.0)]);
     let t = robot.forward(&q).unwrap().links[cam];
     let r = t.rotation.to_rotation_matrix();
     assert_vec("panned optical z", r.matrix().column(2).into(), [c, s, 0.0], TOL);
-    assert_point("panned camera origin", Point3::from(t.translation.vector), [-0.2 + 0.1 * c, 0.1 * s, 1.6], TOL);
+    assert_point("panned camera origin", Point3::from(t.translation.vector), [-0.45 + 0.1 * c, 0.1 * s, 1.69], TOL);
 }
 
 #[test]

@@ -6,7 +6,6 @@ use std::time::Instant;
 use anyhow::{Context, bail};
 use armpose_dataset::Dataset;
 use armpose_forest::classify::Classifier;
-use armpose_forest::training_set::Camera;
 use armpose_forest::vote::{VoteParams, cast_votes, estimate_joints};
 use armpose_forest::class_of_label;
 use armpose_metrics::ap::{JointFrame, average_precision, default_thresholds, map_curve};
@@ -67,7 +66,7 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
     }
     let with_bg = forest.header.with_background;
     std::fs::create_dir_all(&args.out).with_context(|| format!("creating {}", args.out.display()))?;
-    let camera = Camera { width: m.camera.width, height: m.camera.height, fx: m.camera.fx, fy: m.camera.fy, cx: m.camera.cx, cy: m.camera.cy };
+    let camera = m.camera;
     let mut classifier = Classifier::new(forest, camera.width, camera.height, args.stride);
     let vote_params = VoteParams { max_votes_per_joint: args.max_votes, ..VoteParams::default() };
     let n = args.frames.unwrap_or(ds.len()).min(ds.len());

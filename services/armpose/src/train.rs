@@ -71,6 +71,9 @@ pub struct TrainArgs {
     /// by the spread of their joint offsets.
     #[arg(long)]
     gini_only: bool,
+    /// Share of a node's weight its main part must hold for the node to be split by joint offsets.
+    #[arg(long, default_value_t = 0.95)]
+    offset_split_purity: f64,
     /// Leaf-vote mean-shift bandwidth b*, metres.
     #[arg(long, default_value_t = 0.05)]
     vote_bandwidth: f32,
@@ -132,6 +135,7 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
         seed: args.seed,
         max_vote_offset_m: args.max_vote_offset,
         split_pure_by_offsets: !args.gini_only,
+        offset_split_purity: args.offset_split_purity,
         vote_bandwidth: args.vote_bandwidth,
         vote_weighting: if args.count_weights { armpose_forest::train::VoteWeighting::Count } else { armpose_forest::train::VoteWeighting::Agreement },
         ..TrainParams::default()
