@@ -60,19 +60,22 @@ pub fn mean_shift(points: &[[f32; 3]], weights: Option<&[f32]>, params: &MeanShi
     if grid.is_empty() {
         return Vec::new();
     }
-    let neighbours = |x: &[f32; 3], f: &mut dyn FnMut(usize)| {
+    // The points in the 27 grid cells around x, as slices of indices.
+    let neighbour_cells = |x: &[f32; 3]| {
         let c = cell_of(x, reach);
+        let mut cells: [&[u32]; 27] = [&[]; 27];
+        let mut k = 0;
         for dx in -1..=1 {
             for dy in -1..=1 {
                 for dz in -1..=1 {
                     if let Some(list) = grid.get(&(c.0 + dx, c.1 + dy, c.2 + dz)) {
-                        for &i in list {
-                            f(i as usize);
-                        }
+                        cells[k] = list;
+                        k += 1;
                     }
                 }
             }
         }
+        (cells, k)
     };
 
     // Bin seeding.
@@ -104,16 +107,20 @@ pub fn mean_shift(points: &[[f32; 3]], weights: Option<&[f32]>, params: &MeanShi
                 continue 'seeds;
             }
             let (mut acc, mut sw) = ([0f64; 3], 0f64);
-            neighbours(&x, &mut |i| {
-                let d2 = dist2(&points[i], &x);
-                if d2 <= reach * reach {
-                    let k = (-(d2 * inv_2b2)).exp() as f64 * w(i) as f64;
-                    for c in 0..3 {
-                        acc[c] += points[i][c] as f64 * k;
+            let (cells, n_cells) = neighbour_cells(&x);
+            for list in &cells[..n_cells] {
+                for &i in *list {
+                    let i = i as usize;
+                    let d2 = dist2(&points[i], &x);
+                    if d2 <= reach * reach {
+                        let k = (-(d2 * inv_2b2)).exp() as f64 * w(i) as f64;
+                        for c in 0..3 {
+                            acc[c] += points[i][c] as f64 * k;
+                        }
+                        sw += k;
                     }
-                    sw += k;
                 }
-            });
+            }
             if sw <= 0.0 {
                 break;
             }

@@ -44,7 +44,7 @@ pub struct Votes {
 pub struct JointEstimate {
     pub position: [f32; 3],
     pub confidence: f32,
-    /// Vote bins (voxels of a quarter bandwidth) in the mode.
+    /// Vote bins (voxels of half the bandwidth) in the mode.
     pub support: u32,
 }
 
@@ -66,7 +66,7 @@ pub fn cast_votes(forest: &Forest, c: &Classification, depth_mm: &[u16], camera:
     }
     let step: Vec<usize> = per_class.iter().map(|&n| (n * nt).div_ceil(k).max(1)).collect();
     let mut seen = vec![0usize; nc + 3];
-    let mut per_joint: Vec<Vec<Vote>> = vec![Vec::new(); nj];
+    let mut per_joint: Vec<Vec<Vote>> = (0..nj).map(|_| Vec::with_capacity(2 * k)).collect();
     for gy in 0..c.height {
         for gx in 0..c.width {
             let g = (gy * c.width + gx) as usize;
@@ -108,7 +108,7 @@ pub fn cast_votes(forest: &Forest, c: &Classification, depth_mm: &[u16], camera:
     Votes { per_joint }
 }
 
-/// Merges votes that fall in the same small voxel (a quarter of the bandwidth) into their weighted
+/// Merges votes that fall in the same small voxel (half the bandwidth) into their weighted
 /// centroid: the density mean-shift sees is the same to well under a centimetre, with far fewer points.
 fn bin_votes(votes: &[Vote], cell: f32) -> (Vec<[f32; 3]>, Vec<f32>) {
     let mut bins: std::collections::HashMap<(i32, i32, i32), ([f64; 3], f64)> = std::collections::HashMap::new();
@@ -141,7 +141,7 @@ pub fn estimate_joints(votes: &Votes, params: &VoteParams) -> Vec<Option<JointEs
                 return None;
             }
             let mean = vs.iter().map(|v| v.weight).sum::<f32>() / vs.len() as f32;
-            let (points, weights) = bin_votes(vs, params.bandwidth / 4.0);
+            let (points, weights) = bin_votes(vs, params.bandwidth / 2.0);
             let ms = MeanShiftParams { seed_min_weight: mean, ..MeanShiftParams::with_bandwidth(params.bandwidth) };
             mean_shift(&points, Some(&weights), &ms).first().map(|m| JointEstimate { position: m.position, confidence: m.weight, support: m.count })
         })
