@@ -14,7 +14,7 @@ pub enum DatasetError {
 
     /// `DatasetWriter::create` found an existing dataset in the target directory.
     #[error(
-        "{path}: already holds a dataset ({found} exists); remove it or use DatasetWriter::create_overwrite"
+        "{path}: already holds a dataset ({found} exists); remove it or allow overwriting (armpose synth --overwrite)"
     )]
     AlreadyExists { path: PathBuf, found: &'static str },
 

@@ -162,7 +162,7 @@ fn existing_dataset_is_refused_unless_overwriting() {
         ),
         "{err}"
     );
-    assert!(err.to_string().contains("create_overwrite"), "{err}");
+    assert!(err.to_string().contains("--overwrite"), "{err}");
 
     // A partial dataset (frames.jsonl, no manifest) is refused too.
     fs::remove_file(dir.join("manifest.json")).unwrap();

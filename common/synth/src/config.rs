@@ -123,6 +123,17 @@ impl SynthConfig {
                 return bad("sensor range must satisfy 0 < near < far");
             }
         }
+        for (name, v) in [
+            ("encoder bias sigma", self.encoders.bias_sigma_deg),
+            ("encoder noise sigma", self.encoders.noise_sigma_deg),
+            ("motion perturbation", self.motion.perturbation),
+            ("camera jitter", self.camera_jitter_deg),
+            ("disparity noise", self.sensor.disparity_noise_px),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(crate::SynthError::Config(format!("{name} must be a finite number >= 0, not {v}")));
+            }
+        }
         let [f0, f1] = self.motion.frequency_hz;
         if !(f0 > 0.0 && f1 >= f0) || self.motion.components == 0 {
             return bad("motion frequencies must satisfy 0 < low <= high, with at least one component");

@@ -1,0 +1,86 @@
+//! Scenes, motion, encoders and configuration checks of the synthetic-data generator.
+
+use armpose_robot::{JointConfig, Shape};
+use armpose_synth::motion::Trajectory;
+use armpose_synth::room::sample_room;
+use armpose_synth::{Generator, SynthConfig, SynthError};
+use rand::SeedableRng;
+
+fn robot() -> armpose_robot::Robot {
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../models/dual_wam");
+    armpose_robot::Robot::load(dir).unwrap()
+}
+
+#[test]
+fn bad_numbers_are_refused_before_any_work() {
+    let robot = robot();
+    let ok = SynthConfig::defaults_for(&robot);
+    ok.validate().unwrap();
+    let mut c = ok.clone();
+    c.encoders.bias_sigma_deg = f64::NAN;
+    assert!(matches!(Generator::new(&robot, c), Err(SynthError::Config(m)) if m.contains("encoder bias")));
+    let mut c = ok.clone();
+    c.motion.perturbation = -0.1;
+    assert!(matches!(c.validate(), Err(SynthError::Config(_))));
+    let mut c = ok.clone();
+    c.frames = 0;
+    assert!(c.validate().is_err());
+    let mut c = ok;
+    c.sensor.range_m = Some((2.0, 1.0));
+    assert!(c.validate().is_err());
+}
+
+#[test]
+fn motion_stays_inside_the_limits_and_moves() {
+    let robot = robot();
+    let cfg = SynthConfig::defaults_for(&robot);
+    let traj = Trajectory::new(&robot, &cfg.motion, 7, &[]);
+    let base = JointConfig::mid_range(&robot);
+    let (a, b) = (traj.at(0, 0.0, &base), traj.at(10, 10.0, &base));
+    for q in [&a, &b] {
+        for (v, &j) in q.0.iter().zip(&robot.actuated) {
+            let (lo, hi) = robot.joints[j].limits;
+            assert!(*v >= lo && *v <= hi, "{} = {v} outside [{lo}, {hi}]", robot.joints[j].name);
+        }
+    }
+    let moved: f64 = a.0.iter().zip(&b.0).map(|(x, y)| (x - y).abs()).sum();
+    assert!(moved > 0.5, "10 s of motion moved the joints by only {moved} rad in all");
+    // The same frame twice: the same pose (every frame is a function of the seed and its index).
+    assert_eq!(traj.at(3, 3.0, &base), traj.at(3, 3.0, &base));
+}
+
+#[test]
+fn furniture_keeps_out_of_the_robot_and_walls_stand_beyond() {
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+    for _ in 0..20 {
+        let shapes = sample_room(&mut rng, 1.5);
+        // Floor + 4 walls + 2 chairs (6 boxes each) + table (5) + closet (1) + shelf (8).
+        assert_eq!(shapes.len(), 5 + 12 + 5 + 1 + 8);
+        for v in &shapes[5..] {
+            let t = v.origin.translation.vector;
+            assert!(t.x.hypot(t.y) > 1.5 - 0.05, "furniture box at {t:?} inside the keep-out radius");
+        }
+        for v in &shapes[1..5] {
+            let t = v.origin.translation.vector;
+            assert!(t.x.abs().max(t.y.abs()) > 1.5 + 0.8 - 1e-9, "wall at {t:?}");
+            assert!(matches!(v.shape, Shape::Box { .. }));
+        }
+    }
+}
+
+#[test]
+fn encoders_carry_the_sequence_bias() {
+    let robot = robot();
+    let mut cfg = SynthConfig::defaults_for(&robot);
+    cfg.intrinsics = armpose_render::Intrinsics::xtion_scaled(80, 60);
+    let g = Generator::new(&robot, cfg).unwrap();
+    let (f0, f1) = (g.frame(0).unwrap(), g.frame(1).unwrap());
+    let err = |f: &armpose_synth::SynthFrame| -> Vec<f64> { f.encoders.0.iter().zip(&f.truth.0).map(|(e, t)| e - t).collect() };
+    let (e0, e1) = (err(&f0), err(&f1));
+    // About 3 degrees of bias per joint, the same in both frames up to 0.1 degree noise.
+    let mean_abs = e0.iter().map(|e| e.abs()).sum::<f64>() / e0.len() as f64;
+    assert!(mean_abs > 0.5f64.to_radians() && mean_abs < 8f64.to_radians(), "mean |bias| {} deg", mean_abs.to_degrees());
+    for (a, b) in e0.iter().zip(&e1) {
+        assert!((a - b).abs() < 1f64.to_radians(), "bias changed between frames: {a} vs {b}");
+    }
+}
