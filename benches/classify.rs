@@ -8,7 +8,11 @@ use armpose_synth::{Generator, SynthConfig};
 use criterion::{Criterion, criterion_group, criterion_main};
 
 fn with_threads<R: Send>(n: usize, f: impl FnOnce() -> R + Send) -> R {
-    rayon::ThreadPoolBuilder::new().num_threads(n).build().expect("pool").install(f)
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(n)
+        .build()
+        .expect("pool")
+        .install(f)
 }
 
 fn bench_classify(c: &mut Criterion) {
@@ -18,9 +22,18 @@ fn bench_classify(c: &mut Criterion) {
     cfg.seed = 99;
     cfg.fps = 1.0;
     let generator = Generator::new(&robot, cfg.clone()).expect("generator");
-    let frames: Vec<Vec<u16>> = (0..8).map(|i| generator.frame(i * 7).expect("frame").image.depth_mm()).collect();
+    let frames: Vec<Vec<u16>> = (0..8)
+        .map(|i| generator.frame(i * 7).expect("frame").image.depth_mm())
+        .collect();
     let intr = cfg.intrinsics;
-    let camera = Camera { width: intr.width, height: intr.height, fx: intr.fx, fy: intr.fy, cx: intr.cx, cy: intr.cy };
+    let camera = Camera {
+        width: intr.width,
+        height: intr.height,
+        fx: intr.fx,
+        fy: intr.fy,
+        cx: intr.cx,
+        cy: intr.cy,
+    };
     let mut g = c.benchmark_group("classify");
     g.sample_size(20);
     for stride in [1u32, 2] {
@@ -40,7 +53,10 @@ fn bench_classify(c: &mut Criterion) {
     // Votes and mean-shift for all joints on 2 threads.
     let params = VoteParams::default();
     let mut classifier = Classifier::new(forest.clone(), intr.width, intr.height, 1);
-    let classified: Vec<_> = frames.iter().map(|f| classifier.classify(f).expect("classify")).collect();
+    let classified: Vec<_> = frames
+        .iter()
+        .map(|f| classifier.classify(f).expect("classify"))
+        .collect();
     let mut i = 0;
     g.bench_function("votes_2t", |b| {
         with_threads(2, || {
@@ -50,7 +66,11 @@ fn bench_classify(c: &mut Criterion) {
             })
         })
     });
-    let votes: Vec<_> = frames.iter().zip(&classified).map(|(f, c)| cast_votes(&forest, c, f, &camera, &params)).collect();
+    let votes: Vec<_> = frames
+        .iter()
+        .zip(&classified)
+        .map(|(f, c)| cast_votes(&forest, c, f, &camera, &params))
+        .collect();
     g.bench_function("meanshift_all_joints_2t", |b| {
         with_threads(2, || {
             b.iter(|| {

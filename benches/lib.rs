@@ -12,7 +12,10 @@ use nalgebra::{Isometry3, Point3, Vector3};
 pub fn panda_urdf() -> PathBuf {
     std::env::var_os("ARMPOSE_PANDA_URDF")
         .map(PathBuf::from)
-        .unwrap_or_else(|| PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../shared/robots/franka_panda/panda.urdf"))
+        .unwrap_or_else(|| {
+            PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+                .join("../../shared/robots/franka_panda/panda.urdf")
+        })
 }
 
 /// The Panda's joint values for the comparison (the same values the pybullet script sets).
@@ -44,13 +47,30 @@ pub struct PandaFrame {
 
 /// The Panda at [`PANDA_JOINTS`] seen from [`PANDA_EYE`] at 640 x 480, ideal sensor.
 pub fn panda_frame() -> PandaFrame {
-    let robot = Robot::load(panda_urdf()).expect("the Panda URDF loads (shared/robots/franka_panda)");
-    let named = PANDA_JOINTS.iter().filter(|(n, _)| robot.actuated_names().contains(n)).map(|(n, v)| (n.to_string(), *v)).collect();
-    let q = JointConfig::from_named(&robot, &JointConfig::zeros(&robot), &named).expect("Panda joint names");
+    let robot =
+        Robot::load(panda_urdf()).expect("the Panda URDF loads (shared/robots/franka_panda)");
+    let named = PANDA_JOINTS
+        .iter()
+        .filter(|(n, _)| robot.actuated_names().contains(n))
+        .map(|(n, v)| (n.to_string(), *v))
+        .collect();
+    let q = JointConfig::from_named(&robot, &JointConfig::zeros(&robot), &named)
+        .expect("Panda joint names");
     let fk = robot.forward(&q).expect("forward kinematics");
     let scene = RenderScene::robot(&robot);
     let poses = scene.world_poses(&fk);
-    let camera_pose = look_at(Point3::from(PANDA_EYE), Point3::from(PANDA_TARGET), Vector3::z());
+    let camera_pose = look_at(
+        Point3::from(PANDA_EYE),
+        Point3::from(PANDA_TARGET),
+        Vector3::z(),
+    );
     let camera = DepthCamera::new(Intrinsics::xtion(), SensorModel::ideal());
-    PandaFrame { robot, q, scene, poses, camera_pose, camera }
+    PandaFrame {
+        robot,
+        q,
+        scene,
+        poses,
+        camera_pose,
+        camera,
+    }
 }

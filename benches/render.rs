@@ -5,7 +5,11 @@ use armpose_synth::{Generator, SynthConfig};
 use criterion::{Criterion, criterion_group, criterion_main};
 
 fn with_threads<R: Send>(n: usize, f: impl FnOnce() -> R + Send) -> R {
-    rayon::ThreadPoolBuilder::new().num_threads(n).build().expect("pool").install(f)
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(n)
+        .build()
+        .expect("pool")
+        .install(f)
 }
 
 fn bench_render(c: &mut Criterion) {
@@ -14,7 +18,13 @@ fn bench_render(c: &mut Criterion) {
     g.sample_size(30);
     for threads in [1, 2] {
         g.bench_function(format!("panda_ideal_640x480_{threads}t"), |b| {
-            with_threads(threads, || b.iter(|| panda.camera.capture(&panda.scene, &panda.poses, &panda.camera_pose, 1, 0)))
+            with_threads(threads, || {
+                b.iter(|| {
+                    panda
+                        .camera
+                        .capture(&panda.scene, &panda.poses, &panda.camera_pose, 1, 0)
+                })
+            })
         });
     }
     let robot = armpose_models::default_robot().expect("default robot");

@@ -19,7 +19,11 @@ pub const DEFAULT_FOREST_SOURCE: &str = "models/dual_wam/dual_wam.forest";
 
 /// The default robot, from the embedded files.
 pub fn default_robot() -> Result<Robot, RobotError> {
-    Robot::from_text(DEFAULT_ROBOT_SOURCE, DEFAULT_ROBOT_URDF, Some(DEFAULT_ROBOT_DESCRIPTION))
+    Robot::from_text(
+        DEFAULT_ROBOT_SOURCE,
+        DEFAULT_ROBOT_URDF,
+        Some(DEFAULT_ROBOT_DESCRIPTION),
+    )
 }
 
 /// The shipped forest of the default robot, from the embedded file.

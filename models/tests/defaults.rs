@@ -6,15 +6,27 @@ fn the_shipped_forest_belongs_to_the_default_robot() {
     let forest = armpose_models::default_forest().expect("the shipped forest decodes");
     let h = &forest.header;
     assert_eq!(h.robot_name, robot.name);
-    assert_eq!(h.robot_hash, robot.table_hash(), "the default robot's table changed: retrain the shipped forest (models/README.md)");
+    assert_eq!(
+        h.robot_hash,
+        robot.table_hash(),
+        "the default robot's table changed: retrain the shipped forest (models/README.md)"
+    );
     let mut classes = vec!["background".to_string()];
     classes.extend(robot.parts.parts.iter().map(|p| p.name.clone()));
     assert_eq!(h.classes.class_names, classes);
-    let joints: Vec<String> = robot.parts.estimated.iter().map(|&j| robot.joints[j].name.clone()).collect();
+    let joints: Vec<String> = robot
+        .parts
+        .estimated
+        .iter()
+        .map(|&j| robot.joints[j].name.clone())
+        .collect();
     assert_eq!(h.classes.joint_names, joints);
     assert_eq!(forest.trees.len(), 5);
     assert!(h.with_background);
-    assert!(armpose_models::DEFAULT_FOREST_BYTES.len() <= 25_000_000, "the shipped forest must stay within 25 MB");
+    assert!(
+        armpose_models::DEFAULT_FOREST_BYTES.len() <= 25_000_000,
+        "the shipped forest must stay within 25 MB"
+    );
     // d_max is not nearer than the sensor's far range (3 m).
     assert!(h.features.d_max_mm >= 3000);
 }

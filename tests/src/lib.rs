@@ -6,7 +6,10 @@ use std::sync::OnceLock;
 
 /// The repository root.
 pub fn repo_root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).parent().expect("tests/ has a parent").to_path_buf()
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .parent()
+        .expect("tests/ has a parent")
+        .to_path_buf()
 }
 
 /// The third-party robots shared beside the repository (read-only).
@@ -24,15 +27,25 @@ pub fn bin_dir() -> &'static Path {
     DIR.get_or_init(|| {
         let exe = std::env::current_exe().expect("test executable path");
         // target/<profile>/deps/<test> -> target/<profile>
-        let profile_dir = exe.parent().and_then(Path::parent).expect("target/<profile>/deps").to_path_buf();
+        let profile_dir = exe
+            .parent()
+            .and_then(Path::parent)
+            .expect("target/<profile>/deps")
+            .to_path_buf();
         let release = profile_dir.file_name().is_some_and(|n| n == "release");
         let mut cmd = Command::new(env!("CARGO"));
-        cmd.current_dir(repo_root()).args(["build", "--workspace", "--bins", "--quiet"]);
+        cmd.current_dir(repo_root())
+            .args(["build", "--workspace", "--bins", "--quiet"]);
         if release {
             cmd.arg("--release");
         }
-        let status = cmd.status().expect("running cargo build for the service binaries");
-        assert!(status.success(), "cargo build of the service binaries failed");
+        let status = cmd
+            .status()
+            .expect("running cargo build for the service binaries");
+        assert!(
+            status.success(),
+            "cargo build of the service binaries failed"
+        );
         profile_dir
     })
 }
@@ -46,7 +59,10 @@ pub fn bin(name: &str) -> PathBuf {
 
 /// Runs `armpose` with arguments and returns its output.
 pub fn armpose(args: &[&str]) -> Output {
-    Command::new(bin("armpose")).args(args).output().expect("running armpose")
+    Command::new(bin("armpose"))
+        .args(args)
+        .output()
+        .expect("running armpose")
 }
 
 /// Panics with the command's output unless it succeeded.

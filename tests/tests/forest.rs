@@ -26,32 +26,84 @@ fn a_forest_for_a_simple_robot_labels_its_parts_and_finds_its_joints() {
     let camera = "look-at:1.4,0.3,0.8:0,0,0.45";
     let synth = |out: &str, frames: &str, seed: &str| {
         let run = armpose(&[
-            "synth", "--robot", urdf.to_str().unwrap(), "--frames", frames, "--seed", seed, "--fps", "1",
-            "--size", "320", "240", "--camera", camera, "--background", "room", "--out", &p(out),
+            "synth",
+            "--robot",
+            urdf.to_str().unwrap(),
+            "--frames",
+            frames,
+            "--seed",
+            seed,
+            "--fps",
+            "1",
+            "--size",
+            "320",
+            "240",
+            "--camera",
+            camera,
+            "--background",
+            "room",
+            "--out",
+            &p(out),
         ]);
         assert_success(&run, "armpose synth");
     };
     synth("train", "150", "3");
     synth("test", "20", "4");
     let train = armpose(&[
-        "train", "--data", &p("train"), "--robot", urdf.to_str().unwrap(), "--out", &p("simple.forest"),
-        "--trees", "3", "--max-depth", "18", "--fg-pixels", "1000", "--bg-pixels", "500", "--window", "40",
+        "train",
+        "--data",
+        &p("train"),
+        "--robot",
+        urdf.to_str().unwrap(),
+        "--out",
+        &p("simple.forest"),
+        "--trees",
+        "3",
+        "--max-depth",
+        "18",
+        "--fg-pixels",
+        "1000",
+        "--bg-pixels",
+        "500",
+        "--window",
+        "40",
     ]);
     assert_success(&train, "armpose train");
     assert!(String::from_utf8_lossy(&train.stdout).contains("trained 3 trees"));
-    let eval = armpose(&["eval", "--data", &p("test"), "--robot", urdf.to_str().unwrap(), "--forest", &p("simple.forest"), "--out", &p("eval")]);
+    let eval = armpose(&[
+        "eval",
+        "--data",
+        &p("test"),
+        "--robot",
+        urdf.to_str().unwrap(),
+        "--forest",
+        &p("simple.forest"),
+        "--out",
+        &p("eval"),
+    ]);
     assert_success(&eval, "armpose eval");
 
-    let report: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(dir.path().join("eval/report.json")).unwrap()).unwrap();
+    let report: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(dir.path().join("eval/report.json")).unwrap(),
+    )
+    .unwrap();
     let f1 = report["mean_f1"].as_f64().expect("mean_f1");
     assert!(f1 >= 0.9, "foreground F1 {f1}");
     for j in report["joints"].as_array().unwrap() {
-        let err = j["median_error_m"].as_f64().unwrap_or_else(|| panic!("no estimate for {}", j["name"]));
+        let err = j["median_error_m"]
+            .as_f64()
+            .unwrap_or_else(|| panic!("no estimate for {}", j["name"]));
         assert!(err <= 0.05, "median error of {} is {err} m", j["name"]);
     }
     assert!(report["map_curve"].as_array().unwrap().len() == 20);
-    for f in ["part_f1.png", "joint_ap.png", "map_curve.png", "overlay_0000.png"] {
-        let bytes = std::fs::read(dir.path().join("eval").join(f)).unwrap_or_else(|_| panic!("{f} written"));
+    for f in [
+        "part_f1.png",
+        "joint_ap.png",
+        "map_curve.png",
+        "overlay_0000.png",
+    ] {
+        let bytes = std::fs::read(dir.path().join("eval").join(f))
+            .unwrap_or_else(|_| panic!("{f} written"));
         assert_eq!(&bytes[..8], b"\x89PNG\r\n\x1a\n", "{f} is a PNG");
     }
 }
@@ -62,20 +114,87 @@ fn eval_refuses_a_forest_of_another_robot() {
     let urdf = dir.path().join("simple_arm.urdf");
     std::fs::write(&urdf, SIMPLE_ROBOT).unwrap();
     let p = |name: &str| dir.path().join(name).to_str().unwrap().to_string();
-    assert_success(&armpose(&["synth", "--robot", urdf.to_str().unwrap(), "--frames", "6", "--size", "160", "120", "--camera", "look-at:1.4,0.3,0.8:0,0,0.45", "--out", &p("a")]), "synth");
     assert_success(
-        &armpose(&["train", "--data", &p("a"), "--robot", urdf.to_str().unwrap(), "--out", &p("a.forest"), "--trees", "1", "--max-depth", "4", "--fg-pixels", "100", "--bg-pixels", "100"]),
+        &armpose(&[
+            "synth",
+            "--robot",
+            urdf.to_str().unwrap(),
+            "--frames",
+            "6",
+            "--size",
+            "160",
+            "120",
+            "--camera",
+            "look-at:1.4,0.3,0.8:0,0,0.45",
+            "--out",
+            &p("a"),
+        ]),
+        "synth",
+    );
+    assert_success(
+        &armpose(&[
+            "train",
+            "--data",
+            &p("a"),
+            "--robot",
+            urdf.to_str().unwrap(),
+            "--out",
+            &p("a.forest"),
+            "--trees",
+            "1",
+            "--max-depth",
+            "4",
+            "--fg-pixels",
+            "100",
+            "--bg-pixels",
+            "100",
+        ]),
         "train",
     );
     // A default-robot dataset evaluated with the simple robot's forest.
-    assert_success(&armpose(&["synth", "--frames", "2", "--size", "160", "120", "--out", &p("b")]), "synth default");
-    let eval = armpose(&["eval", "--data", &p("b"), "--forest", &p("a.forest"), "--out", &p("eval")]);
+    assert_success(
+        &armpose(&[
+            "synth",
+            "--frames",
+            "2",
+            "--size",
+            "160",
+            "120",
+            "--out",
+            &p("b"),
+        ]),
+        "synth default",
+    );
+    let eval = armpose(&[
+        "eval",
+        "--data",
+        &p("b"),
+        "--forest",
+        &p("a.forest"),
+        "--out",
+        &p("eval"),
+    ]);
     assert!(!eval.status.success());
     let stderr = String::from_utf8_lossy(&eval.stderr);
-    assert!(stderr.contains("a.forest") && stderr.contains("simple_arm") && stderr.contains("dual_wam"), "{stderr}");
+    assert!(
+        stderr.contains("a.forest") && stderr.contains("simple_arm") && stderr.contains("dual_wam"),
+        "{stderr}"
+    );
     // A corrupt forest file names itself.
-    std::fs::write(dir.path().join("bad.forest"), b"ARMPFRST\x01\x00\x00\x00\xff\xff").unwrap();
-    let eval = armpose(&["eval", "--data", &p("b"), "--forest", &p("bad.forest"), "--out", &p("eval2")]);
+    std::fs::write(
+        dir.path().join("bad.forest"),
+        b"ARMPFRST\x01\x00\x00\x00\xff\xff",
+    )
+    .unwrap();
+    let eval = armpose(&[
+        "eval",
+        "--data",
+        &p("b"),
+        "--forest",
+        &p("bad.forest"),
+        "--out",
+        &p("eval2"),
+    ]);
     assert!(!eval.status.success());
     assert!(String::from_utf8_lossy(&eval.stderr).contains("bad.forest"));
 }

@@ -82,7 +82,11 @@ impl CameraRecord {
     #[inline]
     pub fn back_project(&self, x: f64, y: f64, d_mm: u16) -> [f32; 3] {
         let z = d_mm as f64 * 1e-3;
-        [((x - self.cx) / self.fx * z) as f32, ((y - self.cy) / self.fy * z) as f32, z as f32]
+        [
+            ((x - self.cx) / self.fx * z) as f32,
+            ((y - self.cy) / self.fy * z) as f32,
+            z as f32,
+        ]
     }
 
     /// Pixels per image (`width * height`).

@@ -52,7 +52,19 @@ impl Classifier {
     pub fn new(forest: Forest, width: u32, height: u32, stride: u32) -> Self {
         let f = &forest.header.features;
         // Probes never reach farther than the window (scaled by at most 1000/min depth when normalised).
-        let mut reach = forest.trees.iter().flat_map(|t| &t.nodes).map(|n| n.du.iter().chain(&n.dv).map(|v| v.unsigned_abs()).max().unwrap_or(0)).max().unwrap_or(0) as u32;
+        let mut reach = forest
+            .trees
+            .iter()
+            .flat_map(|t| &t.nodes)
+            .map(|n| {
+                n.du.iter()
+                    .chain(&n.dv)
+                    .map(|v| v.unsigned_abs())
+                    .max()
+                    .unwrap_or(0)
+            })
+            .max()
+            .unwrap_or(0) as u32;
         if f.normalize {
             reach = reach * 1000 / 300 + 1;
         }
@@ -73,7 +85,14 @@ impl Classifier {
                     .collect()
             })
             .collect();
-        Classifier { forest, width, height, stride: stride.max(1), trees, padded }
+        Classifier {
+            forest,
+            width,
+            height,
+            stride: stride.max(1),
+            trees,
+            padded,
+        }
     }
 
     /// The frame size this classifier is set up for.
@@ -84,7 +103,11 @@ impl Classifier {
     /// Classifies a frame of depth in millimetres (0 = invalid).
     pub fn classify(&mut self, depth_mm: &[u16]) -> Result<Classification, ForestError> {
         if depth_mm.len() != (self.width * self.height) as usize {
-            return Err(ForestError::FrameSize { width: self.width, height: self.height, got: depth_mm.len() });
+            return Err(ForestError::FrameSize {
+                width: self.width,
+                height: self.height,
+                got: depth_mm.len(),
+            });
         }
         self.padded.fill(depth_mm);
         let st = self.stride;
@@ -114,7 +137,9 @@ impl Classifier {
                 let y = gy as u32 * st;
                 // The row's valid pixels, walked through each tree 16 at a time in lockstep so that
                 // their node loads overlap instead of waiting on each other.
-                let xs: Vec<u32> = (0..gw).filter(|&gx| depth_mm[(y * width + gx * st) as usize] != 0).collect();
+                let xs: Vec<u32> = (0..gw)
+                    .filter(|&gx| depth_mm[(y * width + gx * st) as usize] != 0)
+                    .collect();
                 let mut acc = vec![0u32; xs.len() * nc];
                 let data = &padded.data;
                 for (t, nodes) in trees.iter().enumerate() {
@@ -130,7 +155,8 @@ impl Classifier {
                             for i in 0..chunk.len() {
                                 let nd = nodes[node[i] as usize];
                                 if nd.child & LEAF_BIT == 0 {
-                                    let v = data[(base[i] + nd.off_u as i64) as usize] as i32 - data[(base[i] + nd.off_v as i64) as usize] as i32;
+                                    let v = data[(base[i] + nd.off_u as i64) as usize] as i32
+                                        - data[(base[i] + nd.off_v as i64) as usize] as i32;
                                     node[i] = nd.child + (v >= nd.threshold) as u32;
                                     moving = true;
                                 }

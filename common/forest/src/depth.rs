@@ -37,7 +37,14 @@ impl PaddedDepth {
     /// An empty padded buffer for images of this size.
     pub fn new(width: u32, height: u32, pad: u32, d_max: u16) -> Self {
         let stride = (width + 2 * pad) as usize;
-        PaddedDepth { width, height, pad, stride, data: vec![d_max; stride * (height + 2 * pad) as usize], d_max }
+        PaddedDepth {
+            width,
+            height,
+            pad,
+            stride,
+            data: vec![d_max; stride * (height + 2 * pad) as usize],
+            d_max,
+        }
     }
 
     /// Copies a frame in (it must have `width * height` pixels).

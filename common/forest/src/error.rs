@@ -6,17 +6,32 @@ use std::path::PathBuf;
 #[derive(Debug, thiserror::Error)]
 pub enum ForestError {
     #[error("cannot read {path}: {source}")]
-    Io { path: PathBuf, source: std::io::Error },
+    Io {
+        path: PathBuf,
+        source: std::io::Error,
+    },
     #[error("{path}: not an armpose forest (bad magic bytes)")]
     NotAForest { path: PathBuf },
     #[error("{path}: forest format version {found}, this build reads version {expected}")]
-    Version { path: PathBuf, found: u32, expected: u32 },
+    Version {
+        path: PathBuf,
+        found: u32,
+        expected: u32,
+    },
     #[error("{path}: truncated: {what}")]
     Truncated { path: PathBuf, what: String },
     #[error("{path}: corrupt: {what}")]
     Corrupt { path: PathBuf, what: String },
-    #[error("{path}: forest of robot '{found}' (table hash {found_hash:.12}…), expected '{expected}' ({expected_hash:.12}…)")]
-    WrongRobot { path: PathBuf, found: String, found_hash: String, expected: String, expected_hash: String },
+    #[error(
+        "{path}: forest of robot '{found}' (table hash {found_hash:.12}…), expected '{expected}' ({expected_hash:.12}…)"
+    )]
+    WrongRobot {
+        path: PathBuf,
+        found: String,
+        found_hash: String,
+        expected: String,
+        expected_hash: String,
+    },
     #[error("cannot write {path}: {message}")]
     Write { path: PathBuf, message: String },
     #[error("invalid training parameters: {0}")]

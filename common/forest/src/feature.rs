@@ -19,7 +19,11 @@ pub struct FeatureParams {
 
 impl Default for FeatureParams {
     fn default() -> Self {
-        FeatureParams { window_px: 60, normalize: false, d_max_mm: 3000 }
+        FeatureParams {
+            window_px: 60,
+            normalize: false,
+            d_max_mm: 3000,
+        }
     }
 }
 
@@ -38,9 +42,15 @@ impl Probe {
         let (du, dv) = if params.normalize {
             let dx = img.read(x, y, d_max).max(1) as i32;
             let s = |o: i16| (o as i32 * 1000 + dx / 2) / dx;
-            ([s(self.du[0]), s(self.du[1])], [s(self.dv[0]), s(self.dv[1])])
+            (
+                [s(self.du[0]), s(self.du[1])],
+                [s(self.dv[0]), s(self.dv[1])],
+            )
         } else {
-            ([self.du[0] as i32, self.du[1] as i32], [self.dv[0] as i32, self.dv[1] as i32])
+            (
+                [self.du[0] as i32, self.du[1] as i32],
+                [self.dv[0] as i32, self.dv[1] as i32],
+            )
         };
         img.read(x + du[0], y + du[1], d_max) as i32 - img.read(x + dv[0], y + dv[1], d_max) as i32
     }

@@ -31,11 +31,19 @@ pub const BACKGROUND: usize = 0;
 /// class 0, part k is class k + 1.
 #[inline]
 pub fn class_of_label(label: u8) -> usize {
-    if label >= 3 { (label - 2) as usize } else { BACKGROUND }
+    if label >= 3 {
+        (label - 2) as usize
+    } else {
+        BACKGROUND
+    }
 }
 
 /// The dataset label value of a class (background is 1).
 #[inline]
 pub fn label_of_class(class: usize) -> u8 {
-    if class == BACKGROUND { 1 } else { (class + 2) as u8 }
+    if class == BACKGROUND {
+        1
+    } else {
+        (class + 2) as u8
+    }
 }

@@ -19,7 +19,12 @@ pub struct MeanShiftParams {
 impl MeanShiftParams {
     /// Bandwidth `b`, voxels of 2 b, every occupied voxel a seed.
     pub fn with_bandwidth(b: f32) -> Self {
-        MeanShiftParams { bandwidth: b, seed_voxel: 2.0 * b, seed_min_weight: 0.0, max_iter: 50 }
+        MeanShiftParams {
+            bandwidth: b,
+            seed_voxel: 2.0 * b,
+            seed_min_weight: 0.0,
+            max_iter: 50,
+        }
     }
 }
 
@@ -36,7 +41,11 @@ pub struct Mode {
 type Cell = (i32, i32, i32);
 
 fn cell_of(p: &[f32; 3], size: f32) -> Cell {
-    ((p[0] / size).floor() as i32, (p[1] / size).floor() as i32, (p[2] / size).floor() as i32)
+    (
+        (p[0] / size).floor() as i32,
+        (p[1] / size).floor() as i32,
+        (p[2] / size).floor() as i32,
+    )
 }
 
 fn dist2(a: &[f32; 3], b: &[f32; 3]) -> f32 {
@@ -45,17 +54,24 @@ fn dist2(a: &[f32; 3], b: &[f32; 3]) -> f32 {
 
 /// The modes of weighted points (all weights 1 when `weights` is `None`), strongest (by weight)
 /// first. Modes closer than the bandwidth are merged. Non-finite points are ignored.
-pub fn mean_shift(points: &[[f32; 3]], weights: Option<&[f32]>, params: &MeanShiftParams) -> Vec<Mode> {
+pub fn mean_shift(
+    points: &[[f32; 3]],
+    weights: Option<&[f32]>,
+    params: &MeanShiftParams,
+) -> Vec<Mode> {
     let w = |i: usize| weights.map_or(1.0, |w| w[i]);
     let b = params.bandwidth.max(1e-6);
     let reach = 3.0 * b;
     let inv_2b2 = 1.0 / (2.0 * b * b);
-    let valid = |i: usize| points[i].iter().all(|c| c.is_finite()) && w(i).is_finite() && w(i) > 0.0;
+    let valid =
+        |i: usize| points[i].iter().all(|c| c.is_finite()) && w(i).is_finite() && w(i) > 0.0;
 
     // Neighbour grid with cells of the kernel's reach.
     let mut grid: HashMap<Cell, Vec<u32>> = HashMap::new();
     for i in (0..points.len()).filter(|&i| valid(i)) {
-        grid.entry(cell_of(&points[i], reach)).or_default().push(i as u32);
+        grid.entry(cell_of(&points[i], reach))
+            .or_default()
+            .push(i as u32);
     }
     if grid.is_empty() {
         return Vec::new();
@@ -81,7 +97,9 @@ pub fn mean_shift(points: &[[f32; 3]], weights: Option<&[f32]>, params: &MeanShi
     // Bin seeding.
     let mut bins: HashMap<Cell, ([f64; 3], f64)> = HashMap::new();
     for i in (0..points.len()).filter(|&i| valid(i)) {
-        let e = bins.entry(cell_of(&points[i], params.seed_voxel.max(1e-6))).or_insert(([0.0; 3], 0.0));
+        let e = bins
+            .entry(cell_of(&points[i], params.seed_voxel.max(1e-6)))
+            .or_insert(([0.0; 3], 0.0));
         let wi = w(i) as f64;
         for k in 0..3 {
             e.0[k] += points[i][k] as f64 * wi;
@@ -91,10 +109,20 @@ pub fn mean_shift(points: &[[f32; 3]], weights: Option<&[f32]>, params: &MeanShi
     let mut seeds: Vec<([f32; 3], f64)> = bins
         .into_values()
         .filter(|(_, sw)| *sw >= params.seed_min_weight as f64 && *sw > 0.0)
-        .map(|(s, sw)| ([(s[0] / sw) as f32, (s[1] / sw) as f32, (s[2] / sw) as f32], sw))
+        .map(|(s, sw)| {
+            (
+                [(s[0] / sw) as f32, (s[1] / sw) as f32, (s[2] / sw) as f32],
+                sw,
+            )
+        })
         .collect();
     // A fixed order whatever the hash map did.
-    seeds.sort_by(|a, b| b.1.total_cmp(&a.1).then(a.0[0].total_cmp(&b.0[0])).then(a.0[1].total_cmp(&b.0[1])).then(a.0[2].total_cmp(&b.0[2])));
+    seeds.sort_by(|a, b| {
+        b.1.total_cmp(&a.1)
+            .then(a.0[0].total_cmp(&b.0[0]))
+            .then(a.0[1].total_cmp(&b.0[1]))
+            .then(a.0[2].total_cmp(&b.0[2]))
+    });
 
     // Climb from every seed; remember where it ended and the density there.
     let mut peaks: Vec<([f32; 3], f64)> = Vec::with_capacity(seeds.len());
@@ -124,7 +152,11 @@ pub fn mean_shift(points: &[[f32; 3]], weights: Option<&[f32]>, params: &MeanShi
             if sw <= 0.0 {
                 break;
             }
-            let nx = [(acc[0] / sw) as f32, (acc[1] / sw) as f32, (acc[2] / sw) as f32];
+            let nx = [
+                (acc[0] / sw) as f32,
+                (acc[1] / sw) as f32,
+                (acc[2] / sw) as f32,
+            ];
             let moved = dist2(&nx, &x).sqrt();
             x = nx;
             density = sw;
@@ -143,7 +175,14 @@ pub fn mean_shift(points: &[[f32; 3]], weights: Option<&[f32]>, params: &MeanShi
         }
     }
     // Each point belongs to its nearest mode within reach.
-    let mut out: Vec<Mode> = modes.iter().map(|&m| Mode { position: m, weight: 0.0, count: 0 }).collect();
+    let mut out: Vec<Mode> = modes
+        .iter()
+        .map(|&m| Mode {
+            position: m,
+            weight: 0.0,
+            count: 0,
+        })
+        .collect();
     for i in (0..points.len()).filter(|&i| valid(i)) {
         let mut best = (f32::INFINITY, usize::MAX);
         for (k, m) in modes.iter().enumerate() {

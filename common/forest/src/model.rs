@@ -58,7 +58,12 @@ pub struct Node {
 impl Node {
     /// A leaf node.
     pub fn leaf(index: u32) -> Self {
-        Node { du: [0; 2], dv: [0; 2], threshold: 0, child: index | LEAF_BIT }
+        Node {
+            du: [0; 2],
+            dv: [0; 2],
+            threshold: 0,
+            child: index | LEAF_BIT,
+        }
     }
 
     /// The leaf index, if this is a leaf.
@@ -104,10 +109,18 @@ impl Tree {
         fn walk(t: &Tree, n: usize, d: usize) -> usize {
             match t.nodes[n].leaf_index() {
                 Some(_) => d,
-                None => walk(t, t.nodes[n].child as usize, d + 1).max(walk(t, t.nodes[n].child as usize + 1, d + 1)),
+                None => walk(t, t.nodes[n].child as usize, d + 1).max(walk(
+                    t,
+                    t.nodes[n].child as usize + 1,
+                    d + 1,
+                )),
             }
         }
-        if self.nodes.is_empty() { 0 } else { walk(self, 0, 0) }
+        if self.nodes.is_empty() {
+            0
+        } else {
+            walk(self, 0, 0)
+        }
     }
 }
 
@@ -124,7 +137,10 @@ impl Forest {
         let nc = self.header.classes.n_classes();
         let nj = self.header.classes.n_joints();
         if self.header.classes.votes_for.len() != nc {
-            return Err(format!("{} vote lists for {nc} classes", self.header.classes.votes_for.len()));
+            return Err(format!(
+                "{} vote lists for {nc} classes",
+                self.header.classes.votes_for.len()
+            ));
         }
         if self.trees.is_empty() {
             return Err("no trees".into());
@@ -132,17 +148,29 @@ impl Forest {
         for (t, tree) in self.trees.iter().enumerate() {
             let nl = tree.n_leaves();
             if tree.nodes.is_empty() || tree.leaf_hist.len() != nl * nc {
-                return Err(format!("tree {t}: {} nodes, {} histogram entries for {nl} leaves", tree.nodes.len(), tree.leaf_hist.len()));
+                return Err(format!(
+                    "tree {t}: {} nodes, {} histogram entries for {nl} leaves",
+                    tree.nodes.len(),
+                    tree.leaf_hist.len()
+                ));
             }
             for (i, n) in tree.nodes.iter().enumerate() {
                 match n.leaf_index() {
                     Some(l) if (l as usize) < nl => {}
                     Some(l) => return Err(format!("tree {t} node {i}: leaf {l} of {nl}")),
-                    None if (n.child as usize) > i && (n.child as usize + 1) < tree.nodes.len() => {}
-                    None => return Err(format!("tree {t} node {i}: child {} out of order or range", n.child)),
+                    None if (n.child as usize) > i && (n.child as usize + 1) < tree.nodes.len() => {
+                    }
+                    None => {
+                        return Err(format!(
+                            "tree {t} node {i}: child {} out of order or range",
+                            n.child
+                        ));
+                    }
                 }
             }
-            if tree.vote_start.windows(2).any(|w| w[0] > w[1]) || tree.vote_start.last().copied().unwrap_or(0) as usize != tree.votes.len() {
+            if tree.vote_start.windows(2).any(|w| w[0] > w[1])
+                || tree.vote_start.last().copied().unwrap_or(0) as usize != tree.votes.len()
+            {
                 return Err(format!("tree {t}: vote table out of range"));
             }
             if let Some(v) = tree.votes.iter().find(|v| v.joint as usize >= nj) {

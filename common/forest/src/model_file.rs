@@ -20,14 +20,21 @@ pub const FORMAT_VERSION: u32 = 1;
 const MAX_BODY: u64 = 1 << 31;
 
 fn config() -> impl bincode::config::Config {
-    bincode::config::standard().with_little_endian().with_limit::<{ 1 << 31 }>()
+    bincode::config::standard()
+        .with_little_endian()
+        .with_limit::<{ 1 << 31 }>()
 }
 
 /// Writes the forest (atomically: a temporary file renamed into place). Returns the file size.
 pub fn save(forest: &Forest, path: &Path) -> Result<u64, ForestError> {
-    let werr = |m: String| ForestError::Write { path: path.to_path_buf(), message: m };
-    let header = bincode::serde::encode_to_vec(&forest.header, config()).map_err(|e| werr(e.to_string()))?;
-    let body = bincode::serde::encode_to_vec(&forest.trees, config()).map_err(|e| werr(e.to_string()))?;
+    let werr = |m: String| ForestError::Write {
+        path: path.to_path_buf(),
+        message: m,
+    };
+    let header =
+        bincode::serde::encode_to_vec(&forest.header, config()).map_err(|e| werr(e.to_string()))?;
+    let body =
+        bincode::serde::encode_to_vec(&forest.trees, config()).map_err(|e| werr(e.to_string()))?;
     let mut out = Vec::with_capacity(header.len() + body.len() + 64);
     out.extend_from_slice(MAGIC);
     out.extend_from_slice(&FORMAT_VERSION.to_le_bytes());
@@ -38,40 +45,76 @@ pub fn save(forest: &Forest, path: &Path) -> Result<u64, ForestError> {
     out.extend_from_slice(&body);
     let tmp = path.with_extension("tmp-write");
     let mut f = std::fs::File::create(&tmp).map_err(|e| werr(e.to_string()))?;
-    f.write_all(&out).and_then(|_| f.sync_all()).map_err(|e| werr(e.to_string()))?;
+    f.write_all(&out)
+        .and_then(|_| f.sync_all())
+        .map_err(|e| werr(e.to_string()))?;
     std::fs::rename(&tmp, path).map_err(|e| werr(e.to_string()))?;
     Ok(out.len() as u64)
 }
 
 /// Splits a file's bytes into the header and the body, checking magic, version and lengths.
-fn parse<'a>(path: &Path, bytes: &'a [u8]) -> Result<(ForestHeader, &'a [u8], &'a [u8]), ForestError> {
-    let trunc = |what: &str| ForestError::Truncated { path: path.to_path_buf(), what: what.to_string() };
-    let corrupt = |what: String| ForestError::Corrupt { path: path.to_path_buf(), what };
+fn parse<'a>(
+    path: &Path,
+    bytes: &'a [u8],
+) -> Result<(ForestHeader, &'a [u8], &'a [u8]), ForestError> {
+    let trunc = |what: &str| ForestError::Truncated {
+        path: path.to_path_buf(),
+        what: what.to_string(),
+    };
+    let corrupt = |what: String| ForestError::Corrupt {
+        path: path.to_path_buf(),
+        what,
+    };
     if bytes.len() < 8 {
-        return if MAGIC.starts_with(bytes) { Err(trunc("shorter than the magic bytes")) } else { Err(ForestError::NotAForest { path: path.to_path_buf() }) };
+        return if MAGIC.starts_with(bytes) {
+            Err(trunc("shorter than the magic bytes"))
+        } else {
+            Err(ForestError::NotAForest {
+                path: path.to_path_buf(),
+            })
+        };
     }
     if &bytes[..8] != MAGIC {
-        return Err(ForestError::NotAForest { path: path.to_path_buf() });
+        return Err(ForestError::NotAForest {
+            path: path.to_path_buf(),
+        });
     }
-    let u32_at = |o: usize| bytes.get(o..o + 4).map(|b| u32::from_le_bytes(b.try_into().expect("4 bytes")));
+    let u32_at = |o: usize| {
+        bytes
+            .get(o..o + 4)
+            .map(|b| u32::from_le_bytes(b.try_into().expect("4 bytes")))
+    };
     let version = u32_at(8).ok_or_else(|| trunc("no version"))?;
     if version != FORMAT_VERSION {
-        return Err(ForestError::Version { path: path.to_path_buf(), found: version, expected: FORMAT_VERSION });
+        return Err(ForestError::Version {
+            path: path.to_path_buf(),
+            found: version,
+            expected: FORMAT_VERSION,
+        });
     }
     let hlen = u32_at(12).ok_or_else(|| trunc("no header length"))? as usize;
-    let hbytes = bytes.get(16..16 + hlen).ok_or_else(|| trunc("header cut short"))?;
-    let (header, used): (ForestHeader, usize) =
-        bincode::serde::decode_from_slice(hbytes, config()).map_err(|e| corrupt(format!("header: {e}")))?;
+    let hbytes = bytes
+        .get(16..16 + hlen)
+        .ok_or_else(|| trunc("header cut short"))?;
+    let (header, used): (ForestHeader, usize) = bincode::serde::decode_from_slice(hbytes, config())
+        .map_err(|e| corrupt(format!("header: {e}")))?;
     if used != hlen {
         return Err(corrupt("header length does not match its content".into()));
     }
     let o = 16 + hlen;
-    let blen = bytes.get(o..o + 8).map(|b| u64::from_le_bytes(b.try_into().expect("8 bytes"))).ok_or_else(|| trunc("no body length"))?;
+    let blen = bytes
+        .get(o..o + 8)
+        .map(|b| u64::from_le_bytes(b.try_into().expect("8 bytes")))
+        .ok_or_else(|| trunc("no body length"))?;
     if blen > MAX_BODY {
         return Err(corrupt(format!("body length {blen} is implausible")));
     }
-    let sum = bytes.get(o + 8..o + 40).ok_or_else(|| trunc("no checksum"))?;
-    let body = bytes.get(o + 40..o + 40 + blen as usize).ok_or_else(|| trunc(&format!("body of {blen} bytes cut short")))?;
+    let sum = bytes
+        .get(o + 8..o + 40)
+        .ok_or_else(|| trunc("no checksum"))?;
+    let body = bytes
+        .get(o + 40..o + 40 + blen as usize)
+        .ok_or_else(|| trunc(&format!("body of {blen} bytes cut short")))?;
     if bytes.len() > o + 40 + blen as usize {
         return Err(corrupt("trailing bytes after the body".into()));
     }
@@ -79,7 +122,10 @@ fn parse<'a>(path: &Path, bytes: &'a [u8]) -> Result<(ForestHeader, &'a [u8], &'
 }
 
 fn read(path: &Path) -> Result<Vec<u8>, ForestError> {
-    std::fs::read(path).map_err(|source| ForestError::Io { path: path.to_path_buf(), source })
+    std::fs::read(path).map_err(|source| ForestError::Io {
+        path: path.to_path_buf(),
+        source,
+    })
 }
 
 /// Reads only the header (robot, classes, parameters).
@@ -97,11 +143,15 @@ pub fn load(path: &Path) -> Result<Forest, ForestError> {
 /// binary); `path` names it in errors.
 pub fn decode(bytes: &[u8], path: &Path) -> Result<Forest, ForestError> {
     let (header, sum, body) = parse(path, bytes)?;
-    let corrupt = |what: String| ForestError::Corrupt { path: path.to_path_buf(), what };
+    let corrupt = |what: String| ForestError::Corrupt {
+        path: path.to_path_buf(),
+        what,
+    };
     if Sha256::digest(body).as_slice() != sum {
         return Err(corrupt("checksum mismatch: the trees are damaged".into()));
     }
-    let (trees, used): (Vec<Tree>, usize) = bincode::serde::decode_from_slice(body, config()).map_err(|e| corrupt(format!("trees: {e}")))?;
+    let (trees, used): (Vec<Tree>, usize) = bincode::serde::decode_from_slice(body, config())
+        .map_err(|e| corrupt(format!("trees: {e}")))?;
     if used != body.len() {
         return Err(corrupt("body length does not match its content".into()));
     }

@@ -123,17 +123,30 @@ struct Sample {
 /// What happens to a node.
 enum Decision {
     Leaf,
-    Split { probe: Probe, threshold: i16, n_left: usize },
+    Split {
+        probe: Probe,
+        threshold: i16,
+        n_left: usize,
+    },
 }
 
 /// Progress of training: (tree, level, nodes at this level, samples).
 pub type Progress<'a> = &'a (dyn Fn(u32, u32, usize) + Sync);
 
 /// Trains a forest on the set. `robot` is (name, table hash); `progress` hears of every level.
-pub fn train_forest(set: &TrainingSet, params: &TrainParams, features: &FeatureParams, with_background: bool, robot: (&str, &str), progress: Progress) -> Result<Forest, ForestError> {
+pub fn train_forest(
+    set: &TrainingSet,
+    params: &TrainParams,
+    features: &FeatureParams,
+    with_background: bool,
+    robot: (&str, &str),
+    progress: Progress,
+) -> Result<Forest, ForestError> {
     params.validate()?;
     if features.window_px <= 0 {
-        return Err(ForestError::Params("feature window must be at least 1 pixel".into()));
+        return Err(ForestError::Params(
+            "feature window must be at least 1 pixel".into(),
+        ));
     }
     let trees = (0..params.trees)
         .map(|t| train_tree(set, params, features, with_background, t, progress))
@@ -169,7 +182,14 @@ pub fn gini(h: &[f64]) -> (f64, f64) {
     (1.0 - h.iter().map(|c| (c / n) * (c / n)).sum::<f64>(), n)
 }
 
-fn train_tree(set: &TrainingSet, params: &TrainParams, features: &FeatureParams, with_background: bool, t: u32, progress: Progress) -> Result<Tree, ForestError> {
+fn train_tree(
+    set: &TrainingSet,
+    params: &TrainParams,
+    features: &FeatureParams,
+    with_background: bool,
+    t: u32,
+    progress: Progress,
+) -> Result<Tree, ForestError> {
     let nc = set.classes.n_classes();
     // This tree's images: an overlapping random subset.
     let mut rng = ChaCha8Rng::seed_from_u64(params.seed);
@@ -181,12 +201,19 @@ fn train_tree(set: &TrainingSet, params: &TrainParams, features: &FeatureParams,
                 img.samples
                     .iter()
                     .filter(|s| with_background || s.class as usize != crate::BACKGROUND)
-                    .map(|s| Sample { img: i as u32, x: s.x, y: s.y, class: s.class }),
+                    .map(|s| Sample {
+                        img: i as u32,
+                        x: s.x,
+                        y: s.y,
+                        class: s.class,
+                    }),
             );
         }
     }
     if samples.is_empty() {
-        return Err(ForestError::Data(format!("tree {t}: no training samples (too few images or no foreground)")));
+        return Err(ForestError::Data(format!(
+            "tree {t}: no training samples (too few images or no foreground)"
+        )));
     }
     // Class weights.
     let mut counts = vec![0f64; nc];
@@ -195,10 +222,34 @@ fn train_tree(set: &TrainingSet, params: &TrainParams, features: &FeatureParams,
     }
     let present = counts.iter().filter(|&&c| c > 0.0).count().max(1) as f64;
     let total = samples.len() as f64;
-    let class_w: Vec<f64> = counts.iter().map(|&c| if params.class_weighting && c > 0.0 { total / (present * c) } else { 1.0 }).collect();
+    let class_w: Vec<f64> = counts
+        .iter()
+        .map(|&c| {
+            if params.class_weighting && c > 0.0 {
+                total / (present * c)
+            } else {
+                1.0
+            }
+        })
+        .collect();
 
-    let views: Vec<DepthView> = set.images.iter().map(|i| DepthView { width: set.camera.width, height: set.camera.height, depth_mm: &i.depth_mm }).collect();
-    let ctx = Ctx { views: &views, features, params, class_w: &class_w, nc, set };
+    let views: Vec<DepthView> = set
+        .images
+        .iter()
+        .map(|i| DepthView {
+            width: set.camera.width,
+            height: set.camera.height,
+            depth_mm: &i.depth_mm,
+        })
+        .collect();
+    let ctx = Ctx {
+        views: &views,
+        features,
+        params,
+        class_w: &class_w,
+        nc,
+        set,
+    };
 
     let mut nodes: Vec<Node> = vec![Node::leaf(0)];
     let mut leaves: Vec<(usize, usize)> = Vec::new(); // sample range per leaf
@@ -233,11 +284,20 @@ fn train_tree(set: &TrainingSet, params: &TrainParams, features: &FeatureParams,
                     nodes[node] = Node::leaf(leaves.len() as u32);
                     leaves.push((s, e));
                 }
-                Decision::Split { probe, threshold, n_left } => {
+                Decision::Split {
+                    probe,
+                    threshold,
+                    n_left,
+                } => {
                     let left = nodes.len();
                     nodes.push(Node::leaf(0));
                     nodes.push(Node::leaf(0));
-                    nodes[node] = Node { du: probe.du, dv: probe.dv, threshold, child: left as u32 };
+                    nodes[node] = Node {
+                        du: probe.du,
+                        dv: probe.dv,
+                        threshold,
+                        child: left as u32,
+                    };
                     next.push((left, s, s + n_left));
                     next.push((left + 1, s + n_left, e));
                 }
@@ -248,8 +308,16 @@ fn train_tree(set: &TrainingSet, params: &TrainParams, features: &FeatureParams,
     }
 
     // Leaf statistics: class histograms and joint votes, in parallel over leaves.
-    let leaf_data: Vec<(Vec<u8>, Vec<LeafVote>)> = leaves.par_iter().map(|&(s, e)| leaf_stats(set, &ctx, &samples[s..e])).collect();
-    let mut tree = Tree { nodes, leaf_hist: Vec::with_capacity(leaves.len() * nc), vote_start: vec![0], votes: Vec::new() };
+    let leaf_data: Vec<(Vec<u8>, Vec<LeafVote>)> = leaves
+        .par_iter()
+        .map(|&(s, e)| leaf_stats(set, &ctx, &samples[s..e]))
+        .collect();
+    let mut tree = Tree {
+        nodes,
+        leaf_hist: Vec::with_capacity(leaves.len() * nc),
+        vote_start: vec![0],
+        votes: Vec::new(),
+    };
     for (h, v) in leaf_data {
         tree.leaf_hist.extend(h);
         tree.votes.extend(v);
@@ -270,7 +338,12 @@ struct Ctx<'a> {
 impl Ctx<'_> {
     #[inline(always)]
     fn value(&self, probe: &Probe, s: &Sample) -> i32 {
-        probe.eval(&self.views[s.img as usize], s.x as i32, s.y as i32, self.features)
+        probe.eval(
+            &self.views[s.img as usize],
+            s.x as i32,
+            s.y as i32,
+            self.features,
+        )
     }
 }
 
@@ -279,13 +352,19 @@ fn random_probe(r: &mut ChaCha8Rng, w: i16) -> Probe {
     let du = o();
     let dv = o();
     // Half the features compare against the pixel itself.
-    if r.random::<bool>() { Probe { du, dv: [0, 0] } } else { Probe { du, dv } }
+    if r.random::<bool>() {
+        Probe { du, dv: [0, 0] }
+    } else {
+        Probe { du, dv }
+    }
 }
 
 /// Up to `n` distinct thresholds drawn from a candidate feature's values, ascending.
 fn candidate_thresholds(vals: &[i32], seed: u64, n: u32) -> Vec<i32> {
     let mut tr = ChaCha8Rng::seed_from_u64(seed);
-    let mut thr: Vec<i32> = (0..n).map(|_| vals[tr.random_range(0..vals.len())]).collect();
+    let mut thr: Vec<i32> = (0..n)
+        .map(|_| vals[tr.random_range(0..vals.len())])
+        .collect();
     thr.sort_unstable();
     thr.dedup();
     thr
@@ -293,8 +372,16 @@ fn candidate_thresholds(vals: &[i32], seed: u64, n: u32) -> Vec<i32> {
 
 /// Scores every candidate (in parallel for large nodes) and keeps the first best, so that the
 /// choice does not depend on scheduling.
-fn best_candidate(probes: &[(Probe, u64)], n_eval: usize, score: impl Fn(&(Probe, u64)) -> (f64, Probe, i16) + Sync) -> Option<(f64, Probe, i16)> {
-    let scored: Vec<(f64, Probe, i16)> = if n_eval >= 4096 { probes.par_iter().map(&score).collect() } else { probes.iter().map(&score).collect() };
+fn best_candidate(
+    probes: &[(Probe, u64)],
+    n_eval: usize,
+    score: impl Fn(&(Probe, u64)) -> (f64, Probe, i16) + Sync,
+) -> Option<(f64, Probe, i16)> {
+    let scored: Vec<(f64, Probe, i16)> = if n_eval >= 4096 {
+        probes.par_iter().map(&score).collect()
+    } else {
+        probes.iter().map(&score).collect()
+    };
     let mut best: Option<(f64, Probe, i16)> = None;
     for s in scored {
         if best.is_none_or(|b| s.0 > b.0) {
@@ -318,9 +405,14 @@ fn decide(ctx: &Ctx, slice: &mut [Sample], depth: u32, r: &mut ChaCha8Rng) -> De
     }
     // A node (nearly) of one part: split it by the spread of that part's joint offsets.
     let total: f64 = hist.iter().sum();
-    let (dominant, share) = (0..nc).map(|c| (c, hist[c] / total.max(1e-12))).fold((0, 0.0), |a, b| if b.1 > a.1 { b } else { a });
+    let (dominant, share) = (0..nc)
+        .map(|c| (c, hist[c] / total.max(1e-12)))
+        .fold((0, 0.0), |a, b| if b.1 > a.1 { b } else { a });
     if share >= 1.0 - 1e-12 || (p.split_pure_by_offsets && share >= p.offset_split_purity) {
-        if p.split_pure_by_offsets && dominant != crate::BACKGROUND && !ctx.set.classes.votes_for[dominant].is_empty() {
+        if p.split_pure_by_offsets
+            && dominant != crate::BACKGROUND
+            && !ctx.set.classes.votes_for[dominant].is_empty()
+        {
             return decide_by_offsets(ctx, slice, dominant, r);
         }
         if share >= 1.0 - 1e-12 {
@@ -332,7 +424,9 @@ fn decide(ctx: &Ctx, slice: &mut [Sample], depth: u32, r: &mut ChaCha8Rng) -> De
     let step = n.div_ceil(p.max_split_samples.max(1) as usize).max(1);
     let eval: Vec<Sample> = slice.iter().step_by(step).copied().collect();
     let min_leaf_eval = (min_leaf / step).max(1);
-    let probes: Vec<(Probe, u64)> = (0..p.candidates).map(|_| (random_probe(r, ctx.features.window_px), r.random())).collect();
+    let probes: Vec<(Probe, u64)> = (0..p.candidates)
+        .map(|_| (random_probe(r, ctx.features.window_px), r.random()))
+        .collect();
     let score = |(probe, tseed): &(Probe, u64)| -> (f64, Probe, i16) {
         let vals: Vec<i32> = eval.iter().map(|s| ctx.value(probe, s)).collect();
         let thr = candidate_thresholds(&vals, *tseed, p.thresholds);
@@ -348,7 +442,9 @@ fn decide(ctx: &Ctx, slice: &mut [Sample], depth: u32, r: &mut ChaCha8Rng) -> De
             counts[thr.partition_point(|&t| t <= *v)] += 1;
         }
         let mut left = vec![0f64; nc];
-        let all: Vec<f64> = (0..nc).map(|c| (0..nb).map(|b| bins[b * nc + c]).sum()).collect();
+        let all: Vec<f64> = (0..nc)
+            .map(|c| (0..nb).map(|b| bins[b * nc + c]).sum())
+            .collect();
         let (_, w_all) = gini(&all);
         let mut n_left = 0usize;
         let mut best = (f64::NEG_INFINITY, 0i32);
@@ -368,9 +464,15 @@ fn decide(ctx: &Ctx, slice: &mut [Sample], depth: u32, r: &mut ChaCha8Rng) -> De
                 best = (gain, th);
             }
         }
-        (best.0, *probe, best.1.clamp(i16::MIN as i32, i16::MAX as i32) as i16)
+        (
+            best.0,
+            *probe,
+            best.1.clamp(i16::MIN as i32, i16::MAX as i32) as i16,
+        )
     };
-    let Some((gain, probe, threshold)) = best_candidate(&probes, eval.len(), score) else { return Decision::Leaf };
+    let Some((gain, probe, threshold)) = best_candidate(&probes, eval.len(), score) else {
+        return Decision::Leaf;
+    };
     if !(gain > p.min_gain) {
         return Decision::Leaf;
     }
@@ -393,7 +495,12 @@ fn offsets(ctx: &Ctx, s: &Sample, joints: &[u16], out: &mut Vec<f32>) {
 
 /// Splits a node that holds (nearly) one part by the reduction of the squared spread of that part's
 /// samples' offsets to the joints the part votes for.
-fn decide_by_offsets(ctx: &Ctx, slice: &mut [Sample], class: usize, r: &mut ChaCha8Rng) -> Decision {
+fn decide_by_offsets(
+    ctx: &Ctx,
+    slice: &mut [Sample],
+    class: usize,
+    r: &mut ChaCha8Rng,
+) -> Decision {
     let p = ctx.params;
     let n = slice.len();
     let min_leaf = p.min_samples_leaf as usize;
@@ -401,7 +508,12 @@ fn decide_by_offsets(ctx: &Ctx, slice: &mut [Sample], class: usize, r: &mut ChaC
     let dim = joints.len() * 3;
     let step = n.div_ceil(p.max_split_samples.max(1) as usize).max(1);
     // Only the part's own samples have offsets to fit.
-    let eval: Vec<Sample> = slice.iter().step_by(step).filter(|s| s.class as usize == class).copied().collect();
+    let eval: Vec<Sample> = slice
+        .iter()
+        .step_by(step)
+        .filter(|s| s.class as usize == class)
+        .copied()
+        .collect();
     if eval.len() < 2 {
         return Decision::Leaf;
     }
@@ -411,7 +523,13 @@ fn decide_by_offsets(ctx: &Ctx, slice: &mut [Sample], class: usize, r: &mut ChaC
         offsets(ctx, s, joints, &mut targets);
     }
     // Sum of squared deviations from the mean: sum |t|^2 - |sum t|^2 / n.
-    let sse = |sum: &[f64], sq: f64, cnt: f64| if cnt > 0.0 { sq - sum.iter().map(|v| v * v).sum::<f64>() / cnt } else { 0.0 };
+    let sse = |sum: &[f64], sq: f64, cnt: f64| {
+        if cnt > 0.0 {
+            sq - sum.iter().map(|v| v * v).sum::<f64>() / cnt
+        } else {
+            0.0
+        }
+    };
     let mut total = vec![0f64; dim];
     let mut total_sq = 0f64;
     for t in targets.chunks_exact(dim) {
@@ -421,7 +539,9 @@ fn decide_by_offsets(ctx: &Ctx, slice: &mut [Sample], class: usize, r: &mut ChaC
         total_sq += t.iter().map(|&v| (v as f64) * (v as f64)).sum::<f64>();
     }
     let parent = sse(&total, total_sq, eval.len() as f64);
-    let probes: Vec<(Probe, u64)> = (0..p.candidates).map(|_| (random_probe(r, ctx.features.window_px), r.random())).collect();
+    let probes: Vec<(Probe, u64)> = (0..p.candidates)
+        .map(|_| (random_probe(r, ctx.features.window_px), r.random()))
+        .collect();
     let score = |(probe, tseed): &(Probe, u64)| -> (f64, Probe, i16) {
         let vals: Vec<i32> = eval.iter().map(|s| ctx.value(probe, s)).collect();
         let thr = candidate_thresholds(&vals, *tseed, p.thresholds);
@@ -449,15 +569,23 @@ fn decide_by_offsets(ctx: &Ctx, slice: &mut [Sample], class: usize, r: &mut ChaC
                 continue;
             }
             let rs: Vec<f64> = total.iter().zip(&ls).map(|(a, b)| a - b).collect();
-            let gain = parent - sse(&ls, lq, ln as f64) - sse(&rs, total_sq - lq, (eval.len() - ln) as f64);
+            let gain = parent
+                - sse(&ls, lq, ln as f64)
+                - sse(&rs, total_sq - lq, (eval.len() - ln) as f64);
             if gain > best.0 {
                 best = (gain, th);
             }
         }
-        (best.0, *probe, best.1.clamp(i16::MIN as i32, i16::MAX as i32) as i16)
+        (
+            best.0,
+            *probe,
+            best.1.clamp(i16::MIN as i32, i16::MAX as i32) as i16,
+        )
     };
     // Stop when no split reduces the spread by a meaningful amount (1 mm^2 per sample).
-    let Some((gain, probe, threshold)) = best_candidate(&probes, eval.len(), score) else { return Decision::Leaf };
+    let Some((gain, probe, threshold)) = best_candidate(&probes, eval.len(), score) else {
+        return Decision::Leaf;
+    };
     if !(gain > 1e-6 * eval.len() as f64) {
         return Decision::Leaf;
     }
@@ -465,9 +593,18 @@ fn decide_by_offsets(ctx: &Ctx, slice: &mut [Sample], class: usize, r: &mut ChaC
 }
 
 /// Stable partition of a node's samples, left (phi < threshold) first; a leaf if a side is too small.
-fn partition(ctx: &Ctx, slice: &mut [Sample], probe: Probe, threshold: i16, min_leaf: usize) -> Decision {
+fn partition(
+    ctx: &Ctx,
+    slice: &mut [Sample],
+    probe: Probe,
+    threshold: i16,
+    min_leaf: usize,
+) -> Decision {
     let n = slice.len();
-    let goes_left: Vec<bool> = slice.iter().map(|s| ctx.value(&probe, s) < threshold as i32).collect();
+    let goes_left: Vec<bool> = slice
+        .iter()
+        .map(|s| ctx.value(&probe, s) < threshold as i32)
+        .collect();
     let n_left = goes_left.iter().filter(|&&l| l).count();
     if n_left < min_leaf || n - n_left < min_leaf {
         return Decision::Leaf;
@@ -479,7 +616,11 @@ fn partition(ctx: &Ctx, slice: &mut [Sample], probe: Probe, threshold: i16, min_
     }
     slice[..n_left].copy_from_slice(&l);
     slice[n_left..].copy_from_slice(&rgt);
-    Decision::Split { probe, threshold, n_left }
+    Decision::Split {
+        probe,
+        threshold,
+        n_left,
+    }
 }
 
 /// A leaf's class histogram (0..=255) and its votes: per joint, the largest mode of the offsets
@@ -491,7 +632,10 @@ fn leaf_stats(set: &TrainingSet, ctx: &Ctx, samples: &[Sample]) -> (Vec<u8>, Vec
         hist[s.class as usize] += ctx.class_w[s.class as usize];
     }
     let total: f64 = hist.iter().sum::<f64>().max(1e-12);
-    let qhist: Vec<u8> = hist.iter().map(|&h| (h / total * 255.0).round().clamp(0.0, 255.0) as u8).collect();
+    let qhist: Vec<u8> = hist
+        .iter()
+        .map(|&h| (h / total * 255.0).round().clamp(0.0, 255.0) as u8)
+        .collect();
 
     let p = ctx.params;
     let classes = &set.classes;
@@ -500,13 +644,19 @@ fn leaf_stats(set: &TrainingSet, ctx: &Ctx, samples: &[Sample]) -> (Vec<u8>, Vec
     for j in 0..classes.n_joints() as u16 {
         let voters: Vec<&Sample> = samples
             .iter()
-            .filter(|s| s.class as usize != crate::BACKGROUND && classes.votes_for[s.class as usize].contains(&j))
+            .filter(|s| {
+                s.class as usize != crate::BACKGROUND
+                    && classes.votes_for[s.class as usize].contains(&j)
+            })
             .filter(|s| set.images[s.img as usize].joints[j as usize].is_some())
             .collect();
         if voters.len() < p.min_vote_weight as usize {
             continue;
         }
-        let step = voters.len().div_ceil(p.max_vote_samples.max(1) as usize).max(1);
+        let step = voters
+            .len()
+            .div_ceil(p.max_vote_samples.max(1) as usize)
+            .max(1);
         let offsets: Vec<[f32; 3]> = voters
             .iter()
             .step_by(step)
@@ -522,7 +672,12 @@ fn leaf_stats(set: &TrainingSet, ctx: &Ctx, samples: &[Sample]) -> (Vec<u8>, Vec
         // The mode of largest cardinality. Its weight is its count times the fraction of the leaf's
         // voters that agree with it, so that a leaf whose offsets scatter (a pixel that cannot tell
         // where along a link it is) counts for less than one whose offsets agree.
-        let Some(best) = modes.iter().max_by(|a, b| a.count.cmp(&b.count).then(b.weight.total_cmp(&a.weight))) else { continue };
+        let Some(best) = modes
+            .iter()
+            .max_by(|a, b| a.count.cmp(&b.count).then(b.weight.total_cmp(&a.weight)))
+        else {
+            continue;
+        };
         let count = best.count as usize * step;
         let weight = match p.vote_weighting {
             VoteWeighting::Count => count,
@@ -530,11 +685,17 @@ fn leaf_stats(set: &TrainingSet, ctx: &Ctx, samples: &[Sample]) -> (Vec<u8>, Vec
         }
         .min(u16::MAX as usize);
         let o = best.position;
-        if weight < p.min_vote_weight as usize || (o[0] * o[0] + o[1] * o[1] + o[2] * o[2]).sqrt() > p.max_vote_offset_m {
+        if weight < p.min_vote_weight as usize
+            || (o[0] * o[0] + o[1] * o[1] + o[2] * o[2]).sqrt() > p.max_vote_offset_m
+        {
             continue;
         }
         let mm = |v: f32| (v * 1000.0).round().clamp(i16::MIN as f32, i16::MAX as f32) as i16;
-        votes.push(LeafVote { joint: j, offset_mm: [mm(o[0]), mm(o[1]), mm(o[2])], weight: weight as u16 });
+        votes.push(LeafVote {
+            joint: j,
+            offset_mm: [mm(o[0]), mm(o[1]), mm(o[2])],
+            weight: weight as u16,
+        });
     }
     (qhist, votes)
 }

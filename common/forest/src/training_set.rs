@@ -49,15 +49,30 @@ pub struct TrainingSet {
 }
 
 /// Samples up to `fg` part pixels and `bg` background pixels (valid depth only) of one image.
-pub fn sample_pixels(width: u32, depth: &[u16], labels: &[u8], fg: u32, bg: u32, rng: &mut ChaCha8Rng) -> Vec<PixelSample> {
+pub fn sample_pixels(
+    width: u32,
+    depth: &[u16],
+    labels: &[u8],
+    fg: u32,
+    bg: u32,
+    rng: &mut ChaCha8Rng,
+) -> Vec<PixelSample> {
     let mut fgs = Vec::new();
     let mut bgs = Vec::new();
     for (i, (&d, &l)) in depth.iter().zip(labels).enumerate() {
         if d == 0 {
             continue;
         }
-        let s = PixelSample { x: (i % width as usize) as u16, y: (i / width as usize) as u16, class: crate::class_of_label(l) as u8 };
-        if s.class as usize == crate::BACKGROUND { bgs.push(s) } else { fgs.push(s) }
+        let s = PixelSample {
+            x: (i % width as usize) as u16,
+            y: (i / width as usize) as u16,
+            class: crate::class_of_label(l) as u8,
+        };
+        if s.class as usize == crate::BACKGROUND {
+            bgs.push(s)
+        } else {
+            fgs.push(s)
+        }
     }
     fgs.shuffle(rng);
     bgs.shuffle(rng);
@@ -88,13 +103,19 @@ impl TrainingSet {
             ds.check_robot(robot.0, robot.1)?;
             let m = ds.manifest();
             if !m.has_labels || !m.has_truth {
-                return Err(ForestError::Data(format!("{}: training needs labels and ground truth", ds.dir().display())));
+                return Err(ForestError::Data(format!(
+                    "{}: training needs labels and ground truth",
+                    ds.dir().display()
+                )));
             }
             let c = m.camera;
             match camera {
                 None => camera = Some(c),
                 Some(prev) if prev != c => {
-                    return Err(ForestError::Data(format!("{}: camera {c:?} differs from the first dataset's {prev:?}", ds.dir().display())));
+                    return Err(ForestError::Data(format!(
+                        "{}: camera {c:?} differs from the first dataset's {prev:?}",
+                        ds.dir().display()
+                    )));
                 }
                 _ => {}
             }
@@ -102,19 +123,40 @@ impl TrainingSet {
                 .into_par_iter()
                 .map(|i| {
                     let f = ds.frame(i).map_err(|e| e.to_string())?;
-                    let labels = f.labels.ok_or_else(|| format!("{}: frame {i} has no labels", ds.dir().display()))?;
-                    let truth = f.record.truth.ok_or_else(|| format!("{}: frame {i} has no truth", ds.dir().display()))?;
+                    let labels = f.labels.ok_or_else(|| {
+                        format!("{}: frame {i} has no labels", ds.dir().display())
+                    })?;
+                    let truth = f
+                        .record
+                        .truth
+                        .ok_or_else(|| format!("{}: frame {i} has no truth", ds.dir().display()))?;
                     let mut rng = ChaCha8Rng::seed_from_u64(sampling.seed);
                     rng.set_stream(((di as u64) << 32) | i as u64);
-                    let samples = sample_pixels(c.width, &f.depth_mm, &labels, sampling.foreground, sampling.background, &mut rng);
+                    let samples = sample_pixels(
+                        c.width,
+                        &f.depth_mm,
+                        &labels,
+                        sampling.foreground,
+                        sampling.background,
+                        &mut rng,
+                    );
                     let joints = classes
                         .joint_names
                         .iter()
-                        .map(|n| truth.joint_positions.get(n).map(|p| [p[0] as f32, p[1] as f32, p[2] as f32]))
+                        .map(|n| {
+                            truth
+                                .joint_positions
+                                .get(n)
+                                .map(|p| [p[0] as f32, p[1] as f32, p[2] as f32])
+                        })
                         .collect();
                     let n = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
                     progress(n, total);
-                    Ok(TrainingImage { depth_mm: f.depth_mm, samples, joints })
+                    Ok(TrainingImage {
+                        depth_mm: f.depth_mm,
+                        samples,
+                        joints,
+                    })
                 })
                 .collect();
             for r in results {
@@ -131,7 +173,12 @@ impl TrainingSet {
         if images.is_empty() {
             return Err(ForestError::Data("no readable training frame".into()));
         }
-        Ok(TrainingSet { camera, classes, images, skipped })
+        Ok(TrainingSet {
+            camera,
+            classes,
+            images,
+            skipped,
+        })
     }
 
     /// Total sampled pixels.

@@ -22,7 +22,11 @@ pub struct VoteParams {
 
 impl Default for VoteParams {
     fn default() -> Self {
-        VoteParams { max_votes_per_joint: 1024, bandwidth: 0.07, depth_squared: true }
+        VoteParams {
+            max_votes_per_joint: 1024,
+            bandwidth: 0.07,
+            depth_squared: true,
+        }
     }
 }
 
@@ -52,7 +56,13 @@ pub struct JointEstimate {
 /// evenly (every m-th in scan order) so that a class casts about `max_votes_per_joint` votes per
 /// joint; then each joint's votes are thinned evenly to at most `max_votes_per_joint`.
 /// `depth_mm` is the full-resolution frame.
-pub fn cast_votes(forest: &Forest, c: &Classification, depth_mm: &[u16], camera: &Camera, params: &VoteParams) -> Votes {
+pub fn cast_votes(
+    forest: &Forest,
+    c: &Classification,
+    depth_mm: &[u16],
+    camera: &Camera,
+    params: &VoteParams,
+) -> Votes {
     let nj = forest.header.classes.n_joints();
     let nc = forest.header.classes.n_classes();
     let nt = c.n_trees.max(1);
@@ -64,7 +74,10 @@ pub fn cast_votes(forest: &Forest, c: &Classification, depth_mm: &[u16], camera:
             per_class[crate::class_of_label(l).min(nc + 2)] += 1;
         }
     }
-    let step: Vec<usize> = per_class.iter().map(|&n| (n * nt).div_ceil(k).max(1)).collect();
+    let step: Vec<usize> = per_class
+        .iter()
+        .map(|&n| (n * nt).div_ceil(k).max(1))
+        .collect();
     let mut seen = vec![0usize; nc + 3];
     let mut per_joint: Vec<Vec<Vote>> = (0..nj).map(|_| Vec::with_capacity(2 * k)).collect();
     for gy in 0..c.height {
@@ -81,7 +94,11 @@ pub fn cast_votes(forest: &Forest, c: &Classification, depth_mm: &[u16], camera:
             let (x, y) = (gx * c.stride, gy * c.stride);
             let d = depth_mm[(y * camera.width + x) as usize];
             let p = camera.back_project(x as f64, y as f64, d);
-            let zw = if params.depth_squared { p[2] * p[2] } else { 1.0 };
+            let zw = if params.depth_squared {
+                p[2] * p[2]
+            } else {
+                1.0
+            };
             for t in 0..c.n_trees {
                 let leaf = c.leaves[g * c.n_trees + t];
                 if leaf == u32::MAX {
@@ -90,7 +107,11 @@ pub fn cast_votes(forest: &Forest, c: &Classification, depth_mm: &[u16], camera:
                 for v in forest.trees[t].leaf_votes(leaf) {
                     let o = v.offset_mm;
                     per_joint[v.joint as usize].push(Vote {
-                        point: [p[0] + o[0] as f32 * 1e-3, p[1] + o[1] as f32 * 1e-3, p[2] + o[2] as f32 * 1e-3],
+                        point: [
+                            p[0] + o[0] as f32 * 1e-3,
+                            p[1] + o[1] as f32 * 1e-3,
+                            p[2] + o[2] as f32 * 1e-3,
+                        ],
                         weight: v.weight as f32 * zw,
                     });
                 }
@@ -111,12 +132,17 @@ pub fn cast_votes(forest: &Forest, c: &Classification, depth_mm: &[u16], camera:
 /// Merges votes that fall in the same small voxel (half the bandwidth) into their weighted
 /// centroid: the density mean-shift sees is the same to well under a centimetre, with far fewer points.
 fn bin_votes(votes: &[Vote], cell: f32) -> (Vec<[f32; 3]>, Vec<f32>) {
-    let mut bins: std::collections::HashMap<(i32, i32, i32), ([f64; 3], f64)> = std::collections::HashMap::new();
+    let mut bins: std::collections::HashMap<(i32, i32, i32), ([f64; 3], f64)> =
+        std::collections::HashMap::new();
     for v in votes {
         if !(v.weight > 0.0) || !v.point.iter().all(|c| c.is_finite()) {
             continue;
         }
-        let key = ((v.point[0] / cell).floor() as i32, (v.point[1] / cell).floor() as i32, (v.point[2] / cell).floor() as i32);
+        let key = (
+            (v.point[0] / cell).floor() as i32,
+            (v.point[1] / cell).floor() as i32,
+            (v.point[2] / cell).floor() as i32,
+        );
         let e = bins.entry(key).or_insert(([0.0; 3], 0.0));
         for i in 0..3 {
             e.0[i] += v.point[i] as f64 * v.weight as f64;
@@ -125,7 +151,10 @@ fn bin_votes(votes: &[Vote], cell: f32) -> (Vec<[f32; 3]>, Vec<f32>) {
     }
     let mut cells: Vec<((i32, i32, i32), ([f64; 3], f64))> = bins.into_iter().collect();
     cells.sort_by_key(|(k, _)| *k);
-    let points = cells.iter().map(|(_, (s, w))| [(s[0] / w) as f32, (s[1] / w) as f32, (s[2] / w) as f32]).collect();
+    let points = cells
+        .iter()
+        .map(|(_, (s, w))| [(s[0] / w) as f32, (s[1] / w) as f32, (s[2] / w) as f32])
+        .collect();
     let weights = cells.iter().map(|(_, (_, w))| *w as f32).collect();
     (points, weights)
 }
@@ -142,8 +171,17 @@ pub fn estimate_joints(votes: &Votes, params: &VoteParams) -> Vec<Option<JointEs
             }
             let mean = vs.iter().map(|v| v.weight).sum::<f32>() / vs.len() as f32;
             let (points, weights) = bin_votes(vs, params.bandwidth / 2.0);
-            let ms = MeanShiftParams { seed_min_weight: mean, ..MeanShiftParams::with_bandwidth(params.bandwidth) };
-            mean_shift(&points, Some(&weights), &ms).first().map(|m| JointEstimate { position: m.position, confidence: m.weight, support: m.count })
+            let ms = MeanShiftParams {
+                seed_min_weight: mean,
+                ..MeanShiftParams::with_bandwidth(params.bandwidth)
+            };
+            mean_shift(&points, Some(&weights), &ms)
+                .first()
+                .map(|m| JointEstimate {
+                    position: m.position,
+                    confidence: m.weight,
+                    support: m.count,
+                })
         })
         .collect()
 }

@@ -4,7 +4,9 @@ use armpose_forest::meanshift::{MeanShiftParams, mean_shift};
 use armpose_forest::model_file;
 use armpose_forest::train::gini;
 use armpose_forest::training_set::{Camera, PixelSample};
-use armpose_forest::{ClassTable, FeatureParams, ForestError, TrainParams, TrainingImage, TrainingSet, train_forest};
+use armpose_forest::{
+    ClassTable, FeatureParams, ForestError, TrainParams, TrainingImage, TrainingSet, train_forest,
+};
 
 #[test]
 fn gini_of_hand_made_histograms() {
@@ -29,7 +31,11 @@ fn mean_shift_finds_the_clusters_and_their_cardinality() {
     let modes = mean_shift(&pts, None, &p);
     assert_eq!(modes.len(), 2);
     assert_eq!(modes[0].count, 10);
-    assert!((modes[0].position[0] - 0.0045).abs() < 1e-3, "{:?}", modes[0]);
+    assert!(
+        (modes[0].position[0] - 0.0045).abs() < 1e-3,
+        "{:?}",
+        modes[0]
+    );
     assert_eq!(modes[1].count, 5);
     assert!((modes[1].position[0] - 1.0).abs() < 1e-3);
     // Heavier weights make the small cluster the strongest.
@@ -57,24 +63,51 @@ fn toy_set() -> TrainingSet {
                 if part {
                     depth[(y * w + x) as usize] = 1000;
                 }
-                samples.push(PixelSample { x: x as u16, y: y as u16, class: part as u8 });
+                samples.push(PixelSample {
+                    x: x as u16,
+                    y: y as u16,
+                    class: part as u8,
+                });
             }
         }
         // The joint sits 10 cm behind the part's centre, in the camera frame.
         let cx = (x0 + 8) as f64;
         let joint = [((cx - 32.0) / 50.0 * 1.1) as f32, 0.0, 1.1];
-        images.push(TrainingImage { depth_mm: depth, samples, joints: vec![Some(joint)] });
+        images.push(TrainingImage {
+            depth_mm: depth,
+            samples,
+            joints: vec![Some(joint)],
+        });
     }
     TrainingSet {
-        camera: Camera { width: w, height: h, fx: 50.0, fy: 50.0, cx: 32.0, cy: 24.0 },
-        classes: ClassTable { class_names: vec!["background".into(), "part".into()], joint_names: vec!["j".into()], votes_for: vec![vec![], vec![0]] },
+        camera: Camera {
+            width: w,
+            height: h,
+            fx: 50.0,
+            fy: 50.0,
+            cx: 32.0,
+            cy: 24.0,
+        },
+        classes: ClassTable {
+            class_names: vec!["background".into(), "part".into()],
+            joint_names: vec!["j".into()],
+            votes_for: vec![vec![], vec![0]],
+        },
         images,
         skipped: vec![],
     }
 }
 
 fn toy_params(trees: u32, depth: u32) -> TrainParams {
-    TrainParams { trees, max_depth: depth, min_samples_leaf: 5, candidates: 50, image_fraction: 1.0, max_vote_offset_m: 1.0, ..TrainParams::default() }
+    TrainParams {
+        trees,
+        max_depth: depth,
+        min_samples_leaf: 5,
+        candidates: 50,
+        image_fraction: 1.0,
+        max_vote_offset_m: 1.0,
+        ..TrainParams::default()
+    }
 }
 
 /// A 64 x 48 image split in two: a "part" at 1 m left of x = 32, background at 2 m right of it.
@@ -88,11 +121,19 @@ fn step_set() -> TrainingSet {
             if part {
                 depth[(y * w + x) as usize] = 1000;
             }
-            samples.push(PixelSample { x: x as u16, y: y as u16, class: part as u8 });
+            samples.push(PixelSample {
+                x: x as u16,
+                y: y as u16,
+                class: part as u8,
+            });
         }
     }
     let mut set = toy_set();
-    set.images = vec![TrainingImage { depth_mm: depth, samples, joints: vec![Some([0.0, 0.0, 1.1])] }];
+    set.images = vec![TrainingImage {
+        depth_mm: depth,
+        samples,
+        joints: vec![Some([0.0, 0.0, 1.1])],
+    }];
     set
 }
 
@@ -104,8 +145,15 @@ fn the_split_search_separates_a_depth_step_at_the_root() {
     // background pixel (phi = 1000 - 2000 = -1000 or 3000 - 2000 = 1000): a threshold of 2000
     // separates them exactly. The search must find such a feature among its 100 candidates.
     let set = step_set();
-    let f = FeatureParams { window_px: 40, normalize: false, d_max_mm: 3000 };
-    let params = TrainParams { candidates: 100, ..toy_params(1, 1) };
+    let f = FeatureParams {
+        window_px: 40,
+        normalize: false,
+        d_max_mm: 3000,
+    };
+    let params = TrainParams {
+        candidates: 100,
+        ..toy_params(1, 1)
+    };
     let forest = train_forest(&set, &params, &f, true, ("toy", "00"), &|_, _, _| {}).unwrap();
     let t = &forest.trees[0];
     assert_eq!(t.nodes.len(), 3, "a root split and two leaves");
@@ -115,10 +163,16 @@ fn the_split_search_separates_a_depth_step_at_the_root() {
         let h = &t.leaf_hist[l * 2..l * 2 + 2];
         assert_eq!(h[0].max(h[1]), 255, "leaf {l} is pure, histogram {h:?}");
     }
-    assert!(root.threshold > 1000 && root.threshold <= 2000, "threshold {}", root.threshold);
+    assert!(
+        root.threshold > 1000 && root.threshold <= 2000,
+        "threshold {}",
+        root.threshold
+    );
     // The part leaf votes for the joint: the mode of the offsets to (0, 0, 1.1) from the part's
     // points at z = 1.0; the background leaf never votes.
-    let part_leaf = (0..2u32).find(|&l| t.leaf_hist[l as usize * 2 + 1] == 255).unwrap();
+    let part_leaf = (0..2u32)
+        .find(|&l| t.leaf_hist[l as usize * 2 + 1] == 255)
+        .unwrap();
     let votes = t.leaf_votes(part_leaf);
     assert_eq!(votes.len(), 1);
     assert!((votes[0].offset_mm[2] - 100).abs() <= 2, "{:?}", votes[0]);
@@ -128,17 +182,55 @@ fn the_split_search_separates_a_depth_step_at_the_root() {
 #[test]
 fn training_is_deterministic_for_a_seed() {
     let set = toy_set();
-    let f = FeatureParams { window_px: 8, normalize: false, d_max_mm: 3000 };
-    let a = train_forest(&set, &toy_params(2, 6), &f, true, ("toy", "00"), &|_, _, _| {}).unwrap();
-    let b = rayon::ThreadPoolBuilder::new().num_threads(1).build().unwrap().install(|| train_forest(&set, &toy_params(2, 6), &f, true, ("toy", "00"), &|_, _, _| {}).unwrap());
+    let f = FeatureParams {
+        window_px: 8,
+        normalize: false,
+        d_max_mm: 3000,
+    };
+    let a = train_forest(
+        &set,
+        &toy_params(2, 6),
+        &f,
+        true,
+        ("toy", "00"),
+        &|_, _, _| {},
+    )
+    .unwrap();
+    let b = rayon::ThreadPoolBuilder::new()
+        .num_threads(1)
+        .build()
+        .unwrap()
+        .install(|| {
+            train_forest(
+                &set,
+                &toy_params(2, 6),
+                &f,
+                true,
+                ("toy", "00"),
+                &|_, _, _| {},
+            )
+            .unwrap()
+        });
     assert_eq!(a, b);
 }
 
 #[test]
 fn model_file_round_trip_and_every_bad_file() {
     let set = toy_set();
-    let f = FeatureParams { window_px: 8, normalize: false, d_max_mm: 3000 };
-    let forest = train_forest(&set, &toy_params(2, 4), &f, true, ("toy", "abcd"), &|_, _, _| {}).unwrap();
+    let f = FeatureParams {
+        window_px: 8,
+        normalize: false,
+        d_max_mm: 3000,
+    };
+    let forest = train_forest(
+        &set,
+        &toy_params(2, 4),
+        &f,
+        true,
+        ("toy", "abcd"),
+        &|_, _, _| {},
+    )
+    .unwrap();
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("toy.forest");
     model_file::save(&forest, &path).unwrap();
@@ -151,7 +243,9 @@ fn model_file_round_trip_and_every_bad_file() {
         std::fs::write(&p, b).unwrap();
         p
     };
-    let named = |e: &ForestError, p: &std::path::Path| assert!(e.to_string().contains(&p.display().to_string()), "{e}");
+    let named = |e: &ForestError, p: &std::path::Path| {
+        assert!(e.to_string().contains(&p.display().to_string()), "{e}")
+    };
 
     let p = write("cut.forest", &bytes[..bytes.len() - 10]);
     let e = model_file::load(&p).unwrap_err();
@@ -159,32 +253,62 @@ fn model_file_round_trip_and_every_bad_file() {
     named(&e, &p);
 
     let p = write("head.forest", &bytes[..20]);
-    assert!(matches!(model_file::load(&p).unwrap_err(), ForestError::Truncated { .. } | ForestError::Corrupt { .. }));
+    assert!(matches!(
+        model_file::load(&p).unwrap_err(),
+        ForestError::Truncated { .. } | ForestError::Corrupt { .. }
+    ));
 
     let mut flipped = bytes.clone();
     let last = flipped.len() - 3;
     flipped[last] ^= 0x40;
     let p = write("flip.forest", &flipped);
     let e = model_file::load(&p).unwrap_err();
-    assert!(matches!(e, ForestError::Corrupt { .. }) && e.to_string().contains("checksum"), "{e}");
+    assert!(
+        matches!(e, ForestError::Corrupt { .. }) && e.to_string().contains("checksum"),
+        "{e}"
+    );
 
     let p = write("png.forest", b"\x89PNG\r\n\x1a\n....");
-    assert!(matches!(model_file::load(&p).unwrap_err(), ForestError::NotAForest { .. }));
+    assert!(matches!(
+        model_file::load(&p).unwrap_err(),
+        ForestError::NotAForest { .. }
+    ));
 
     let mut v2 = bytes.clone();
     v2[8..12].copy_from_slice(&2u32.to_le_bytes());
     let p = write("v2.forest", &v2);
     let e = model_file::load(&p).unwrap_err();
-    assert!(matches!(e, ForestError::Version { found: 2, expected: 1, .. }), "{e}");
+    assert!(
+        matches!(
+            e,
+            ForestError::Version {
+                found: 2,
+                expected: 1,
+                ..
+            }
+        ),
+        "{e}"
+    );
 
     let mut extra = bytes.clone();
     extra.push(0);
-    assert!(matches!(model_file::load(&write("extra.forest", &extra)).unwrap_err(), ForestError::Corrupt { .. }));
+    assert!(matches!(
+        model_file::load(&write("extra.forest", &extra)).unwrap_err(),
+        ForestError::Corrupt { .. }
+    ));
 
     let e = model_file::load_for_robot(&path, "panda", "ffff").unwrap_err();
-    assert!(matches!(e, ForestError::WrongRobot { .. }) && e.to_string().contains("'toy'") && e.to_string().contains("'panda'"), "{e}");
+    assert!(
+        matches!(e, ForestError::WrongRobot { .. })
+            && e.to_string().contains("'toy'")
+            && e.to_string().contains("'panda'"),
+        "{e}"
+    );
 
-    assert!(matches!(model_file::load(&dir.path().join("missing.forest")).unwrap_err(), ForestError::Io { .. }));
+    assert!(matches!(
+        model_file::load(&dir.path().join("missing.forest")).unwrap_err(),
+        ForestError::Io { .. }
+    ));
 }
 
 #[test]
@@ -193,8 +317,20 @@ fn the_classifier_labels_the_toy_part_and_its_votes_find_the_joint() {
     use armpose_forest::vote::{VoteParams, cast_votes, estimate_joints};
     let set = toy_set();
     // Probes must reach beyond the part (16 x 24 px) to tell its inside from the background's.
-    let f = FeatureParams { window_px: 30, normalize: false, d_max_mm: 3000 };
-    let forest = train_forest(&set, &toy_params(3, 8), &f, true, ("toy", "00"), &|_, _, _| {}).unwrap();
+    let f = FeatureParams {
+        window_px: 30,
+        normalize: false,
+        d_max_mm: 3000,
+    };
+    let forest = train_forest(
+        &set,
+        &toy_params(3, 8),
+        &f,
+        true,
+        ("toy", "00"),
+        &|_, _, _| {},
+    )
+    .unwrap();
     let img = &set.images[2];
     let mut c = Classifier::new(forest, 64, 48, 1);
     let out = c.classify(&img.depth_mm).unwrap();
@@ -203,12 +339,25 @@ fn the_classifier_labels_the_toy_part_and_its_votes_find_the_joint() {
         let truth = if img.depth_mm[i] == 1000 { 3 } else { 1 };
         wrong += (l != truth) as usize;
     }
-    assert!(wrong * 50 < out.labels.len(), "{wrong} of {} pixels wrong", out.labels.len());
+    assert!(
+        wrong * 50 < out.labels.len(),
+        "{wrong} of {} pixels wrong",
+        out.labels.len()
+    );
     let params = VoteParams::default();
     let votes = cast_votes(&c.forest, &out, &img.depth_mm, &set.camera, &params);
     let est = estimate_joints(&votes, &params)[0].expect("an estimate");
     let t = img.joints[0].unwrap();
-    let err = ((est.position[0] - t[0]).powi(2) + (est.position[1] - t[1]).powi(2) + (est.position[2] - t[2]).powi(2)).sqrt();
-    assert!(err < 0.03, "joint error {err} m, estimate {est:?}, truth {t:?}");
-    assert!(c.classify(&[0u16; 10]).is_err(), "a frame of the wrong size is an error");
+    let err = ((est.position[0] - t[0]).powi(2)
+        + (est.position[1] - t[1]).powi(2)
+        + (est.position[2] - t[2]).powi(2))
+    .sqrt();
+    assert!(
+        err < 0.03,
+        "joint error {err} m, estimate {est:?}, truth {t:?}"
+    );
+    assert!(
+        c.classify(&[0u16; 10]).is_err(),
+        "a frame of the wrong size is an error"
+    );
 }

@@ -16,13 +16,27 @@ pub struct Intrinsics {
 impl Intrinsics {
     /// The Kinect / Asus Xtion depth camera of the paper: 640 x 480, f = 580 px, centred principal point.
     pub fn xtion() -> Self {
-        Intrinsics { width: 640, height: 480, fx: 580.0, fy: 580.0, cx: 320.0, cy: 240.0 }
+        Intrinsics {
+            width: 640,
+            height: 480,
+            fx: 580.0,
+            fy: 580.0,
+            cx: 320.0,
+            cy: 240.0,
+        }
     }
 
     /// The same camera at another resolution, focal length scaled with the width.
     pub fn xtion_scaled(width: u32, height: u32) -> Self {
         let s = width as f64 / 640.0;
-        Intrinsics { width, height, fx: 580.0 * s, fy: 580.0 * s, cx: width as f64 / 2.0, cy: height as f64 / 2.0 }
+        Intrinsics {
+            width,
+            height,
+            fx: 580.0 * s,
+            fy: 580.0 * s,
+            cx: width as f64 / 2.0,
+            cy: height as f64 / 2.0,
+        }
     }
 
     /// Number of pixels.
@@ -37,6 +51,9 @@ impl Intrinsics {
 
     /// The pixel coordinates of a camera-frame point in front of the camera.
     pub fn project(&self, p: [f64; 3]) -> [f64; 2] {
-        [self.fx * p[0] / p[2] + self.cx, self.fy * p[1] / p[2] + self.cy]
+        [
+            self.fx * p[0] / p[2] + self.cx,
+            self.fy * p[1] / p[2] + self.cy,
+        ]
     }
 }

@@ -21,12 +21,26 @@ impl DepthImage {
     /// An image with nothing in it.
     pub fn empty(width: u32, height: u32) -> Self {
         let n = width as usize * height as usize;
-        DepthImage { width, height, depth: vec![0.0; n], labels: vec![0; n] }
+        DepthImage {
+            width,
+            height,
+            depth: vec![0.0; n],
+            labels: vec![0; n],
+        }
     }
 
     /// Depth in millimetres for a 16-bit image (0 = no return; saturates at 65535 mm).
     pub fn depth_mm(&self) -> Vec<u16> {
-        self.depth.iter().map(|&z| if z > 0.0 { (z * 1000.0).round().min(65535.0) as u16 } else { 0 }).collect()
+        self.depth
+            .iter()
+            .map(|&z| {
+                if z > 0.0 {
+                    (z * 1000.0).round().min(65535.0) as u16
+                } else {
+                    0
+                }
+            })
+            .collect()
     }
 
     /// Depth at pixel (u, v).
@@ -67,11 +81,20 @@ pub struct Rasterizer {
 impl Rasterizer {
     /// A rasteriser for these intrinsics.
     pub fn new(intrinsics: Intrinsics) -> Self {
-        Rasterizer { intrinsics, near: 0.05, band_rows: 16 }
+        Rasterizer {
+            intrinsics,
+            near: 0.05,
+            band_rows: 16,
+        }
     }
 
     /// Renders the scene (body poses in the root frame) seen from `camera` (camera pose in the root frame).
-    pub fn render(&self, scene: &RenderScene, poses: &[Isometry3<f64>], camera: &Isometry3<f64>) -> DepthImage {
+    pub fn render(
+        &self,
+        scene: &RenderScene,
+        poses: &[Isometry3<f64>],
+        camera: &Isometry3<f64>,
+    ) -> DepthImage {
         let intr = self.intrinsics;
         let (w, h) = (intr.width, intr.height);
         let cam_inv = camera.inverse();
@@ -97,7 +120,11 @@ impl Rasterizer {
                     .collect();
                 let mut out = Vec::new();
                 for tri in &body.mesh.triangles {
-                    let p = [verts[tri[0] as usize], verts[tri[1] as usize], verts[tri[2] as usize]];
+                    let p = [
+                        verts[tri[0] as usize],
+                        verts[tri[1] as usize],
+                        verts[tri[2] as usize],
+                    ];
                     clip_and_setup(&p, near, &intr, w, h, body.label, &mut out);
                 }
                 out
@@ -130,13 +157,29 @@ impl Rasterizer {
                     raster_tri(&tris[ti as usize], row0, row1, w, zbuf, lbuf);
                 }
             });
-        let depth = inv_z.iter().map(|&iz| if iz > 0.0 { 1.0 / iz } else { 0.0 }).collect();
-        DepthImage { width: w, height: h, depth, labels }
+        let depth = inv_z
+            .iter()
+            .map(|&iz| if iz > 0.0 { 1.0 / iz } else { 0.0 })
+            .collect();
+        DepthImage {
+            width: w,
+            height: h,
+            depth,
+            labels,
+        }
     }
 }
 
 /// Clips a camera-frame triangle against the near plane and sets up what remains.
-fn clip_and_setup(p: &[[f64; 3]; 3], near: f64, intr: &Intrinsics, w: u32, h: u32, label: u8, out: &mut Vec<Tri>) {
+fn clip_and_setup(
+    p: &[[f64; 3]; 3],
+    near: f64,
+    intr: &Intrinsics,
+    w: u32,
+    h: u32,
+    label: u8,
+    out: &mut Vec<Tri>,
+) {
     let inside = [p[0][2] >= near, p[1][2] >= near, p[2][2] >= near];
     match inside.iter().filter(|&&b| b).count() {
         0 => {}
@@ -171,7 +214,11 @@ fn setup(p: &[[f64; 3]; 3], intr: &Intrinsics, w: u32, h: u32, label: u8, out: &
     let mut s = [[0f64; 3]; 3]; // x, y, 1/z
     for i in 0..3 {
         let iz = 1.0 / p[i][2];
-        s[i] = [intr.fx * p[i][0] * iz + intr.cx, intr.fy * p[i][1] * iz + intr.cy, iz];
+        s[i] = [
+            intr.fx * p[i][0] * iz + intr.cx,
+            intr.fy * p[i][1] * iz + intr.cy,
+            iz,
+        ];
     }
     let xmin = s[0][0].min(s[1][0]).min(s[2][0]);
     let xmax = s[0][0].max(s[1][0]).max(s[2][0]);
@@ -186,7 +233,8 @@ fn setup(p: &[[f64; 3]; 3], intr: &Intrinsics, w: u32, h: u32, label: u8, out: &
     if y0 > y1 || xmin.ceil() > xmax.floor() {
         return;
     }
-    let mut area = (s[1][0] - s[0][0]) * (s[2][1] - s[0][1]) - (s[2][0] - s[0][0]) * (s[1][1] - s[0][1]);
+    let mut area =
+        (s[1][0] - s[0][0]) * (s[2][1] - s[0][1]) - (s[2][0] - s[0][0]) * (s[1][1] - s[0][1]);
     if area.abs() < 1e-12 {
         return;
     }

@@ -25,15 +25,34 @@ impl RayBody {
         let y_up = Isometry3::rotation(nalgebra::Vector3::x() * std::f64::consts::FRAC_PI_2);
         let (shape, fix): (Box<dyn RayCast + Send + Sync>, _) = match shape {
             Shape::Box { size } => (
-                Box::new(Cuboid::new(Vector::new(size[0] as f32 / 2.0, size[1] as f32 / 2.0, size[2] as f32 / 2.0))),
+                Box::new(Cuboid::new(Vector::new(
+                    size[0] as f32 / 2.0,
+                    size[1] as f32 / 2.0,
+                    size[2] as f32 / 2.0,
+                ))),
                 Isometry3::identity(),
             ),
-            Shape::Cylinder { radius, length } => (Box::new(Cylinder::new(*length as f32 / 2.0, *radius as f32)), y_up),
-            Shape::Capsule { radius, length } => (Box::new(Capsule::new_y(*length as f32 / 2.0, *radius as f32)), y_up),
-            Shape::Sphere { radius } => (Box::new(Ball::new(*radius as f32)), Isometry3::identity()),
+            Shape::Cylinder { radius, length } => (
+                Box::new(Cylinder::new(*length as f32 / 2.0, *radius as f32)),
+                y_up,
+            ),
+            Shape::Capsule { radius, length } => (
+                Box::new(Capsule::new_y(*length as f32 / 2.0, *radius as f32)),
+                y_up,
+            ),
+            Shape::Sphere { radius } => {
+                (Box::new(Ball::new(*radius as f32)), Isometry3::identity())
+            }
             Shape::Mesh { mesh, .. } => {
-                let v = mesh.vertices.iter().map(|p| Vector::new(p[0], p[1], p[2])).collect();
-                (Box::new(TriMesh::new(v, mesh.triangles.clone()).ok()?), Isometry3::identity())
+                let v = mesh
+                    .vertices
+                    .iter()
+                    .map(|p| Vector::new(p[0], p[1], p[2]))
+                    .collect();
+                (
+                    Box::new(TriMesh::new(v, mesh.triangles.clone()).ok()?),
+                    Isometry3::identity(),
+                )
             }
         };
         Some(RayBody { shape, fix, label })
@@ -54,7 +73,11 @@ pub fn robot_bodies(robot: &Robot) -> Vec<(usize, Isometry3<f64>, RayBody)> {
 }
 
 /// Casts one ray per pixel against every body (poses in the root frame) from `camera`.
-pub fn render_reference(bodies: &[(&RayBody, Isometry3<f64>)], camera: &Isometry3<f64>, intr: &Intrinsics) -> DepthImage {
+pub fn render_reference(
+    bodies: &[(&RayBody, Isometry3<f64>)],
+    camera: &Isometry3<f64>,
+    intr: &Intrinsics,
+) -> DepthImage {
     let cam_inv = camera.inverse();
     // Each body's pose in the camera frame, in parry's convention.
     let poses: Vec<Pose> = bodies
@@ -63,7 +86,11 @@ pub fn render_reference(bodies: &[(&RayBody, Isometry3<f64>)], camera: &Isometry
             let t = cam_inv * pose * b.fix;
             let q = t.rotation;
             Pose::from_parts(
-                Vector::new(t.translation.x as f32, t.translation.y as f32, t.translation.z as f32),
+                Vector::new(
+                    t.translation.x as f32,
+                    t.translation.y as f32,
+                    t.translation.z as f32,
+                ),
                 parry3d::math::Rotation::from_xyzw(q.i as f32, q.j as f32, q.k as f32, q.w as f32),
             )
         })
@@ -71,24 +98,37 @@ pub fn render_reference(bodies: &[(&RayBody, Isometry3<f64>)], camera: &Isometry
     let (w, h) = (intr.width as usize, intr.height as usize);
     let mut depth = vec![0f32; w * h];
     let mut labels = vec![0u8; w * h];
-    depth.par_chunks_mut(w).zip(labels.par_chunks_mut(w)).enumerate().for_each(|(v, (drow, lrow))| {
-        for u in 0..w {
-            // Unnormalised direction with unit z: the time of impact is the depth z.
-            let dir = Vector::new(((u as f64 - intr.cx) / intr.fx) as f32, ((v as f64 - intr.cy) / intr.fy) as f32, 1.0);
-            let ray = Ray::new(Vector::ZERO, dir);
-            let mut best = f32::INFINITY;
-            for ((b, _), pose) in bodies.iter().zip(&poses) {
-                if let Some(t) = b.shape.cast_ray(pose, &ray, best, true) {
-                    if t < best {
-                        best = t;
-                        lrow[u] = b.label;
+    depth
+        .par_chunks_mut(w)
+        .zip(labels.par_chunks_mut(w))
+        .enumerate()
+        .for_each(|(v, (drow, lrow))| {
+            for u in 0..w {
+                // Unnormalised direction with unit z: the time of impact is the depth z.
+                let dir = Vector::new(
+                    ((u as f64 - intr.cx) / intr.fx) as f32,
+                    ((v as f64 - intr.cy) / intr.fy) as f32,
+                    1.0,
+                );
+                let ray = Ray::new(Vector::ZERO, dir);
+                let mut best = f32::INFINITY;
+                for ((b, _), pose) in bodies.iter().zip(&poses) {
+                    if let Some(t) = b.shape.cast_ray(pose, &ray, best, true) {
+                        if t < best {
+                            best = t;
+                            lrow[u] = b.label;
+                        }
                     }
                 }
+                if best.is_finite() {
+                    drow[u] = best;
+                }
             }
-            if best.is_finite() {
-                drow[u] = best;
-            }
-        }
-    });
-    DepthImage { width: intr.width, height: intr.height, depth, labels }
+        });
+    DepthImage {
+        width: intr.width,
+        height: intr.height,
+        depth,
+        labels,
+    }
 }

@@ -51,7 +51,12 @@ impl RenderScene {
     /// Adds static shapes (poses in the robot's root frame) as scene background.
     pub fn with_static(mut self, shapes: &[Visual]) -> Self {
         for v in shapes {
-            self.bodies.push(Body { mesh: shape_mesh(&v.shape), local: v.origin, owner: Owner::World, label: label::BACKGROUND });
+            self.bodies.push(Body {
+                mesh: shape_mesh(&v.shape),
+                local: v.origin,
+                owner: Owner::World,
+                label: label::BACKGROUND,
+            });
         }
         self
     }

@@ -59,9 +59,17 @@ impl SensorModel {
             baseline_m: 0.075,
             shadows: true,
             quantization_px: Some(0.125),
-            block_matching: Some(BlockMatching { window: 9, min_fraction: 2.0 / 3.0, dot_density: 0.15, consistency_px: 1.0 }),
+            block_matching: Some(BlockMatching {
+                window: 9,
+                min_fraction: 2.0 / 3.0,
+                dot_density: 0.15,
+                consistency_px: 1.0,
+            }),
             disparity_noise_px: 0.15,
-            perlin: Some(PerlinNoise { amplitude_m_at_1m: 0.002, scale_px: 24.0 }),
+            perlin: Some(PerlinNoise {
+                amplitude_m_at_1m: 0.002,
+                scale_px: 24.0,
+            }),
             range_m: Some((0.5, 3.0)),
         }
     }
@@ -104,7 +112,14 @@ impl SensorModel {
     /// Applies the model to an ideal rendering. `projector` is the depth rendered from the
     /// projector (camera pose moved by the baseline along x, [`Self::projector_intrinsics`]),
     /// needed when shadows are on. `seed` and `frame` select the noise.
-    pub fn apply(&self, img: &mut DepthImage, projector: Option<(&[f32], &Intrinsics)>, intr: &Intrinsics, seed: u64, frame: u64) {
+    pub fn apply(
+        &self,
+        img: &mut DepthImage,
+        projector: Option<(&[f32], &Intrinsics)>,
+        intr: &Intrinsics,
+        seed: u64,
+        frame: u64,
+    ) {
         let (w, h) = (img.width as usize, img.height as usize);
         if self.shadows {
             if let Some((pdepth, pintr)) = projector {
@@ -112,7 +127,9 @@ impl SensorModel {
             }
         }
         let fb = intr.fx * self.baseline_m.abs();
-        let needs_disparity = self.quantization_px.is_some() || self.block_matching.is_some() || self.disparity_noise_px > 0.0;
+        let needs_disparity = self.quantization_px.is_some()
+            || self.block_matching.is_some()
+            || self.disparity_noise_px > 0.0;
         if needs_disparity && fb > 0.0 {
             let q = self.quantization_px;
             let quant = |d: f64| match q {
@@ -120,39 +137,50 @@ impl SensorModel {
                 None => d,
             };
             // Depth to disparity, quantised.
-            let mut disp: Vec<f64> = img.depth.iter().map(|&z| if z > 0.0 { quant(fb / z as f64) } else { 0.0 }).collect();
+            let mut disp: Vec<f64> = img
+                .depth
+                .iter()
+                .map(|&z| if z > 0.0 { quant(fb / z as f64) } else { 0.0 })
+                .collect();
             if let Some(bm) = &self.block_matching {
                 disp = block_match(&disp, w, h, bm);
             }
             let sigma = self.disparity_noise_px;
-            img.depth.par_chunks_mut(w).zip(disp.par_chunks(w)).enumerate().for_each(|(v, (zrow, drow))| {
-                for (u, (z, &d)) in zrow.iter_mut().zip(drow).enumerate() {
-                    if d <= 0.0 {
-                        *z = 0.0;
-                        continue;
+            img.depth
+                .par_chunks_mut(w)
+                .zip(disp.par_chunks(w))
+                .enumerate()
+                .for_each(|(v, (zrow, drow))| {
+                    for (u, (z, &d)) in zrow.iter_mut().zip(drow).enumerate() {
+                        if d <= 0.0 {
+                            *z = 0.0;
+                            continue;
+                        }
+                        let mut d = d;
+                        if sigma > 0.0 {
+                            d += sigma * gaussian(seed, frame, (v * w + u) as u64);
+                        }
+                        let d = quant(d);
+                        *z = if d > 0.0 { (fb / d) as f32 } else { 0.0 };
                     }
-                    let mut d = d;
-                    if sigma > 0.0 {
-                        d += sigma * gaussian(seed, frame, (v * w + u) as u64);
-                    }
-                    let d = quant(d);
-                    *z = if d > 0.0 { (fb / d) as f32 } else { 0.0 };
-                }
-            });
+                });
         }
         if let Some(p) = &self.perlin {
             use noise::NoiseFn;
             let perlin = noise::Perlin::new(hash3(seed, frame, 0x9e11) as u32);
             let inv = 1.0 / p.scale_px.max(1e-6);
-            img.depth.par_chunks_mut(w).enumerate().for_each(|(v, zrow)| {
-                for (u, z) in zrow.iter_mut().enumerate() {
-                    if *z > 0.0 {
-                        let n = perlin.get([u as f64 * inv, v as f64 * inv]);
-                        let zz = *z as f64;
-                        *z = (zz + p.amplitude_m_at_1m * zz * zz * n) as f32;
+            img.depth
+                .par_chunks_mut(w)
+                .enumerate()
+                .for_each(|(v, zrow)| {
+                    for (u, z) in zrow.iter_mut().enumerate() {
+                        if *z > 0.0 {
+                            let n = perlin.get([u as f64 * inv, v as f64 * inv]);
+                            let zz = *z as f64;
+                            *z = (zz + p.amplitude_m_at_1m * zz * zz * n) as f32;
+                        }
                     }
-                }
-            });
+                });
         }
         if let Some((near, far)) = self.range_m {
             for z in img.depth.iter_mut() {
@@ -171,33 +199,42 @@ impl SensorModel {
 
     /// Removes the points that the projector does not see: a point is lit when the projector's
     /// nearest surface along its ray is the point itself (within 2 % of the depth).
-    fn cast_shadows(&self, img: &mut DepthImage, pdepth: &[f32], pintr: &Intrinsics, intr: &Intrinsics) {
+    fn cast_shadows(
+        &self,
+        img: &mut DepthImage,
+        pdepth: &[f32],
+        pintr: &Intrinsics,
+        intr: &Intrinsics,
+    ) {
         let (w, pw) = (img.width as usize, pintr.width as usize);
         let fb = intr.fx * self.baseline_m;
         let shift = pintr.cx - intr.cx;
-        img.depth.par_chunks_mut(w).enumerate().for_each(|(v, zrow)| {
-            let prow = &pdepth[v * pw..(v + 1) * pw];
-            for (u, z) in zrow.iter_mut().enumerate() {
-                if *z <= 0.0 {
-                    continue;
-                }
-                let zf = *z as f64;
-                // The projector sits at +baseline along x: the point moves left by f b / z.
-                let up = u as f64 - fb / zf + shift;
-                let (a, b) = (up.floor(), up.ceil());
-                let tol = 0.02 * zf;
-                let lit_at = |c: f64| {
-                    if c < 0.0 || c >= pw as f64 {
-                        return false;
+        img.depth
+            .par_chunks_mut(w)
+            .enumerate()
+            .for_each(|(v, zrow)| {
+                let prow = &pdepth[v * pw..(v + 1) * pw];
+                for (u, z) in zrow.iter_mut().enumerate() {
+                    if *z <= 0.0 {
+                        continue;
                     }
-                    let pd = prow[c as usize] as f64;
-                    pd <= 0.0 || pd >= zf - tol
-                };
-                if !(lit_at(a) || lit_at(b)) {
-                    *z = 0.0;
+                    let zf = *z as f64;
+                    // The projector sits at +baseline along x: the point moves left by f b / z.
+                    let up = u as f64 - fb / zf + shift;
+                    let (a, b) = (up.floor(), up.ceil());
+                    let tol = 0.02 * zf;
+                    let lit_at = |c: f64| {
+                        if c < 0.0 || c >= pw as f64 {
+                            return false;
+                        }
+                        let pd = prow[c as usize] as f64;
+                        pd <= 0.0 || pd >= zf - tol
+                    };
+                    if !(lit_at(a) || lit_at(b)) {
+                        *z = 0.0;
+                    }
                 }
-            }
-        });
+            });
     }
 }
 
@@ -210,7 +247,14 @@ fn is_dot(u: usize, v: usize, density: f64) -> bool {
 fn block_match(disp: &[f64], w: usize, h: usize, bm: &BlockMatching) -> Vec<f64> {
     let r = (bm.window / 2) as isize;
     // Dot columns per row, and per row a prefix count for fast window look-ups.
-    let dots: Vec<Vec<u32>> = (0..h).map(|v| (0..w).filter(|&u| is_dot(u, v, bm.dot_density)).map(|u| u as u32).collect()).collect();
+    let dots: Vec<Vec<u32>> = (0..h)
+        .map(|v| {
+            (0..w)
+                .filter(|&u| is_dot(u, v, bm.dot_density))
+                .map(|u| u as u32)
+                .collect()
+        })
+        .collect();
     let mut out = vec![0f64; w * h];
     out.par_chunks_mut(w).enumerate().for_each(|(v, orow)| {
         for (u, o) in orow.iter_mut().enumerate() {

@@ -23,26 +23,47 @@ pub fn shape_mesh(shape: &Shape) -> Arc<TriMesh> {
     let from_parry = |(v, i): (Vec<parry3d::math::Vector>, Vec<[u32; 3]>), y_to_z: bool| {
         let vertices = v
             .iter()
-            .map(|p| if y_to_z { [p.x, -p.z, p.y] } else { [p.x, p.y, p.z] })
+            .map(|p| {
+                if y_to_z {
+                    [p.x, -p.z, p.y]
+                } else {
+                    [p.x, p.y, p.z]
+                }
+            })
             .collect();
-        Arc::new(TriMesh { vertices, triangles: i })
+        Arc::new(TriMesh {
+            vertices,
+            triangles: i,
+        })
     };
     match shape {
         Shape::Mesh { mesh, .. } => mesh.clone(),
         Shape::Box { size } => from_parry(
-            Cuboid::new(parry3d::math::Vector::new(size[0] as f32 / 2.0, size[1] as f32 / 2.0, size[2] as f32 / 2.0)).to_trimesh(),
+            Cuboid::new(parry3d::math::Vector::new(
+                size[0] as f32 / 2.0,
+                size[1] as f32 / 2.0,
+                size[2] as f32 / 2.0,
+            ))
+            .to_trimesh(),
             false,
         ),
-        Shape::Cylinder { radius, length } => {
-            from_parry(Cylinder::new(*length as f32 / 2.0, *radius as f32).to_trimesh(segments(*radius)), true)
-        }
+        Shape::Cylinder { radius, length } => from_parry(
+            Cylinder::new(*length as f32 / 2.0, *radius as f32).to_trimesh(segments(*radius)),
+            true,
+        ),
         Shape::Sphere { radius } => {
             let n = segments(*radius);
-            from_parry(Ball::new(*radius as f32).to_trimesh(n, n.div_ceil(2)), false)
+            from_parry(
+                Ball::new(*radius as f32).to_trimesh(n, n.div_ceil(2)),
+                false,
+            )
         }
         Shape::Capsule { radius, length } => {
             let n = segments(*radius);
-            from_parry(Capsule::new_y(*length as f32 / 2.0, *radius as f32).to_trimesh(n, n.div_ceil(2)), true)
+            from_parry(
+                Capsule::new_y(*length as f32 / 2.0, *radius as f32).to_trimesh(n, n.div_ceil(2)),
+                true,
+            )
         }
     }
 }

@@ -63,10 +63,16 @@ fn box_and_cylinder_render_their_analytic_depth_and_exact_labels() {
     let part_label = robot.parts.link_label(robot.link("body").unwrap());
     assert!(part_label >= label::FIRST_PART);
 
-    let truth: Vec<Option<f64>> =
-        (0..intr.height).flat_map(|v| (0..intr.width).map(move |u| (u, v))).map(|(u, v)| analytic_depth(&intr, u, v)).collect();
+    let truth: Vec<Option<f64>> = (0..intr.height)
+        .flat_map(|v| (0..intr.width).map(move |u| (u, v)))
+        .map(|(u, v)| analytic_depth(&intr, u, v))
+        .collect();
     let hit = |u: i64, v: i64| -> bool {
-        u >= 0 && v >= 0 && u < intr.width as i64 && v < intr.height as i64 && truth[(v * intr.width as i64 + u) as usize].is_some()
+        u >= 0
+            && v >= 0
+            && u < intr.width as i64
+            && v < intr.height as i64
+            && truth[(v * intr.width as i64 + u) as usize].is_some()
     };
     let (mut compared, mut worst, mut boundary_mismatch) = (0, 0f64, 0);
     for v in 0..intr.height as i64 {
@@ -74,8 +80,13 @@ fn box_and_cylinder_render_their_analytic_depth_and_exact_labels() {
             let i = (v * intr.width as i64 + u) as usize;
             let rendered = img.depth[i] > 0.0;
             // The label image marks exactly the robot's pixels.
-            assert_eq!(img.labels[i] == part_label, rendered, "label and depth disagree at ({u}, {v})");
-            let on_boundary = (-1..=1).any(|dv| (-1..=1).any(|du| hit(u + du, v + dv) != hit(u, v)));
+            assert_eq!(
+                img.labels[i] == part_label,
+                rendered,
+                "label and depth disagree at ({u}, {v})"
+            );
+            let on_boundary =
+                (-1..=1).any(|dv| (-1..=1).any(|du| hit(u + du, v + dv) != hit(u, v)));
             match (truth[i], rendered) {
                 (Some(z), true) => {
                     compared += 1;
@@ -83,7 +94,11 @@ fn box_and_cylinder_render_their_analytic_depth_and_exact_labels() {
                 }
                 (None, false) => {}
                 _ => {
-                    assert!(on_boundary, "pixel ({u}, {v}) is {} but the analytic silhouette says otherwise", if rendered { "hit" } else { "empty" });
+                    assert!(
+                        on_boundary,
+                        "pixel ({u}, {v}) is {} but the analytic silhouette says otherwise",
+                        if rendered { "hit" } else { "empty" }
+                    );
                     boundary_mismatch += 1;
                 }
             }
@@ -91,12 +106,20 @@ fn box_and_cylinder_render_their_analytic_depth_and_exact_labels() {
     }
     assert!(compared > 20_000, "only {compared} pixels compared");
     assert!(worst < 1e-3, "worst depth error {worst} m");
-    assert!(boundary_mismatch < compared / 100, "{boundary_mismatch} silhouette pixels differ");
+    assert!(
+        boundary_mismatch < compared / 100,
+        "{boundary_mismatch} silhouette pixels differ"
+    );
 }
 
 fn panda() -> Robot {
-    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/robots/franka_panda/panda.urdf");
-    assert!(path.is_file(), "the third-party Panda is expected at {} (shared/robots)", path.display());
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../../shared/robots/franka_panda/panda.urdf");
+    assert!(
+        path.is_file(),
+        "the third-party Panda is expected at {} (shared/robots)",
+        path.display()
+    );
     Robot::load(&path).unwrap()
 }
 
@@ -107,12 +130,19 @@ fn panda_rasterised_matches_the_parry_reference_ray_caster() {
     let mut q = JointConfig::mid_range(&robot);
     q.0[3] = -1.6; // bend the elbow
     let fk = robot.forward(&q).unwrap();
-    let camera = look_at(Point3::new(1.4, 0.6, 0.9), Point3::new(0.0, 0.0, 0.45), Vector3::z());
+    let camera = look_at(
+        Point3::new(1.4, 0.6, 0.9),
+        Point3::new(0.0, 0.0, 0.45),
+        Vector3::z(),
+    );
 
     let scene = RenderScene::robot(&robot);
     let raster = Rasterizer::new(intr).render(&scene, &scene.world_poses(&fk), &camera);
     let ray_bodies = robot_bodies(&robot);
-    let placed: Vec<(&RayBody, Isometry3<f64>)> = ray_bodies.iter().map(|(l, local, b)| (b, fk.links[*l] * local)).collect();
+    let placed: Vec<(&RayBody, Isometry3<f64>)> = ray_bodies
+        .iter()
+        .map(|(l, local, b)| (b, fk.links[*l] * local))
+        .collect();
     let reference = render_reference(&placed, &camera, &intr);
 
     let robot_px = reference.depth.iter().filter(|&&z| z > 0.0).count();
@@ -133,9 +163,18 @@ fn panda_rasterised_matches_the_parry_reference_ray_caster() {
             }
         }
     }
-    assert!(mask_diff * 50 < robot_px, "{mask_diff} of {robot_px} silhouette pixels differ");
-    assert!(close * 100 >= both * 99, "{close} of {both} depths within 2 mm");
-    assert!(label_same * 100 >= both * 99, "{label_same} of {both} labels agree");
+    assert!(
+        mask_diff * 50 < robot_px,
+        "{mask_diff} of {robot_px} silhouette pixels differ"
+    );
+    assert!(
+        close * 100 >= both * 99,
+        "{close} of {both} depths within 2 mm"
+    );
+    assert!(
+        label_same * 100 >= both * 99,
+        "{label_same} of {both} labels agree"
+    );
 }
 
 /// A static scene of one shape in front of an identity camera.
@@ -144,7 +183,12 @@ fn static_scene(shapes: Vec<Visual>) -> RenderScene {
 }
 
 fn wall(z: f64) -> Visual {
-    Visual { origin: pose_from_xyz_rpy([0.0, 0.0, z + 0.05], [0.0; 3]), shape: Shape::Box { size: [20.0, 20.0, 0.1] } }
+    Visual {
+        origin: pose_from_xyz_rpy([0.0, 0.0, z + 0.05], [0.0; 3]),
+        shape: Shape::Box {
+            size: [20.0, 20.0, 0.1],
+        },
+    }
 }
 
 #[test]
@@ -153,25 +197,44 @@ fn quantised_depth_steps_grow_with_z_squared() {
     // through (0, 0.09, 1.5), so z = 0.5686 / (0.9467 y/z + 0.3222): 0.8 m at the bottom row, 2.5 m at v = 182.
     let plane = Visual {
         origin: pose_from_xyz_rpy([0.0, 0.09, 1.5], [-1.243, 0.0, 0.0]),
-        shape: Shape::Box { size: [8.0, 8.0, 0.01] },
+        shape: Shape::Box {
+            size: [8.0, 8.0, 0.01],
+        },
     };
     let scene = static_scene(vec![plane]);
     let intr = Intrinsics::xtion();
     let mut sensor = SensorModel::ideal();
     sensor.quantization_px = Some(0.125);
     let cam = DepthCamera::new(intr, sensor.clone());
-    let img = cam.capture(&scene, &scene.static_poses().unwrap(), &Isometry3::identity(), 1, 0);
+    let img = cam.capture(
+        &scene,
+        &scene.static_poses().unwrap(),
+        &Isometry3::identity(),
+        1,
+        0,
+    );
     let mut values: Vec<f32> = img.depth.iter().copied().filter(|&z| z > 0.0).collect();
     values.sort_by(f32::total_cmp);
     values.dedup();
     let fb = intr.fx * sensor.baseline_m;
     for z0 in [1.0f64, 2.0] {
         // Mean gap between consecutive distinct depths near z0.
-        let near: Vec<f64> = values.iter().map(|&z| z as f64).filter(|z| (z - z0).abs() < 0.05 * z0).collect();
-        assert!(near.len() > 5, "too few depth levels near {z0} m: {}", near.len());
+        let near: Vec<f64> = values
+            .iter()
+            .map(|&z| z as f64)
+            .filter(|z| (z - z0).abs() < 0.05 * z0)
+            .collect();
+        assert!(
+            near.len() > 5,
+            "too few depth levels near {z0} m: {}",
+            near.len()
+        );
         let step = (near[near.len() - 1] - near[0]) / (near.len() - 1) as f64;
         let predicted = z0 * z0 * 0.125 / fb;
-        assert!((step / predicted - 1.0).abs() < 0.1, "step at {z0} m is {step}, 1/8 px predicts {predicted}");
+        assert!(
+            (step / predicted - 1.0).abs() < 0.1,
+            "step at {z0} m is {step}, 1/8 px predicts {predicted}"
+        );
     }
 }
 
@@ -179,12 +242,23 @@ fn quantised_depth_steps_grow_with_z_squared() {
 fn projector_shadows_fall_on_the_baseline_side() {
     // A box at 1 m in front of a wall at 2 m; the projector sits at +x (right) of the camera,
     // so the shadow on the wall shows on the box's left (-u) side only.
-    let block = Visual { origin: pose_from_xyz_rpy([0.0, 0.0, 1.05], [0.0; 3]), shape: Shape::Box { size: [0.3, 0.3, 0.1] } };
+    let block = Visual {
+        origin: pose_from_xyz_rpy([0.0, 0.0, 1.05], [0.0; 3]),
+        shape: Shape::Box {
+            size: [0.3, 0.3, 0.1],
+        },
+    };
     let scene = static_scene(vec![block, wall(2.0)]);
     let intr = Intrinsics::xtion();
     let mut sensor = SensorModel::ideal();
     sensor.shadows = true;
-    let img = DepthCamera::new(intr, sensor.clone()).capture(&scene, &scene.static_poses().unwrap(), &Isometry3::identity(), 1, 0);
+    let img = DepthCamera::new(intr, sensor.clone()).capture(
+        &scene,
+        &scene.static_poses().unwrap(),
+        &Isometry3::identity(),
+        1,
+        0,
+    );
     let row = intr.cy as u32;
     // Box edges in the image: u = cx +- f * 0.15 / 1.0 = 320 +- 87.
     let (left_edge, right_edge) = (320 - 87, 320 + 87);
@@ -192,7 +266,10 @@ fn projector_shadows_fall_on_the_baseline_side() {
     // Shadow width on the wall: f b (1/z_box - 1/z_wall) = 580 * 0.075 * 0.5 = 21.75 px.
     let left = invalid(left_edge - 40..left_edge);
     let right = invalid(right_edge + 1..right_edge + 41);
-    assert!((18..=25).contains(&left), "{left} shadowed pixels left of the box, expected about 22");
+    assert!(
+        (18..=25).contains(&left),
+        "{left} shadowed pixels left of the box, expected about 22"
+    );
     assert_eq!(right, 0, "no shadow expected right of the box");
     assert_eq!(img.label_at(left_edge - 5, row), label::NO_RETURN);
     assert!(img.at(intr.cx as u32, row) > 0.0, "the box itself is lit");
@@ -206,9 +283,18 @@ fn ideal_sensor_returns_the_exact_rendered_depth() {
     let fk = robot.forward(&JointConfig::zeros(&robot)).unwrap();
     let poses = scene.world_poses(&fk);
     let exact = Rasterizer::new(intr).render(&scene, &poses, &Isometry3::identity());
-    let ideal = DepthCamera::new(intr, SensorModel::ideal()).capture(&scene, &poses, &Isometry3::identity(), 7, 3);
+    let ideal = DepthCamera::new(intr, SensorModel::ideal()).capture(
+        &scene,
+        &poses,
+        &Isometry3::identity(),
+        7,
+        3,
+    );
     assert_eq!(exact, ideal);
-    assert!(exact.depth.iter().all(|&z| z > 0.0), "the wall fills the view");
+    assert!(
+        exact.depth.iter().all(|&z| z > 0.0),
+        "the wall fills the view"
+    );
 }
 
 #[test]
@@ -220,7 +306,10 @@ fn kinect_model_is_deterministic_across_thread_counts_and_seeds_matter() {
     let poses = scene.world_poses(&fk);
     let cam = DepthCamera::new(intr, SensorModel::kinect());
     let run = |threads: usize, seed: u64| -> DepthImage {
-        let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
         pool.install(|| cam.capture(&scene, &poses, &Isometry3::identity(), seed, 5))
     };
     let one = run(1, 42);
@@ -229,7 +318,12 @@ fn kinect_model_is_deterministic_across_thread_counts_and_seeds_matter() {
     // The model keeps most of the scene and marks what it drops as no return.
     let valid = one.depth.iter().filter(|&&z| z > 0.0).count();
     assert!(valid > intr.pixels() * 8 / 10, "only {valid} valid pixels");
-    assert!(one.depth.iter().zip(&one.labels).all(|(&z, &l)| (z == 0.0) == (l == label::NO_RETURN)));
+    assert!(
+        one.depth
+            .iter()
+            .zip(&one.labels)
+            .all(|(&z, &l)| (z == 0.0) == (l == label::NO_RETURN))
+    );
     // Noise is small: the wall stays within 3 cm of 2.8 m in the image centre.
     let z = one.at(100, 400);
     assert!((z - 2.8).abs() < 0.03, "wall at {z}");

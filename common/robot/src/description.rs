@@ -116,9 +116,16 @@ pub struct SynthHints {
 /// Loads a robot from a `.urdf`, an `armpose.toml` description, or a directory with either.
 pub(crate) fn load_robot(path: &Path) -> Result<Robot, RobotError> {
     let (urdf_path, desc, desc_path) = locate(path)?;
-    let base = desc_path.as_ref().and_then(|p| p.parent()).unwrap_or(Path::new(".")).to_path_buf();
-    let packages: HashMap<String, PathBuf> =
-        desc.packages.iter().map(|(k, v)| (k.clone(), base.join(v))).collect();
+    let base = desc_path
+        .as_ref()
+        .and_then(|p| p.parent())
+        .unwrap_or(Path::new("."))
+        .to_path_buf();
+    let packages: HashMap<String, PathBuf> = desc
+        .packages
+        .iter()
+        .map(|(k, v)| (k.clone(), base.join(v)))
+        .collect();
     let mut robot = crate::urdf::load_urdf(&urdf_path, &packages)?;
     let where_ = desc_path.clone().unwrap_or_else(|| urdf_path.clone());
     apply(&mut robot, &desc, &where_)?;
@@ -128,24 +135,53 @@ pub(crate) fn load_robot(path: &Path) -> Result<Robot, RobotError> {
 
 /// Loads a robot from URDF and description text (for models compiled into a binary). `source`
 /// names the files in errors: `source/<urdf>` and `source/armpose.toml`.
-pub(crate) fn load_robot_from_text(source: &str, urdf_text: &str, description: Option<&str>) -> Result<Robot, RobotError> {
+pub(crate) fn load_robot_from_text(
+    source: &str,
+    urdf_text: &str,
+    description: Option<&str>,
+) -> Result<Robot, RobotError> {
     let base = Path::new(source);
     let desc_path = base.join("armpose.toml");
     let desc: Description = match description {
-        Some(text) => toml::from_str(text).map_err(|e| RobotError::Description { path: desc_path.clone(), message: e.to_string() })?,
+        Some(text) => toml::from_str(text).map_err(|e| RobotError::Description {
+            path: desc_path.clone(),
+            message: e.to_string(),
+        })?,
         None => Description::default(),
     };
-    let urdf_path = base.join(if desc.urdf.as_os_str().is_empty() { Path::new("robot.urdf") } else { desc.urdf.as_path() });
-    let packages: HashMap<String, PathBuf> = desc.packages.iter().map(|(k, v)| (k.clone(), base.join(v))).collect();
+    let urdf_path = base.join(if desc.urdf.as_os_str().is_empty() {
+        Path::new("robot.urdf")
+    } else {
+        desc.urdf.as_path()
+    });
+    let packages: HashMap<String, PathBuf> = desc
+        .packages
+        .iter()
+        .map(|(k, v)| (k.clone(), base.join(v)))
+        .collect();
     let mut robot = crate::urdf::parse_urdf(&urdf_path, urdf_text, &packages)?;
-    apply(&mut robot, &desc, if description.is_some() { &desc_path } else { &urdf_path })?;
+    apply(
+        &mut robot,
+        &desc,
+        if description.is_some() {
+            &desc_path
+        } else {
+            &urdf_path
+        },
+    )?;
     robot.synth_hints = desc.synth.clone();
     Ok(robot)
 }
 
 fn read_description(path: &Path) -> Result<Description, RobotError> {
-    let text = std::fs::read_to_string(path).map_err(|source| RobotError::Io { path: path.to_path_buf(), source })?;
-    toml::from_str(&text).map_err(|e| RobotError::Description { path: path.to_path_buf(), message: e.to_string() })
+    let text = std::fs::read_to_string(path).map_err(|source| RobotError::Io {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    toml::from_str(&text).map_err(|e| RobotError::Description {
+        path: path.to_path_buf(),
+        message: e.to_string(),
+    })
 }
 
 /// Finds the URDF and its description for a user-given path.
@@ -160,14 +196,23 @@ fn locate(path: &Path) -> Result<(PathBuf, Description, Option<PathBuf>), RobotE
             return locate(&desc);
         }
         let urdfs: Vec<PathBuf> = std::fs::read_dir(path)
-            .map_err(|source| RobotError::Io { path: path.to_path_buf(), source })?
+            .map_err(|source| RobotError::Io {
+                path: path.to_path_buf(),
+                source,
+            })?
             .filter_map(|e| e.ok().map(|e| e.path()))
             .filter(|p| p.extension().is_some_and(|e| e == "urdf"))
             .collect();
         return match urdfs.as_slice() {
             [one] => locate(one),
-            [] => Err(io_err(path, "no armpose.toml and no .urdf file in this directory")),
-            _ => Err(io_err(path, "several .urdf files and no armpose.toml naming one")),
+            [] => Err(io_err(
+                path,
+                "no armpose.toml and no .urdf file in this directory",
+            )),
+            _ => Err(io_err(
+                path,
+                "several .urdf files and no armpose.toml naming one",
+            )),
         };
     }
     if !path.exists() {
@@ -195,9 +240,20 @@ fn locate(path: &Path) -> Result<(PathBuf, Description, Option<PathBuf>), RobotE
 
 /// Builds the part table from the description (or the defaults) and checks every name in it.
 fn apply(robot: &mut Robot, desc: &Description, path: &Path) -> Result<(), RobotError> {
-    let err = |message: String| RobotError::Description { path: path.to_path_buf(), message };
-    let link_id = |name: &str| robot.link(name).ok_or_else(|| err(format!("unknown link '{name}'")));
-    let joint_id = |name: &str| robot.joint(name).ok_or_else(|| err(format!("unknown joint '{name}'")));
+    let err = |message: String| RobotError::Description {
+        path: path.to_path_buf(),
+        message,
+    };
+    let link_id = |name: &str| {
+        robot
+            .link(name)
+            .ok_or_else(|| err(format!("unknown link '{name}'")))
+    };
+    let joint_id = |name: &str| {
+        robot
+            .joint(name)
+            .ok_or_else(|| err(format!("unknown joint '{name}'")))
+    };
 
     let n_links = robot.links.len();
     let mut link_part = vec![None; n_links];
@@ -228,7 +284,10 @@ fn apply(robot: &mut Robot, desc: &Description, path: &Path) -> Result<(), Robot
                 let id = link_id(l)?;
                 if let Some(other) = link_part[id] {
                     let other: usize = other;
-                    return Err(err(format!("link '{l}' is in parts '{}' and '{}'", parts[other].0, spec.name)));
+                    return Err(err(format!(
+                        "link '{l}' is in parts '{}' and '{}'",
+                        parts[other].0, spec.name
+                    )));
                 }
                 link_part[id] = Some(parts.len());
                 links.push(id);
@@ -237,7 +296,11 @@ fn apply(robot: &mut Robot, desc: &Description, path: &Path) -> Result<(), Robot
         }
     }
     if parts.len() > label::MAX_PARTS {
-        return Err(err(format!("{} parts, at most {} fit in a label image", parts.len(), label::MAX_PARTS)));
+        return Err(err(format!(
+            "{} parts, at most {} fit in a label image",
+            parts.len(),
+            label::MAX_PARTS
+        )));
     }
 
     let joint_part: Vec<Option<usize>> = robot.joints.iter().map(|j| link_part[j.child]).collect();
@@ -246,7 +309,11 @@ fn apply(robot: &mut Robot, desc: &Description, path: &Path) -> Result<(), Robot
         excluded.push(joint_id(name)?);
     }
     let estimated: Vec<JointId> = (0..robot.joints.len())
-        .filter(|&j| robot.joints[j].kind != JointKind::Fixed && !excluded.contains(&j) && joint_part[j].is_some())
+        .filter(|&j| {
+            robot.joints[j].kind != JointKind::Fixed
+                && !excluded.contains(&j)
+                && joint_part[j].is_some()
+        })
         .collect();
 
     // Neighbouring parts: a joint joins a link of one part to a link of another.
@@ -268,7 +335,9 @@ fn apply(robot: &mut Robot, desc: &Description, path: &Path) -> Result<(), Robot
                 for n in names {
                     let j = joint_id(n)?;
                     if !estimated.contains(&j) {
-                        return Err(err(format!("part '{name}' votes for joint '{n}', which is not estimated")));
+                        return Err(err(format!(
+                            "part '{name}' votes for joint '{n}', which is not estimated"
+                        )));
                     }
                     v.push(j);
                 }
@@ -281,7 +350,11 @@ fn apply(robot: &mut Robot, desc: &Description, path: &Path) -> Result<(), Robot
                 .filter(|&j| joint_part[j].is_some_and(|q| q == p || neighbours[p].contains(&q)))
                 .collect(),
         };
-        table_parts.push(crate::description::Part { name, links, votes_for });
+        table_parts.push(crate::description::Part {
+            name,
+            links,
+            votes_for,
+        });
     }
 
     let mut roles = BTreeMap::new();
@@ -290,7 +363,9 @@ fn apply(robot: &mut Robot, desc: &Description, path: &Path) -> Result<(), Robot
         for n in names {
             let j = joint_id(n)?;
             if !estimated.contains(&j) {
-                return Err(err(format!("role '{role}' names joint '{n}', which is not estimated")));
+                return Err(err(format!(
+                    "role '{role}' names joint '{n}', which is not estimated"
+                )));
             }
             ids.push(j);
         }
@@ -309,6 +384,12 @@ fn apply(robot: &mut Robot, desc: &Description, path: &Path) -> Result<(), Robot
         }
     }
     robot.camera_link = camera_link;
-    robot.parts = PartTable { parts: table_parts, link_part, estimated, joint_part, roles };
+    robot.parts = PartTable {
+        parts: table_parts,
+        link_part,
+        estimated,
+        joint_part,
+        roles,
+    };
     Ok(())
 }

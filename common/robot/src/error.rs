@@ -6,33 +6,81 @@ use std::path::PathBuf;
 #[derive(Debug, thiserror::Error)]
 pub enum RobotError {
     #[error("cannot read {path}: {source}")]
-    Io { path: PathBuf, source: std::io::Error },
+    Io {
+        path: PathBuf,
+        source: std::io::Error,
+    },
     #[error("{path}: not a valid URDF: {message}")]
     Urdf { path: PathBuf, message: String },
-    #[error("{path}: joint '{joint}' has unknown type '{kind}' (expected revolute, continuous, prismatic or fixed)")]
-    UnknownJointType { path: PathBuf, joint: String, kind: String },
-    #[error("{path}: joint '{joint}' has type '{kind}', which armpose does not support (revolute, continuous, prismatic or fixed)")]
-    UnsupportedJointType { path: PathBuf, joint: String, kind: String },
+    #[error(
+        "{path}: joint '{joint}' has unknown type '{kind}' (expected revolute, continuous, prismatic or fixed)"
+    )]
+    UnknownJointType {
+        path: PathBuf,
+        joint: String,
+        kind: String,
+    },
+    #[error(
+        "{path}: joint '{joint}' has type '{kind}', which armpose does not support (revolute, continuous, prismatic or fixed)"
+    )]
+    UnsupportedJointType {
+        path: PathBuf,
+        joint: String,
+        kind: String,
+    },
     #[error("{path}: joint '{joint}' names unknown {role} link '{link}'")]
-    UnknownLink { path: PathBuf, joint: String, role: &'static str, link: String },
+    UnknownLink {
+        path: PathBuf,
+        joint: String,
+        role: &'static str,
+        link: String,
+    },
     #[error("{path}: link '{link}' is the child of two joints ('{first}' and '{second}')")]
-    TwoParents { path: PathBuf, link: String, first: String, second: String },
+    TwoParents {
+        path: PathBuf,
+        link: String,
+        first: String,
+        second: String,
+    },
     #[error("{path}: the kinematic tree must have exactly one root link, found {}: {}", roots.len(), roots.join(", "))]
     Roots { path: PathBuf, roots: Vec<String> },
     #[error("{path}: the joints form a cycle through link '{link}'")]
     Cycle { path: PathBuf, link: String },
     #[error("{path}: joint '{joint}' mimics unknown joint '{target}'")]
-    UnknownMimic { path: PathBuf, joint: String, target: String },
+    UnknownMimic {
+        path: PathBuf,
+        joint: String,
+        target: String,
+    },
     #[error("{path}: joint '{joint}' mimics '{target}', which is itself fixed or a mimic")]
-    BadMimic { path: PathBuf, joint: String, target: String },
+    BadMimic {
+        path: PathBuf,
+        joint: String,
+        target: String,
+    },
     #[error("{path}: joint '{joint}' has a zero-length axis")]
     ZeroAxis { path: PathBuf, joint: String },
     #[error("{path}: joint '{joint}' has limits lower {lower} > upper {upper}")]
-    BadLimits { path: PathBuf, joint: String, lower: f64, upper: f64 },
+    BadLimits {
+        path: PathBuf,
+        joint: String,
+        lower: f64,
+        upper: f64,
+    },
     #[error("{urdf}: link '{link}': mesh '{uri}' not found (looked for {})", tried.iter().map(|p| p.display().to_string()).collect::<Vec<_>>().join(", "))]
-    MeshNotFound { urdf: PathBuf, link: String, uri: String, tried: Vec<PathBuf> },
+    MeshNotFound {
+        urdf: PathBuf,
+        link: String,
+        uri: String,
+        tried: Vec<PathBuf>,
+    },
     #[error("{urdf}: link '{link}': cannot load mesh {path}: {message}")]
-    MeshLoad { urdf: PathBuf, link: String, path: PathBuf, message: String },
+    MeshLoad {
+        urdf: PathBuf,
+        link: String,
+        path: PathBuf,
+        message: String,
+    },
     #[error("{path}: robot description: {message}")]
     Description { path: PathBuf, message: String },
     #[error("unknown joint '{0}'")]

@@ -72,14 +72,19 @@ pub(crate) fn load_mesh(
         .map(|e| e.to_ascii_lowercase())
         .unwrap_or_default();
     if !matches!(ext.as_str(), "stl" | "obj" | "dae") {
-        return Err(err(format!("unsupported mesh format '.{ext}' (STL, OBJ and COLLADA .dae are supported)")));
+        return Err(err(format!(
+            "unsupported mesh format '.{ext}' (STL, OBJ and COLLADA .dae are supported)"
+        )));
     }
     let loader = mesh_loader::Loader::default().merge_meshes(true);
     // mesh-loader can panic on some malformed inputs; keep a bad file an error, not a crash.
     let scene = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| loader.load(path)))
         .map_err(|_| err("the mesh parser failed on this file".into()))?
         .map_err(|e| err(e.to_string()))?;
-    let mut out = TriMesh { vertices: Vec::new(), triangles: Vec::new() };
+    let mut out = TriMesh {
+        vertices: Vec::new(),
+        triangles: Vec::new(),
+    };
     for mesh in scene.meshes {
         let base = out.vertices.len() as u32;
         let n = mesh.vertices.len() as u32;
@@ -92,7 +97,9 @@ pub(crate) fn load_mesh(
         }));
         for f in &mesh.faces {
             if f.iter().any(|&i| i >= n) {
-                return Err(err(format!("face {f:?} refers to a vertex beyond the {n} vertices")));
+                return Err(err(format!(
+                    "face {f:?} refers to a vertex beyond the {n} vertices"
+                )));
             }
             out.triangles.push([f[0] + base, f[1] + base, f[2] + base]);
         }

@@ -23,9 +23,15 @@ pub fn canonical_table(robot: &Robot) -> String {
             j.limits.1
         ));
         if let Some(m) = j.mimic {
-            s.push_str(&format!(" mimic {} {:.6} {:.6}", robot.joints[m.target].name, m.multiplier, m.offset));
+            s.push_str(&format!(
+                " mimic {} {:.6} {:.6}",
+                robot.joints[m.target].name, m.multiplier, m.offset
+            ));
         }
-        let (t, r) = (j.origin.translation.vector, j.origin.rotation.to_rotation_matrix());
+        let (t, r) = (
+            j.origin.translation.vector,
+            j.origin.rotation.to_rotation_matrix(),
+        );
         let r = r.matrix();
         s.push_str(&format!(" origin {:.6} {:.6} {:.6}", t.x, t.y, t.z));
         for v in r.iter() {
@@ -33,11 +39,25 @@ pub fn canonical_table(robot: &Robot) -> String {
         }
         s.push('\n');
     }
-    let names = |ids: &[usize]| ids.iter().map(|&j| robot.joints[j].name.as_str()).collect::<Vec<_>>().join(",");
+    let names = |ids: &[usize]| {
+        ids.iter()
+            .map(|&j| robot.joints[j].name.as_str())
+            .collect::<Vec<_>>()
+            .join(",")
+    };
     s.push_str(&format!("estimated {}\n", names(&robot.parts.estimated)));
     for p in &robot.parts.parts {
-        let links: Vec<&str> = p.links.iter().map(|&l| robot.links[l].name.as_str()).collect();
-        s.push_str(&format!("part {} links {} votes {}\n", p.name, links.join(","), names(&p.votes_for)));
+        let links: Vec<&str> = p
+            .links
+            .iter()
+            .map(|&l| robot.links[l].name.as_str())
+            .collect();
+        s.push_str(&format!(
+            "part {} links {} votes {}\n",
+            p.name,
+            links.join(","),
+            names(&p.votes_for)
+        ));
     }
     s
 }

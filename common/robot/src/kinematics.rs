@@ -19,21 +19,38 @@ impl JointConfig {
 
     /// The middle of every actuated joint's range (a safe neutral pose).
     pub fn mid_range(robot: &Robot) -> Self {
-        JointConfig(robot.actuated.iter().map(|&j| 0.5 * (robot.joints[j].limits.0 + robot.joints[j].limits.1)).collect())
+        JointConfig(
+            robot
+                .actuated
+                .iter()
+                .map(|&j| 0.5 * (robot.joints[j].limits.0 + robot.joints[j].limits.1))
+                .collect(),
+        )
     }
 
     /// A configuration from joint names; actuated joints not named stay at `base`'s value.
     /// Names of mimic joints are refused: set the joint they follow.
-    pub fn from_named(robot: &Robot, base: &JointConfig, values: &BTreeMap<String, f64>) -> Result<Self, RobotError> {
+    pub fn from_named(
+        robot: &Robot,
+        base: &JointConfig,
+        values: &BTreeMap<String, f64>,
+    ) -> Result<Self, RobotError> {
         if base.0.len() != robot.actuated.len() {
-            return Err(RobotError::ConfigLength { expected: robot.actuated.len(), got: base.0.len() });
+            return Err(RobotError::ConfigLength {
+                expected: robot.actuated.len(),
+                got: base.0.len(),
+            });
         }
         let mut q = base.clone();
         for (name, &v) in values {
             let j = robot.require_joint(name)?;
             match robot.actuated_index[j] {
                 Some(i) => q.0[i] = v,
-                None => return Err(RobotError::UnknownJoint(format!("{name} (not an actuated joint)"))),
+                None => {
+                    return Err(RobotError::UnknownJoint(format!(
+                        "{name} (not an actuated joint)"
+                    )));
+                }
             }
         }
         Ok(q)
@@ -89,7 +106,10 @@ impl Robot {
     /// Forward kinematics for a configuration.
     pub fn forward(&self, q: &JointConfig) -> Result<Forward, RobotError> {
         if q.0.len() != self.actuated.len() {
-            return Err(RobotError::ConfigLength { expected: self.actuated.len(), got: q.0.len() });
+            return Err(RobotError::ConfigLength {
+                expected: self.actuated.len(),
+                got: q.0.len(),
+            });
         }
         let values = self.joint_values(q);
         let mut links = vec![Isometry3::identity(); self.links.len()];
@@ -98,18 +118,24 @@ impl Robot {
             let joint = &self.joints[j];
             let frame = links[joint.parent] * joint.origin;
             let motion = match joint.kind {
-                JointKind::Revolute | JointKind::Continuous => {
-                    Isometry3::from_parts(Translation3::identity(), UnitQuaternion::from_axis_angle(&joint.axis, values[j]))
-                }
-                JointKind::Prismatic => {
-                    Isometry3::from_parts(Translation3::from(joint.axis.into_inner() * values[j]), UnitQuaternion::identity())
-                }
+                JointKind::Revolute | JointKind::Continuous => Isometry3::from_parts(
+                    Translation3::identity(),
+                    UnitQuaternion::from_axis_angle(&joint.axis, values[j]),
+                ),
+                JointKind::Prismatic => Isometry3::from_parts(
+                    Translation3::from(joint.axis.into_inner() * values[j]),
+                    UnitQuaternion::identity(),
+                ),
                 JointKind::Fixed => Isometry3::identity(),
             };
             joint_frames[j] = frame;
             links[joint.child] = frame * motion;
         }
-        Ok(Forward { links, joint_frames, values })
+        Ok(Forward {
+            links,
+            joint_frames,
+            values,
+        })
     }
 }
 
@@ -127,7 +153,13 @@ impl Forward {
     /// Positional Jacobian (3 x actuated) of a point fixed on `link`, given in the root frame at this
     /// configuration. With `frame`, the point's velocity is taken relative to that link's frame and
     /// expressed in it (for example the camera frame); without, in the root frame.
-    pub fn point_jacobian(&self, robot: &Robot, point: &Point3<f64>, link: LinkId, frame: Option<LinkId>) -> Matrix3xX<f64> {
+    pub fn point_jacobian(
+        &self,
+        robot: &Robot,
+        point: &Point3<f64>,
+        link: LinkId,
+        frame: Option<LinkId>,
+    ) -> Matrix3xX<f64> {
         let mut jac = Matrix3xX::zeros(robot.actuated.len());
         self.add_velocity_field(robot, &robot.ancestors[link], point, 1.0, &mut jac);
         if let Some(f) = frame {
@@ -139,13 +171,25 @@ impl Forward {
     }
 
     /// Positional Jacobian of joint `j`'s axis point (see [`Forward::point_jacobian`]).
-    pub fn joint_jacobian(&self, robot: &Robot, j: JointId, frame: Option<LinkId>) -> Matrix3xX<f64> {
+    pub fn joint_jacobian(
+        &self,
+        robot: &Robot,
+        j: JointId,
+        frame: Option<LinkId>,
+    ) -> Matrix3xX<f64> {
         let p = self.joint_point(j);
         self.point_jacobian(robot, &p, robot.joints[j].parent, frame)
     }
 
     /// Adds `sign` times the velocity, at `point`, of a body moved by `chain`, per actuated joint.
-    fn add_velocity_field(&self, robot: &Robot, chain: &[JointId], point: &Point3<f64>, sign: f64, jac: &mut Matrix3xX<f64>) {
+    fn add_velocity_field(
+        &self,
+        robot: &Robot,
+        chain: &[JointId],
+        point: &Point3<f64>,
+        sign: f64,
+        jac: &mut Matrix3xX<f64>,
+    ) {
         for &k in chain {
             let joint = &robot.joints[k];
             let (col, factor) = match (robot.actuated_index[k], joint.mimic) {

@@ -125,7 +125,11 @@ impl Robot {
 
     /// Loads a robot from URDF text and optional description text (models compiled into a binary);
     /// `source` names them in errors. Mesh paths resolve relative to `source`.
-    pub fn from_text(source: &str, urdf: &str, description: Option<&str>) -> Result<Robot, RobotError> {
+    pub fn from_text(
+        source: &str,
+        urdf: &str,
+        description: Option<&str>,
+    ) -> Result<Robot, RobotError> {
         crate::description::load_robot_from_text(source, urdf, description)
     }
 
@@ -138,7 +142,9 @@ impl Robot {
         root: LinkId,
         topo_order: Vec<JointId>,
     ) -> Robot {
-        let actuated: Vec<JointId> = (0..joints.len()).filter(|&j| joints[j].is_actuated()).collect();
+        let actuated: Vec<JointId> = (0..joints.len())
+            .filter(|&j| joints[j].is_actuated())
+            .collect();
         let mut actuated_index = vec![None; joints.len()];
         for (i, &j) in actuated.iter().enumerate() {
             actuated_index[j] = Some(i);
@@ -152,8 +158,16 @@ impl Robot {
             }
             ancestors[joint.child] = chain;
         }
-        let link_by_name = links.iter().enumerate().map(|(i, l)| (l.name.clone(), i)).collect();
-        let joint_by_name = joints.iter().enumerate().map(|(i, j)| (j.name.clone(), i)).collect();
+        let link_by_name = links
+            .iter()
+            .enumerate()
+            .map(|(i, l)| (l.name.clone(), i))
+            .collect();
+        let joint_by_name = joints
+            .iter()
+            .enumerate()
+            .map(|(i, j)| (j.name.clone(), i))
+            .collect();
         Robot {
             name,
             urdf_path,
@@ -184,12 +198,16 @@ impl Robot {
 
     /// The joint with this name, or an error naming it.
     pub fn require_joint(&self, name: &str) -> Result<JointId, RobotError> {
-        self.joint(name).ok_or_else(|| RobotError::UnknownJoint(name.to_string()))
+        self.joint(name)
+            .ok_or_else(|| RobotError::UnknownJoint(name.to_string()))
     }
 
     /// Names of the actuated joints, in configuration order.
     pub fn actuated_names(&self) -> Vec<&str> {
-        self.actuated.iter().map(|&j| self.joints[j].name.as_str()).collect()
+        self.actuated
+            .iter()
+            .map(|&j| self.joints[j].name.as_str())
+            .collect()
     }
 
     /// The table hash that identifies this robot to every stage (see [`crate::hash`]).

@@ -25,5 +25,8 @@ pub fn look_at(eye: Point3<f64>, target: Point3<f64>, up: Vector3<f64>) -> Isome
     let x = x.normalize();
     let y = z.cross(&x);
     let rot = nalgebra::Rotation3::from_basis_unchecked(&[x, y, z]);
-    Isometry3::from_parts(eye.coords.into(), UnitQuaternion::from_rotation_matrix(&rot))
+    Isometry3::from_parts(
+        eye.coords.into(),
+        UnitQuaternion::from_rotation_matrix(&rot),
+    )
 }

@@ -13,27 +13,45 @@ use crate::spatial::pose_from_xyz_rpy;
 
 /// Reads and checks a URDF file. Mesh paths resolve against `package_dirs`
 /// (package name to directory), `ROS_PACKAGE_PATH`, and the URDF's own folder and its parents.
-pub(crate) fn load_urdf(path: &Path, package_dirs: &HashMap<String, PathBuf>) -> Result<Robot, RobotError> {
-    let text = std::fs::read_to_string(path).map_err(|source| RobotError::Io { path: path.to_path_buf(), source })?;
+pub(crate) fn load_urdf(
+    path: &Path,
+    package_dirs: &HashMap<String, PathBuf>,
+) -> Result<Robot, RobotError> {
+    let text = std::fs::read_to_string(path).map_err(|source| RobotError::Io {
+        path: path.to_path_buf(),
+        source,
+    })?;
     parse_urdf(path, &text, package_dirs)
 }
 
 /// Parses URDF text; `path` names it in errors and anchors relative mesh paths.
-pub(crate) fn parse_urdf(path: &Path, text: &str, package_dirs: &HashMap<String, PathBuf>) -> Result<Robot, RobotError> {
+pub(crate) fn parse_urdf(
+    path: &Path,
+    text: &str,
+    package_dirs: &HashMap<String, PathBuf>,
+) -> Result<Robot, RobotError> {
     check_joint_types(path, text)?;
-    let urdf = urdf_rs::read_from_string(text)
-        .map_err(|e| RobotError::Urdf { path: path.to_path_buf(), message: e.to_string() })?;
+    let urdf = urdf_rs::read_from_string(text).map_err(|e| RobotError::Urdf {
+        path: path.to_path_buf(),
+        message: e.to_string(),
+    })?;
 
     let mut link_index = HashMap::new();
     for (i, l) in urdf.links.iter().enumerate() {
         if link_index.insert(l.name.clone(), i).is_some() {
-            return Err(RobotError::Urdf { path: path.to_path_buf(), message: format!("link '{}' is defined twice", l.name) });
+            return Err(RobotError::Urdf {
+                path: path.to_path_buf(),
+                message: format!("link '{}' is defined twice", l.name),
+            });
         }
     }
     let mut joint_index = HashMap::new();
     for (i, j) in urdf.joints.iter().enumerate() {
         if joint_index.insert(j.name.clone(), i).is_some() {
-            return Err(RobotError::Urdf { path: path.to_path_buf(), message: format!("joint '{}' is defined twice", j.name) });
+            return Err(RobotError::Urdf {
+                path: path.to_path_buf(),
+                message: format!("joint '{}' is defined twice", j.name),
+            });
         }
     }
 
@@ -42,12 +60,15 @@ pub(crate) fn parse_urdf(path: &Path, text: &str, package_dirs: &HashMap<String,
     let mut parent_joint: Vec<Option<usize>> = vec![None; urdf.links.len()];
     for (ji, j) in urdf.joints.iter().enumerate() {
         let find = |name: &str, role: &'static str| {
-            link_index.get(name).copied().ok_or_else(|| RobotError::UnknownLink {
-                path: path.to_path_buf(),
-                joint: j.name.clone(),
-                role,
-                link: name.to_string(),
-            })
+            link_index
+                .get(name)
+                .copied()
+                .ok_or_else(|| RobotError::UnknownLink {
+                    path: path.to_path_buf(),
+                    joint: j.name.clone(),
+                    role,
+                    link: name.to_string(),
+                })
         };
         let parent = find(&j.parent.link, "parent")?;
         let child = find(&j.child.link, "child")?;
@@ -75,23 +96,43 @@ pub(crate) fn parse_urdf(path: &Path, text: &str, package_dirs: &HashMap<String,
         };
         let axis = Vector3::from(j.axis.xyz.0);
         if kind != JointKind::Fixed && !(axis.norm() > 1e-9) {
-            return Err(RobotError::ZeroAxis { path: path.to_path_buf(), joint: j.name.clone() });
+            return Err(RobotError::ZeroAxis {
+                path: path.to_path_buf(),
+                joint: j.name.clone(),
+            });
         }
-        let axis = Unit::new_normalize(if axis.norm() > 1e-9 { axis } else { Vector3::z() });
+        let axis = Unit::new_normalize(if axis.norm() > 1e-9 {
+            axis
+        } else {
+            Vector3::z()
+        });
         let limits = match kind {
             JointKind::Continuous => (-std::f64::consts::PI, std::f64::consts::PI),
             JointKind::Fixed => (0.0, 0.0),
             JointKind::Revolute | JointKind::Prismatic => {
                 let (lo, hi) = (j.limit.lower, j.limit.upper);
                 if !(lo <= hi) {
-                    return Err(RobotError::BadLimits { path: path.to_path_buf(), joint: j.name.clone(), lower: lo, upper: hi });
+                    return Err(RobotError::BadLimits {
+                        path: path.to_path_buf(),
+                        joint: j.name.clone(),
+                        lower: lo,
+                        upper: hi,
+                    });
                 }
                 if kind == JointKind::Revolute {
-                    (lo.max(-std::f64::consts::PI * 4.0), hi.min(std::f64::consts::PI * 4.0))
+                    (
+                        lo.max(-std::f64::consts::PI * 4.0),
+                        hi.min(std::f64::consts::PI * 4.0),
+                    )
                 } else if lo.is_finite() && hi.is_finite() {
                     (lo, hi)
                 } else {
-                    return Err(RobotError::BadLimits { path: path.to_path_buf(), joint: j.name.clone(), lower: lo, upper: hi });
+                    return Err(RobotError::BadLimits {
+                        path: path.to_path_buf(),
+                        joint: j.name.clone(),
+                        lower: lo,
+                        upper: hi,
+                    });
                 }
             }
         };
@@ -110,27 +151,52 @@ pub(crate) fn parse_urdf(path: &Path, text: &str, package_dirs: &HashMap<String,
     // Mimics, once every joint is known.
     for (ji, j) in urdf.joints.iter().enumerate() {
         if let Some(m) = &j.mimic {
-            let target = *joint_index.get(&m.joint).ok_or_else(|| RobotError::UnknownMimic {
-                path: path.to_path_buf(),
-                joint: j.name.clone(),
-                target: m.joint.clone(),
-            })?;
-            if urdf.joints[target].mimic.is_some() || joints[target].kind == JointKind::Fixed || target == ji {
-                return Err(RobotError::BadMimic { path: path.to_path_buf(), joint: j.name.clone(), target: m.joint.clone() });
+            let target = *joint_index
+                .get(&m.joint)
+                .ok_or_else(|| RobotError::UnknownMimic {
+                    path: path.to_path_buf(),
+                    joint: j.name.clone(),
+                    target: m.joint.clone(),
+                })?;
+            if urdf.joints[target].mimic.is_some()
+                || joints[target].kind == JointKind::Fixed
+                || target == ji
+            {
+                return Err(RobotError::BadMimic {
+                    path: path.to_path_buf(),
+                    joint: j.name.clone(),
+                    target: m.joint.clone(),
+                });
             }
             if joints[ji].kind != JointKind::Fixed {
-                joints[ji].mimic = Some(Mimic { target, multiplier: m.multiplier.unwrap_or(1.0), offset: m.offset.unwrap_or(0.0) });
+                joints[ji].mimic = Some(Mimic {
+                    target,
+                    multiplier: m.multiplier.unwrap_or(1.0),
+                    offset: m.offset.unwrap_or(0.0),
+                });
             }
         }
     }
 
     // One root, no cycle: breadth-first from the root must reach every link.
-    let roots: Vec<usize> = (0..urdf.links.len()).filter(|&l| parent_joint[l].is_none()).collect();
+    let roots: Vec<usize> = (0..urdf.links.len())
+        .filter(|&l| parent_joint[l].is_none())
+        .collect();
     if roots.len() != 1 {
         if roots.is_empty() {
-            return Err(RobotError::Cycle { path: path.to_path_buf(), link: urdf.links.first().map(|l| l.name.clone()).unwrap_or_default() });
+            return Err(RobotError::Cycle {
+                path: path.to_path_buf(),
+                link: urdf
+                    .links
+                    .first()
+                    .map(|l| l.name.clone())
+                    .unwrap_or_default(),
+            });
         }
-        return Err(RobotError::Roots { path: path.to_path_buf(), roots: roots.iter().map(|&l| urdf.links[l].name.clone()).collect() });
+        return Err(RobotError::Roots {
+            path: path.to_path_buf(),
+            roots: roots.iter().map(|&l| urdf.links[l].name.clone()).collect(),
+        });
     }
     let root = roots[0];
     let mut children: Vec<Vec<usize>> = vec![Vec::new(); urdf.links.len()];
@@ -152,7 +218,10 @@ pub(crate) fn parse_urdf(path: &Path, text: &str, package_dirs: &HashMap<String,
         }
     }
     if let Some(l) = seen.iter().position(|s| !s) {
-        return Err(RobotError::Cycle { path: path.to_path_buf(), link: urdf.links[l].name.clone() });
+        return Err(RobotError::Cycle {
+            path: path.to_path_buf(),
+            link: urdf.links[l].name.clone(),
+        });
     }
 
     // Visual geometry.
@@ -164,8 +233,14 @@ pub(crate) fn parse_urdf(path: &Path, text: &str, package_dirs: &HashMap<String,
         for v in &l.visual {
             let shape = match &v.geometry {
                 urdf_rs::Geometry::Box { size } => Shape::Box { size: size.0 },
-                urdf_rs::Geometry::Cylinder { radius, length } => Shape::Cylinder { radius: *radius, length: *length },
-                urdf_rs::Geometry::Capsule { radius, length } => Shape::Capsule { radius: *radius, length: *length },
+                urdf_rs::Geometry::Cylinder { radius, length } => Shape::Cylinder {
+                    radius: *radius,
+                    length: *length,
+                },
+                urdf_rs::Geometry::Capsule { radius, length } => Shape::Capsule {
+                    radius: *radius,
+                    length: *length,
+                },
                 urdf_rs::Geometry::Sphere { radius } => Shape::Sphere { radius: *radius },
                 urdf_rs::Geometry::Mesh { filename, scale } => {
                     let file = resolve_uri(path, &l.name, filename, &base_dir, package_dirs)?;
@@ -184,33 +259,72 @@ pub(crate) fn parse_urdf(path: &Path, text: &str, package_dirs: &HashMap<String,
             };
             if let Shape::Box { size } = &shape {
                 if size.iter().any(|s| !(*s >= 0.0)) {
-                    return Err(RobotError::Urdf { path: path.to_path_buf(), message: format!("link '{}': box with size {size:?}", l.name) });
+                    return Err(RobotError::Urdf {
+                        path: path.to_path_buf(),
+                        message: format!("link '{}': box with size {size:?}", l.name),
+                    });
                 }
             }
-            visuals.push(Visual { origin: pose_from_xyz_rpy(v.origin.xyz.0, v.origin.rpy.0), shape });
+            visuals.push(Visual {
+                origin: pose_from_xyz_rpy(v.origin.xyz.0, v.origin.rpy.0),
+                shape,
+            });
         }
-        links.push(Link { name: l.name.clone(), parent_joint: parent_joint[li], visuals });
+        links.push(Link {
+            name: l.name.clone(),
+            parent_joint: parent_joint[li],
+            visuals,
+        });
     }
 
-    Ok(Robot::assemble(urdf.name.clone(), path.to_path_buf(), links, joints, root, topo))
+    Ok(Robot::assemble(
+        urdf.name.clone(),
+        path.to_path_buf(),
+        links,
+        joints,
+        root,
+        topo,
+    ))
 }
 
 /// Names the joint element whose `type` attribute is unknown, before serde's less specific error.
 fn check_joint_types(path: &Path, text: &str) -> Result<(), RobotError> {
-    let doc = roxmltree::Document::parse(text)
-        .map_err(|e| RobotError::Urdf { path: path.to_path_buf(), message: e.to_string() })?;
+    let doc = roxmltree::Document::parse(text).map_err(|e| RobotError::Urdf {
+        path: path.to_path_buf(),
+        message: e.to_string(),
+    })?;
     if doc.root_element().tag_name().name() != "robot" {
-        return Err(RobotError::Urdf { path: path.to_path_buf(), message: format!("root element is <{}>, expected <robot>", doc.root_element().tag_name().name()) });
+        return Err(RobotError::Urdf {
+            path: path.to_path_buf(),
+            message: format!(
+                "root element is <{}>, expected <robot>",
+                doc.root_element().tag_name().name()
+            ),
+        });
     }
-    for node in doc.root_element().children().filter(|n| n.has_tag_name("joint")) {
+    for node in doc
+        .root_element()
+        .children()
+        .filter(|n| n.has_tag_name("joint"))
+    {
         let name = node.attribute("name").unwrap_or("?").to_string();
         let kind = node.attribute("type").unwrap_or("");
         match kind {
             "revolute" | "continuous" | "prismatic" | "fixed" => {}
             "floating" | "planar" | "spherical" => {
-                return Err(RobotError::UnsupportedJointType { path: path.to_path_buf(), joint: name, kind: kind.to_string() });
+                return Err(RobotError::UnsupportedJointType {
+                    path: path.to_path_buf(),
+                    joint: name,
+                    kind: kind.to_string(),
+                });
             }
-            _ => return Err(RobotError::UnknownJointType { path: path.to_path_buf(), joint: name, kind: kind.to_string() }),
+            _ => {
+                return Err(RobotError::UnknownJointType {
+                    path: path.to_path_buf(),
+                    joint: name,
+                    kind: kind.to_string(),
+                });
+            }
         }
     }
     Ok(())
@@ -254,12 +368,21 @@ fn resolve_uri(
     } else {
         let p = uri.strip_prefix("file://").unwrap_or(uri);
         let p = Path::new(p);
-        let c = if p.is_absolute() { p.to_path_buf() } else { base_dir.join(p) };
+        let c = if p.is_absolute() {
+            p.to_path_buf()
+        } else {
+            base_dir.join(p)
+        };
         if c.is_file() {
             return Ok(c);
         }
         tried.push(c);
     }
     tried.dedup();
-    Err(RobotError::MeshNotFound { urdf: urdf.to_path_buf(), link: link.to_string(), uri: uri.to_string(), tried })
+    Err(RobotError::MeshNotFound {
+        urdf: urdf.to_path_buf(),
+        link: link.to_string(),
+        uri: uri.to_string(),
+        tried,
+    })
 }

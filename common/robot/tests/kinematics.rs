@@ -28,7 +28,11 @@ const TOL: f64 = 1e-6;
 
 fn point(robot: &Robot, q: &JointConfig, joint: &str) -> Point3<f64> {
     let fwd = robot.forward(q).unwrap();
-    fwd.joint_point(robot.joint(joint).unwrap_or_else(|| panic!("no joint {joint}")))
+    fwd.joint_point(
+        robot
+            .joint(joint)
+            .unwrap_or_else(|| panic!("no joint {joint}")),
+    )
 }
 
 #[test]
@@ -51,7 +55,12 @@ fn zero_configuration_left_arm_hangs_down() {
     assert_point("left_j7", p("left_j7"), [0.0, 0.3, 0.3], TOL);
     // Flange (palm link origin) = (0, 0.3, 0.3 - 0.0609).
     let palm = fwd.links[robot.link("left_palm_link").unwrap()];
-    assert_point("left palm", Point3::from(palm.translation.vector), [0.0, 0.3, 0.2391], TOL);
+    assert_point(
+        "left palm",
+        Point3::from(palm.translation.vector),
+        [0.0, 0.3, 0.2391],
+        TOL,
+    );
 
     // Joint axes: z0..z6 above.
     let axis = |n: &str| fwd.joint_axis(&robot, robot.joint(n).unwrap());
@@ -82,14 +91,49 @@ fn left_j2_plus_90_points_the_arm_forward() {
     // J4: rel (0.045, 0, -0.55) -> (0.55, 0, 0.045) -> (0.55, 0.3, 1.195)
     // J5: rel (0, 0, -0.75)     -> (0.75, 0, 0)     -> (0.75, 0.3, 1.15)
     // J6: rel (0, 0, -0.85)     -> (0.85, 0, 0)     -> (0.85, 0.3, 1.15)
-    assert_point("left_j2", point(&robot, &q, "left_j2"), [0.0, 0.3, 1.15], TOL);
-    assert_point("left_j3", point(&robot, &q, "left_j3"), [0.3, 0.3, 1.15], TOL);
-    assert_point("left_j4", point(&robot, &q, "left_j4"), [0.55, 0.3, 1.195], TOL);
-    assert_point("left_j5", point(&robot, &q, "left_j5"), [0.75, 0.3, 1.15], TOL);
-    assert_point("left_j6", point(&robot, &q, "left_j6"), [0.85, 0.3, 1.15], TOL);
-    assert_point("left_j7", point(&robot, &q, "left_j7"), [0.85, 0.3, 1.15], TOL);
+    assert_point(
+        "left_j2",
+        point(&robot, &q, "left_j2"),
+        [0.0, 0.3, 1.15],
+        TOL,
+    );
+    assert_point(
+        "left_j3",
+        point(&robot, &q, "left_j3"),
+        [0.3, 0.3, 1.15],
+        TOL,
+    );
+    assert_point(
+        "left_j4",
+        point(&robot, &q, "left_j4"),
+        [0.55, 0.3, 1.195],
+        TOL,
+    );
+    assert_point(
+        "left_j5",
+        point(&robot, &q, "left_j5"),
+        [0.75, 0.3, 1.15],
+        TOL,
+    );
+    assert_point(
+        "left_j6",
+        point(&robot, &q, "left_j6"),
+        [0.85, 0.3, 1.15],
+        TOL,
+    );
+    assert_point(
+        "left_j7",
+        point(&robot, &q, "left_j7"),
+        [0.85, 0.3, 1.15],
+        TOL,
+    );
     // The right arm did not move.
-    assert_point("right_j6", point(&robot, &q, "right_j6"), [0.0, -0.3, 0.3], TOL);
+    assert_point(
+        "right_j6",
+        point(&robot, &q, "right_j6"),
+        [0.0, -0.3, 0.3],
+        TOL,
+    );
 }
 
 #[test]
@@ -99,11 +143,36 @@ fn left_j4_plus_90_bends_the_forearm_forward() {
     // J4 turns +90 deg about -y through the elbow (0.045, 0.3, 0.6): (vx, vy, vz) -> (-vz, vy, vx).
     // J5: rel (0 - 0.045, 0, 0.4 - 0.6) = (-0.045, 0, -0.2) -> (0.2, 0, -0.045) -> (0.245, 0.3, 0.555)
     // J6: rel (-0.045, 0, -0.3)                             -> (0.3, 0, -0.045) -> (0.345, 0.3, 0.555)
-    assert_point("left_j3", point(&robot, &q, "left_j3"), [0.0, 0.3, 0.85], TOL);
-    assert_point("left_j4", point(&robot, &q, "left_j4"), [0.045, 0.3, 0.6], TOL);
-    assert_point("left_j5", point(&robot, &q, "left_j5"), [0.245, 0.3, 0.555], TOL);
-    assert_point("left_j6", point(&robot, &q, "left_j6"), [0.345, 0.3, 0.555], TOL);
-    assert_point("left_j7", point(&robot, &q, "left_j7"), [0.345, 0.3, 0.555], TOL);
+    assert_point(
+        "left_j3",
+        point(&robot, &q, "left_j3"),
+        [0.0, 0.3, 0.85],
+        TOL,
+    );
+    assert_point(
+        "left_j4",
+        point(&robot, &q, "left_j4"),
+        [0.045, 0.3, 0.6],
+        TOL,
+    );
+    assert_point(
+        "left_j5",
+        point(&robot, &q, "left_j5"),
+        [0.245, 0.3, 0.555],
+        TOL,
+    );
+    assert_point(
+        "left_j6",
+        point(&robot, &q, "left_j6"),
+        [0.345, 0.3, 0.555],
+        TOL,
+    );
+    assert_point(
+        "left_j7",
+        point(&robot, &q, "left_j7"),
+        [0.345, 0.3, 0.555],
+        TOL,
+    );
 }
 
 #[test]
@@ -112,20 +181,50 @@ fn left_j1_turns_the_arm_about_the_vertical() {
     // J1 = +90 deg about -z through (0, 0.3, 1.15) is Rz(-90 deg): (vx, vy, vz) -> (vy, -vx, vz).
     // J4: rel (0.045, 0, -0.55) -> (0, -0.045, -0.55) -> (0, 0.255, 0.6). Points on the axis stay.
     let q = config_deg(&robot, &[("left_j1", 90.0)]);
-    assert_point("left_j3", point(&robot, &q, "left_j3"), [0.0, 0.3, 0.85], TOL);
-    assert_point("left_j4", point(&robot, &q, "left_j4"), [0.0, 0.255, 0.6], TOL);
-    assert_point("left_j6", point(&robot, &q, "left_j6"), [0.0, 0.3, 0.3], TOL);
+    assert_point(
+        "left_j3",
+        point(&robot, &q, "left_j3"),
+        [0.0, 0.3, 0.85],
+        TOL,
+    );
+    assert_point(
+        "left_j4",
+        point(&robot, &q, "left_j4"),
+        [0.0, 0.255, 0.6],
+        TOL,
+    );
+    assert_point(
+        "left_j6",
+        point(&robot, &q, "left_j6"),
+        [0.0, 0.3, 0.3],
+        TOL,
+    );
 
     // J1 = -90 deg and J2 = +90 deg: first the J2 result relative to the shoulder (as in
     // left_j2_plus_90_points_the_arm_forward), then J1's Rz(+90 deg): (vx, vy, vz) -> (-vy, vx, vz).
     // J4: (0.55, 0, 0.045) -> (0, 0.55, 0.045) -> (0, 0.85, 1.195)
     // J6: (0.85, 0, 0)     -> (0, 0.85, 0)     -> (0, 1.15, 1.15)   (the arm points out to the left)
     let q = config_deg(&robot, &[("left_j1", -90.0), ("left_j2", 90.0)]);
-    assert_point("left_j4", point(&robot, &q, "left_j4"), [0.0, 0.85, 1.195], TOL);
-    assert_point("left_j6", point(&robot, &q, "left_j6"), [0.0, 1.15, 1.15], TOL);
+    assert_point(
+        "left_j4",
+        point(&robot, &q, "left_j4"),
+        [0.0, 0.85, 1.195],
+        TOL,
+    );
+    assert_point(
+        "left_j6",
+        point(&robot, &q, "left_j6"),
+        [0.0, 1.15, 1.15],
+        TOL,
+    );
     // And J2's axis turned with J1: -y -> Rz(90)(0, -1, 0) = (1, 0, 0).
     let fwd = robot.forward(&q).unwrap();
-    assert_vec("left_j2 axis", fwd.joint_axis(&robot, robot.joint("left_j2").unwrap()), [1.0, 0.0, 0.0], TOL);
+    assert_vec(
+        "left_j2 axis",
+        fwd.joint_axis(&robot, robot.joint("left_j2").unwrap()),
+        [1.0, 0.0, 0.0],
+        TOL,
+    );
 }
 
 #[test]
@@ -138,11 +237,36 @@ fn head_camera_optical_frame() {
     // at (-0.45, 0, 0.03) on the mast, the tilt joint 0.6 above it, the camera 0.1 forward and 0.03 up
     // from the tilt axis. The tripwire below says which numbers the hand computation uses if the head
     // is moved again.
-    let origin = |n: &str| robot.joints[robot.joint(n).unwrap()].origin.translation.vector;
-    assert_vec("head_mast_joint origin (update this test if the head moved)", origin("head_mast_joint"), [0.0, 0.0, 1.03], 1e-12);
-    assert_vec("head_pan origin (update this test if the head moved)", origin("head_pan"), [-0.45, 0.0, 0.03], 1e-12);
-    assert_vec("head_tilt origin (update this test if the head moved)", origin("head_tilt"), [0.0, 0.0, 0.6], 1e-12);
-    assert_vec("camera_joint origin (update this test if the head moved)", origin("camera_joint"), [0.1, 0.0, 0.03], 1e-12);
+    let origin = |n: &str| {
+        robot.joints[robot.joint(n).unwrap()]
+            .origin
+            .translation
+            .vector
+    };
+    assert_vec(
+        "head_mast_joint origin (update this test if the head moved)",
+        origin("head_mast_joint"),
+        [0.0, 0.0, 1.03],
+        1e-12,
+    );
+    assert_vec(
+        "head_pan origin (update this test if the head moved)",
+        origin("head_pan"),
+        [-0.45, 0.0, 0.03],
+        1e-12,
+    );
+    assert_vec(
+        "head_tilt origin (update this test if the head moved)",
+        origin("head_tilt"),
+        [0.0, 0.0, 0.6],
+        1e-12,
+    );
+    assert_vec(
+        "camera_joint origin (update this test if the head moved)",
+        origin("camera_joint"),
+        [0.1, 0.0, 0.03],
+        1e-12,
+    );
     // Zero: camera at (-0.45 + 0.1, 0, 1.03 + 0.03 + 0.6 + 0.03) = (-0.35, 0, 1.69).
     // Optical rpy (-pi/2, 0, -pi/2): R = Rz(-pi/2) Rx(-pi/2):
     //   z: Rx(-pi/2) z = (0, 1, 0), Rz(-pi/2) (0, 1, 0) = (1, 0, 0)
@@ -151,10 +275,30 @@ fn head_camera_optical_frame() {
     let fwd = robot.forward(&JointConfig::zeros(&robot)).unwrap();
     let t = fwd.links[cam];
     let r = t.rotation.to_rotation_matrix();
-    assert_point("camera origin", Point3::from(t.translation.vector), [-0.35, 0.0, 1.69], TOL);
-    assert_vec("optical x", r.matrix().column(0).into(), [0.0, -1.0, 0.0], TOL);
-    assert_vec("optical y", r.matrix().column(1).into(), [0.0, 0.0, -1.0], TOL);
-    assert_vec("optical z", r.matrix().column(2).into(), [1.0, 0.0, 0.0], TOL);
+    assert_point(
+        "camera origin",
+        Point3::from(t.translation.vector),
+        [-0.35, 0.0, 1.69],
+        TOL,
+    );
+    assert_vec(
+        "optical x",
+        r.matrix().column(0).into(),
+        [0.0, -1.0, 0.0],
+        TOL,
+    );
+    assert_vec(
+        "optical y",
+        r.matrix().column(1).into(),
+        [0.0, 0.0, -1.0],
+        TOL,
+    );
+    assert_vec(
+        "optical z",
+        r.matrix().column(2).into(),
+        [1.0, 0.0, 0.0],
+        TOL,
+    );
 
     // The left elbow (0.045, 0.3, 0.6) seen from the camera: rel = (0.395, 0.3, -1.09);
     // camera x = rel . (0,-1,0) = -0.3, y = rel . (0,0,-1) = 1.09, z = rel . (1,0,0) = 0.395.
@@ -168,19 +312,49 @@ fn head_camera_optical_frame() {
     let t = robot.forward(&q).unwrap().links[cam];
     let r = t.rotation.to_rotation_matrix();
     let (s, c) = (30f64.to_radians().sin(), 30f64.to_radians().cos());
-    assert_vec("tilted optical z", r.matrix().column(2).into(), [c, 0.0, -s], TOL);
-    assert_vec("tilted optical x", r.matrix().column(0).into(), [0.0, -1.0, 0.0], TOL);
+    assert_vec(
+        "tilted optical z",
+        r.matrix().column(2).into(),
+        [c, 0.0, -s],
+        TOL,
+    );
+    assert_vec(
+        "tilted optical x",
+        r.matrix().column(0).into(),
+        [0.0, -1.0, 0.0],
+        TOL,
+    );
     // y = z x x = (c, 0, -s) x (0, -1, 0) = (-s, 0, -c)
-    assert_vec("tilted optical y", r.matrix().column(1).into(), [-s, 0.0, -c], TOL);
-    assert_point("tilted camera origin", Point3::from(t.translation.vector), [-0.45 + 0.1016025, 0.0, 1.66 - 0.0240192], 1e-6);
+    assert_vec(
+        "tilted optical y",
+        r.matrix().column(1).into(),
+        [-s, 0.0, -c],
+        TOL,
+    );
+    assert_point(
+        "tilted camera origin",
+        Point3::from(t.translation.vector),
+        [-0.45 + 0.1016025, 0.0, 1.66 - 0.0240192],
+        1e-6,
+    );
 
     // Pan +30 deg about +z turns the view to the left: z = (cos 30, sin 30, 0).
     // Camera offset from the pan axis at (-0.45, 0, 1.06): (0.1, 0, 0.63) -> (0.1 cos30, 0.1 sin30, 0.63).
     let q = config_deg(&robot, &[("head_pan", 30.0)]);
     let t = robot.forward(&q).unwrap().links[cam];
     let r = t.rotation.to_rotation_matrix();
-    assert_vec("panned optical z", r.matrix().column(2).into(), [c, s, 0.0], TOL);
-    assert_point("panned camera origin", Point3::from(t.translation.vector), [-0.45 + 0.1 * c, 0.1 * s, 1.69], TOL);
+    assert_vec(
+        "panned optical z",
+        r.matrix().column(2).into(),
+        [c, s, 0.0],
+        TOL,
+    );
+    assert_point(
+        "panned camera origin",
+        Point3::from(t.translation.vector),
+        [-0.45 + 0.1 * c, 0.1 * s, 1.69],
+        TOL,
+    );
 }
 
 #[test]
@@ -190,9 +364,16 @@ fn mimic_joints_follow_their_targets() {
     for side in ["left", "right"] {
         for f in ["f1", "f2", "f3"] {
             let dist = &robot.joints[robot.joint(&format!("{side}_{f}_dist")).unwrap()];
-            let m = dist.mimic.unwrap_or_else(|| panic!("{} should be a mimic", dist.name));
+            let m = dist
+                .mimic
+                .unwrap_or_else(|| panic!("{} should be a mimic", dist.name));
             assert_eq!(robot.joints[m.target].name, format!("{side}_{f}_prox"));
-            assert!((m.multiplier - 1.0 / 3.0).abs() < 1e-9, "{}: multiplier {}", dist.name, m.multiplier);
+            assert!(
+                (m.multiplier - 1.0 / 3.0).abs() < 1e-9,
+                "{}: multiplier {}",
+                dist.name,
+                m.multiplier
+            );
             assert_eq!(m.offset, 0.0);
             assert!(!dist.is_actuated());
         }
@@ -202,10 +383,30 @@ fn mimic_joints_follow_their_targets() {
         assert_eq!(m.multiplier, -1.0);
     }
 
-    let q = config_deg(&robot, &[("left_f1_spread", 60.0), ("left_f1_prox", 90.0), ("left_f2_prox", 45.0), ("left_f3_prox", 120.0), ("right_f1_spread", 30.0)]);
+    let q = config_deg(
+        &robot,
+        &[
+            ("left_f1_spread", 60.0),
+            ("left_f1_prox", 90.0),
+            ("left_f2_prox", 45.0),
+            ("left_f3_prox", 120.0),
+            ("right_f1_spread", 30.0),
+        ],
+    );
     let named = q.to_named(&robot);
-    let deg = |n: &str| named.get(n).unwrap_or_else(|| panic!("to_named lacks {n}")).to_degrees();
-    let close = |n: &str, want: f64| assert!((deg(n) - want).abs() < 1e-6, "{n}: {} deg, want {want}", deg(n));
+    let deg = |n: &str| {
+        named
+            .get(n)
+            .unwrap_or_else(|| panic!("to_named lacks {n}"))
+            .to_degrees()
+    };
+    let close = |n: &str, want: f64| {
+        assert!(
+            (deg(n) - want).abs() < 1e-6,
+            "{n}: {} deg, want {want}",
+            deg(n)
+        )
+    };
     close("left_f1_spread", 60.0);
     close("left_f2_spread", -60.0); // -1 x 60
     close("left_f1_dist", 30.0); // 90 / 3
@@ -220,10 +421,15 @@ fn mimic_joints_follow_their_targets() {
     // Mimic joints cannot be set directly.
     let mut bad = std::collections::BTreeMap::new();
     bad.insert("left_f1_dist".to_string(), 0.1);
-    assert!(matches!(JointConfig::from_named(&robot, &q, &bad), Err(RobotError::UnknownJoint(_))));
+    assert!(matches!(
+        JointConfig::from_named(&robot, &q, &bad),
+        Err(RobotError::UnknownJoint(_))
+    ));
     bad.clear();
     bad.insert("no_such_joint".to_string(), 0.1);
-    assert!(matches!(JointConfig::from_named(&robot, &q, &bad), Err(RobotError::UnknownJoint(n)) if n == "no_such_joint"));
+    assert!(
+        matches!(JointConfig::from_named(&robot, &q, &bad), Err(RobotError::UnknownJoint(n)) if n == "no_such_joint")
+    );
 }
 
 #[test]
@@ -235,15 +441,40 @@ fn spread_mimic_moves_the_fingers_symmetrically() {
     // Proximal joint at (0.02, 0, 0.02) in the knuckle link, i.e. Ry(pi) Rz(s) (0.02, 0, 0.02) from it.
     // s = 0:   (0.02, 0, 0.02) -> (-0.02, 0, -0.02): f1_prox = (0.005, 0.275, 0.1291), f2 = (0.005, 0.325, 0.1291)
     let q = JointConfig::zeros(&robot);
-    assert_point("left_f1_spread", point(&robot, &q, "left_f1_spread"), [0.025, 0.275, 0.1491], TOL);
-    assert_point("left_f1_prox", point(&robot, &q, "left_f1_prox"), [0.005, 0.275, 0.1291], TOL);
-    assert_point("left_f2_prox", point(&robot, &q, "left_f2_prox"), [0.005, 0.325, 0.1291], TOL);
+    assert_point(
+        "left_f1_spread",
+        point(&robot, &q, "left_f1_spread"),
+        [0.025, 0.275, 0.1491],
+        TOL,
+    );
+    assert_point(
+        "left_f1_prox",
+        point(&robot, &q, "left_f1_prox"),
+        [0.005, 0.275, 0.1291],
+        TOL,
+    );
+    assert_point(
+        "left_f2_prox",
+        point(&robot, &q, "left_f2_prox"),
+        [0.005, 0.325, 0.1291],
+        TOL,
+    );
     // s1 = +90 deg, s2 = -90 deg (mimic):
     //   f1: Rz(90)(0.02, 0, 0.02) = (0, 0.02, 0.02)   -> Ry(pi) -> (0, 0.02, -0.02)  -> (0.025, 0.295, 0.1291)
     //   f2: Rz(-90)(0.02, 0, 0.02) = (0, -0.02, 0.02) -> Ry(pi) -> (0, -0.02, -0.02) -> (0.025, 0.305, 0.1291)
     let q = config_deg(&robot, &[("left_f1_spread", 90.0)]);
-    assert_point("left_f1_prox spread", point(&robot, &q, "left_f1_prox"), [0.025, 0.295, 0.1291], TOL);
-    assert_point("left_f2_prox spread", point(&robot, &q, "left_f2_prox"), [0.025, 0.305, 0.1291], TOL);
+    assert_point(
+        "left_f1_prox spread",
+        point(&robot, &q, "left_f1_prox"),
+        [0.025, 0.295, 0.1291],
+        TOL,
+    );
+    assert_point(
+        "left_f2_prox spread",
+        point(&robot, &q, "left_f2_prox"),
+        [0.025, 0.305, 0.1291],
+        TOL,
+    );
 }
 
 #[test]
@@ -255,36 +486,72 @@ fn fingers_close_towards_the_palm_centre() {
     //   f1_dist = (0.005, 0.275, 0.1291 - 0.07) = (0.005, 0.275, 0.0591)
     //   f3_prox = palm + Rx(pi)(-0.03, 0, 0.09) = (-0.03, 0.3, 0.1491), f3_dist = (-0.03, 0.3, 0.0791)
     let q = JointConfig::zeros(&robot);
-    assert_point("left_f1_dist", point(&robot, &q, "left_f1_dist"), [0.005, 0.275, 0.0591], TOL);
-    assert_point("left_f3_prox", point(&robot, &q, "left_f3_prox"), [-0.03, 0.3, 0.1491], TOL);
-    assert_point("left_f3_dist", point(&robot, &q, "left_f3_dist"), [-0.03, 0.3, 0.0791], TOL);
+    assert_point(
+        "left_f1_dist",
+        point(&robot, &q, "left_f1_dist"),
+        [0.005, 0.275, 0.0591],
+        TOL,
+    );
+    assert_point(
+        "left_f3_prox",
+        point(&robot, &q, "left_f3_prox"),
+        [-0.03, 0.3, 0.1491],
+        TOL,
+    );
+    assert_point(
+        "left_f3_dist",
+        point(&robot, &q, "left_f3_dist"),
+        [-0.03, 0.3, 0.0791],
+        TOL,
+    );
 
     // Proximal = 90 deg: the proximal link lies along the palm, pointing at the other side.
     //   f1: from (0.005, 0.275, 0.1291), 0.07 towards palm -x = base -x: (-0.065, 0.275, 0.1291)
     //   f3: from (-0.03, 0.3, 0.1491),   0.07 towards palm +x = base +x: (0.04, 0.3, 0.1491)
     let q = config_deg(&robot, &[("left_f1_prox", 90.0), ("left_f3_prox", 90.0)]);
-    assert_point("left_f1_dist closed", point(&robot, &q, "left_f1_dist"), [-0.065, 0.275, 0.1291], TOL);
-    assert_point("left_f3_dist closed", point(&robot, &q, "left_f3_dist"), [0.04, 0.3, 0.1491], TOL);
+    assert_point(
+        "left_f1_dist closed",
+        point(&robot, &q, "left_f1_dist"),
+        [-0.065, 0.275, 0.1291],
+        TOL,
+    );
+    assert_point(
+        "left_f3_dist closed",
+        point(&robot, &q, "left_f3_dist"),
+        [0.04, 0.3, 0.1491],
+        TOL,
+    );
     // The distal link turned a further 90 / 3 = 30 deg: 120 deg from the palm normal (base -z),
     // in the xz plane towards base +x for finger 3: (sin 120, 0, -cos 120) = (0.866025, 0, 0.5).
     let fwd = robot.forward(&q).unwrap();
     let link3 = fwd.links[robot.link("left_f3_link3").unwrap()];
     let z = link3.rotation * nalgebra::Vector3::z();
-    assert_vec("left_f3_link3 z", z, [(120f64).to_radians().sin(), 0.0, 0.5], TOL);
+    assert_vec(
+        "left_f3_link3 z",
+        z,
+        [(120f64).to_radians().sin(), 0.0, 0.5],
+        TOL,
+    );
 }
 
 #[test]
 fn forward_refuses_a_configuration_of_the_wrong_length() {
     let robot = dual_wam();
     match robot.forward(&JointConfig(vec![0.0; 3])) {
-        Err(RobotError::ConfigLength { expected: 24, got: 3 }) => {}
+        Err(RobotError::ConfigLength {
+            expected: 24,
+            got: 3,
+        }) => {}
         other => panic!("expected ConfigLength, got {other:?}"),
     }
     // from_named with a short base configuration: an error, not an index panic in the library.
     let mut named = std::collections::BTreeMap::new();
     named.insert("left_j4".to_string(), 0.5);
     match JointConfig::from_named(&robot, &JointConfig(vec![0.0; 3]), &named) {
-        Err(RobotError::ConfigLength { expected: 24, got: 3 }) => {}
+        Err(RobotError::ConfigLength {
+            expected: 24,
+            got: 3,
+        }) => {}
         other => panic!("expected ConfigLength, got {other:?}"),
     }
 }
@@ -295,7 +562,10 @@ fn jacobian_column_at_zero_by_hand() {
     let fwd = robot.forward(&JointConfig::zeros(&robot)).unwrap();
     let elbow = robot.joint("left_j4").unwrap();
     let jac = fwd.joint_jacobian(&robot, elbow, None);
-    let col = |n: &str| -> nalgebra::Vector3<f64> { jac.column(robot.actuated_index[robot.joint(n).unwrap()].unwrap()).into() };
+    let col = |n: &str| -> nalgebra::Vector3<f64> {
+        jac.column(robot.actuated_index[robot.joint(n).unwrap()].unwrap())
+            .into()
+    };
     // d(J4)/d(q1) = axis1 x (J4 - J1) = (0, 0, -1) x (0.045, 0, -0.55) = (0, -0.045, 0)
     assert_vec("dJ4/dq1", col("left_j1"), [0.0, -0.045, 0.0], TOL);
     // d(J4)/d(q2) = (0, -1, 0) x (0.045, 0, -0.55) = ((-1)(-0.55) - 0, 0 - 0, 0 - (-1)(0.045)) = (0.55, 0, 0.045)
@@ -303,13 +573,26 @@ fn jacobian_column_at_zero_by_hand() {
     // d(J4)/d(q3) = (0, 0, -1) x (J4 - J3) = (0, 0, -1) x (0.045, 0, -0.25) = (0, -0.045, 0)
     assert_vec("dJ4/dq3", col("left_j3"), [0.0, -0.045, 0.0], TOL);
     // The elbow joint does not move its own point, nor do distal, right-arm or head joints.
-    for n in ["left_j4", "left_j5", "left_f1_prox", "right_j1", "head_pan", "head_tilt"] {
+    for n in [
+        "left_j4",
+        "left_j5",
+        "left_f1_prox",
+        "right_j1",
+        "head_pan",
+        "head_tilt",
+    ] {
         assert_vec(&format!("dJ4/d{n}"), col(n), [0.0; 3], 1e-12);
     }
 }
 
 /// Finite-difference Jacobian of joint `j`'s point, in the base frame or in `frame`'s frame.
-fn numeric_jacobian(robot: &Robot, q: &JointConfig, j: usize, frame: Option<usize>, h: f64) -> Matrix3xX<f64> {
+fn numeric_jacobian(
+    robot: &Robot,
+    q: &JointConfig,
+    j: usize,
+    frame: Option<usize>,
+    h: f64,
+) -> Matrix3xX<f64> {
     let mut jac = Matrix3xX::zeros(robot.actuated.len());
     for i in 0..robot.actuated.len() {
         let at = |delta: f64| {
@@ -360,8 +643,14 @@ fn joint_jacobians_match_finite_differences() {
         let f2_dist = robot.joint("left_f2_dist").unwrap();
         let jb = fwd.joint_jacobian(&robot, f2_dist, None);
         // f2_spread follows f1_spread (x -1): the f1_spread column moves f2's distal point.
-        assert!(jb.column(col("left_f1_spread")).norm() > 1e-3, "f1_spread column of f2_dist is zero");
-        assert!(jb.column(col("left_f2_prox")).norm() > 1e-3, "f2_prox column of f2_dist is zero");
+        assert!(
+            jb.column(col("left_f1_spread")).norm() > 1e-3,
+            "f1_spread column of f2_dist is zero"
+        );
+        assert!(
+            jb.column(col("left_f2_prox")).norm() > 1e-3,
+            "f2_prox column of f2_dist is zero"
+        );
         // Base frame: the head does not move an arm point; camera frame: it does.
         let elbow = robot.joint("left_j4").unwrap();
         let jb = fwd.joint_jacobian(&robot, elbow, None);
@@ -378,14 +667,32 @@ fn spread_jacobian_is_mirror_symmetric() {
     // (knuckles at palm y = +-0.025, yaw pi + s and pi - s, since f2_spread = -f1_spread), so in the
     // palm frame d(f2_dist)/d(s) = M d(f1_dist)/d(s) with M = diag(1, -1, 1).
     let robot = dual_wam();
-    let q = config_deg(&robot, &[("left_f1_spread", 40.0), ("left_f1_prox", 70.0), ("left_f2_prox", 70.0)]);
+    let q = config_deg(
+        &robot,
+        &[
+            ("left_f1_spread", 40.0),
+            ("left_f1_prox", 70.0),
+            ("left_f2_prox", 70.0),
+        ],
+    );
     let fwd = robot.forward(&q).unwrap();
     let palm = robot.link("left_palm_link").unwrap();
     let s = robot.actuated_index[robot.joint("left_f1_spread").unwrap()].unwrap();
-    let v1: nalgebra::Vector3<f64> = fwd.joint_jacobian(&robot, robot.joint("left_f1_dist").unwrap(), Some(palm)).column(s).into();
-    let v2: nalgebra::Vector3<f64> = fwd.joint_jacobian(&robot, robot.joint("left_f2_dist").unwrap(), Some(palm)).column(s).into();
+    let v1: nalgebra::Vector3<f64> = fwd
+        .joint_jacobian(&robot, robot.joint("left_f1_dist").unwrap(), Some(palm))
+        .column(s)
+        .into();
+    let v2: nalgebra::Vector3<f64> = fwd
+        .joint_jacobian(&robot, robot.joint("left_f2_dist").unwrap(), Some(palm))
+        .column(s)
+        .into();
     assert!(v1.norm() > 1e-3);
-    assert_vec("f2 spread velocity in palm frame", v2, [v1.x, -v1.y, v1.z], 1e-9);
+    assert_vec(
+        "f2 spread velocity in palm frame",
+        v2,
+        [v1.x, -v1.y, v1.z],
+        1e-9,
+    );
     // And the points themselves are mirror images.
     let p1 = fwd.links[palm].inverse() * fwd.joint_point(robot.joint("left_f1_dist").unwrap());
     let p2 = fwd.links[palm].inverse() * fwd.joint_point(robot.joint("left_f2_dist").unwrap());
@@ -415,16 +722,34 @@ fn continuous_and_prismatic_motion() {
     let q = JointConfig(vec![FRAC_PI_2, 0.2]);
     let fwd = robot.forward(&q).unwrap();
     let carriage = fwd.links[robot.link("carriage").unwrap()];
-    assert_point("carriage", Point3::from(carriage.translation.vector), [0.0, 0.7, 1.0], TOL);
+    assert_point(
+        "carriage",
+        Point3::from(carriage.translation.vector),
+        [0.0, 0.7, 1.0],
+        TOL,
+    );
     // The slide joint's point (0.5 along the turned x) = (0, 0.5, 1); d(carriage)/d(slide) = (0, 1, 0),
     // d(carriage)/d(spin) = z x (0, 0.7, 0) = (-0.7, 0, 0).
-    assert_point("slide point", fwd.joint_point(robot.joint("slide").unwrap()), [0.0, 0.5, 1.0], TOL);
-    let jac = fwd.point_jacobian(&robot, &Point3::from(carriage.translation.vector), robot.link("carriage").unwrap(), None);
+    assert_point(
+        "slide point",
+        fwd.joint_point(robot.joint("slide").unwrap()),
+        [0.0, 0.5, 1.0],
+        TOL,
+    );
+    let jac = fwd.point_jacobian(
+        &robot,
+        &Point3::from(carriage.translation.vector),
+        robot.link("carriage").unwrap(),
+        None,
+    );
     assert_vec("d/dspin", jac.column(0).into(), [-0.7, 0.0, 0.0], TOL);
     assert_vec("d/dslide", jac.column(1).into(), [0.0, 1.0, 0.0], TOL);
     // mid_range: continuous (-pi, pi) -> 0, prismatic (0, 0.3) -> 0.15.
     let mid = JointConfig::mid_range(&robot);
-    assert!((mid.0[0]).abs() < 1e-12 && (mid.0[1] - 0.15).abs() < 1e-12, "{mid:?}");
+    assert!(
+        (mid.0[0]).abs() < 1e-12 && (mid.0[1] - 0.15).abs() < 1e-12,
+        "{mid:?}"
+    );
     let mut over = JointConfig(vec![4.0, 0.5]);
     over.clamp_to_limits(&robot);
     assert_eq!(over.0, vec![PI, 0.3]);

@@ -7,23 +7,37 @@ use armpose_robot::{Robot, RobotError};
 /// Writes `body` inside `<robot name="t">...</robot>` to `<dir>/<name>` and returns the path.
 fn write_urdf(dir: &Path, name: &str, body: &str) -> PathBuf {
     let path = dir.join(name);
-    std::fs::write(&path, format!("<?xml version=\"1.0\"?>\n<robot name=\"t\">\n{body}\n</robot>\n")).unwrap();
+    std::fs::write(
+        &path,
+        format!("<?xml version=\"1.0\"?>\n<robot name=\"t\">\n{body}\n</robot>\n"),
+    )
+    .unwrap();
     path
 }
 
 const LIMIT: &str = r#"<limit lower="-1" upper="1" effort="1" velocity="1"/>"#;
 
 fn revolute(name: &str, parent: &str, child: &str) -> String {
-    format!(r#"<joint name="{name}" type="revolute"><parent link="{parent}"/><child link="{child}"/><axis xyz="0 0 1"/>{LIMIT}</joint>"#)
+    format!(
+        r#"<joint name="{name}" type="revolute"><parent link="{parent}"/><child link="{child}"/><axis xyz="0 0 1"/>{LIMIT}</joint>"#
+    )
 }
 
 /// Loads and expects an error; returns it with its Display text, which must name the file.
 fn load_err(path: &Path) -> (RobotError, String) {
     match Robot::load(path) {
-        Ok(r) => panic!("{} loaded ({} links) but should not", path.display(), r.links.len()),
+        Ok(r) => panic!(
+            "{} loaded ({} links) but should not",
+            path.display(),
+            r.links.len()
+        ),
         Err(e) => {
             let msg = e.to_string();
-            assert!(msg.contains(&path.display().to_string()), "message does not name the file {}: {msg}", path.display());
+            assert!(
+                msg.contains(&path.display().to_string()),
+                "message does not name the file {}: {msg}",
+                path.display()
+            );
             (e, msg)
         }
     }
@@ -39,7 +53,12 @@ fn missing_mesh_file() {
     );
     let (e, msg) = load_err(&path);
     match &e {
-        RobotError::MeshNotFound { urdf, link, uri, tried } => {
+        RobotError::MeshNotFound {
+            urdf,
+            link,
+            uri,
+            tried,
+        } => {
             assert_eq!(urdf, &path);
             assert_eq!(link, "base");
             assert_eq!(uri, "meshes/not_there.stl");
@@ -47,7 +66,10 @@ fn missing_mesh_file() {
         }
         other => panic!("expected MeshNotFound, got {other:?}"),
     }
-    assert!(msg.contains("'base'") && msg.contains("meshes/not_there.stl"), "{msg}");
+    assert!(
+        msg.contains("'base'") && msg.contains("meshes/not_there.stl"),
+        "{msg}"
+    );
 }
 
 #[test]
@@ -59,11 +81,19 @@ fn missing_package_mesh_lists_the_places_tried() {
         r#"<link name="base"><visual><geometry><mesh filename="package://my_robot/meshes/base.dae"/></geometry></visual></link>"#,
     );
     let (e, msg) = load_err(&path);
-    let RobotError::MeshNotFound { link, uri, tried, .. } = &e else { panic!("expected MeshNotFound, got {e:?}") };
+    let RobotError::MeshNotFound {
+        link, uri, tried, ..
+    } = &e
+    else {
+        panic!("expected MeshNotFound, got {e:?}")
+    };
     assert_eq!(link, "base");
     assert_eq!(uri, "package://my_robot/meshes/base.dae");
     // The URDF's own folder is among the candidates (as <dir>/my_robot/meshes/base.dae).
-    assert!(tried.contains(&dir.path().join("my_robot/meshes/base.dae")), "{tried:?}");
+    assert!(
+        tried.contains(&dir.path().join("my_robot/meshes/base.dae")),
+        "{tried:?}"
+    );
     assert!(msg.contains("package://my_robot/meshes/base.dae"), "{msg}");
 }
 
@@ -76,10 +106,17 @@ fn unreadable_mesh_file_is_an_error_not_a_panic() {
         let path = write_urdf(
             dir.path(),
             "bad_mesh.urdf",
-            &format!(r#"<link name="base"><visual><geometry><mesh filename="{file}"/></geometry></visual></link>"#),
+            &format!(
+                r#"<link name="base"><visual><geometry><mesh filename="{file}"/></geometry></visual></link>"#
+            ),
         );
         let (e, msg) = load_err(&path);
-        let RobotError::MeshLoad { link, path: mesh, .. } = &e else { panic!("{file}: expected MeshLoad, got {e:?}") };
+        let RobotError::MeshLoad {
+            link, path: mesh, ..
+        } = &e
+        else {
+            panic!("{file}: expected MeshLoad, got {e:?}")
+        };
         assert_eq!(link, "base");
         assert_eq!(mesh, &dir.path().join(file));
         assert!(msg.contains(file), "{msg}");
@@ -116,17 +153,26 @@ fn unsupported_joint_type() {
            <joint name="free" type="floating"><parent link="a"/><child link="b"/></joint>"#,
     );
     let (e, msg) = load_err(&path);
-    assert!(matches!(&e, RobotError::UnsupportedJointType { joint, kind, .. } if joint == "free" && kind == "floating"), "{e:?}");
+    assert!(
+        matches!(&e, RobotError::UnsupportedJointType { joint, kind, .. } if joint == "free" && kind == "floating"),
+        "{e:?}"
+    );
     assert!(msg.contains("'free'"), "{msg}");
 }
 
 #[test]
 fn joint_naming_an_unknown_link() {
     let dir = tempfile::tempdir().unwrap();
-    let path = write_urdf(dir.path(), "link.urdf", &format!(r#"<link name="a"/>{}"#, revolute("j1", "a", "ghost")));
+    let path = write_urdf(
+        dir.path(),
+        "link.urdf",
+        &format!(r#"<link name="a"/>{}"#, revolute("j1", "a", "ghost")),
+    );
     let (e, msg) = load_err(&path);
     match &e {
-        RobotError::UnknownLink { joint, role, link, .. } => {
+        RobotError::UnknownLink {
+            joint, role, link, ..
+        } => {
             assert_eq!(joint, "j1");
             assert_eq!(*role, "child");
             assert_eq!(link, "ghost");
@@ -135,9 +181,16 @@ fn joint_naming_an_unknown_link() {
     }
     assert!(msg.contains("'j1'") && msg.contains("'ghost'"), "{msg}");
 
-    let path = write_urdf(dir.path(), "link2.urdf", &format!(r#"<link name="b"/>{}"#, revolute("j2", "nobody", "b")));
+    let path = write_urdf(
+        dir.path(),
+        "link2.urdf",
+        &format!(r#"<link name="b"/>{}"#, revolute("j2", "nobody", "b")),
+    );
     let (e, _) = load_err(&path);
-    assert!(matches!(&e, RobotError::UnknownLink { role: "parent", link, .. } if link == "nobody"), "{e:?}");
+    assert!(
+        matches!(&e, RobotError::UnknownLink { role: "parent", link, .. } if link == "nobody"),
+        "{e:?}"
+    );
 }
 
 #[test]
@@ -146,11 +199,16 @@ fn two_roots() {
     let path = write_urdf(
         dir.path(),
         "roots.urdf",
-        &format!(r#"<link name="a"/><link name="b"/><link name="island"/>{}"#, revolute("j1", "a", "b")),
+        &format!(
+            r#"<link name="a"/><link name="b"/><link name="island"/>{}"#,
+            revolute("j1", "a", "b")
+        ),
     );
     let (e, msg) = load_err(&path);
     match &e {
-        RobotError::Roots { roots, .. } => assert_eq!(roots, &vec!["a".to_string(), "island".to_string()]),
+        RobotError::Roots { roots, .. } => {
+            assert_eq!(roots, &vec!["a".to_string(), "island".to_string()])
+        }
         other => panic!("expected Roots, got {other:?}"),
     }
     assert!(msg.contains("a, island"), "{msg}");
@@ -162,10 +220,18 @@ fn link_with_two_parents() {
     let path = write_urdf(
         dir.path(),
         "two_parents.urdf",
-        &format!(r#"<link name="a"/><link name="b"/><link name="c"/>{}{}{}"#, revolute("j1", "a", "b"), revolute("j2", "a", "c"), revolute("j3", "b", "c")),
+        &format!(
+            r#"<link name="a"/><link name="b"/><link name="c"/>{}{}{}"#,
+            revolute("j1", "a", "b"),
+            revolute("j2", "a", "c"),
+            revolute("j3", "b", "c")
+        ),
     );
     let (e, msg) = load_err(&path);
-    assert!(matches!(&e, RobotError::TwoParents { link, first, second, .. } if link == "c" && first == "j2" && second == "j3"), "{e:?}");
+    assert!(
+        matches!(&e, RobotError::TwoParents { link, first, second, .. } if link == "c" && first == "j2" && second == "j3"),
+        "{e:?}"
+    );
     assert!(msg.contains("'c'"), "{msg}");
 }
 
@@ -184,17 +250,27 @@ fn cycle() {
         ),
     );
     let (e, msg) = load_err(&path);
-    assert!(matches!(&e, RobotError::Cycle { link, .. } if link == "b" || link == "c"), "{e:?}");
+    assert!(
+        matches!(&e, RobotError::Cycle { link, .. } if link == "b" || link == "c"),
+        "{e:?}"
+    );
     assert!(msg.contains("cycle"), "{msg}");
 
     // A cycle through every link: no root at all.
     let path = write_urdf(
         dir.path(),
         "loop.urdf",
-        &format!(r#"<link name="a"/><link name="b"/>{}{}"#, revolute("j1", "a", "b"), revolute("j2", "b", "a")),
+        &format!(
+            r#"<link name="a"/><link name="b"/>{}{}"#,
+            revolute("j1", "a", "b"),
+            revolute("j2", "b", "a")
+        ),
     );
     let (e, _) = load_err(&path);
-    assert!(matches!(&e, RobotError::Cycle { link, .. } if link == "a" || link == "b"), "{e:?}");
+    assert!(
+        matches!(&e, RobotError::Cycle { link, .. } if link == "a" || link == "b"),
+        "{e:?}"
+    );
 }
 
 #[test]
@@ -211,8 +287,14 @@ fn mimic_of_an_unknown_joint() {
         ),
     );
     let (e, msg) = load_err(&path);
-    assert!(matches!(&e, RobotError::UnknownMimic { joint, target, .. } if joint == "follower" && target == "leader"), "{e:?}");
-    assert!(msg.contains("'follower'") && msg.contains("'leader'"), "{msg}");
+    assert!(
+        matches!(&e, RobotError::UnknownMimic { joint, target, .. } if joint == "follower" && target == "leader"),
+        "{e:?}"
+    );
+    assert!(
+        msg.contains("'follower'") && msg.contains("'leader'"),
+        "{msg}"
+    );
 }
 
 #[test]
@@ -229,7 +311,10 @@ fn mimic_of_a_mimic_or_a_fixed_joint() {
         ),
     );
     let (e, _) = load_err(&path);
-    assert!(matches!(&e, RobotError::BadMimic { joint, target, .. } if joint == "m2" && target == "m1"), "{e:?}");
+    assert!(
+        matches!(&e, RobotError::BadMimic { joint, target, .. } if joint == "m2" && target == "m1"),
+        "{e:?}"
+    );
 
     let path = write_urdf(
         dir.path(),
@@ -239,7 +324,10 @@ fn mimic_of_a_mimic_or_a_fixed_joint() {
            <joint name="m" type="revolute"><parent link="b"/><child link="c"/><axis xyz="0 0 1"/><limit lower="0" upper="1" effort="1" velocity="1"/><mimic joint="weld"/></joint>"#,
     );
     let (e, _) = load_err(&path);
-    assert!(matches!(&e, RobotError::BadMimic { joint, target, .. } if joint == "m" && target == "weld"), "{e:?}");
+    assert!(
+        matches!(&e, RobotError::BadMimic { joint, target, .. } if joint == "m" && target == "weld"),
+        "{e:?}"
+    );
 }
 
 #[test]
@@ -248,10 +336,15 @@ fn zero_axis_and_bad_limits() {
     let path = write_urdf(
         dir.path(),
         "axis.urdf",
-        &format!(r#"<link name="a"/><link name="b"/><joint name="j" type="revolute"><parent link="a"/><child link="b"/><axis xyz="0 0 0"/>{LIMIT}</joint>"#),
+        &format!(
+            r#"<link name="a"/><link name="b"/><joint name="j" type="revolute"><parent link="a"/><child link="b"/><axis xyz="0 0 0"/>{LIMIT}</joint>"#
+        ),
     );
     let (e, _) = load_err(&path);
-    assert!(matches!(&e, RobotError::ZeroAxis { joint, .. } if joint == "j"), "{e:?}");
+    assert!(
+        matches!(&e, RobotError::ZeroAxis { joint, .. } if joint == "j"),
+        "{e:?}"
+    );
 
     let path = write_urdf(
         dir.path(),
@@ -259,7 +352,10 @@ fn zero_axis_and_bad_limits() {
         r#"<link name="a"/><link name="b"/><joint name="j" type="revolute"><parent link="a"/><child link="b"/><axis xyz="0 0 1"/><limit lower="1" upper="-1" effort="1" velocity="1"/></joint>"#,
     );
     let (e, msg) = load_err(&path);
-    assert!(matches!(&e, RobotError::BadLimits { joint, lower, upper, .. } if joint == "j" && *lower == 1.0 && *upper == -1.0), "{e:?}");
+    assert!(
+        matches!(&e, RobotError::BadLimits { joint, lower, upper, .. } if joint == "j" && *lower == 1.0 && *upper == -1.0),
+        "{e:?}"
+    );
     assert!(msg.contains("'j'"), "{msg}");
 }
 
@@ -269,7 +365,10 @@ fn malformed_xml() {
     let path = dir.path().join("broken.urdf");
     std::fs::write(&path, "<robot name=\"t\"><link name=\"a\"></robot>").unwrap();
     let (e, _) = load_err(&path);
-    assert!(matches!(&e, RobotError::Urdf { path: p, .. } if p == &path), "{e:?}");
+    assert!(
+        matches!(&e, RobotError::Urdf { path: p, .. } if p == &path),
+        "{e:?}"
+    );
 
     // Well-formed XML that is not a robot.
     let path = dir.path().join("not_robot.urdf");
@@ -282,7 +381,11 @@ fn malformed_xml() {
 #[test]
 fn duplicate_names() {
     let dir = tempfile::tempdir().unwrap();
-    let path = write_urdf(dir.path(), "dup.urdf", r#"<link name="a"/><link name="a"/>"#);
+    let path = write_urdf(
+        dir.path(),
+        "dup.urdf",
+        r#"<link name="a"/><link name="a"/>"#,
+    );
     let (e, msg) = load_err(&path);
     assert!(matches!(&e, RobotError::Urdf { .. }), "{e:?}");
     assert!(msg.contains("'a'"), "{msg}");

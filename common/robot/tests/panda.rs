@@ -16,7 +16,8 @@ fn panda() -> (Robot, PathBuf) {
         dir.join("panda.urdf").is_file(),
         "the Panda test needs {PANDA_DIR}/panda.urdf (the shared robot directory); it is missing on this machine"
     );
-    let robot = Robot::load(dir.join("panda.urdf")).unwrap_or_else(|e| panic!("loading the Panda: {e}"));
+    let robot =
+        Robot::load(dir.join("panda.urdf")).unwrap_or_else(|e| panic!("loading the Panda: {e}"));
     (robot, dir.to_path_buf())
 }
 
@@ -29,8 +30,15 @@ fn panda_loads_with_package_meshes() {
     let mut n_meshes = 0;
     for l in &robot.links {
         for v in &l.visuals {
-            let Shape::Mesh { mesh, source } = &v.shape else { panic!("{}: non-mesh visual", l.name) };
-            assert!(source.starts_with(dir.join("meshes")), "{}: {}", l.name, source.display());
+            let Shape::Mesh { mesh, source } = &v.shape else {
+                panic!("{}: non-mesh visual", l.name)
+            };
+            assert!(
+                source.starts_with(dir.join("meshes")),
+                "{}: {}",
+                l.name,
+                source.display()
+            );
             assert_eq!(source.extension().unwrap(), "obj");
             assert!(source.is_file());
             assert!(!mesh.is_empty());
@@ -40,14 +48,19 @@ fn panda_loads_with_package_meshes() {
     // Visuals on link0..link7, hand and both fingers; link8 and grasptarget have none.
     assert_eq!(n_meshes, 11);
     let link1 = &robot.links[robot.link("panda_link1").unwrap()].visuals[0];
-    let Shape::Mesh { source, .. } = &link1.shape else { unreachable!() };
+    let Shape::Mesh { source, .. } = &link1.shape else {
+        unreachable!()
+    };
     assert_eq!(source, &dir.join("meshes/visual/link1.obj"));
     // The two fingers share one file: one loaded mesh.
     let finger = |n: &str| match &robot.links[robot.link(n).unwrap()].visuals[0].shape {
         Shape::Mesh { mesh, .. } => mesh.clone(),
         _ => unreachable!(),
     };
-    assert!(std::sync::Arc::ptr_eq(&finger("panda_leftfinger"), &finger("panda_rightfinger")));
+    assert!(std::sync::Arc::ptr_eq(
+        &finger("panda_leftfinger"),
+        &finger("panda_rightfinger")
+    ));
     let tris = robot.mesh_triangles();
     assert!(tris > 50_000, "only {tris} triangles");
 }
@@ -55,11 +68,18 @@ fn panda_loads_with_package_meshes() {
 #[test]
 fn panda_joints() {
     let (robot, _) = panda();
-    let moving: Vec<&str> = robot.joints.iter().filter(|j| j.kind != JointKind::Fixed).map(|j| j.name.as_str()).collect();
+    let moving: Vec<&str> = robot
+        .joints
+        .iter()
+        .filter(|j| j.kind != JointKind::Fixed)
+        .map(|j| j.name.as_str())
+        .collect();
     assert_eq!(moving.len(), 9, "{moving:?}");
     let f2 = &robot.joints[robot.joint("panda_finger_joint2").unwrap()];
     assert_eq!(f2.kind, JointKind::Prismatic);
-    let m = f2.mimic.expect("panda_finger_joint2 mimics panda_finger_joint1");
+    let m = f2
+        .mimic
+        .expect("panda_finger_joint2 mimics panda_finger_joint1");
     assert_eq!(robot.joints[m.target].name, "panda_finger_joint1");
     // <mimic joint="..."/> without attributes: multiplier 1, offset 0.
     assert_eq!((m.multiplier, m.offset), (1.0, 0.0));
@@ -68,8 +88,14 @@ fn panda_joints() {
     assert!(!actuated.contains(&"panda_finger_joint2"));
     assert_eq!(actuated[7], "panda_finger_joint1");
     // Limits straight from the file.
-    assert_eq!(robot.joints[robot.joint("panda_joint4").unwrap()].limits, (-3.1416, 0.0));
-    assert_eq!(robot.joints[robot.joint("panda_finger_joint1").unwrap()].limits, (0.0, 0.04));
+    assert_eq!(
+        robot.joints[robot.joint("panda_joint4").unwrap()].limits,
+        (-3.1416, 0.0)
+    );
+    assert_eq!(
+        robot.joints[robot.joint("panda_finger_joint1").unwrap()].limits,
+        (0.0, 0.04)
+    );
 }
 
 #[test]
@@ -82,32 +108,84 @@ fn panda_default_part_table() {
     assert_eq!(
         part_names,
         [
-            "panda_link1", "panda_link2", "panda_link3", "panda_link4", "panda_link5", "panda_link6", "panda_link7",
-            "panda_leftfinger", "panda_rightfinger"
+            "panda_link1",
+            "panda_link2",
+            "panda_link3",
+            "panda_link4",
+            "panda_link5",
+            "panda_link6",
+            "panda_link7",
+            "panda_leftfinger",
+            "panda_rightfinger"
         ]
     );
-    let link_names = |p: usize| t.parts[p].links.iter().map(|&l| robot.links[l].name.as_str()).collect::<Vec<_>>();
+    let link_names = |p: usize| {
+        t.parts[p]
+            .links
+            .iter()
+            .map(|&l| robot.links[l].name.as_str())
+            .collect::<Vec<_>>()
+    };
     assert_eq!(link_names(0), ["panda_link1"]);
     // panda_link8 (fixed joint8), panda_hand (fixed hand joint) and the grasp target ride on link7.
-    assert_eq!(link_names(6), ["panda_link7", "panda_link8", "panda_hand", "panda_grasptarget"]);
+    assert_eq!(
+        link_names(6),
+        [
+            "panda_link7",
+            "panda_link8",
+            "panda_hand",
+            "panda_grasptarget"
+        ]
+    );
     assert_eq!(link_names(7), ["panda_leftfinger"]);
     assert_eq!(t.link_part[robot.link("panda_link0").unwrap()], None);
-    assert_eq!(t.link_label(robot.link("panda_link0").unwrap()), label::ROBOT_STATIC);
-    assert_eq!(t.link_label(robot.link("panda_hand").unwrap()), label::FIRST_PART + 6);
+    assert_eq!(
+        t.link_label(robot.link("panda_link0").unwrap()),
+        label::ROBOT_STATIC
+    );
+    assert_eq!(
+        t.link_label(robot.link("panda_hand").unwrap()),
+        label::FIRST_PART + 6
+    );
     // Every moving joint is estimated, in URDF order.
-    let est: Vec<&str> = t.estimated.iter().map(|&j| robot.joints[j].name.as_str()).collect();
+    let est: Vec<&str> = t
+        .estimated
+        .iter()
+        .map(|&j| robot.joints[j].name.as_str())
+        .collect();
     assert_eq!(
         est,
         [
-            "panda_joint1", "panda_joint2", "panda_joint3", "panda_joint4", "panda_joint5", "panda_joint6", "panda_joint7",
-            "panda_finger_joint1", "panda_finger_joint2"
+            "panda_joint1",
+            "panda_joint2",
+            "panda_joint3",
+            "panda_joint4",
+            "panda_joint5",
+            "panda_joint6",
+            "panda_joint7",
+            "panda_finger_joint1",
+            "panda_finger_joint2"
         ]
     );
     // Default votes: own joint plus neighbours'. link4 neighbours link3 and link5.
-    let votes = |p: usize| t.parts[p].votes_for.iter().map(|&j| robot.joints[j].name.as_str()).collect::<Vec<_>>();
+    let votes = |p: usize| {
+        t.parts[p]
+            .votes_for
+            .iter()
+            .map(|&j| robot.joints[j].name.as_str())
+            .collect::<Vec<_>>()
+    };
     assert_eq!(votes(3), ["panda_joint3", "panda_joint4", "panda_joint5"]);
     // link7 (with the hand) neighbours link6 and both fingers.
-    assert_eq!(votes(6), ["panda_joint6", "panda_joint7", "panda_finger_joint1", "panda_finger_joint2"]);
+    assert_eq!(
+        votes(6),
+        [
+            "panda_joint6",
+            "panda_joint7",
+            "panda_finger_joint1",
+            "panda_finger_joint2"
+        ]
+    );
     // A finger neighbours only link7's part.
     assert_eq!(votes(8), ["panda_joint7", "panda_finger_joint2"]);
     assert!(robot.camera_link.is_none());
@@ -132,12 +210,27 @@ fn panda_forward_kinematics_at_zero() {
     // joint6: same point, frame Rx(pi/2); joint7: + Rx(pi/2)(0.088, 0, 0) = (0.088, 0, 0); frame Rx(pi).
     assert_point("joint6", p("panda_joint6"), [0.0, 0.0, 1.033], 1e-9);
     assert_point("joint7", p("panda_joint7"), [0.088, 0.0, 1.033], 1e-9);
-    assert_vec("joint7 axis", fwd.joint_axis(&robot, robot.joint("panda_joint7").unwrap()), [0.0, 0.0, -1.0], 1e-9);
+    assert_vec(
+        "joint7 axis",
+        fwd.joint_axis(&robot, robot.joint("panda_joint7").unwrap()),
+        [0.0, 0.0, -1.0],
+        1e-9,
+    );
     // Flange (link8): + Rx(pi)(0, 0, 0.107) = (0, 0, -0.107) -> (0.088, 0, 0.926).
     let link8 = fwd.links[robot.link("panda_link8").unwrap()];
-    assert_point("link8", Point3::from(link8.translation.vector), [0.088, 0.0, 0.926], 1e-9);
+    assert_point(
+        "link8",
+        Point3::from(link8.translation.vector),
+        [0.088, 0.0, 0.926],
+        1e-9,
+    );
     // Finger joints: + Rx(pi)(0, 0, 0.0584) -> (0.088, 0, 0.8676).
-    assert_point("finger joint1", p("panda_finger_joint1"), [0.088, 0.0, 0.8676], 1e-9);
+    assert_point(
+        "finger joint1",
+        p("panda_finger_joint1"),
+        [0.088, 0.0, 0.8676],
+        1e-9,
+    );
 }
 
 #[test]
@@ -152,13 +245,37 @@ fn panda_fingers_open_symmetrically() {
     let hand_y = fwd.links[robot.link("panda_hand").unwrap()].rotation * Vector3::y();
     assert_vec("hand y", hand_y, [h, -h, 0.0], 1e-9);
     // Left finger moves +0.03 along hand y, right finger (axis -y, mimic x 1) -0.03 along it.
-    let left = fwd.links[robot.link("panda_leftfinger").unwrap()].translation.vector;
-    let right = fwd.links[robot.link("panda_rightfinger").unwrap()].translation.vector;
-    assert_vec("left finger", left, [0.088 + 0.03 * h, -0.03 * h, 0.8676], 1e-9);
-    assert_vec("right finger", right, [0.088 - 0.03 * h, 0.03 * h, 0.8676], 1e-9);
+    let left = fwd.links[robot.link("panda_leftfinger").unwrap()]
+        .translation
+        .vector;
+    let right = fwd.links[robot.link("panda_rightfinger").unwrap()]
+        .translation
+        .vector;
+    assert_vec(
+        "left finger",
+        left,
+        [0.088 + 0.03 * h, -0.03 * h, 0.8676],
+        1e-9,
+    );
+    assert_vec(
+        "right finger",
+        right,
+        [0.088 - 0.03 * h, 0.03 * h, 0.8676],
+        1e-9,
+    );
     let named = q.to_named(&robot);
     assert_eq!(named["panda_finger_joint2"], 0.03);
     // Jacobian of a point on the right finger w.r.t. finger_joint1: -hand_y (through the mimic).
-    let jac = fwd.point_jacobian(&robot, &Point3::from(right), robot.link("panda_rightfinger").unwrap(), None);
-    assert_vec("d right / d finger1", jac.column(7).into(), [-h, h, 0.0], 1e-9);
+    let jac = fwd.point_jacobian(
+        &robot,
+        &Point3::from(right),
+        robot.link("panda_rightfinger").unwrap(),
+        None,
+    );
+    assert_vec(
+        "d right / d finger1",
+        jac.column(7).into(),
+        [-h, h, 0.0],
+        1e-9,
+    );
 }

@@ -7,7 +7,10 @@ use nalgebra::{Point3, Vector3};
 
 fn assert_vec(what: &str, got: Vector3<f64>, want: [f64; 3]) {
     let want = Vector3::from(want);
-    assert!((got - want).norm() < 1e-9, "{what}: got {got:?}, want {want:?}");
+    assert!(
+        (got - want).norm() < 1e-9,
+        "{what}: got {got:?}, want {want:?}"
+    );
 }
 
 #[test]
@@ -37,9 +40,21 @@ fn look_at_gives_an_optical_frame() {
     assert_vec("eye", t.translation.vector, [0.0, 0.0, 1.0]);
     // The target is straight ahead at depth 2; a point above it has negative y (up in the image),
     // a point to the viewer's right (-y world when facing +x) has positive x.
-    assert_vec("target", (t.inverse() * Point3::new(2.0, 0.0, 1.0)).coords, [0.0, 0.0, 2.0]);
-    assert_vec("above", (t.inverse() * Point3::new(2.0, 0.0, 1.5)).coords, [0.0, -0.5, 2.0]);
-    assert_vec("right", (t.inverse() * Point3::new(2.0, -0.5, 1.0)).coords, [0.5, 0.0, 2.0]);
+    assert_vec(
+        "target",
+        (t.inverse() * Point3::new(2.0, 0.0, 1.0)).coords,
+        [0.0, 0.0, 2.0],
+    );
+    assert_vec(
+        "above",
+        (t.inverse() * Point3::new(2.0, 0.0, 1.5)).coords,
+        [0.0, -0.5, 2.0],
+    );
+    assert_vec(
+        "right",
+        (t.inverse() * Point3::new(2.0, -0.5, 1.0)).coords,
+        [0.5, 0.0, 2.0],
+    );
 
     // An oblique view: from (1, 1, 1) at the origin, z up. z = -(1, 1, 1)/sqrt 3;
     // x = z x up = -(1, 1, 1) x (0, 0, 1) / sqrt 3 = -(1, -1, 0)/sqrt 3, normalised (-1, 1, 0)/sqrt 2.
@@ -47,8 +62,16 @@ fn look_at_gives_an_optical_frame() {
     let r = t.rotation.to_rotation_matrix();
     let s2 = 2f64.sqrt();
     let s3 = 3f64.sqrt();
-    assert_vec("oblique z", r.matrix().column(2).into(), [-1.0 / s3, -1.0 / s3, -1.0 / s3]);
-    assert_vec("oblique x", r.matrix().column(0).into(), [-1.0 / s2, 1.0 / s2, 0.0]);
+    assert_vec(
+        "oblique z",
+        r.matrix().column(2).into(),
+        [-1.0 / s3, -1.0 / s3, -1.0 / s3],
+    );
+    assert_vec(
+        "oblique x",
+        r.matrix().column(0).into(),
+        [-1.0 / s2, 1.0 / s2, 0.0],
+    );
     // y = z x x must point downwards (negative world z) and be a unit vector.
     let y: Vector3<f64> = r.matrix().column(1).into();
     assert!(y.z < 0.0 && (y.norm() - 1.0).abs() < 1e-9, "{y:?}");
@@ -64,5 +87,9 @@ fn look_at_along_up_still_gives_a_rotation() {
     let m = r.matrix();
     assert!((m.transpose() * m - nalgebra::Matrix3::identity()).norm() < 1e-9);
     assert!((m.determinant() - 1.0).abs() < 1e-9);
-    assert_vec("target", (t.inverse() * Point3::origin()).coords, [0.0, 0.0, 2.0]);
+    assert_vec(
+        "target",
+        (t.inverse() * Point3::origin()).coords,
+        [0.0, 0.0, 2.0],
+    );
 }

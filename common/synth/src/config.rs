@@ -24,7 +24,12 @@ pub enum CameraSpec {
     /// A fixed camera: eye and target in the robot's base frame (z up).
     LookAt { eye: [f64; 3], target: [f64; 3] },
     /// Cameras around the robot looking at `target`: distance, azimuth and elevation drawn per pose.
-    Orbit { target: [f64; 3], distance_m: [f64; 2], azimuth_deg: [f64; 2], elevation_deg: [f64; 2] },
+    Orbit {
+        target: [f64; 3],
+        distance_m: [f64; 2],
+        azimuth_deg: [f64; 2],
+        elevation_deg: [f64; 2],
+    },
 }
 
 /// Smooth, non-periodic joint motion: per joint a sum of sines with incommensurate frequencies.
@@ -40,7 +45,11 @@ pub struct MotionConfig {
 
 impl Default for MotionConfig {
     fn default() -> Self {
-        MotionConfig { frequency_hz: [0.03, 0.25], components: 3, perturbation: 0.02 }
+        MotionConfig {
+            frequency_hz: [0.03, 0.25],
+            components: 3,
+            perturbation: 0.02,
+        }
     }
 }
 
@@ -55,7 +64,10 @@ pub struct EncoderConfig {
 
 impl Default for EncoderConfig {
     fn default() -> Self {
-        EncoderConfig { bias_sigma_deg: 3.0, noise_sigma_deg: 0.1 }
+        EncoderConfig {
+            bias_sigma_deg: 3.0,
+            noise_sigma_deg: 0.1,
+        }
     }
 }
 
@@ -84,7 +96,9 @@ impl SynthConfig {
     /// Defaults for a robot: its camera link if it has one, else cameras orbiting it.
     pub fn defaults_for(robot: &armpose_robot::Robot) -> Self {
         let camera = match robot.camera_link {
-            Some(l) => CameraSpec::Link { link: robot.links[l].name.clone() },
+            Some(l) => CameraSpec::Link {
+                link: robot.links[l].name.clone(),
+            },
             None => crate::camera::default_orbit(robot),
         };
         SynthConfig {
@@ -115,7 +129,11 @@ impl SynthConfig {
         if self.camera_every == 0 || self.layout_every == 0 {
             return bad("camera_every and layout_every must be at least 1");
         }
-        if self.intrinsics.width == 0 || self.intrinsics.height == 0 || !(self.intrinsics.fx > 0.0) || !(self.intrinsics.fy > 0.0) {
+        if self.intrinsics.width == 0
+            || self.intrinsics.height == 0
+            || !(self.intrinsics.fx > 0.0)
+            || !(self.intrinsics.fy > 0.0)
+        {
             return bad("camera intrinsics must have a positive size and focal length");
         }
         if let Some((near, far)) = self.sensor.range_m {
@@ -131,12 +149,16 @@ impl SynthConfig {
             ("disparity noise", self.sensor.disparity_noise_px),
         ] {
             if !(v.is_finite() && v >= 0.0) {
-                return Err(crate::SynthError::Config(format!("{name} must be a finite number >= 0, not {v}")));
+                return Err(crate::SynthError::Config(format!(
+                    "{name} must be a finite number >= 0, not {v}"
+                )));
             }
         }
         let [f0, f1] = self.motion.frequency_hz;
         if !(f0 > 0.0 && f1 >= f0) || self.motion.components == 0 {
-            return bad("motion frequencies must satisfy 0 < low <= high, with at least one component");
+            return bad(
+                "motion frequencies must satisfy 0 < low <= high, with at least one component",
+            );
         }
         if let CameraSpec::Orbit { distance_m, .. } = &self.camera {
             if !(distance_m[0] > 0.0 && distance_m[1] >= distance_m[0]) {

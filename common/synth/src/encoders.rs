@@ -26,11 +26,23 @@ impl Encoders {
             .actuated
             .iter()
             .map(|&j| {
-                let b = if sigma > 0.0 { Normal::new(0.0, sigma).expect("finite").sample(&mut r) } else { 0.0 };
-                if robot.joints[j].kind.is_rotational() { b } else { b * 0.01 }
+                let b = if sigma > 0.0 {
+                    Normal::new(0.0, sigma).expect("finite").sample(&mut r)
+                } else {
+                    0.0
+                };
+                if robot.joints[j].kind.is_rotational() {
+                    b
+                } else {
+                    b * 0.01
+                }
             })
             .collect();
-        Encoders { bias, noise_sigma: cfg.noise_sigma_deg.to_radians(), seed }
+        Encoders {
+            bias,
+            noise_sigma: cfg.noise_sigma_deg.to_radians(),
+            seed,
+        }
     }
 
     /// The readings of frame `frame` for the true configuration `truth`.
@@ -38,8 +50,18 @@ impl Encoders {
         let mut r = rng(self.seed, Stream::EncoderNoise, frame);
         let mut q = truth.clone();
         for (i, &j) in robot.actuated.iter().enumerate() {
-            let noise = if self.noise_sigma > 0.0 { Normal::new(0.0, self.noise_sigma).expect("finite").sample(&mut r) } else { 0.0 };
-            let scale = if robot.joints[j].kind.is_rotational() { 1.0 } else { 0.01 };
+            let noise = if self.noise_sigma > 0.0 {
+                Normal::new(0.0, self.noise_sigma)
+                    .expect("finite")
+                    .sample(&mut r)
+            } else {
+                0.0
+            };
+            let scale = if robot.joints[j].kind.is_rotational() {
+                1.0
+            } else {
+                0.01
+            };
             q.0[i] += self.bias[i] + noise * scale;
         }
         q

@@ -49,7 +49,13 @@ impl<'a> Generator<'a> {
     /// Prepares the robot's geometry, the camera, the trajectory and the encoders of the sequence.
     pub fn new(robot: &'a Robot, cfg: SynthConfig) -> Result<Self, SynthError> {
         cfg.validate()?;
-        let rig = CameraRig::new(robot, &cfg.camera, cfg.camera_every, cfg.camera_jitter_deg, cfg.seed)?;
+        let rig = CameraRig::new(
+            robot,
+            &cfg.camera,
+            cfg.camera_every,
+            cfg.camera_jitter_deg,
+            cfg.seed,
+        )?;
         let trajectory = Trajectory::new(robot, &cfg.motion, cfg.seed, rig.held_joints());
         let encoders = Encoders::new(robot, &cfg.encoders, cfg.seed);
         let keep_out = (reach(robot, &trajectory) + 0.25).max(camera_clearance(&cfg.camera));
@@ -73,7 +79,10 @@ impl<'a> Generator<'a> {
     /// The static scene of frame `i` (the room of its layout, or nothing).
     pub fn scene_shapes(&self, i: u64) -> Vec<Visual> {
         match self.cfg.background {
-            Background::Room => crate::room::sample_room(&mut rng(self.cfg.seed, Stream::Layout, i / self.cfg.layout_every), self.keep_out),
+            Background::Room => crate::room::sample_room(
+                &mut rng(self.cfg.seed, Stream::Layout, i / self.cfg.layout_every),
+                self.keep_out,
+            ),
             Background::None => Vec::new(),
         }
     }
@@ -92,14 +101,18 @@ impl<'a> Generator<'a> {
         let mut poses = self.robot_scene.world_poses(&fk);
         poses.extend(shapes.iter().map(|v| v.origin));
         let scene = self.robot_scene.clone().with_static(&shapes);
-        let image = self.camera.capture(&scene, &poses, &camera_pose, sensor_seed(self.cfg.seed), i);
+        let image =
+            self.camera
+                .capture(&scene, &poses, &camera_pose, sensor_seed(self.cfg.seed), i);
 
         let cam_inv = camera_pose.inverse();
         let parts = &robot.parts;
         let mut part_pixels = vec![0u32; parts.parts.len()];
         for &l in &image.labels {
             if l >= armpose_robot::label::FIRST_PART {
-                if let Some(c) = part_pixels.get_mut((l - armpose_robot::label::FIRST_PART) as usize) {
+                if let Some(c) =
+                    part_pixels.get_mut((l - armpose_robot::label::FIRST_PART) as usize)
+                {
                     *c += 1;
                 }
             }
@@ -148,8 +161,18 @@ fn camera_clearance(spec: &crate::config::CameraSpec) -> f64 {
     match spec {
         CameraSpec::Link { .. } => 0.0,
         CameraSpec::LookAt { eye, .. } => eye[0].hypot(eye[1]) + 0.5,
-        CameraSpec::Orbit { target, distance_m, elevation_deg, .. } => {
-            let horizontal = distance_m[1] * elevation_deg[0].to_radians().cos().abs().max(elevation_deg[1].to_radians().cos().abs());
+        CameraSpec::Orbit {
+            target,
+            distance_m,
+            elevation_deg,
+            ..
+        } => {
+            let horizontal = distance_m[1]
+                * elevation_deg[0]
+                    .to_radians()
+                    .cos()
+                    .abs()
+                    .max(elevation_deg[1].to_radians().cos().abs());
             target[0].hypot(target[1]) + horizontal + 0.5
         }
     }

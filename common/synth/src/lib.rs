@@ -11,8 +11,8 @@ pub mod encoders;
 pub mod error;
 pub mod generator;
 pub mod motion;
-pub mod room;
 mod rng;
+pub mod room;
 pub mod write;
 
 pub use config::{Background, CameraSpec, SynthConfig};

@@ -54,9 +54,18 @@ impl Trajectory {
                     (amp, std::f64::consts::TAU * f, phase)
                 })
                 .collect();
-            joints.push(Some(JointMotion { centre: 0.5 * (lo + hi), half: 0.5 * (hi - lo), sines }));
+            joints.push(Some(JointMotion {
+                centre: 0.5 * (lo + hi),
+                half: 0.5 * (hi - lo),
+                sines,
+            }));
         }
-        Trajectory { joints, limits, perturbation: cfg.perturbation, seed }
+        Trajectory {
+            joints,
+            limits,
+            perturbation: cfg.perturbation,
+            seed,
+        }
     }
 
     /// The smooth configuration at time `t` (seconds); held joints are left at `base`'s values.
@@ -65,7 +74,12 @@ impl Trajectory {
         for (i, m) in self.joints.iter().enumerate() {
             if let Some(m) = m {
                 let total: f64 = m.sines.iter().map(|s| s.0).sum();
-                let s: f64 = m.sines.iter().map(|&(a, w, p)| a * (w * t + p).sin()).sum::<f64>() / total;
+                let s: f64 = m
+                    .sines
+                    .iter()
+                    .map(|&(a, w, p)| a * (w * t + p).sin())
+                    .sum::<f64>()
+                    / total;
                 q.0[i] = m.centre + m.half * s;
             }
         }
@@ -82,7 +96,9 @@ impl Trajectory {
                 let (lo, hi) = self.limits[i];
                 let sigma = self.perturbation * (hi - lo);
                 if sigma > 0.0 {
-                    q.0[i] += Normal::new(0.0, sigma).expect("finite sigma").sample(&mut r);
+                    q.0[i] += Normal::new(0.0, sigma)
+                        .expect("finite sigma")
+                        .sample(&mut r);
                 }
                 q.0[i] = q.0[i].clamp(lo, hi);
             }

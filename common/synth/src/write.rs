@@ -3,7 +3,9 @@
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
-use armpose_dataset::{CameraRecord, DatasetWriter, FrameRecord, Manifest, PoseRecord, RobotRef, Truth, encode_frame};
+use armpose_dataset::{
+    CameraRecord, DatasetWriter, FrameRecord, Manifest, PoseRecord, RobotRef, Truth, encode_frame,
+};
 use armpose_robot::Robot;
 use nalgebra::Isometry3;
 use rayon::prelude::*;
@@ -22,7 +24,10 @@ pub struct WriteSummary {
 /// A pose as the dataset stores it.
 pub fn pose_record(p: &Isometry3<f64>) -> PoseRecord {
     let q = p.rotation;
-    PoseRecord { translation: [p.translation.x, p.translation.y, p.translation.z], rotation_xyzw: [q.i, q.j, q.k, q.w] }
+    PoseRecord {
+        translation: [p.translation.x, p.translation.y, p.translation.z],
+        rotation_xyzw: [q.i, q.j, q.k, q.w],
+    }
 }
 
 /// The manifest of a synthetic dataset of `robot` made with `cfg`.
@@ -31,15 +36,31 @@ pub fn manifest(robot: &Robot, cfg: &SynthConfig) -> Manifest {
     Manifest {
         format: armpose_dataset::FORMAT.to_string(),
         format_version: armpose_dataset::FORMAT_VERSION,
-        robot: RobotRef { name: robot.name.clone(), hash: robot.table_hash(), source: Some(robot.urdf_path.display().to_string()) },
-        camera: CameraRecord { width: intr.width, height: intr.height, fx: intr.fx, fy: intr.fy, cx: intr.cx, cy: intr.cy },
+        robot: RobotRef {
+            name: robot.name.clone(),
+            hash: robot.table_hash(),
+            source: Some(robot.urdf_path.display().to_string()),
+        },
+        camera: CameraRecord {
+            width: intr.width,
+            height: intr.height,
+            fx: intr.fx,
+            fy: intr.fy,
+            cx: intr.cx,
+            cy: intr.cy,
+        },
         frame_rate_hz: cfg.fps,
         frame_count: 0,
         has_labels: true,
         has_truth: true,
         seed: Some(cfg.seed),
         label_names: robot.parts.parts.iter().map(|p| p.name.clone()).collect(),
-        joint_names: robot.parts.estimated.iter().map(|&j| robot.joints[j].name.clone()).collect(),
+        joint_names: robot
+            .parts
+            .estimated
+            .iter()
+            .map(|&j| robot.joints[j].name.clone())
+            .collect(),
         generator: serde_json::to_value(cfg).unwrap_or(serde_json::Value::Null),
     }
 }
@@ -47,9 +68,18 @@ pub fn manifest(robot: &Robot, cfg: &SynthConfig) -> Manifest {
 /// The dataset record of a synthetic frame.
 pub fn frame_record(robot: &Robot, f: &SynthFrame) -> FrameRecord {
     let named = |q: &armpose_robot::JointConfig| -> BTreeMap<String, f64> {
-        robot.actuated.iter().zip(&q.0).map(|(&j, &v)| (robot.joints[j].name.clone(), v)).collect()
+        robot
+            .actuated
+            .iter()
+            .zip(&q.0)
+            .map(|(&j, &v)| (robot.joints[j].name.clone(), v))
+            .collect()
     };
-    let names = robot.parts.estimated.iter().map(|&j| robot.joints[j].name.clone());
+    let names = robot
+        .parts
+        .estimated
+        .iter()
+        .map(|&j| robot.joints[j].name.clone());
     FrameRecord {
         seq: f.seq,
         timestamp_s: f.timestamp_s,
@@ -57,7 +87,10 @@ pub fn frame_record(robot: &Robot, f: &SynthFrame) -> FrameRecord {
         camera_pose: f.external_camera.then(|| pose_record(&f.camera_pose)),
         truth: Some(Truth {
             joint_angles: f.truth.to_named(robot),
-            joint_positions: names.clone().zip(f.joint_positions.iter().copied()).collect(),
+            joint_positions: names
+                .clone()
+                .zip(f.joint_positions.iter().copied())
+                .collect(),
             visible_pixels: names.zip(f.visible_pixels.iter().copied()).collect(),
             camera_pose: pose_record(&f.camera_pose),
         }),
@@ -66,16 +99,27 @@ pub fn frame_record(robot: &Robot, f: &SynthFrame) -> FrameRecord {
 
 /// Renders `cfg.frames` frames in parallel and writes them, in order, to `out`.
 /// `progress` is called with the number of frames written so far.
-pub fn write_dataset(robot: &Robot, cfg: &SynthConfig, out: &Path, overwrite: bool, progress: &(dyn Fn(u64) + Sync)) -> Result<WriteSummary, SynthError> {
+pub fn write_dataset(
+    robot: &Robot,
+    cfg: &SynthConfig,
+    out: &Path,
+    overwrite: bool,
+    progress: &(dyn Fn(u64) + Sync),
+) -> Result<WriteSummary, SynthError> {
     let generator = Generator::new(robot, cfg.clone())?;
     let manifest = manifest(robot, cfg);
-    let mut writer = if overwrite { DatasetWriter::create_overwrite(out, manifest)? } else { DatasetWriter::create(out, manifest)? };
+    let mut writer = if overwrite {
+        DatasetWriter::create_overwrite(out, manifest)?
+    } else {
+        DatasetWriter::create(out, manifest)?
+    };
     let (w, h) = (cfg.intrinsics.width, cfg.intrinsics.height);
     let chunk = (rayon::current_num_threads() * 2).max(2) as u64;
     let mut done = 0;
     while done < cfg.frames {
         let end = (done + chunk).min(cfg.frames);
-        let rendered: Vec<Result<(FrameRecord, armpose_dataset::EncodedFrame), SynthError>> = (done..end)
+        let rendered: Vec<Result<(FrameRecord, armpose_dataset::EncodedFrame), SynthError>> = (done
+            ..end)
             .into_par_iter()
             .map(|i| {
                 let f = generator.frame(i)?;

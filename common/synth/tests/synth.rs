@@ -18,7 +18,9 @@ fn bad_numbers_are_refused_before_any_work() {
     ok.validate().unwrap();
     let mut c = ok.clone();
     c.encoders.bias_sigma_deg = f64::NAN;
-    assert!(matches!(Generator::new(&robot, c), Err(SynthError::Config(m)) if m.contains("encoder bias")));
+    assert!(
+        matches!(Generator::new(&robot, c), Err(SynthError::Config(m)) if m.contains("encoder bias"))
+    );
     let mut c = ok.clone();
     c.motion.perturbation = -0.1;
     assert!(matches!(c.validate(), Err(SynthError::Config(_))));
@@ -40,11 +42,18 @@ fn motion_stays_inside_the_limits_and_moves() {
     for q in [&a, &b] {
         for (v, &j) in q.0.iter().zip(&robot.actuated) {
             let (lo, hi) = robot.joints[j].limits;
-            assert!(*v >= lo && *v <= hi, "{} = {v} outside [{lo}, {hi}]", robot.joints[j].name);
+            assert!(
+                *v >= lo && *v <= hi,
+                "{} = {v} outside [{lo}, {hi}]",
+                robot.joints[j].name
+            );
         }
     }
     let moved: f64 = a.0.iter().zip(&b.0).map(|(x, y)| (x - y).abs()).sum();
-    assert!(moved > 0.5, "10 s of motion moved the joints by only {moved} rad in all");
+    assert!(
+        moved > 0.5,
+        "10 s of motion moved the joints by only {moved} rad in all"
+    );
     // The same frame twice: the same pose (every frame is a function of the seed and its index).
     assert_eq!(traj.at(3, 3.0, &base), traj.at(3, 3.0, &base));
 }
@@ -58,7 +67,10 @@ fn furniture_keeps_out_of_the_robot_and_walls_stand_beyond() {
         assert_eq!(shapes.len(), 5 + 12 + 5 + 1 + 8);
         for v in &shapes[5..] {
             let t = v.origin.translation.vector;
-            assert!(t.x.hypot(t.y) > 1.5 - 0.05, "furniture box at {t:?} inside the keep-out radius");
+            assert!(
+                t.x.hypot(t.y) > 1.5 - 0.05,
+                "furniture box at {t:?} inside the keep-out radius"
+            );
         }
         for v in &shapes[1..5] {
             let t = v.origin.translation.vector;
@@ -75,12 +87,26 @@ fn encoders_carry_the_sequence_bias() {
     cfg.intrinsics = armpose_render::Intrinsics::xtion_scaled(80, 60);
     let g = Generator::new(&robot, cfg).unwrap();
     let (f0, f1) = (g.frame(0).unwrap(), g.frame(1).unwrap());
-    let err = |f: &armpose_synth::SynthFrame| -> Vec<f64> { f.encoders.0.iter().zip(&f.truth.0).map(|(e, t)| e - t).collect() };
+    let err = |f: &armpose_synth::SynthFrame| -> Vec<f64> {
+        f.encoders
+            .0
+            .iter()
+            .zip(&f.truth.0)
+            .map(|(e, t)| e - t)
+            .collect()
+    };
     let (e0, e1) = (err(&f0), err(&f1));
     // About 3 degrees of bias per joint, the same in both frames up to 0.1 degree noise.
     let mean_abs = e0.iter().map(|e| e.abs()).sum::<f64>() / e0.len() as f64;
-    assert!(mean_abs > 0.5f64.to_radians() && mean_abs < 8f64.to_radians(), "mean |bias| {} deg", mean_abs.to_degrees());
+    assert!(
+        mean_abs > 0.5f64.to_radians() && mean_abs < 8f64.to_radians(),
+        "mean |bias| {} deg",
+        mean_abs.to_degrees()
+    );
     for (a, b) in e0.iter().zip(&e1) {
-        assert!((a - b).abs() < 1f64.to_radians(), "bias changed between frames: {a} vs {b}");
+        assert!(
+            (a - b).abs() < 1f64.to_radians(),
+            "bias changed between frames: {a} vs {b}"
+        );
     }
 }

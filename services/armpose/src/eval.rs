@@ -5,9 +5,9 @@ use std::time::Instant;
 
 use anyhow::{Context, bail};
 use armpose_dataset::Dataset;
+use armpose_forest::class_of_label;
 use armpose_forest::classify::Classifier;
 use armpose_forest::vote::{VoteParams, cast_votes, estimate_joints};
-use armpose_forest::class_of_label;
 use armpose_metrics::ap::{JointFrame, average_precision, default_thresholds, map_curve};
 use armpose_metrics::confusion::Confusion;
 use armpose_metrics::parts::{mean_f1, part_scores};
@@ -53,10 +53,14 @@ fn median(v: &mut [f64]) -> f64 {
 
 /// Runs `armpose eval`.
 pub fn run(args: EvalArgs) -> anyhow::Result<()> {
-    let ds = Dataset::open(&args.data).with_context(|| format!("opening {}", args.data.display()))?;
+    let ds =
+        Dataset::open(&args.data).with_context(|| format!("opening {}", args.data.display()))?;
     let m = ds.manifest().clone();
     if !m.has_labels || !m.has_truth {
-        bail!("{}: evaluation needs labels and ground truth", args.data.display());
+        bail!(
+            "{}: evaluation needs labels and ground truth",
+            args.data.display()
+        );
     }
     let robot = crate::robot_arg::for_dataset(args.robot.as_ref(), &m, &args.data)?;
     let (forest, forest_name) = crate::robot_arg::forest_for(args.forest.as_ref(), &robot)?;
@@ -65,10 +69,14 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
         bail!("{forest_name}: the forest's class table differs from the robot's");
     }
     let with_bg = forest.header.with_background;
-    std::fs::create_dir_all(&args.out).with_context(|| format!("creating {}", args.out.display()))?;
+    std::fs::create_dir_all(&args.out)
+        .with_context(|| format!("creating {}", args.out.display()))?;
     let camera = m.camera;
     let mut classifier = Classifier::new(forest, camera.width, camera.height, args.stride);
-    let vote_params = VoteParams { max_votes_per_joint: args.max_votes, ..VoteParams::default() };
+    let vote_params = VoteParams {
+        max_votes_per_joint: args.max_votes,
+        ..VoteParams::default()
+    };
     let n = args.frames.unwrap_or(ds.len()).min(ds.len());
     let nj = classes.n_joints();
     let mut conf = Confusion::new(classes.n_classes());
@@ -76,7 +84,13 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
     let (mut t_class, mut t_votes, mut t_ms) = (Vec::new(), Vec::new(), Vec::new());
     let mut skipped = Vec::new();
     let bar = ProgressBar::new(n as u64);
-    bar.set_style(ProgressStyle::with_template("{spinner} evaluating [{bar:40}] {pos}/{len} frames, eta {eta}").unwrap_or_else(|_| ProgressStyle::default_bar()).progress_chars("=> "));
+    bar.set_style(
+        ProgressStyle::with_template(
+            "{spinner} evaluating [{bar:40}] {pos}/{len} frames, eta {eta}",
+        )
+        .unwrap_or_else(|_| ProgressStyle::default_bar())
+        .progress_chars("=> "),
+    );
     for i in 0..n {
         bar.set_position(i as u64);
         let f = match ds.frame(i) {
@@ -112,14 +126,20 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
                 if !with_bg && truth_class == armpose_forest::BACKGROUND {
                     continue;
                 }
-                conf.add(truth_class, class_of_label(c.labels[(gy * c.width + gx) as usize]));
+                conf.add(
+                    truth_class,
+                    class_of_label(c.labels[(gy * c.width + gx) as usize]),
+                );
             }
         }
         for (j, name) in classes.joint_names.iter().enumerate() {
             let visible = truth.visible_pixels.get(name).copied().unwrap_or(0) > 10;
             let proposal = match (est[j], truth.joint_positions.get(name)) {
                 (Some(e), Some(t)) => {
-                    let d = ((e.position[0] as f64 - t[0]).powi(2) + (e.position[1] as f64 - t[1]).powi(2) + (e.position[2] as f64 - t[2]).powi(2)).sqrt();
+                    let d = ((e.position[0] as f64 - t[0]).powi(2)
+                        + (e.position[1] as f64 - t[1]).powi(2)
+                        + (e.position[2] as f64 - t[2]).powi(2))
+                    .sqrt();
                     Some((e.confidence as f64, d))
                 }
                 _ => None,
@@ -134,22 +154,37 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
                     if f.depth_mm[(y * camera.width + x) as usize] == 0 {
                         0
                     } else {
-                        c.labels[((y / c.stride).min(c.height - 1) * c.width + (x / c.stride).min(c.width - 1)) as usize]
+                        c.labels[((y / c.stride).min(c.height - 1) * c.width
+                            + (x / c.stride).min(c.width - 1))
+                            as usize]
                     }
                 })
                 .collect();
             let path = args.out.join(format!("overlay_{i:04}.png"));
-            armpose_metrics::overlay::label_overlay_png(&path, camera.width, camera.height, &f.depth_mm, labels, &pred)?;
+            armpose_metrics::overlay::label_overlay_png(
+                &path,
+                camera.width,
+                camera.height,
+                &f.depth_mm,
+                labels,
+                &pred,
+            )?;
         }
     }
     bar.finish_and_clear();
 
     let scores = part_scores(&conf, &classes.class_names);
     let fg_f1 = mean_f1(&scores, &[armpose_forest::BACKGROUND]);
-    let joint_ap: Vec<Option<f64>> = per_joint.iter().map(|fr| average_precision(fr, 0.05)).collect();
+    let joint_ap: Vec<Option<f64>> = per_joint
+        .iter()
+        .map(|fr| average_precision(fr, 0.05))
+        .collect();
     let thresholds = default_thresholds();
     let curve = map_curve(&per_joint, &thresholds);
-    let map05 = curve.iter().find(|(t, _)| (*t - 0.05).abs() < 1e-9).and_then(|(_, m)| *m);
+    let map05 = curve
+        .iter()
+        .find(|(t, _)| (*t - 0.05).abs() < 1e-9)
+        .and_then(|(_, m)| *m);
     let roles: serde_json::Value = robot
         .parts
         .roles
@@ -192,13 +227,37 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
         },
     });
     let report_path = args.out.join("report.json");
-    std::fs::write(&report_path, serde_json::to_string_pretty(&report)?).with_context(|| format!("writing {}", report_path.display()))?;
+    std::fs::write(&report_path, serde_json::to_string_pretty(&report)?)
+        .with_context(|| format!("writing {}", report_path.display()))?;
 
     let part_names: Vec<String> = scores.iter().map(|s| s.name.clone()).collect();
-    armpose_metrics::plots::bar_chart(&args.out.join("part_f1.png"), "Per-part F1", "F1", &part_names, &scores.iter().map(|s| s.f1).collect::<Vec<_>>(), (0.0, 1.0))?;
-    armpose_metrics::plots::bar_chart(&args.out.join("joint_ap.png"), "Per-joint AP at 0.05 m", "AP", &classes.joint_names, &joint_ap, (0.0, 1.0))?;
-    let series: Vec<(f64, f64)> = curve.iter().filter_map(|(t, m)| m.map(|m| (*t, m))).collect();
-    armpose_metrics::plots::line_chart(&args.out.join("map_curve.png"), "Mean AP vs distance threshold", "threshold (m)", "mAP", &[("mAP".to_string(), series)])?;
+    armpose_metrics::plots::bar_chart(
+        &args.out.join("part_f1.png"),
+        "Per-part F1",
+        "F1",
+        &part_names,
+        &scores.iter().map(|s| s.f1).collect::<Vec<_>>(),
+        (0.0, 1.0),
+    )?;
+    armpose_metrics::plots::bar_chart(
+        &args.out.join("joint_ap.png"),
+        "Per-joint AP at 0.05 m",
+        "AP",
+        &classes.joint_names,
+        &joint_ap,
+        (0.0, 1.0),
+    )?;
+    let series: Vec<(f64, f64)> = curve
+        .iter()
+        .filter_map(|(t, m)| m.map(|m| (*t, m)))
+        .collect();
+    armpose_metrics::plots::line_chart(
+        &args.out.join("map_curve.png"),
+        "Mean AP vs distance threshold",
+        "threshold (m)",
+        "mAP",
+        &[("mAP".to_string(), series)],
+    )?;
 
     println!(
         "{} frames: mean part F1 {}, mAP@0.05 {}; classify {:.1} ms, votes {:.1} ms, mean-shift {:.1} ms (median); report in {}",

@@ -17,7 +17,11 @@ pub fn load(path: Option<&PathBuf>) -> anyhow::Result<Robot> {
 
 /// The robot of a dataset: `--robot` if given, else the default robot if the dataset shows it,
 /// else the URDF the manifest names. The robot must match the manifest's name and table hash.
-pub fn for_dataset(path: Option<&PathBuf>, manifest: &Manifest, dataset: &std::path::Path) -> anyhow::Result<Robot> {
+pub fn for_dataset(
+    path: Option<&PathBuf>,
+    manifest: &Manifest,
+    dataset: &std::path::Path,
+) -> anyhow::Result<Robot> {
     let robot = match path {
         Some(_) => load(path)?,
         None => {
@@ -25,9 +29,18 @@ pub fn for_dataset(path: Option<&PathBuf>, manifest: &Manifest, dataset: &std::p
             if default.name == manifest.robot.name && default.table_hash() == manifest.robot.hash {
                 default
             } else if let Some(src) = &manifest.robot.source {
-                Robot::load(src).with_context(|| format!("loading the robot that {} names ({src}); pass --robot", dataset.display()))?
+                Robot::load(src).with_context(|| {
+                    format!(
+                        "loading the robot that {} names ({src}); pass --robot",
+                        dataset.display()
+                    )
+                })?
             } else {
-                bail!("{} shows robot '{}', which is not the default robot: pass --robot", dataset.display(), manifest.robot.name);
+                bail!(
+                    "{} shows robot '{}', which is not the default robot: pass --robot",
+                    dataset.display(),
+                    manifest.robot.name
+                );
             }
         }
     };
@@ -52,17 +65,33 @@ pub fn class_table(robot: &Robot) -> ClassTable {
     let mut votes_for = vec![Vec::new()];
     for p in &robot.parts.parts {
         class_names.push(p.name.clone());
-        votes_for.push(p.votes_for.iter().filter_map(|j| est.iter().position(|e| e == j)).map(|i| i as u16).collect());
+        votes_for.push(
+            p.votes_for
+                .iter()
+                .filter_map(|j| est.iter().position(|e| e == j))
+                .map(|i| i as u16)
+                .collect(),
+        );
     }
-    ClassTable { class_names, joint_names: est.iter().map(|&j| robot.joints[j].name.clone()).collect(), votes_for }
+    ClassTable {
+        class_names,
+        joint_names: est.iter().map(|&j| robot.joints[j].name.clone()).collect(),
+        votes_for,
+    }
 }
 
 /// The forest named on the command line, or the shipped forest when none is given; either must
 /// have been trained for `robot`. Returns the forest and a name for messages.
-pub fn forest_for(path: Option<&PathBuf>, robot: &Robot) -> anyhow::Result<(armpose_forest::Forest, String)> {
+pub fn forest_for(
+    path: Option<&PathBuf>,
+    robot: &Robot,
+) -> anyhow::Result<(armpose_forest::Forest, String)> {
     let hash = robot.table_hash();
     match path {
-        Some(p) => Ok((armpose_forest::model_file::load_for_robot(p, &robot.name, &hash)?, p.display().to_string())),
+        Some(p) => Ok((
+            armpose_forest::model_file::load_for_robot(p, &robot.name, &hash)?,
+            p.display().to_string(),
+        )),
         None => {
             let f = armpose_models::default_forest().context("decoding the shipped forest")?;
             if f.header.robot_name != robot.name || f.header.robot_hash != hash {

@@ -77,7 +77,11 @@ pub struct SynthArgs {
 }
 
 fn parse_triple(s: &str) -> anyhow::Result<[f64; 3]> {
-    let v: Vec<f64> = s.split(',').map(|x| x.trim().parse::<f64>()).collect::<Result<_, _>>().with_context(|| format!("'{s}' is not three numbers"))?;
+    let v: Vec<f64> = s
+        .split(',')
+        .map(|x| x.trim().parse::<f64>())
+        .collect::<Result<_, _>>()
+        .with_context(|| format!("'{s}' is not three numbers"))?;
     match v.as_slice() {
         [a, b, c] => Ok([*a, *b, *c]),
         _ => bail!("'{s}' is not three comma-separated numbers"),
@@ -86,15 +90,24 @@ fn parse_triple(s: &str) -> anyhow::Result<[f64; 3]> {
 
 fn parse_camera(s: &str, robot: &armpose_robot::Robot) -> anyhow::Result<CameraSpec> {
     if let Some(link) = s.strip_prefix("link:") {
-        return Ok(CameraSpec::Link { link: link.to_string() });
+        return Ok(CameraSpec::Link {
+            link: link.to_string(),
+        });
     }
     if let Some(rest) = s.strip_prefix("look-at:") {
-        let (eye, target) = rest.split_once(':').context("look-at needs EX,EY,EZ:TX,TY,TZ")?;
-        return Ok(CameraSpec::LookAt { eye: parse_triple(eye)?, target: parse_triple(target)? });
+        let (eye, target) = rest
+            .split_once(':')
+            .context("look-at needs EX,EY,EZ:TX,TY,TZ")?;
+        return Ok(CameraSpec::LookAt {
+            eye: parse_triple(eye)?,
+            target: parse_triple(target)?,
+        });
     }
     if s == "orbit" || s.starts_with("orbit:") {
         let mut spec = armpose_synth::camera::default_orbit(robot);
-        if let (Some(d), CameraSpec::Orbit { distance_m, .. }) = (s.strip_prefix("orbit:"), &mut spec) {
+        if let (Some(d), CameraSpec::Orbit { distance_m, .. }) =
+            (s.strip_prefix("orbit:"), &mut spec)
+        {
             let (a, b) = d.split_once(',').context("orbit distances are DMIN,DMAX")?;
             *distance_m = [a.trim().parse()?, b.trim().parse()?];
         }
@@ -104,11 +117,14 @@ fn parse_camera(s: &str, robot: &armpose_robot::Robot) -> anyhow::Result<CameraS
 }
 
 fn read_config(path: &PathBuf) -> anyhow::Result<SynthConfig> {
-    let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
-    let value: serde_json::Value = serde_json::from_str(&text).with_context(|| format!("{}: not JSON", path.display()))?;
+    let text =
+        std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    let value: serde_json::Value =
+        serde_json::from_str(&text).with_context(|| format!("{}: not JSON", path.display()))?;
     // A dataset manifest carries the configuration under "generator".
     let cfg = value.get("generator").cloned().unwrap_or(value);
-    serde_json::from_value(cfg).with_context(|| format!("{}: not a synthetic-data configuration", path.display()))
+    serde_json::from_value(cfg)
+        .with_context(|| format!("{}: not a synthetic-data configuration", path.display()))
 }
 
 /// Runs `armpose synth`.
@@ -161,13 +177,17 @@ pub fn run(args: SynthArgs) -> anyhow::Result<()> {
     );
     let bar = ProgressBar::new(cfg.frames);
     bar.set_style(
-        ProgressStyle::with_template("{spinner} rendering [{bar:40}] {pos}/{len} frames, {per_sec}, eta {eta}")
-            .unwrap_or_else(|_| ProgressStyle::default_bar())
-            .progress_chars("=> "),
+        ProgressStyle::with_template(
+            "{spinner} rendering [{bar:40}] {pos}/{len} frames, {per_sec}, eta {eta}",
+        )
+        .unwrap_or_else(|_| ProgressStyle::default_bar())
+        .progress_chars("=> "),
     );
     let start = Instant::now();
-    let summary = armpose_synth::write_dataset(&robot, &cfg, &args.out, args.overwrite, &|n| bar.set_position(n))
-        .with_context(|| format!("writing dataset {}", args.out.display()))?;
+    let summary = armpose_synth::write_dataset(&robot, &cfg, &args.out, args.overwrite, &|n| {
+        bar.set_position(n)
+    })
+    .with_context(|| format!("writing dataset {}", args.out.display()))?;
     bar.finish_and_clear();
     let secs = start.elapsed().as_secs_f64();
     println!(
@@ -180,7 +200,11 @@ pub fn run(args: SynthArgs) -> anyhow::Result<()> {
             Background::Room => "room",
             Background::None => "no",
         },
-        if cfg.sensor == SensorModel::ideal() { "ideal" } else { "structured-light" },
+        if cfg.sensor == SensorModel::ideal() {
+            "ideal"
+        } else {
+            "structured-light"
+        },
         summary.dir.display(),
         secs,
         summary.frames as f64 / secs.max(1e-9)

@@ -87,11 +87,23 @@ pub struct TrainArgs {
 
 /// Runs `armpose train`.
 pub fn run(args: TrainArgs) -> anyhow::Result<()> {
-    let first = Dataset::open(&args.data[0]).with_context(|| format!("opening {}", args.data[0].display()))?;
-    let robot = crate::robot_arg::for_dataset(args.robot.as_ref(), first.manifest(), &args.data[0])?;
-    if let Some(far) = first.manifest().generator.get("sensor").and_then(|s| s.get("range_m")).and_then(|r| r.get(1)).and_then(|v| v.as_f64()) {
+    let first = Dataset::open(&args.data[0])
+        .with_context(|| format!("opening {}", args.data[0].display()))?;
+    let robot =
+        crate::robot_arg::for_dataset(args.robot.as_ref(), first.manifest(), &args.data[0])?;
+    if let Some(far) = first
+        .manifest()
+        .generator
+        .get("sensor")
+        .and_then(|s| s.get("range_m"))
+        .and_then(|r| r.get(1))
+        .and_then(|v| v.as_f64())
+    {
         if (args.d_max_mm as f64) < far * 1000.0 - 0.5 {
-            bail!("--d-max-mm {} is nearer than the sensor's far range {far} m: invalid pixels would read as real depth", args.d_max_mm);
+            bail!(
+                "--d-max-mm {} is nearer than the sensor's far range {far} m: invalid pixels would read as real depth",
+                args.d_max_mm
+            );
         }
     }
     drop(first);
@@ -99,13 +111,31 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
     let hash = robot.table_hash();
     let start = Instant::now();
     let bar = ProgressBar::new(0);
-    bar.set_style(ProgressStyle::with_template("{spinner} {msg} [{bar:40}] {pos}/{len}").unwrap_or_else(|_| ProgressStyle::default_bar()).progress_chars("=> "));
+    bar.set_style(
+        ProgressStyle::with_template("{spinner} {msg} [{bar:40}] {pos}/{len}")
+            .unwrap_or_else(|_| ProgressStyle::default_bar())
+            .progress_chars("=> "),
+    );
     bar.set_message("reading frames");
-    let sampling = Sampling { foreground: args.fg_pixels, background: if args.no_background { 0 } else { args.bg_pixels }, seed: args.seed };
-    let set = TrainingSet::load(&args.data, classes, (&robot.name, &hash), sampling, &|n, total| {
-        bar.set_length(total as u64);
-        bar.set_position(n as u64);
-    })?;
+    let sampling = Sampling {
+        foreground: args.fg_pixels,
+        background: if args.no_background {
+            0
+        } else {
+            args.bg_pixels
+        },
+        seed: args.seed,
+    };
+    let set = TrainingSet::load(
+        &args.data,
+        classes,
+        (&robot.name, &hash),
+        sampling,
+        &|n, total| {
+            bar.set_length(total as u64);
+            bar.set_position(n as u64);
+        },
+    )?;
     bar.finish_and_clear();
     let load_s = start.elapsed().as_secs_f64();
     eprintln!(
@@ -137,16 +167,35 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
         split_pure_by_offsets: !args.gini_only,
         offset_split_purity: args.offset_split_purity,
         vote_bandwidth: args.vote_bandwidth,
-        vote_weighting: if args.count_weights { armpose_forest::train::VoteWeighting::Count } else { armpose_forest::train::VoteWeighting::Agreement },
+        vote_weighting: if args.count_weights {
+            armpose_forest::train::VoteWeighting::Count
+        } else {
+            armpose_forest::train::VoteWeighting::Agreement
+        },
         ..TrainParams::default()
     };
-    let features = FeatureParams { window_px: args.window, normalize: args.normalize, d_max_mm: args.d_max_mm };
+    let features = FeatureParams {
+        window_px: args.window,
+        normalize: args.normalize,
+        d_max_mm: args.d_max_mm,
+    };
     let spinner = ProgressBar::new_spinner();
     let t0 = Instant::now();
-    let forest = train_forest(&set, &params, &features, !args.no_background, (&robot.name, &hash), &|t, level, nodes| {
-        spinner.set_message(format!("training tree {}/{}: level {level}, {nodes} nodes", t + 1, params.trees));
-        spinner.tick();
-    })?;
+    let forest = train_forest(
+        &set,
+        &params,
+        &features,
+        !args.no_background,
+        (&robot.name, &hash),
+        &|t, level, nodes| {
+            spinner.set_message(format!(
+                "training tree {}/{}: level {level}, {nodes} nodes",
+                t + 1,
+                params.trees
+            ));
+            spinner.tick();
+        },
+    )?;
     spinner.finish_and_clear();
     let train_s = t0.elapsed().as_secs_f64();
     let bytes = model_file::save(&forest, &args.out)?;
