@@ -48,6 +48,31 @@ fn cell_of(p: &[f32; 3], size: f32) -> Cell {
     )
 }
 
+/// The weighted centroid and total weight of the points in each voxel of side `cell`, ordered by
+/// voxel. Points that are not finite or have no positive finite weight are left out.
+pub fn voxel_centroids(
+    points: impl IntoIterator<Item = ([f32; 3], f32)>,
+    cell: f32,
+) -> Vec<([f32; 3], f64)> {
+    let mut bins: HashMap<Cell, ([f64; 3], f64)> = HashMap::new();
+    for (p, w) in points {
+        if !(w.is_finite() && w > 0.0) || !p.iter().all(|c| c.is_finite()) {
+            continue;
+        }
+        let e = bins.entry(cell_of(&p, cell)).or_insert(([0.0; 3], 0.0));
+        for k in 0..3 {
+            e.0[k] += p[k] as f64 * w as f64;
+        }
+        e.1 += w as f64;
+    }
+    let mut cells: Vec<(Cell, ([f64; 3], f64))> = bins.into_iter().collect();
+    cells.sort_by_key(|(k, _)| *k);
+    cells
+        .into_iter()
+        .map(|(_, (s, w))| ([(s[0] / w) as f32, (s[1] / w) as f32, (s[2] / w) as f32], w))
+        .collect()
+}
+
 fn dist2(a: &[f32; 3], b: &[f32; 3]) -> f32 {
     (a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)
 }
@@ -95,27 +120,13 @@ pub fn mean_shift(
     };
 
     // Bin seeding.
-    let mut bins: HashMap<Cell, ([f64; 3], f64)> = HashMap::new();
-    for i in (0..points.len()).filter(|&i| valid(i)) {
-        let e = bins
-            .entry(cell_of(&points[i], params.seed_voxel.max(1e-6)))
-            .or_insert(([0.0; 3], 0.0));
-        let wi = w(i) as f64;
-        for k in 0..3 {
-            e.0[k] += points[i][k] as f64 * wi;
-        }
-        e.1 += wi;
-    }
-    let mut seeds: Vec<([f32; 3], f64)> = bins
-        .into_values()
-        .filter(|(_, sw)| *sw >= params.seed_min_weight as f64 && *sw > 0.0)
-        .map(|(s, sw)| {
-            (
-                [(s[0] / sw) as f32, (s[1] / sw) as f32, (s[2] / sw) as f32],
-                sw,
-            )
-        })
-        .collect();
+    let mut seeds: Vec<([f32; 3], f64)> = voxel_centroids(
+        (0..points.len()).map(|i| (points[i], w(i))),
+        params.seed_voxel.max(1e-6),
+    )
+    .into_iter()
+    .filter(|(_, sw)| *sw >= params.seed_min_weight as f64)
+    .collect();
     // A fixed order whatever the hash map did.
     seeds.sort_by(|a, b| {
         b.1.total_cmp(&a.1)

@@ -433,13 +433,11 @@ fn decide(ctx: &Ctx, slice: &mut [Sample], depth: u32, r: &mut ChaCha8Rng) -> De
         // bins[b] holds samples with thr[b-1] <= v < thr[b]; left of threshold t: bins 0..=t.
         let nb = thr.len() + 1;
         let mut bins = vec![0f64; nb * nc];
+        let mut counts = vec![0usize; nb];
         for (v, s) in vals.iter().zip(&eval) {
             let b = thr.partition_point(|&t| t <= *v);
             bins[b * nc + s.class as usize] += ctx.class_w[s.class as usize];
-        }
-        let mut counts = vec![0usize; nb];
-        for (v, _) in vals.iter().zip(&eval) {
-            counts[thr.partition_point(|&t| t <= *v)] += 1;
+            counts[b] += 1;
         }
         let mut left = vec![0f64; nc];
         let all: Vec<f64> = (0..nc)

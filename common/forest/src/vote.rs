@@ -5,7 +5,7 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use crate::classify::Classification;
-use crate::meanshift::{MeanShiftParams, mean_shift};
+use crate::meanshift::{MeanShiftParams, mean_shift, voxel_centroids};
 use crate::model::Forest;
 use crate::training_set::Camera;
 
@@ -129,36 +129,6 @@ pub fn cast_votes(
     Votes { per_joint }
 }
 
-/// Merges votes that fall in the same small voxel (half the bandwidth) into their weighted
-/// centroid: the density mean-shift sees is the same to well under a centimetre, with far fewer points.
-fn bin_votes(votes: &[Vote], cell: f32) -> (Vec<[f32; 3]>, Vec<f32>) {
-    let mut bins: std::collections::HashMap<(i32, i32, i32), ([f64; 3], f64)> =
-        std::collections::HashMap::new();
-    for v in votes {
-        if !(v.weight > 0.0) || !v.point.iter().all(|c| c.is_finite()) {
-            continue;
-        }
-        let key = (
-            (v.point[0] / cell).floor() as i32,
-            (v.point[1] / cell).floor() as i32,
-            (v.point[2] / cell).floor() as i32,
-        );
-        let e = bins.entry(key).or_insert(([0.0; 3], 0.0));
-        for i in 0..3 {
-            e.0[i] += v.point[i] as f64 * v.weight as f64;
-        }
-        e.1 += v.weight as f64;
-    }
-    let mut cells: Vec<((i32, i32, i32), ([f64; 3], f64))> = bins.into_iter().collect();
-    cells.sort_by_key(|(k, _)| *k);
-    let points = cells
-        .iter()
-        .map(|(_, (s, w))| [(s[0] / w) as f32, (s[1] / w) as f32, (s[2] / w) as f32])
-        .collect();
-    let weights = cells.iter().map(|(_, (_, w))| *w as f32).collect();
-    (points, weights)
-}
-
 /// Pools each joint's votes by weighted mean-shift (seeds: voxels of 2 b whose weight reaches the
 /// mean vote weight); the strongest mode is the estimate.
 pub fn estimate_joints(votes: &Votes, params: &VoteParams) -> Vec<Option<JointEstimate>> {
@@ -170,7 +140,16 @@ pub fn estimate_joints(votes: &Votes, params: &VoteParams) -> Vec<Option<JointEs
                 return None;
             }
             let mean = vs.iter().map(|v| v.weight).sum::<f32>() / vs.len() as f32;
-            let (points, weights) = bin_votes(vs, params.bandwidth / 2.0);
+            // Votes in the same small voxel (half the bandwidth) merge into their weighted
+            // centroid: the density mean-shift sees is the same to well under a centimetre, with
+            // far fewer points.
+            let (points, weights): (Vec<[f32; 3]>, Vec<f32>) = voxel_centroids(
+                vs.iter().map(|v| (v.point, v.weight)),
+                params.bandwidth / 2.0,
+            )
+            .into_iter()
+            .map(|(p, w)| (p, w as f32))
+            .unzip();
             let ms = MeanShiftParams {
                 seed_min_weight: mean,
                 ..MeanShiftParams::with_bandwidth(params.bandwidth)
