@@ -199,6 +199,11 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
         })
         .collect::<serde_json::Map<_, _>>()
         .into();
+    let (med_class, med_votes, med_ms) = (
+        median(&mut t_class),
+        median(&mut t_votes),
+        median(&mut t_ms),
+    );
     let report = serde_json::json!({
         "dataset": args.data.display().to_string(),
         "forest": forest_name,
@@ -220,9 +225,9 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
         "map_curve": curve.iter().map(|(t, m)| serde_json::json!({"threshold": t, "map": m})).collect::<Vec<_>>(),
         "confusion": {"classes": classes.class_names, "rows_truth_cols_predicted": conf.to_rows()},
         "timings_ms": {
-            "classify_median": median(&mut t_class.clone()),
-            "votes_median": median(&mut t_votes.clone()),
-            "meanshift_median": median(&mut t_ms.clone()),
+            "classify_median": med_class,
+            "votes_median": med_votes,
+            "meanshift_median": med_ms,
             "threads": rayon::current_num_threads(),
         },
     });
@@ -264,9 +269,9 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
         n - skipped.len(),
         fg_f1.map_or("n/a".into(), |v| format!("{v:.3}")),
         map05.map_or("n/a".into(), |v| format!("{v:.3}")),
-        median(&mut t_class),
-        median(&mut t_votes),
-        median(&mut t_ms),
+        med_class,
+        med_votes,
+        med_ms,
         report_path.display()
     );
     Ok(())
