@@ -151,6 +151,24 @@ fn eval_refuses_a_forest_of_another_robot() {
         ]),
         "train",
     );
+    // Invalid pixels must not read nearer than the sensor's far range (3 m here).
+    let near = armpose(&[
+        "train",
+        "--data",
+        &p("a"),
+        "--robot",
+        urdf.to_str().unwrap(),
+        "--out",
+        &p("n.forest"),
+        "--d-max-mm",
+        "2000",
+    ]);
+    assert!(!near.status.success());
+    let stderr = String::from_utf8_lossy(&near.stderr);
+    assert!(
+        stderr.contains("--d-max-mm 2000") && stderr.contains("far range"),
+        "{stderr}"
+    );
     // A default-robot dataset evaluated with the simple robot's forest.
     assert_success(
         &armpose(&[

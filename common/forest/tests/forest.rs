@@ -361,3 +361,60 @@ fn the_classifier_labels_the_toy_part_and_its_votes_find_the_joint() {
         "a frame of the wrong size is an error"
     );
 }
+
+#[test]
+fn bad_training_parameters_are_refused_with_their_name() {
+    let set = toy_set();
+    let f = FeatureParams {
+        window_px: 8,
+        normalize: false,
+        d_max_mm: 3000,
+    };
+    let train = |p: TrainParams, f: &FeatureParams| {
+        train_forest(&set, &p, f, true, ("toy", "00"), &|_, _, _| {})
+    };
+    for (p, word) in [
+        (
+            TrainParams {
+                trees: 0,
+                ..toy_params(1, 4)
+            },
+            "trees",
+        ),
+        (
+            TrainParams {
+                image_fraction: 1.5,
+                ..toy_params(1, 4)
+            },
+            "image_fraction",
+        ),
+        (
+            TrainParams {
+                offset_split_purity: 0.0,
+                ..toy_params(1, 4)
+            },
+            "offset_split_purity",
+        ),
+        (
+            TrainParams {
+                max_depth: 31,
+                ..toy_params(1, 4)
+            },
+            "max_depth",
+        ),
+    ] {
+        let e = train(p, &f).unwrap_err();
+        assert!(
+            matches!(e, ForestError::Params(_)) && e.to_string().contains(word),
+            "{e}"
+        );
+    }
+    let no_window = FeatureParams {
+        window_px: 0,
+        ..f.clone()
+    };
+    assert!(matches!(
+        train(toy_params(1, 4), &no_window).unwrap_err(),
+        ForestError::Params(_)
+    ));
+}
