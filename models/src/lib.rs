@@ -30,3 +30,29 @@ pub fn default_robot() -> Result<Robot, RobotError> {
 pub fn default_forest() -> Result<Forest, ForestError> {
     armpose_forest::model_file::decode(DEFAULT_FOREST_BYTES, Path::new(DEFAULT_FOREST_SOURCE))
 }
+
+/// The forest in `path`, or the shipped forest when there is none; either must have been trained
+/// for `robot` (same name and table hash), else [`ForestError::WrongRobot`]. Returns the forest and
+/// where it came from, for messages.
+pub fn forest_for(path: Option<&Path>, robot: &Robot) -> Result<(Forest, String), ForestError> {
+    let hash = robot.table_hash();
+    match path {
+        Some(p) => Ok((
+            armpose_forest::model_file::load_for_robot(p, &robot.name, &hash)?,
+            p.display().to_string(),
+        )),
+        None => {
+            let f = default_forest()?;
+            if f.header.robot_name != robot.name || f.header.robot_hash != hash {
+                return Err(ForestError::WrongRobot {
+                    path: Path::new(DEFAULT_FOREST_SOURCE).to_path_buf(),
+                    found: f.header.robot_name.clone(),
+                    found_hash: f.header.robot_hash.clone(),
+                    expected: robot.name.clone(),
+                    expected_hash: hash,
+                });
+            }
+            Ok((f, DEFAULT_FOREST_SOURCE.to_string()))
+        }
+    }
+}

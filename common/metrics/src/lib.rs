@@ -20,6 +20,7 @@ pub mod overlay;
 pub mod parts;
 pub mod plots;
 mod png_out;
+pub mod pose_error;
 
 pub use ap::{
     JointFrame, MIN_VISIBLE_PIXELS, average_precision, default_thresholds, map_curve,
@@ -30,3 +31,4 @@ pub use error::MetricsError;
 pub use overlay::{PANEL_GAP, label_colour, label_overlay_png};
 pub use parts::{PartScore, mean_f1, part_scores};
 pub use plots::{BAR_CHART_SIZE, LINE_CHART_SIZE, bar_chart, line_chart};
+pub use pose_error::{JointErrorRow, PoseErrors};

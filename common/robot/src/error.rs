@@ -87,4 +87,24 @@ pub enum RobotError {
     UnknownJoint(String),
     #[error("joint configuration has {got} values, the robot has {expected} actuated joints")]
     ConfigLength { expected: usize, got: usize },
+    #[error(
+        "robot '{robot}': {got} joint estimates given, the robot has {expected} estimated joints"
+    )]
+    EstimateCount {
+        robot: String,
+        expected: usize,
+        got: usize,
+    },
+    #[error(
+        "robot '{robot}' carries no camera link: the camera pose in the robot base frame must be given"
+    )]
+    NoCameraPose { robot: String },
+    #[error("robot '{robot}': {what} is not finite")]
+    NonFiniteInput { robot: String, what: String },
+    #[error("kinematic correction parameters: {0}")]
+    CorrectParams(String),
+    #[error(
+        "this corrector was built for robot '{built_for}'; robot '{got}' differs from it (name, actuated joints, estimated joints or camera link)"
+    )]
+    CorrectorRobot { built_for: String, got: String },
 }

@@ -7,6 +7,7 @@
 //! - A joint's position ("joint-axis point") is the origin of its URDF joint frame, a point on its axis.
 //! - The camera frame is optical: x right, y down, z forward; depth is z along the optical axis.
 
+pub mod correct;
 pub mod description;
 pub mod error;
 pub mod geometry;
@@ -16,6 +17,10 @@ pub mod model;
 pub mod spatial;
 mod urdf;
 
+pub use correct::{
+    CorrectParams, CorrectStatus, Correction, Corrector, JointObservation,
+    joint_positions_in_camera,
+};
 pub use description::{Description, Part, PartTable, label};
 pub use error::RobotError;
 pub use geometry::{Shape, TriMesh, Visual};

@@ -1,9 +1,14 @@
 //! `armpose`: the command line of the armpose pose-estimation pipeline.
 
+mod demo;
+mod echo;
 mod eval;
+mod pipeline;
+mod record;
 mod robot_arg;
 mod synth;
 mod train;
+mod up;
 
 use clap::{Parser, Subcommand};
 
@@ -26,6 +31,14 @@ enum Command {
     Train(train::TrainArgs),
     /// Evaluate a forest on a dataset as the paper does: per-part F1, per-joint AP, mAP curve.
     Eval(eval::EvalArgs),
+    /// Start the whole service set (capture, classify, vote, kinematics) from one config file.
+    Up(up::UpArgs),
+    /// The main job: run the default service set for a while and print latency and pose errors.
+    Demo(demo::DemoArgs),
+    /// Print a topic's messages.
+    Echo(echo::EchoArgs),
+    /// Write the live depth, encoder and truth topics as a dataset directory.
+    Record(record::RecordArgs),
 }
 
 fn main() -> std::process::ExitCode {
@@ -49,6 +62,10 @@ fn main() -> std::process::ExitCode {
         Command::Synth(args) => synth::run(args),
         Command::Train(args) => train::run(args),
         Command::Eval(args) => eval::run(args),
+        Command::Up(args) => up::run(args),
+        Command::Demo(args) => demo::run(args),
+        Command::Echo(args) => echo::run(args),
+        Command::Record(args) => record::run(args),
     };
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,

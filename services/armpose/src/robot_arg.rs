@@ -86,23 +86,8 @@ pub fn forest_for(
     path: Option<&PathBuf>,
     robot: &Robot,
 ) -> anyhow::Result<(armpose_forest::Forest, String)> {
-    let hash = robot.table_hash();
-    match path {
-        Some(p) => Ok((
-            armpose_forest::model_file::load_for_robot(p, &robot.name, &hash)?,
-            p.display().to_string(),
-        )),
-        None => {
-            let f = armpose_models::default_forest().context("decoding the shipped forest")?;
-            if f.header.robot_name != robot.name || f.header.robot_hash != hash {
-                bail!(
-                    "the shipped forest ({}) is for robot '{}', not '{}': pass --forest",
-                    armpose_models::DEFAULT_FOREST_SOURCE,
-                    f.header.robot_name,
-                    robot.name
-                );
-            }
-            Ok((f, armpose_models::DEFAULT_FOREST_SOURCE.to_string()))
-        }
-    }
+    Ok(armpose_models::forest_for(
+        path.map(|p| p.as_path()),
+        robot,
+    )?)
 }

@@ -1,0 +1,257 @@
+//! The payloads: depth frames, encoder readings, labels, votes, joint estimates, pose, truth.
+
+use iceoryx2::prelude::ZeroCopySend;
+
+use crate::meta::FrameMeta;
+use crate::{MAX_ESTIMATED, MAX_JOINTS};
+
+/// User header of a depth frame; the payload is a `[u16]` slice of `width * height` depths in
+/// millimetres, row-major, 0 = no return.
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[type_name("armpose::DepthHeader")]
+#[repr(C)]
+pub struct DepthHeader {
+    pub meta: FrameMeta,
+    pub width: u32,
+    pub height: u32,
+    /// Pinhole intrinsics in pixels (pixel centres at integer coordinates).
+    pub fx: f64,
+    pub fy: f64,
+    pub cx: f64,
+    pub cy: f64,
+}
+
+/// One reading of the robot's joint encoders (actuated joints in URDF order), published by the
+/// source or by the robot's own driver at its own rate.
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[type_name("armpose::EncoderReading")]
+#[repr(C)]
+pub struct EncoderReading {
+    pub version: u32,
+    /// Joints in `angles` (the robot's actuated joints).
+    pub n_joints: u32,
+    /// The publisher's reading counter.
+    pub seq: u64,
+    /// When the joints were read, nanoseconds since the Unix epoch (matched to depth capture times).
+    pub time_ns: u64,
+    /// Robot identity ([`crate::robot_hash_u64`]); 0 = not stated.
+    pub robot_hash: u64,
+    /// Radians (metres for prismatic joints).
+    pub angles: [f64; MAX_JOINTS],
+}
+
+impl Default for EncoderReading {
+    fn default() -> Self {
+        EncoderReading {
+            version: crate::FORMAT_VERSION,
+            n_joints: 0,
+            seq: 0,
+            time_ns: 0,
+            robot_hash: 0,
+            angles: [0.0; MAX_JOINTS],
+        }
+    }
+}
+
+/// User header of a label image; the payload is a `[LabelPixel]` slice of `width * height`
+/// (the classified grid: the frame divided by `stride`).
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[type_name("armpose::LabelHeader")]
+#[repr(C)]
+pub struct LabelHeader {
+    pub meta: FrameMeta,
+    pub width: u32,
+    pub height: u32,
+    pub stride: u32,
+    /// Trees in the forest that classified it.
+    pub n_trees: u32,
+}
+
+/// One classified pixel: dataset label value (0 no return, 1 background, 3 + k part k) and the
+/// forest's confidence in it (0..=255).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend)]
+#[type_name("armpose::LabelPixel")]
+#[repr(C)]
+pub struct LabelPixel {
+    pub label: u8,
+    pub confidence: u8,
+}
+
+/// User header of a votes message; the payload is a `[Vote]` slice of `n_joints * per_joint`:
+/// joint j's votes are `[j * per_joint, j * per_joint + counts[j])`.
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[type_name("armpose::VotesHeader")]
+#[repr(C)]
+pub struct VotesHeader {
+    pub meta: FrameMeta,
+    /// Estimated joints (the robot's, in its order).
+    pub n_joints: u32,
+    /// Capacity per joint (K).
+    pub per_joint: u32,
+    /// Votes present per joint.
+    pub counts: [u32; MAX_ESTIMATED],
+}
+
+impl Default for VotesHeader {
+    fn default() -> Self {
+        VotesHeader {
+            meta: FrameMeta::default(),
+            n_joints: 0,
+            per_joint: 0,
+            counts: [0; MAX_ESTIMATED],
+        }
+    }
+}
+
+/// One vote for a joint: a 3D point in the camera frame (metres) and its weight.
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[type_name("armpose::Vote")]
+#[repr(C)]
+pub struct Vote {
+    pub point: [f32; 3],
+    pub weight: f32,
+}
+
+/// A joint's estimate from its votes.
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[type_name("armpose::JointEstimate")]
+#[repr(C)]
+pub struct JointEstimate {
+    /// Camera frame, metres.
+    pub position: [f32; 3],
+    /// The strongest mode's weight (0 when there is no estimate).
+    pub confidence: f32,
+    /// Vote bins in the mode.
+    pub support: u32,
+    /// 1 when the joint has an estimate.
+    pub valid: u32,
+}
+
+/// The joint estimates of a frame, per estimated joint of the robot.
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[type_name("armpose::JointEstimates")]
+#[repr(C)]
+pub struct JointEstimates {
+    pub meta: FrameMeta,
+    pub n_joints: u32,
+    pub _reserved: u32,
+    pub joints: [JointEstimate; MAX_ESTIMATED],
+}
+
+impl Default for JointEstimates {
+    fn default() -> Self {
+        JointEstimates {
+            meta: FrameMeta::default(),
+            n_joints: 0,
+            _reserved: 0,
+            joints: [JointEstimate::default(); MAX_ESTIMATED],
+        }
+    }
+}
+
+/// How the kinematic correction of a frame ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[repr(u32)]
+pub enum PoseStatus {
+    /// The step became small.
+    Converged = 0,
+    /// The iteration limit was reached.
+    MaxIterations = 1,
+    /// Too few joint estimates: the pose is the encoders'.
+    NotEnoughEstimates = 2,
+    /// No encoder reading near the frame's capture time: the pose is the last corrected one.
+    NoEncoders = 3,
+}
+
+impl PoseStatus {
+    /// The status of a raw value (unknown values read as `None`).
+    pub fn from_u32(v: u32) -> Option<PoseStatus> {
+        [
+            PoseStatus::Converged,
+            PoseStatus::MaxIterations,
+            PoseStatus::NotEnoughEstimates,
+            PoseStatus::NoEncoders,
+        ]
+        .into_iter()
+        .find(|s| *s as u32 == v)
+    }
+}
+
+/// The corrected pose of a frame: the pipeline's output.
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[type_name("armpose::Pose")]
+#[repr(C)]
+pub struct Pose {
+    pub meta: FrameMeta,
+    /// Actuated joints in `corrected` and `encoders`.
+    pub n_joints: u32,
+    /// Estimated joints in `points`.
+    pub n_points: u32,
+    /// Corrected joint angles (actuated joints, URDF order).
+    pub corrected: [f64; MAX_JOINTS],
+    /// The encoder angles the correction started from (matched to the capture time).
+    pub encoders: [f64; MAX_JOINTS],
+    /// Capture time of the encoder reading used (interpolated readings: the frame's own time).
+    pub encoder_time_ns: u64,
+    /// Estimated joints' positions of the corrected pose, camera frame, metres.
+    pub points: [[f32; 3]; MAX_ESTIMATED],
+    /// Confidence-weighted RMS distance of the used estimates to the corrected pose, metres.
+    pub residual_m: f32,
+    /// Iterations of the correction.
+    pub iterations: u32,
+    /// Joint estimates used.
+    pub used: u32,
+    /// A [`PoseStatus`] value.
+    pub status: u32,
+}
+
+impl Default for Pose {
+    fn default() -> Self {
+        Pose {
+            meta: FrameMeta::default(),
+            n_joints: 0,
+            n_points: 0,
+            corrected: [0.0; MAX_JOINTS],
+            encoders: [0.0; MAX_JOINTS],
+            encoder_time_ns: 0,
+            points: [[0.0; 3]; MAX_ESTIMATED],
+            residual_m: 0.0,
+            iterations: 0,
+            used: 0,
+            status: 0,
+        }
+    }
+}
+
+/// Ground truth of a frame, published by sources that know it (synthetic, replay of a synthetic
+/// recording). Read by evaluators only, never by the pipeline's stages.
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[type_name("armpose::Truth")]
+#[repr(C)]
+pub struct Truth {
+    pub meta: FrameMeta,
+    pub n_joints: u32,
+    pub n_points: u32,
+    /// True actuated joint values.
+    pub angles: [f64; MAX_JOINTS],
+    /// True estimated-joint positions, camera frame, metres.
+    pub points: [[f32; 3]; MAX_ESTIMATED],
+    /// Per estimated joint, pixels of its part in the label image.
+    pub visible_pixels: [u32; MAX_ESTIMATED],
+    /// True camera pose in the robot base frame: translation xyz (m), rotation xyzw.
+    pub camera_pose: [f64; 7],
+}
+
+impl Default for Truth {
+    fn default() -> Self {
+        Truth {
+            meta: FrameMeta::default(),
+            n_joints: 0,
+            n_points: 0,
+            angles: [0.0; MAX_JOINTS],
+            points: [[0.0; 3]; MAX_ESTIMATED],
+            visible_pixels: [0; MAX_ESTIMATED],
+            camera_pose: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0],
+        }
+    }
+}

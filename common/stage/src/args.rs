@@ -1,0 +1,69 @@
+//! The options every stage takes, so that the launcher can start any stage (or a user's
+//! replacement) the same way.
+
+use std::path::PathBuf;
+
+use anyhow::Context;
+use armpose_robot::Robot;
+
+use crate::error::ConfigError;
+
+/// Options common to every stage.
+#[derive(Debug, Clone, clap::Args)]
+pub struct StageArgs {
+    /// Namespace of the pipeline's topics (services are `<namespace>/<topic>`).
+    #[arg(long, env = "ARMPOSE_NAMESPACE", default_value = "armpose")]
+    pub namespace: String,
+    /// The robot (URDF, armpose.toml or a directory); default: the project's default robot.
+    #[arg(long)]
+    pub robot: Option<PathBuf>,
+    /// Worker threads of this stage (default: 1).
+    #[arg(long, default_value_t = 1)]
+    pub threads: usize,
+    /// CPUs to pin this stage's threads to, e.g. `0,1` (default: not pinned).
+    #[arg(long, value_delimiter = ',')]
+    pub cpus: Vec<usize>,
+    /// Seconds between status lines in the log (0: none).
+    #[arg(long, default_value_t = 10.0)]
+    pub status_every: f64,
+}
+
+impl StageArgs {
+    /// Loads the robot named by `--robot`, or the default robot; failures are configuration errors.
+    pub fn load_robot(&self) -> anyhow::Result<Robot> {
+        let robot = match &self.robot {
+            Some(p) => Robot::load(p).map_err(|e| {
+                ConfigError::new(format!("loading robot from {}: {e}", p.display()))
+            })?,
+            None => armpose_models::default_robot()
+                .map_err(|e| ConfigError::new(format!("loading the default robot: {e}")))?,
+        };
+        Ok(robot)
+    }
+
+    /// Pins the process to `--cpus` and sets up the global worker pool of `--threads` threads.
+    /// Call before any other thread is started: threads inherit the pinning.
+    pub fn apply_threads(&self) -> anyhow::Result<()> {
+        if !self.cpus.is_empty() {
+            pin_to_cpus(&self.cpus)?;
+        }
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(self.threads.max(1))
+            .build_global()
+            .context("setting up the worker threads")?;
+        Ok(())
+    }
+}
+
+/// Pins the calling thread (and the threads it starts later) to these CPUs.
+pub fn pin_to_cpus(cpus: &[usize]) -> anyhow::Result<()> {
+    use nix::sched::{CpuSet, sched_setaffinity};
+    let mut set = CpuSet::new();
+    for &c in cpus {
+        set.set(c)
+            .map_err(|e| ConfigError::new(format!("CPU {c} cannot be used for pinning: {e}")))?;
+    }
+    sched_setaffinity(nix::unistd::Pid::from_raw(0), &set)
+        .map_err(|e| ConfigError::new(format!("pinning to CPUs {cpus:?}: {e}")))?;
+    Ok(())
+}

@@ -1,0 +1,158 @@
+//! Between dataset records (the foundation's frame format) and messages: encoder readings, truth,
+//! camera poses, in the robot's joint order.
+
+use std::collections::BTreeMap;
+
+use armpose_dataset::{PoseRecord, Truth as TruthRecord};
+use armpose_messages::{EncoderReading, FrameMeta, MAX_ESTIMATED, MAX_JOINTS, Truth, flags};
+use armpose_robot::{JointConfig, Robot};
+
+use crate::error::ConfigError;
+
+/// The robot's identity as messages carry it.
+pub fn robot_hash(robot: &Robot) -> u64 {
+    armpose_messages::robot_hash_u64(&robot.table_hash())
+}
+
+/// Fails (a configuration error) when the robot has more joints than the messages hold.
+pub fn check_capacity(robot: &Robot) -> anyhow::Result<()> {
+    if robot.actuated.len() > MAX_JOINTS {
+        return Err(ConfigError::new(format!(
+            "robot '{}' has {} actuated joints; messages hold at most {MAX_JOINTS}",
+            robot.name,
+            robot.actuated.len()
+        )));
+    }
+    if robot.parts.estimated.len() > MAX_ESTIMATED {
+        return Err(ConfigError::new(format!(
+            "robot '{}' has {} estimated joints; messages hold at most {MAX_ESTIMATED}",
+            robot.name,
+            robot.parts.estimated.len()
+        )));
+    }
+    Ok(())
+}
+
+/// Fails (a configuration error) when a message states another robot than ours.
+pub fn check_robot_hash(what: &str, got: u64, robot: &Robot) -> anyhow::Result<()> {
+    let ours = robot_hash(robot);
+    if got != 0 && got != ours {
+        return Err(ConfigError::new(format!(
+            "{what} is of another robot (hash {got:016x}); this stage runs robot '{}' ({ours:016x})",
+            robot.name
+        )));
+    }
+    Ok(())
+}
+
+/// Actuated joint values by name into an array in the robot's order; a joint missing from `named`
+/// is an error naming it.
+pub fn joint_array(
+    robot: &Robot,
+    named: &BTreeMap<String, f64>,
+) -> Result<[f64; MAX_JOINTS], String> {
+    let mut out = [0.0; MAX_JOINTS];
+    for (i, &j) in robot.actuated.iter().enumerate() {
+        let name = &robot.joints[j].name;
+        out[i] = *named
+            .get(name)
+            .ok_or_else(|| format!("no value for joint {name}"))?;
+    }
+    Ok(out)
+}
+
+/// The robot's configuration from the first `robot.actuated.len()` values of an array.
+pub fn config_of(robot: &Robot, values: &[f64; MAX_JOINTS]) -> JointConfig {
+    JointConfig(values[..robot.actuated.len()].to_vec())
+}
+
+/// A pose record as the 7 numbers of [`FrameMeta::camera_pose`].
+pub fn pose_array(p: &PoseRecord) -> [f64; 7] {
+    let (t, r) = (p.translation, p.rotation_xyzw);
+    [t[0], t[1], t[2], r[0], r[1], r[2], r[3]]
+}
+
+/// The 7 numbers of [`FrameMeta::camera_pose`] as a pose record.
+pub fn pose_record(a: &[f64; 7]) -> PoseRecord {
+    PoseRecord {
+        translation: [a[0], a[1], a[2]],
+        rotation_xyzw: [a[3], a[4], a[5], a[6]],
+    }
+}
+
+/// Sets the meta's camera pose (an external camera whose pose the source knows).
+pub fn set_camera_pose(meta: &mut FrameMeta, pose: Option<&PoseRecord>) {
+    if let Some(p) = pose {
+        meta.camera_pose = pose_array(p);
+        meta.flags |= flags::CAMERA_POSE_KNOWN;
+    }
+}
+
+/// An encoder reading message from joint values by name.
+pub fn encoder_message(
+    robot: &Robot,
+    seq: u64,
+    time_ns: u64,
+    named: &BTreeMap<String, f64>,
+) -> Result<EncoderReading, String> {
+    Ok(EncoderReading {
+        version: armpose_messages::FORMAT_VERSION,
+        n_joints: robot.actuated.len() as u32,
+        seq,
+        time_ns,
+        robot_hash: robot_hash(robot),
+        angles: joint_array(robot, named)?,
+    })
+}
+
+/// A truth message from a frame's truth record.
+pub fn truth_message(robot: &Robot, meta: FrameMeta, t: &TruthRecord) -> Result<Truth, String> {
+    let mut msg = Truth {
+        meta,
+        n_joints: robot.actuated.len() as u32,
+        n_points: robot.parts.estimated.len() as u32,
+        angles: joint_array(robot, &t.joint_angles)?,
+        camera_pose: pose_array(&t.camera_pose),
+        ..Default::default()
+    };
+    for (k, &j) in robot.parts.estimated.iter().enumerate() {
+        let name = &robot.joints[j].name;
+        let p = t
+            .joint_positions
+            .get(name)
+            .ok_or_else(|| format!("no true position for joint {name}"))?;
+        msg.points[k] = [p[0] as f32, p[1] as f32, p[2] as f32];
+        msg.visible_pixels[k] = t.visible_pixels.get(name).copied().unwrap_or(0);
+    }
+    Ok(msg)
+}
+
+/// A truth record from a truth message (every moving joint by name, mimics resolved).
+pub fn truth_record(robot: &Robot, t: &Truth) -> TruthRecord {
+    let q = config_of(robot, &t.angles);
+    let names = robot
+        .parts
+        .estimated
+        .iter()
+        .map(|&j| robot.joints[j].name.clone());
+    TruthRecord {
+        joint_angles: q.to_named(robot),
+        joint_positions: names
+            .clone()
+            .zip(t.points.iter())
+            .map(|(n, p)| (n, [p[0] as f64, p[1] as f64, p[2] as f64]))
+            .collect(),
+        visible_pixels: names.zip(t.visible_pixels.iter().copied()).collect(),
+        camera_pose: pose_record(&t.camera_pose),
+    }
+}
+
+/// Joint values by name from an array in the robot's order.
+pub fn named_joints(robot: &Robot, values: &[f64; MAX_JOINTS]) -> BTreeMap<String, f64> {
+    robot
+        .actuated
+        .iter()
+        .zip(values)
+        .map(|(&j, &v)| (robot.joints[j].name.clone(), v))
+        .collect()
+}

@@ -1,0 +1,21 @@
+//! What every process of the armpose pipeline shares, written once: the command-line options every
+//! stage takes, topics opened with their limits, inputs that keep the newest frame and count what
+//! they skipped, outputs that wake their subscribers, a wait loop that sleeps until data arrives,
+//! clean shutdown on Ctrl-C and SIGTERM, robot identity checks, exit codes and logs.
+//!
+//! A stage (or a user's replacement for one) is a binary that parses [`StageArgs`], opens a
+//! [`Ports`] node, creates its inputs and outputs, and runs [`Ports::run`] with a closure that
+//! handles new data; [`main_with`] maps its errors to the [`exit`] codes the launcher reads.
+
+mod args;
+mod error;
+pub mod frames;
+mod ports;
+mod run;
+
+pub use args::{StageArgs, pin_to_cpus};
+pub use error::{ConfigError, exit, main_with};
+pub use ports::{Input, Output, Ports, SliceInput, SliceOutput, cleanup_dead_nodes};
+pub use run::{Shutdown, Wake};
+
+pub use iceoryx2;

@@ -1,0 +1,158 @@
+//! `armpose echo TOPIC`: prints a topic's messages, one line each.
+
+use std::time::{Duration, Instant};
+
+use anyhow::bail;
+use armpose_messages::{
+    DepthHeader, EncoderReading, FrameMeta, JointEstimates, LabelHeader, LabelPixel, Pose,
+    TopicKind, Truth, Vote, VotesHeader, now_ns, topics,
+};
+use armpose_stage::{Ports, Shutdown};
+use clap::Args;
+
+/// Arguments of `armpose echo`.
+#[derive(Args)]
+pub struct EchoArgs {
+    /// The topic: depth, encoders, labels, votes, joints, pose or truth.
+    topic: String,
+    /// Namespace of the pipeline.
+    #[arg(long, env = "ARMPOSE_NAMESPACE", default_value = "armpose")]
+    namespace: String,
+    /// End after this many messages.
+    #[arg(long)]
+    count: Option<u64>,
+    /// End after this many seconds.
+    #[arg(long)]
+    seconds: Option<f64>,
+}
+
+fn age_ms(meta: &FrameMeta) -> f64 {
+    now_ns().saturating_sub(meta.capture_time_ns) as f64 / 1e6
+}
+
+pub fn run(args: EchoArgs) -> anyhow::Result<()> {
+    let Some(topic) = topics::by_name(&args.topic) else {
+        let names: Vec<&str> = topics::ALL.iter().map(|t| t.name).collect();
+        bail!(
+            "unknown topic {:?}; the topics are {}",
+            args.topic,
+            names.join(", ")
+        );
+    };
+    let shutdown = Shutdown::install()?;
+    let ports = Ports::new("armpose-echo", &args.namespace)?;
+    let start = Instant::now();
+    let mut n = 0u64;
+    let done = |n: u64| {
+        args.count.is_some_and(|c| n >= c)
+            || args
+                .seconds
+                .is_some_and(|s| start.elapsed().as_secs_f64() >= s)
+    };
+    eprintln!("listening on {}", topic.service_name(&args.namespace));
+    macro_rules! fixed {
+        ($t:ty, $line:expr) => {{
+            let input = ports.input::<$t>(topic, |_| 0)?;
+            ports.run(
+                &shutdown,
+                &[input.listener()],
+                Duration::from_millis(100),
+                |_| {
+                    input.drain(|m| {
+                        if !done(n) {
+                            println!("{}", $line(m));
+                            n += 1;
+                        }
+                    })?;
+                    Ok(!done(n))
+                },
+            )?;
+        }};
+    }
+    macro_rules! slice {
+        ($t:ty, $h:ty, $line:expr) => {{
+            let input = ports.slice_input::<$t, $h>(topic, |_| 0)?;
+            ports.run(
+                &shutdown,
+                &[input.listener()],
+                Duration::from_millis(100),
+                |_| {
+                    if let Some(s) = input.newest()? {
+                        println!("{}", $line(s.user_header(), s.payload()));
+                        n += 1;
+                    }
+                    Ok(!done(n))
+                },
+            )?;
+        }};
+    }
+    match topic.kind {
+        TopicKind::Depth => slice!(u16, DepthHeader, |h: &DepthHeader, d: &[u16]| {
+            let valid = d.iter().filter(|&&v| v > 0).count();
+            format!(
+                "depth seq {} {}x{} valid {:.1}% age {:.1} ms",
+                h.meta.seq,
+                h.width,
+                h.height,
+                100.0 * valid as f64 / d.len().max(1) as f64,
+                age_ms(&h.meta)
+            )
+        }),
+        TopicKind::Labels => slice!(
+            LabelPixel,
+            LabelHeader,
+            |h: &LabelHeader, d: &[LabelPixel]| {
+                let parts = d.iter().filter(|p| p.label >= 3).count();
+                format!(
+                    "labels seq {} {}x{} stride {} robot-part pixels {parts}",
+                    h.meta.seq, h.width, h.height, h.stride
+                )
+            }
+        ),
+        TopicKind::Votes => slice!(Vote, VotesHeader, |h: &VotesHeader, _d: &[Vote]| {
+            let total: u32 = h.counts[..h.n_joints as usize].iter().sum();
+            format!(
+                "votes seq {} joints {} votes {total} (at most {} per joint)",
+                h.meta.seq, h.n_joints, h.per_joint
+            )
+        }),
+        TopicKind::Encoders => fixed!(EncoderReading, |e: &EncoderReading| {
+            format!(
+                "encoders seq {} joints {} first {:?}",
+                e.seq,
+                e.n_joints,
+                &e.angles[..(e.n_joints as usize).min(4)]
+            )
+        }),
+        TopicKind::Joints => fixed!(JointEstimates, |m: &JointEstimates| {
+            let valid = m.joints[..m.n_joints as usize]
+                .iter()
+                .filter(|j| j.valid != 0)
+                .count();
+            format!(
+                "joints seq {} estimated {valid}/{} age {:.1} ms",
+                m.meta.seq,
+                m.n_joints,
+                age_ms(&m.meta)
+            )
+        }),
+        TopicKind::Pose => fixed!(Pose, |p: &Pose| {
+            format!(
+                "pose seq {} status {} used {} iterations {} residual {:.3} m latency {:.1} ms",
+                p.meta.seq,
+                p.status,
+                p.used,
+                p.iterations,
+                p.residual_m,
+                age_ms(&p.meta)
+            )
+        }),
+        TopicKind::Truth => fixed!(Truth, |t: &Truth| {
+            format!(
+                "truth seq {} joints {} points {}",
+                t.meta.seq, t.n_joints, t.n_points
+            )
+        }),
+    }
+    Ok(())
+}

@@ -1,0 +1,237 @@
+//! The pipeline config (TOML): which robot, forest and source, threads and CPUs per stage, and the
+//! executable and arguments of each stage, so that a user's own binary can take a stage's place.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, bail};
+use serde::{Deserialize, Serialize};
+
+/// The default config (models/pipeline.toml): the live synthetic source on the default robot.
+pub const DEFAULT_CONFIG: &str = include_str!("../../../../models/pipeline.toml");
+
+/// The whole service set.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PipelineConfig {
+    /// Namespace of the topics (services `<namespace>/<topic>`).
+    #[serde(default = "default_namespace")]
+    pub namespace: String,
+    /// The robot (URDF, armpose.toml or directory); empty: the embedded default robot.
+    #[serde(default)]
+    pub robot: Option<PathBuf>,
+    /// The forest file; empty: the shipped forest.
+    #[serde(default)]
+    pub forest: Option<PathBuf>,
+    /// Seconds between the launcher's status lines (0: none).
+    #[serde(default = "default_status")]
+    pub status_every: f64,
+    pub source: SourceConfig,
+    /// Per stage (capture, classify, vote, kinematics): how to run it.
+    #[serde(default)]
+    pub stages: BTreeMap<String, StageConfig>,
+}
+
+/// Where frames come from.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SourceConfig {
+    /// `synthetic` (render the robot live) or `replay` (a dataset directory).
+    pub kind: String,
+    /// Frames per second (replay default: the recorded rate).
+    #[serde(default)]
+    pub rate_hz: Option<f64>,
+    /// The dataset to replay.
+    #[serde(default)]
+    pub data: Option<PathBuf>,
+    /// Replay: start again at the end.
+    #[serde(default, rename = "loop")]
+    pub looping: bool,
+    /// Stop after this many frames (0: the dataset once, or endless).
+    #[serde(default)]
+    pub frames: u64,
+    /// Frame n+1 only after the pose of frame n (tests and benchmarks).
+    #[serde(default)]
+    pub lockstep: bool,
+    /// Synthetic: the sequence's seed.
+    #[serde(default)]
+    pub seed: Option<u64>,
+}
+
+/// How one stage runs.
+#[derive(Debug, Clone, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct StageConfig {
+    /// Worker threads.
+    #[serde(default)]
+    pub threads: Option<usize>,
+    /// CPUs to pin the stage to.
+    #[serde(default)]
+    pub cpus: Vec<usize>,
+    /// The executable (default: the project's stage binary next to `armpose`).
+    #[serde(default)]
+    pub exec: Option<PathBuf>,
+    /// Extra arguments, after the standard ones.
+    #[serde(default)]
+    pub args: Vec<String>,
+}
+
+fn default_namespace() -> String {
+    "armpose".into()
+}
+
+fn default_status() -> f64 {
+    5.0
+}
+
+/// The stages in frame order.
+pub const STAGES: [&str; 4] = ["capture", "classify", "vote", "kinematics"];
+
+impl PipelineConfig {
+    /// The config in `path`, or the default config. Relative paths in a file are taken from its
+    /// folder.
+    pub fn load(path: Option<&Path>) -> anyhow::Result<PipelineConfig> {
+        let (text, base) = match path {
+            Some(p) => (
+                std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?,
+                p.parent().map(Path::to_path_buf),
+            ),
+            None => (DEFAULT_CONFIG.to_string(), None),
+        };
+        let name = path.map_or("the default pipeline config".to_string(), |p| {
+            p.display().to_string()
+        });
+        let mut cfg: PipelineConfig =
+            toml::from_str(&text).with_context(|| format!("parsing {name}"))?;
+        if let Some(base) = base {
+            let fix = |p: &mut Option<PathBuf>| {
+                if let Some(q) = p.as_mut() {
+                    if q.is_relative() {
+                        *q = base.join(&*q);
+                    }
+                }
+            };
+            fix(&mut cfg.robot);
+            fix(&mut cfg.forest);
+            fix(&mut cfg.source.data);
+            for s in cfg.stages.values_mut() {
+                fix(&mut s.exec);
+            }
+        }
+        cfg.validate().with_context(|| format!("in {name}"))?;
+        Ok(cfg)
+    }
+
+    /// Checks names and values before anything starts.
+    pub fn validate(&self) -> anyhow::Result<()> {
+        for k in self.stages.keys() {
+            if !STAGES.contains(&k.as_str()) {
+                bail!(
+                    "unknown stage [stages.{k}]; the stages are {}",
+                    STAGES.join(", ")
+                );
+            }
+        }
+        match self.source.kind.as_str() {
+            "synthetic" => {}
+            "replay" if self.source.data.is_some() => {}
+            "replay" => bail!("source kind \"replay\" needs `data = \"DIR\"`"),
+            k => bail!("source kind must be \"synthetic\" or \"replay\", got {k:?}"),
+        }
+        if let Some(r) = self.source.rate_hz {
+            if !(r.is_finite() && r > 0.0) {
+                bail!("source rate_hz must be positive, got {r}");
+            }
+        }
+        if self.namespace.is_empty() || self.namespace.contains(char::is_whitespace) {
+            bail!(
+                "namespace must be a non-empty word, got {:?}",
+                self.namespace
+            );
+        }
+        Ok(())
+    }
+
+    /// The command line of a stage: its executable and arguments.
+    pub fn command(&self, stage: &str, bin_dir: &Path) -> (PathBuf, Vec<String>) {
+        let sc = self.stages.get(stage).cloned().unwrap_or_default();
+        let exe = sc
+            .exec
+            .clone()
+            .unwrap_or_else(|| bin_dir.join(format!("armpose-{stage}")));
+        let mut args = vec![
+            "--namespace".to_string(),
+            self.namespace.clone(),
+            "--threads".into(),
+            sc.threads.unwrap_or(1).to_string(),
+            "--status-every".into(),
+            self.status_every.max(1.0).to_string(),
+        ];
+        if let Some(r) = &self.robot {
+            args.extend(["--robot".into(), r.display().to_string()]);
+        }
+        if !sc.cpus.is_empty() {
+            let cpus: Vec<String> = sc.cpus.iter().map(|c| c.to_string()).collect();
+            args.extend(["--cpus".into(), cpus.join(",")]);
+        }
+        match stage {
+            "capture" => {
+                let s = &self.source;
+                args.extend(["--source".into(), s.kind.clone()]);
+                if let Some(d) = &s.data {
+                    args.extend(["--data".into(), d.display().to_string()]);
+                }
+                if let Some(r) = s.rate_hz {
+                    args.extend(["--rate".into(), r.to_string()]);
+                }
+                if s.looping {
+                    args.push("--loop".into());
+                }
+                if s.frames > 0 {
+                    args.extend(["--frames".into(), s.frames.to_string()]);
+                }
+                if s.lockstep {
+                    args.push("--lockstep".into());
+                }
+                if let Some(seed) = s.seed {
+                    args.extend(["--seed".into(), seed.to_string()]);
+                }
+            }
+            "classify" => {
+                if let Some(f) = &self.forest {
+                    args.extend(["--forest".into(), f.display().to_string()]);
+                }
+            }
+            _ => {}
+        }
+        args.extend(sc.args.iter().cloned());
+        (exe, args)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn default_config_parses_and_names_every_stage() {
+        let cfg = PipelineConfig::load(None).unwrap();
+        assert_eq!(cfg.source.kind, "synthetic");
+        let (exe, args) = cfg.command("classify", Path::new("/bin"));
+        assert_eq!(exe, Path::new("/bin/armpose-classify"));
+        assert!(
+            args.windows(2)
+                .any(|w| w[0] == "--namespace" && w[1] == cfg.namespace)
+        );
+    }
+
+    #[test]
+    fn unknown_stage_and_bad_source_are_refused() {
+        let mut cfg = PipelineConfig::load(None).unwrap();
+        cfg.stages.insert("clasify".into(), StageConfig::default());
+        assert!(cfg.validate().unwrap_err().to_string().contains("clasify"));
+        let mut cfg = PipelineConfig::load(None).unwrap();
+        cfg.source.kind = "replay".into();
+        assert!(cfg.validate().unwrap_err().to_string().contains("data"));
+    }
+}

@@ -1,0 +1,121 @@
+//! The service set: its config file, and the supervisor that starts, watches and restarts the
+//! stage processes.
+
+pub mod config;
+pub mod supervisor;
+pub mod watch;
+
+pub use config::PipelineConfig;
+pub use supervisor::Supervisor;
+
+use std::time::{Duration, Instant};
+
+use armpose_messages::{Pose, Truth, now_ns, topics};
+use armpose_stage::{Ports, Shutdown};
+
+use supervisor::{StageEvent, StageState, log_event};
+use watch::PoseStats;
+
+/// How [`serve`] runs the set.
+pub struct ServeOptions {
+    /// End after this long (`None`: until Ctrl-C).
+    pub duration: Option<Duration>,
+    /// Extra environment of the children (e.g. their log level).
+    pub child_env: Vec<(String, String)>,
+    /// Print a status line every so often.
+    pub status: bool,
+    /// End once this many poses arrived.
+    pub max_poses: Option<u64>,
+}
+
+/// What happened while the set ran.
+pub struct ServeSummary {
+    pub stats: PoseStats,
+    /// Stages that stopped with a configuration error.
+    pub config_errors: Vec<String>,
+    /// Restarts per stage.
+    pub restarts: Vec<(String, u32)>,
+}
+
+/// Starts the service set of `cfg`, watches the pose (and truth) topics while it runs, prints
+/// status, restarts crashed stages, and ends everything cleanly on Ctrl-C, SIGTERM or the time
+/// limit. `on_pose` and `on_truth` see every message.
+pub fn serve(
+    cfg: &PipelineConfig,
+    opts: &ServeOptions,
+    mut on_pose: impl FnMut(&Pose, &Supervisor),
+    mut on_truth: impl FnMut(&Truth),
+) -> anyhow::Result<ServeSummary> {
+    let shutdown = Shutdown::install()?;
+    let ports = Ports::new("armpose-launcher", &cfg.namespace)?;
+    let pose = ports.input::<Pose>(topics::POSE, |p| p.meta.seq)?;
+    let truth = ports.input::<Truth>(topics::TRUTH, |t| t.meta.seq)?;
+    let env: Vec<(&str, &str)> = opts
+        .child_env
+        .iter()
+        .map(|(k, v)| (k.as_str(), v.as_str()))
+        .collect();
+    let (mut sup, events) = Supervisor::start(cfg, &supervisor::bin_dir()?, &env)?;
+    let mut config_errors = Vec::new();
+    let handle = |events: Vec<StageEvent>, config_errors: &mut Vec<String>| {
+        for e in events {
+            log_event(&e);
+            if let StageEvent::ConfigError { stage } = &e {
+                config_errors.push(stage.clone());
+            }
+        }
+    };
+    handle(events, &mut config_errors);
+    let start = Instant::now();
+    let mut stats = PoseStats::default();
+    let mut last_status = Instant::now();
+    let status_every = Duration::from_secs_f64(cfg.status_every.max(0.5));
+    let result = ports.run(
+        &shutdown,
+        &[pose.listener(), truth.listener()],
+        Duration::from_millis(50),
+        |_| {
+            handle(sup.poll(), &mut config_errors);
+            truth.drain(&mut on_truth)?;
+            pose.drain(|p| {
+                stats.add(p, now_ns());
+                on_pose(p, &sup);
+            })?;
+            if opts.status && cfg.status_every > 0.0 && last_status.elapsed() >= status_every {
+                let down: Vec<String> = sup
+                    .stages()
+                    .iter()
+                    .filter(|s| s.state != StageState::Running)
+                    .map(|s| format!("{} {:?}", s.stage, s.state))
+                    .collect();
+                eprintln!(
+                    "[{:5.1} s] {}{}",
+                    start.elapsed().as_secs_f64(),
+                    stats.line(),
+                    if down.is_empty() {
+                        String::new()
+                    } else {
+                        format!(" | not running: {}", down.join(", "))
+                    }
+                );
+                last_status = Instant::now();
+            }
+            if opts.max_poses.is_some_and(|n| stats.frames >= n) {
+                return Ok(false);
+            }
+            Ok(opts.duration.is_none_or(|d| start.elapsed() < d))
+        },
+    );
+    let restarts = sup
+        .stages()
+        .iter()
+        .map(|s| (s.stage.clone(), s.restarts))
+        .collect();
+    sup.stop(Duration::from_secs(5));
+    result?;
+    Ok(ServeSummary {
+        stats,
+        config_errors,
+        restarts,
+    })
+}
