@@ -63,7 +63,10 @@ impl Default for CorrectParams {
             max_iterations: 30,
             prior_sigma_rad: 0.1,
             robust_scale_m: 0.05,
-            position_sigma_m: 0.005,
+            // The shipped forest's joint estimates are off by a few centimetres; 0.03 m gave the
+            // lowest wrist error after correction on the held-out set (0.02: 4.3 cm, 0.03: 4.1 cm,
+            // 0.05: 4.7 cm; encoders 14.8 cm), see models/README.md.
+            position_sigma_m: 0.03,
             min_estimates: 3,
         }
     }
@@ -620,6 +623,14 @@ fn cholesky_solve(a: &mut DMatrix<f64>, b: &mut DVector<f64>) -> bool {
 
 #[cfg(test)]
 mod tests {
+    /// Parameters for exact estimates: the position term dominates the encoder prior.
+    fn exact_params() -> CorrectParams {
+        CorrectParams {
+            position_sigma_m: 0.005,
+            ..CorrectParams::default()
+        }
+    }
+
     use std::collections::BTreeMap;
     use std::f64::consts::PI;
 
@@ -795,7 +806,7 @@ not_estimated = ["head_pan", "head_tilt", "finger"]
         }
         // The unknowns: the head (it moves the camera) and j1..j3; j4 and the finger move no
         // estimated joint point.
-        let c = Corrector::new(&robot, CorrectParams::default()).unwrap();
+        let c = Corrector::new(&robot, exact_params()).unwrap();
         let unknowns: Vec<&str> = c
             .unknowns()
             .iter()
@@ -803,7 +814,7 @@ not_estimated = ["head_pan", "head_tilt", "finger"]
             .collect();
         assert_eq!(unknowns, ["head_pan", "head_tilt", "j1", "j2", "j3"]);
         let fixed = fixed_robot();
-        let c = Corrector::new(&fixed, CorrectParams::default()).unwrap();
+        let c = Corrector::new(&fixed, exact_params()).unwrap();
         let unknowns: Vec<&str> = c
             .unknowns()
             .iter()
@@ -823,7 +834,7 @@ not_estimated = ["head_pan", "head_tilt", "finger"]
         ] {
             let cam = cam.as_ref();
             let q = truth(&robot);
-            let mut c = Corrector::new(&robot, CorrectParams::default()).unwrap();
+            let mut c = Corrector::new(&robot, exact_params()).unwrap();
             let m = robot.parts.estimated.len();
             c.setup.obs = vec![Some((Vector3::zeros(), 1.0)); m];
             let camera = Camera::resolve(&robot, cam).unwrap();
@@ -871,7 +882,7 @@ not_estimated = ["head_pan", "head_tilt", "finger"]
             let q_true = truth(&robot);
             let theta0 = biased(&q_true, 3.0);
             let estimates = perfect(&robot, &q_true, cam);
-            let mut c = Corrector::new(&robot, CorrectParams::default()).unwrap();
+            let mut c = Corrector::new(&robot, exact_params()).unwrap();
             let r = c.correct(&robot, &theta0, &estimates, cam).unwrap();
             assert_eq!(r.status, CorrectStatus::Converged, "{r:?}");
             assert_eq!(r.used, 4);
@@ -913,7 +924,7 @@ not_estimated = ["head_pan", "head_tilt", "finger"]
         let outlier = 2;
         let o = estimates[outlier].as_mut().unwrap();
         o.position[0] += 0.5;
-        let mut c = Corrector::new(&robot, CorrectParams::default()).unwrap();
+        let mut c = Corrector::new(&robot, exact_params()).unwrap();
         let r = c.correct(&robot, &theta0, &estimates, None).unwrap();
         assert_eq!(r.used, 4);
         let before = mean(&distances(&robot, &theta0, &q_true, None));
@@ -931,7 +942,7 @@ not_estimated = ["head_pan", "head_tilt", "finger"]
             &robot,
             CorrectParams {
                 robust_scale_m: 1e3,
-                ..CorrectParams::default()
+                ..exact_params()
             },
         )
         .unwrap();
@@ -952,7 +963,7 @@ not_estimated = ["head_pan", "head_tilt", "finger"]
         let mut theta0 = q_beyond.clone();
         theta0.0[idx(&robot, "j3")] = 0.9;
         theta0.0[idx(&robot, "j1")] = PI + 0.05;
-        let mut c = Corrector::new(&robot, CorrectParams::default()).unwrap();
+        let mut c = Corrector::new(&robot, exact_params()).unwrap();
         let r = c.correct(&robot, &theta0, &estimates, None).unwrap();
         let j3 = r.config.0[idx(&robot, "j3")];
         assert!(j3 <= 1.0, "j3 = {j3}");
@@ -984,7 +995,7 @@ not_estimated = ["head_pan", "head_tilt", "finger"]
         let mut estimates = perfect(&robot, &q_true, None);
         estimates[1] = None;
         estimates[3] = None;
-        let mut c = Corrector::new(&robot, CorrectParams::default()).unwrap();
+        let mut c = Corrector::new(&robot, exact_params()).unwrap();
         let r = c.correct(&robot, &theta0, &estimates, None).unwrap();
         assert_eq!(r.status, CorrectStatus::NotEnoughEstimates);
         assert_eq!(r.config, theta0);
@@ -996,7 +1007,7 @@ not_estimated = ["head_pan", "head_tilt", "finger"]
             &robot,
             CorrectParams {
                 min_estimates: 2,
-                ..CorrectParams::default()
+                ..exact_params()
             },
         )
         .unwrap();
@@ -1011,7 +1022,7 @@ not_estimated = ["head_pan", "head_tilt", "finger"]
         let q_true = truth(&robot);
         let theta0 = biased(&q_true, 3.0);
         let estimates = perfect(&robot, &q_true, None);
-        let mut c = Corrector::new(&robot, CorrectParams::default()).unwrap();
+        let mut c = Corrector::new(&robot, exact_params()).unwrap();
         let reference = c.correct(&robot, &theta0, &estimates, None).unwrap();
 
         // A NaN estimate, or one with zero confidence, counts as missing.
@@ -1068,7 +1079,7 @@ not_estimated = ["head_pan", "head_tilt", "finger"]
         }
         // No camera link and no camera pose: an error naming the robot.
         let fixed = fixed_robot();
-        let mut cf = Corrector::new(&fixed, CorrectParams::default()).unwrap();
+        let mut cf = Corrector::new(&fixed, exact_params()).unwrap();
         match cf.correct(&fixed, &theta0, &estimates, None) {
             Err(e @ RobotError::NoCameraPose { .. }) => {
                 assert!(e.to_string().contains("testbot"), "{e}")
@@ -1100,7 +1111,7 @@ not_estimated = ["head_pan", "head_tilt", "finger"]
                 &robot,
                 CorrectParams {
                     prior_sigma_rad: 0.0,
-                    ..CorrectParams::default()
+                    ..exact_params()
                 }
             ),
             Err(RobotError::CorrectParams(_))
@@ -1138,7 +1149,7 @@ not_estimated = ["head_pan", "head_tilt", "finger"]
             }
             o.confidence = 0.5 + 0.5 * ((e as f64) * 0.9).cos().abs();
         }
-        let mut c = Corrector::new(&robot, CorrectParams::default()).unwrap();
+        let mut c = Corrector::new(&robot, exact_params()).unwrap();
         let mut times = Vec::new();
         let mut result = None;
         for _ in 0..30 {

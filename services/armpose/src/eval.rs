@@ -35,6 +35,15 @@ pub struct EvalArgs {
     /// Votes kept per joint at most.
     #[arg(long, default_value_t = 1024)]
     max_votes: usize,
+    /// Kinematic correction: prior on the encoders' error, degrees.
+    #[arg(long, default_value_t = armpose_robot::CorrectParams::default().prior_sigma_rad.to_degrees())]
+    encoder_sigma_deg: f64,
+    /// Kinematic correction: expected error of a joint estimate, metres.
+    #[arg(long, default_value_t = armpose_robot::CorrectParams::default().position_sigma_m)]
+    position_sigma: f64,
+    /// Kinematic correction: robust (Cauchy) scale of the estimate residuals, metres.
+    #[arg(long, default_value_t = armpose_robot::CorrectParams::default().robust_scale_m)]
+    robust_scale: f64,
     /// Label overlays written for the first frames.
     #[arg(long, default_value_t = 4)]
     overlays: usize,
@@ -83,6 +92,24 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
     let mut per_joint: Vec<Vec<JointFrame>> = vec![Vec::with_capacity(n); nj];
     let (mut t_class, mut t_votes, mut t_ms) = (Vec::new(), Vec::new(), Vec::new());
     let mut skipped = Vec::new();
+    let mut corrector = armpose_robot::Corrector::new(
+        &robot,
+        armpose_robot::CorrectParams {
+            prior_sigma_rad: args.encoder_sigma_deg.to_radians(),
+            position_sigma_m: args.position_sigma,
+            robust_scale_m: args.robust_scale,
+            ..Default::default()
+        },
+    )?;
+    let mut pose_errors = armpose_metrics::PoseErrors::new(
+        robot
+            .actuated
+            .iter()
+            .map(|&j| robot.joints[j].name.clone())
+            .collect(),
+        classes.joint_names.clone(),
+    );
+    let mut t_kin = Vec::new();
     let bar = ProgressBar::new(n as u64);
     bar.set_style(
         ProgressStyle::with_template(
@@ -115,6 +142,14 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
         t_class.push((t1 - t0).as_secs_f64() * 1e3);
         t_votes.push((t2 - t1).as_secs_f64() * 1e3);
         t_ms.push((t3 - t2).as_secs_f64() * 1e3);
+        match correction_errors(&robot, &mut corrector, &f.record, truth, &est) {
+            Ok(Some((e, ms))) => {
+                pose_errors.add(&e.0, &e.1, &e.2, &e.3, &e.4, &e.5);
+                t_kin.push(ms);
+            }
+            Ok(None) => {}
+            Err(e) => skipped.push(format!("frame {i}: kinematic correction: {e}")),
+        }
         for gy in 0..c.height {
             for gx in 0..c.width {
                 let (x, y) = (gx * c.stride, gy * c.stride);
@@ -204,6 +239,7 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
         median(&mut t_votes),
         median(&mut t_ms),
     );
+    let correction = correction_report(&robot, &pose_errors, median(&mut t_kin));
     let report = serde_json::json!({
         "dataset": args.data.display().to_string(),
         "forest": forest_name,
@@ -224,6 +260,7 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
         "map_0.05": map05,
         "map_curve": curve.iter().map(|(t, m)| serde_json::json!({"threshold": t, "map": m})).collect::<Vec<_>>(),
         "confusion": {"classes": classes.class_names, "rows_truth_cols_predicted": conf.to_rows()},
+        "pose_correction": correction,
         "timings_ms": {
             "classify_median": med_class,
             "votes_median": med_votes,
@@ -264,6 +301,17 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
         &[("mAP".to_string(), series)],
     )?;
 
+    if let Some((b, a)) = correction["wrist_position_m"]["encoders"]
+        .as_f64()
+        .zip(correction["wrist_position_m"]["corrected"].as_f64())
+    {
+        println!(
+            "kinematic correction: median wrist position error {:.1} cm (encoders) -> {:.1} cm (corrected), ratio {:.2}",
+            b * 100.0,
+            a * 100.0,
+            a / b.max(1e-12)
+        );
+    }
     println!(
         "{} frames: mean part F1 {}, mAP@0.05 {}; classify {:.1} ms, votes {:.1} ms, mean-shift {:.1} ms (median); report in {}",
         n - skipped.len(),
@@ -275,4 +323,115 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
         report_path.display()
     );
     Ok(())
+}
+
+/// Encoder, corrected and true angles and joint positions of one frame (camera frame, metres).
+type FrameErrors = (
+    Vec<f64>,
+    Vec<f64>,
+    Vec<f64>,
+    Vec<[f64; 3]>,
+    Vec<[f64; 3]>,
+    Vec<[f64; 3]>,
+);
+
+/// Runs the kinematic correction of a frame from its encoders and joint estimates; returns what
+/// the pose errors need and the correction's time in ms. `None` when the frame lacks encoders.
+fn correction_errors(
+    robot: &armpose_robot::Robot,
+    corrector: &mut armpose_robot::Corrector,
+    record: &armpose_dataset::FrameRecord,
+    truth: &armpose_dataset::Truth,
+    est: &[Option<armpose_forest::JointEstimate>],
+) -> anyhow::Result<Option<(FrameErrors, f64)>> {
+    let value = |m: &std::collections::BTreeMap<String, f64>| -> Option<Vec<f64>> {
+        robot
+            .actuated
+            .iter()
+            .map(|&j| m.get(&robot.joints[j].name).copied())
+            .collect()
+    };
+    let (Some(enc), Some(true_angles)) = (value(&record.encoders), value(&truth.joint_angles))
+    else {
+        return Ok(None);
+    };
+    let theta0 = armpose_robot::JointConfig(enc.clone());
+    let camera = record.camera_pose.map(|p| {
+        let (t, r) = (p.translation, p.rotation_xyzw);
+        nalgebra::Isometry3::from_parts(
+            nalgebra::Translation3::new(t[0], t[1], t[2]),
+            nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(
+                r[3], r[0], r[1], r[2],
+            )),
+        )
+    });
+    let obs: Vec<Option<armpose_robot::JointObservation>> = est
+        .iter()
+        .map(|e| {
+            e.map(|e| armpose_robot::JointObservation {
+                position: e.position.map(|c| c as f64),
+                confidence: e.confidence as f64,
+            })
+        })
+        .collect();
+    let t0 = Instant::now();
+    let c = corrector.correct(robot, &theta0, &obs, camera.as_ref())?;
+    let ms = t0.elapsed().as_secs_f64() * 1e3;
+    let enc_pts = armpose_robot::joint_positions_in_camera(robot, &theta0, camera.as_ref())?;
+    let cor_pts = armpose_robot::joint_positions_in_camera(robot, &c.config, camera.as_ref())?;
+    let true_pts: Vec<[f64; 3]> = robot
+        .parts
+        .estimated
+        .iter()
+        .map(|&j| {
+            truth
+                .joint_positions
+                .get(&robot.joints[j].name)
+                .copied()
+                .unwrap_or([f64::NAN; 3])
+        })
+        .collect();
+    Ok(Some((
+        (enc, c.config.0, true_angles, enc_pts, cor_pts, true_pts),
+        ms,
+    )))
+}
+
+/// The report's `pose_correction` section: per role and overall, median position error of the
+/// encoders' pose and of the corrected pose; per joint angle errors in degrees.
+pub fn correction_report(
+    robot: &armpose_robot::Robot,
+    e: &armpose_metrics::PoseErrors,
+    median_ms: f64,
+) -> serde_json::Value {
+    let names = |ids: &[usize]| -> Vec<String> {
+        ids.iter().map(|&j| robot.joints[j].name.clone()).collect()
+    };
+    let mut out = serde_json::Map::new();
+    out.insert("frames".into(), e.frames().into());
+    out.insert("median_ms".into(), median_ms.into());
+    let mut pooled = |key: String, ids: Vec<String>| {
+        let refs: Vec<&str> = ids.iter().map(String::as_str).collect();
+        if let Some((b, a)) = e.pooled_points(&refs) {
+            out.insert(
+                key,
+                serde_json::json!({"encoders": b, "corrected": a, "ratio": a / b.max(1e-12)}),
+            );
+        }
+    };
+    for (role, ids) in &robot.parts.roles {
+        pooled(format!("{role}_position_m"), names(ids));
+    }
+    pooled("all_position_m".into(), names(&robot.parts.estimated));
+    let rows: Vec<serde_json::Value> = e
+        .angle_rows()
+        .iter()
+        .map(|r| serde_json::json!({"joint": r.name, "encoders_deg": r.before.to_degrees(), "corrected_deg": r.after.to_degrees(), "frames": r.frames}))
+        .collect();
+    out.insert("angles".into(), rows.into());
+    out.insert(
+        "positions".into(),
+        serde_json::to_value(e.point_rows()).unwrap_or_default(),
+    );
+    out.into()
 }

@@ -28,8 +28,11 @@ struct Args {
     #[arg(long, default_value_t = 30)]
     max_iterations: u32,
     /// Prior on the encoders' error, degrees (smaller trusts the encoders more).
-    #[arg(long, default_value_t = 5.7)]
+    #[arg(long, default_value_t = CorrectParams::default().prior_sigma_rad.to_degrees())]
     encoder_sigma_deg: f64,
+    /// Expected error of a joint estimate, metres (the estimates' weight against the encoders).
+    #[arg(long, default_value_t = CorrectParams::default().position_sigma_m)]
+    position_sigma: f64,
     /// Use an encoder reading at most this far (seconds) from the frame's capture time.
     #[arg(long, default_value_t = 0.25)]
     max_encoder_gap: f64,
@@ -47,6 +50,7 @@ fn run(args: Args) -> anyhow::Result<()> {
     let params = CorrectParams {
         max_iterations: args.max_iterations,
         prior_sigma_rad: args.encoder_sigma_deg.to_radians(),
+        position_sigma_m: args.position_sigma,
         ..CorrectParams::default()
     };
     let mut corrector = Corrector::new(&robot, params).map_err(|e| {
