@@ -112,6 +112,17 @@ impl FrameMeta {
         }
     }
 
+    /// Frames skipped by the stages this message passed (what a receiver's sequence gaps owe to
+    /// its upstream rather than to itself).
+    pub fn upstream_skipped(&self) -> u64 {
+        self.skipped.iter().map(|&s| s as u64).sum()
+    }
+
+    /// The sequence number and upstream skips, as inputs track them.
+    pub fn seq_key(&self) -> (u64, u64) {
+        (self.seq, self.upstream_skipped())
+    }
+
     /// The camera pose, when the source stated it.
     pub fn camera_pose(&self) -> Option<[f64; 7]> {
         (self.flags & flags::CAMERA_POSE_KNOWN != 0).then_some(self.camera_pose)

@@ -106,7 +106,7 @@ impl Ports {
     pub fn input<T: Debug + ZeroCopySend + Copy + 'static>(
         &self,
         topic: Topic,
-        seq: fn(&T) -> u64,
+        seq: fn(&T) -> (u64, u64),
     ) -> anyhow::Result<Input<T>> {
         let name = self.service_name(&topic)?;
         let svc = open_topic!(
@@ -140,7 +140,7 @@ impl Ports {
     >(
         &self,
         topic: Topic,
-        seq: fn(&H) -> u64,
+        seq: fn(&H) -> (u64, u64),
     ) -> anyhow::Result<SliceInput<T, H>> {
         let name = self.service_name(&topic)?;
         let svc = open_topic!(
@@ -236,25 +236,51 @@ impl Ports {
     }
 }
 
-/// Counts received frames and, from gaps in their sequence numbers, the skipped ones.
+/// Counts received frames and, from gaps in their sequence numbers less what the upstream stages
+/// skipped themselves, the frames this input skipped.
 #[derive(Debug, Default)]
 struct SeqTracker {
-    last: Cell<Option<u64>>,
+    last: Cell<Option<(u64, u64)>>,
     received: Cell<u64>,
     skipped: Cell<u64>,
 }
 
 impl SeqTracker {
-    fn see(&self, seq: u64) {
-        if let Some(last) = self.last.get() {
+    /// Sees a frame: its sequence number and the upstream stages' skip total it carries.
+    fn see(&self, (seq, upstream): (u64, u64)) {
+        if let Some((last, last_up)) = self.last.get() {
             if seq > last + 1 {
-                self.skipped.set(self.skipped.get() + (seq - last - 1));
-            } else if seq <= last {
+                let gap = seq - last - 1;
+                let theirs = upstream.saturating_sub(last_up);
+                self.skipped
+                    .set(self.skipped.get() + gap.saturating_sub(theirs));
+            } else if seq < last {
                 tracing::info!("sequence restarted at {seq} (was {last}): the upstream restarted");
             }
         }
-        self.last.set(Some(seq));
+        self.last.set(Some((seq, upstream)));
         self.received.set(self.received.get() + 1);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::SeqTracker;
+
+    #[test]
+    fn gaps_count_as_skipped_unless_the_upstream_skipped_them() {
+        let t = SeqTracker::default();
+        t.see((0, 0));
+        t.see((1, 0));
+        t.see((4, 0)); // 2 and 3 lost here
+        assert_eq!(t.skipped.get(), 2);
+        t.see((7, 2)); // 5 and 6 skipped upstream
+        assert_eq!(t.skipped.get(), 2);
+        t.see((9, 2)); // 8 lost here
+        assert_eq!(t.skipped.get(), 3);
+        t.see((0, 0)); // the source restarted
+        assert_eq!(t.skipped.get(), 3);
+        assert_eq!(t.received.get(), 6);
     }
 }
 
@@ -263,7 +289,7 @@ pub struct Input<T: Debug + ZeroCopySend + Copy + 'static> {
     topic: Topic,
     subscriber: Subscriber<ipc::Service, T, ()>,
     listener: Listener<ipc::Service>,
-    seq: fn(&T) -> u64,
+    seq: fn(&T) -> (u64, u64),
     tracker: SeqTracker,
 }
 
@@ -314,7 +340,7 @@ pub struct SliceInput<T: Debug + ZeroCopySend + Copy + 'static, H: Debug + ZeroC
     topic: Topic,
     subscriber: Subscriber<ipc::Service, [T], H>,
     listener: Listener<ipc::Service>,
-    seq: fn(&H) -> u64,
+    seq: fn(&H) -> (u64, u64),
     tracker: SeqTracker,
 }
 

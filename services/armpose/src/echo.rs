@@ -52,7 +52,7 @@ pub fn run(args: EchoArgs) -> anyhow::Result<()> {
     eprintln!("listening on {}", topic.service_name(&args.namespace));
     macro_rules! fixed {
         ($t:ty, $line:expr) => {{
-            let input = ports.input::<$t>(topic, |_| 0)?;
+            let input = ports.input::<$t>(topic, |_| (0, 0))?;
             ports.run(
                 &shutdown,
                 &[input.listener()],
@@ -71,7 +71,7 @@ pub fn run(args: EchoArgs) -> anyhow::Result<()> {
     }
     macro_rules! slice {
         ($t:ty, $h:ty, $line:expr) => {{
-            let input = ports.slice_input::<$t, $h>(topic, |_| 0)?;
+            let input = ports.slice_input::<$t, $h>(topic, |_| (0, 0))?;
             ports.run(
                 &shutdown,
                 &[input.listener()],

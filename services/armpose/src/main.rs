@@ -39,6 +39,23 @@ enum Command {
     Echo(echo::EchoArgs),
     /// Write the live depth, encoder and truth topics as a dataset directory.
     Record(record::RecordArgs),
+    /// Run one stage of the pipeline in this process (what the launcher starts by default; the
+    /// same as the `armpose-<stage>` binaries).
+    #[command(subcommand)]
+    Stage(StageCommand),
+}
+
+/// The pipeline's stages.
+#[derive(Subcommand)]
+enum StageCommand {
+    /// The source: replay a dataset or render the robot live.
+    Capture(armpose_capture::Args),
+    /// Per-pixel part classification and joint votes.
+    Classify(armpose_classify::Args),
+    /// Mean-shift of the votes into joint estimates.
+    Vote(armpose_vote::Args),
+    /// Kinematic correction of the encoder pose.
+    Kinematics(armpose_kinematics::Args),
 }
 
 fn main() -> std::process::ExitCode {
@@ -49,6 +66,20 @@ fn main() -> std::process::ExitCode {
         .with_writer(std::io::stderr)
         .init();
     let cli = Cli::parse();
+    if let Command::Stage(stage) = cli.command {
+        return match stage {
+            StageCommand::Capture(a) => {
+                armpose_stage::main_with("capture", || armpose_capture::run(a))
+            }
+            StageCommand::Classify(a) => {
+                armpose_stage::main_with("classify", || armpose_classify::run(a))
+            }
+            StageCommand::Vote(a) => armpose_stage::main_with("vote", || armpose_vote::run(a)),
+            StageCommand::Kinematics(a) => {
+                armpose_stage::main_with("kinematics", || armpose_kinematics::run(a))
+            }
+        };
+    }
     if let Some(n) = cli.threads {
         if let Err(e) = rayon::ThreadPoolBuilder::new()
             .num_threads(n)
@@ -66,6 +97,7 @@ fn main() -> std::process::ExitCode {
         Command::Demo(args) => demo::run(args),
         Command::Echo(args) => echo::run(args),
         Command::Record(args) => record::run(args),
+        Command::Stage(_) => unreachable!("handled above"),
     };
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,

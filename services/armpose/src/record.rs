@@ -38,9 +38,9 @@ pub fn run(args: RecordArgs) -> anyhow::Result<()> {
     let robot = crate::robot_arg::load(args.robot.as_ref())?;
     let shutdown = Shutdown::install()?;
     let ports = Ports::new("armpose-record", &args.namespace)?;
-    let depth = ports.slice_input::<u16, DepthHeader>(topics::DEPTH, |h| h.meta.seq)?;
-    let encoders = ports.input::<EncoderReading>(topics::ENCODERS, |e| e.seq)?;
-    let truth = ports.input::<Truth>(topics::TRUTH, |t| t.meta.seq)?;
+    let depth = ports.slice_input::<u16, DepthHeader>(topics::DEPTH, |h| h.meta.seq_key())?;
+    let encoders = ports.input::<EncoderReading>(topics::ENCODERS, |e| (e.seq, 0))?;
+    let truth = ports.input::<Truth>(topics::TRUTH, |t| t.meta.seq_key())?;
     let mut writer: Option<DatasetWriter> = None;
     let mut last_enc: BTreeMap<u64, EncoderReading> = BTreeMap::new();
     let mut truths: BTreeMap<u64, Truth> = BTreeMap::new();

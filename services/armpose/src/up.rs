@@ -36,6 +36,9 @@ pub fn run(args: UpArgs) -> anyhow::Result<()> {
     };
     let summary = serve(&cfg, &opts, |_, _| {}, |_| {})?;
     eprintln!("{}", summary.stats.line());
+    for (stage, n) in summary.restarts.iter().filter(|(_, n)| *n > 0) {
+        eprintln!("{stage} was restarted {n} time(s)");
+    }
     if !summary.config_errors.is_empty() {
         anyhow::bail!(
             "stage(s) {} stopped with a configuration error",

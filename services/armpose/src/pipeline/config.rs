@@ -152,21 +152,26 @@ impl PipelineConfig {
         Ok(())
     }
 
-    /// The command line of a stage: its executable and arguments.
-    pub fn command(&self, stage: &str, bin_dir: &Path) -> (PathBuf, Vec<String>) {
+    /// The command line of a stage: its executable and arguments. By default a stage runs as
+    /// `<armpose> stage <name>` (`armpose` being `launcher`, the running executable, so that the
+    /// stages always match it); `exec` names another binary taking the same options.
+    pub fn command(&self, stage: &str, launcher: &Path) -> (PathBuf, Vec<String>) {
         let sc = self.stages.get(stage).cloned().unwrap_or_default();
-        let exe = sc
-            .exec
-            .clone()
-            .unwrap_or_else(|| bin_dir.join(format!("armpose-{stage}")));
-        let mut args = vec![
+        let (exe, mut args) = match &sc.exec {
+            Some(e) => (e.clone(), Vec::new()),
+            None => (
+                launcher.to_path_buf(),
+                vec!["stage".to_string(), stage.to_string()],
+            ),
+        };
+        args.extend([
             "--namespace".to_string(),
             self.namespace.clone(),
             "--threads".into(),
             sc.threads.unwrap_or(1).to_string(),
             "--status-every".into(),
             self.status_every.max(1.0).to_string(),
-        ];
+        ]);
         if let Some(r) = &self.robot {
             args.extend(["--robot".into(), r.display().to_string()]);
         }
@@ -215,14 +220,19 @@ mod tests {
 
     #[test]
     fn default_config_parses_and_names_every_stage() {
-        let cfg = PipelineConfig::load(None).unwrap();
+        let mut cfg = PipelineConfig::load(None).unwrap();
         assert_eq!(cfg.source.kind, "synthetic");
-        let (exe, args) = cfg.command("classify", Path::new("/bin"));
-        assert_eq!(exe, Path::new("/bin/armpose-classify"));
+        let (exe, args) = cfg.command("classify", Path::new("/bin/armpose"));
+        assert_eq!(exe, Path::new("/bin/armpose"));
+        assert_eq!(&args[..2], ["stage", "classify"]);
         assert!(
             args.windows(2)
                 .any(|w| w[0] == "--namespace" && w[1] == cfg.namespace)
         );
+        cfg.stages.get_mut("vote").unwrap().exec = Some("/opt/my-vote".into());
+        let (exe, args) = cfg.command("vote", Path::new("/bin/armpose"));
+        assert_eq!(exe, Path::new("/opt/my-vote"));
+        assert_eq!(args[0], "--namespace");
     }
 
     #[test]

@@ -48,14 +48,14 @@ pub fn serve(
 ) -> anyhow::Result<ServeSummary> {
     let shutdown = Shutdown::install()?;
     let ports = Ports::new("armpose-launcher", &cfg.namespace)?;
-    let pose = ports.input::<Pose>(topics::POSE, |p| p.meta.seq)?;
-    let truth = ports.input::<Truth>(topics::TRUTH, |t| t.meta.seq)?;
+    let pose = ports.input::<Pose>(topics::POSE, |p| p.meta.seq_key())?;
+    let truth = ports.input::<Truth>(topics::TRUTH, |t| t.meta.seq_key())?;
     let env: Vec<(&str, &str)> = opts
         .child_env
         .iter()
         .map(|(k, v)| (k.as_str(), v.as_str()))
         .collect();
-    let (mut sup, events) = Supervisor::start(cfg, &supervisor::bin_dir()?, &env)?;
+    let (mut sup, events) = Supervisor::start(cfg, &supervisor::launcher_exe()?, &env)?;
     let mut config_errors = Vec::new();
     let handle = |events: Vec<StageEvent>, config_errors: &mut Vec<String>| {
         for e in events {

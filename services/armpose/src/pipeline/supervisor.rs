@@ -64,10 +64,9 @@ pub struct Supervisor {
     stopped: bool,
 }
 
-/// Where the project's stage binaries are: next to the running executable.
-pub fn bin_dir() -> anyhow::Result<PathBuf> {
-    let exe = std::env::current_exe()?;
-    Ok(exe.parent().map(Path::to_path_buf).unwrap_or_default())
+/// The running executable (`armpose`), which runs the stages by default (`armpose stage NAME`).
+pub fn launcher_exe() -> anyhow::Result<PathBuf> {
+    Ok(std::env::current_exe()?)
 }
 
 impl Supervisor {
@@ -75,16 +74,15 @@ impl Supervisor {
     /// `env` is added to the children's environment.
     pub fn start(
         cfg: &PipelineConfig,
-        bin_dir: &Path,
+        launcher: &Path,
         env: &[(&str, &str)],
     ) -> anyhow::Result<(Supervisor, Vec<StageEvent>)> {
         let mut stages = Vec::new();
         for &name in STAGES.iter().rev() {
-            let (exe, args) = cfg.command(name, bin_dir);
+            let (exe, args) = cfg.command(name, launcher);
             if !exe.is_file() {
                 bail!(
-                    "stage {name}: executable {} not found (build the stages with \
-                     `cargo build --release --workspace`, or set [stages.{name}] exec)",
+                    "stage {name}: executable {} not found (check [stages.{name}] exec)",
                     exe.display()
                 );
             }
@@ -115,15 +113,6 @@ impl Supervisor {
     /// The stages and their states.
     pub fn stages(&self) -> &[Supervised] {
         &self.stages
-    }
-
-    /// The process id of a running stage.
-    pub fn pid(&self, stage: &str) -> Option<u32> {
-        self.stages
-            .iter()
-            .find(|s| s.stage == stage)
-            .and_then(|s| s.child.as_ref())
-            .map(Child::id)
     }
 
     /// Reaps stages that ended and starts those due (first start or restart). Never blocks.

@@ -1,0 +1,194 @@
+//! `armpose-capture`: the pipeline's source. Replays a dataset directory (frames decoded ahead of
+//! time, at the recorded or a given rate, optionally looping) or renders the robot live along a
+//! trajectory with simulated encoders. Publishes encoder readings, the truth (when known) and depth
+//! frames. It never waits for a slow downstream, except in `--lockstep` mode (tests and
+//! benchmarks), where frame n+1 goes out once the pose of frame n has arrived.
+
+mod producer;
+
+use std::path::PathBuf;
+use std::time::{Duration, Instant};
+
+use anyhow::Context;
+use armpose_messages::{
+    DepthHeader, EncoderReading, FrameMeta, Pose, Stage, Truth, flags, now_ns, topics,
+};
+use armpose_stage::{ConfigError, Ports, Shutdown, StageArgs, frames};
+
+use producer::{Produced, Source};
+
+/// Publishes depth frames, encoder readings and truth from a recording or a live renderer.
+#[derive(clap::Parser, Debug)]
+#[command(name = "armpose-capture", version)]
+pub struct Args {
+    #[command(flatten)]
+    stage: StageArgs,
+    /// Where frames come from: `synthetic` (render live) or `replay` (a dataset directory).
+    #[arg(long, default_value = "synthetic")]
+    source: String,
+    /// The dataset directory to replay.
+    #[arg(long)]
+    data: Option<PathBuf>,
+    /// Frames per second (default: the dataset's recorded rate; 5 for the live renderer).
+    #[arg(long)]
+    rate: Option<f64>,
+    /// Replay: start again at the end.
+    #[arg(long = "loop")]
+    looping: bool,
+    /// Stop after this many frames (0: the dataset once, or endless when looping or live).
+    #[arg(long, default_value_t = 0)]
+    frames: u64,
+    /// Send frame n+1 only once the pose of frame n has arrived (tests and benchmarks only).
+    #[arg(long)]
+    lockstep: bool,
+    /// Lockstep: send the next frame anyway after this many seconds without a pose.
+    #[arg(long, default_value_t = 5.0)]
+    lockstep_timeout: f64,
+    /// Live renderer: the synthetic sequence's seed.
+    #[arg(long, default_value_t = 7)]
+    seed: u64,
+    /// Live renderer: `room` or `none`.
+    #[arg(long, default_value = "room")]
+    background: String,
+    /// Frames decoded or rendered ahead of time.
+    #[arg(long, default_value_t = 8)]
+    ahead: usize,
+}
+
+/// Runs the stage until Ctrl-C, SIGTERM or (for a finite source) its end.
+pub fn run(args: Args) -> anyhow::Result<()> {
+    args.stage.apply_threads()?;
+    let shutdown = Shutdown::install()?;
+    let robot = args.stage.load_robot()?;
+    frames::check_capacity(&robot)?;
+    let source = Source::from_args(&args, &robot)?;
+    let rate = args.rate.unwrap_or(source.default_rate());
+    if !(rate.is_finite() && rate > 0.0) {
+        return Err(ConfigError::new(format!(
+            "--rate must be positive, got {rate}"
+        )));
+    }
+    let (width, height, camera) = source.camera();
+    let frames_limit = source.frame_limit(args.frames, args.looping);
+    let rx = producer::start(source, robot.clone(), args.ahead.max(1), args.looping);
+
+    let ports = Ports::new("armpose-capture", &args.stage.namespace)?;
+    let depth = ports.slice_output::<u16, DepthHeader>(topics::DEPTH, (width * height) as usize)?;
+    let encoders = ports.output::<EncoderReading>(topics::ENCODERS)?;
+    let truth = ports.output::<Truth>(topics::TRUTH)?;
+    let pose = ports.input::<Pose>(topics::POSE, |p| p.meta.seq_key())?;
+    let hash = frames::robot_hash(&robot);
+    tracing::info!(
+        "publishing {width}x{height} depth at {rate} Hz{} on {}/*",
+        if args.lockstep { " in lockstep" } else { "" },
+        ports.namespace()
+    );
+
+    let mut seq = 0u64;
+    let mut waiting_for: Option<(u64, Instant)> = None;
+    let mut late = 0u64;
+    let lockstep_timeout = Duration::from_secs_f64(args.lockstep_timeout.max(0.01));
+    let tick = if args.lockstep {
+        Duration::from_millis(20)
+    } else {
+        Duration::from_secs_f64(1.0 / rate)
+    };
+    let mut last_status = Instant::now();
+    let status_every = Duration::from_secs_f64(args.stage.status_every.max(0.1));
+    let mut ended = false;
+
+    let publish = |p: Produced, seq: u64| -> anyhow::Result<()> {
+        let captured = now_ns();
+        let mut meta = FrameMeta::new(seq, captured, hash);
+        meta.trace.received_ns[Stage::Capture as usize] = captured;
+        if args.lockstep {
+            meta.flags |= flags::LOCKSTEP;
+        }
+        frames::set_camera_pose(&mut meta, p.record.camera_pose.as_ref());
+        let enc = frames::encoder_message(&robot, seq, captured, &p.record.encoders)
+            .map_err(|e| anyhow::anyhow!("frame {}: {e}", p.name))?;
+        encoders.send(&enc)?;
+        if let Some(t) = &p.record.truth {
+            match frames::truth_message(&robot, meta, t) {
+                Ok(msg) => truth.send(&msg)?,
+                Err(e) => tracing::warn!("frame {}: truth not published: {e}", p.name),
+            }
+        }
+        meta.trace.published_ns[Stage::Capture as usize] = now_ns();
+        let header = DepthHeader {
+            meta,
+            width,
+            height,
+            fx: camera.fx,
+            fy: camera.fy,
+            cx: camera.cx,
+            cy: camera.cy,
+        };
+        depth.send_copy(header, &p.depth_mm)
+    };
+
+    ports.run(&shutdown, &[pose.listener()], tick, |wake| {
+        if frames_limit.is_some_and(|n| seq >= n) || ended {
+            // Lockstep: wait for the last pose (or the time-out) before ending.
+            if let Some((s, t)) = waiting_for {
+                let _ = pose.drain(|p| {
+                    if p.meta.seq >= s {
+                        waiting_for = None;
+                    }
+                });
+                if waiting_for.is_some() && t.elapsed() < lockstep_timeout {
+                    return Ok(true);
+                }
+            }
+            tracing::info!("source ended after {seq} frames");
+            return Ok(false);
+        }
+        let send_now = if args.lockstep {
+            let mut arrived = false;
+            pose.drain(|p| {
+                if waiting_for.is_some_and(|(s, _)| p.meta.seq >= s) {
+                    arrived = true;
+                }
+            })?;
+            match waiting_for {
+                None => true,
+                Some(_) if arrived => true,
+                Some((s, t)) if t.elapsed() >= lockstep_timeout => {
+                    tracing::warn!("lockstep: no pose for frame {s} within {lockstep_timeout:?}; sending the next");
+                    true
+                }
+                Some(_) => false,
+            }
+        } else {
+            wake.tick
+        };
+        if send_now {
+            match next_frame(&rx, args.lockstep)? {
+                Some(p) => {
+                    publish(p, seq)?;
+                    if args.lockstep {
+                        waiting_for = Some((seq, Instant::now()));
+                    }
+                    seq += 1;
+                }
+                None if rx_done(&rx) => ended = true,
+                None => late += 1,
+            }
+        }
+        if last_status.elapsed() >= status_every && args.stage.status_every > 0.0 {
+            tracing::info!("published {seq} frames; {late} ticks without a frame ready");
+            last_status = Instant::now();
+        }
+        Ok(true)
+    })?;
+    Ok(())
+}
+
+/// The next produced frame: waits for it in lockstep, takes it if ready otherwise.
+fn next_frame(rx: &producer::Frames, block: bool) -> anyhow::Result<Option<Produced>> {
+    rx.next(block).context("the frame producer failed")
+}
+
+fn rx_done(rx: &producer::Frames) -> bool {
+    rx.finished()
+}

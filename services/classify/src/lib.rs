@@ -1,0 +1,180 @@
+//! `armpose-classify`: classifies every pixel of the newest depth frame with the forest (rayon
+//! workers) and publishes the label image and the joint votes (at most K per joint).
+
+use std::path::PathBuf;
+use std::time::{Duration, Instant};
+
+use armpose_dataset::CameraRecord;
+use armpose_forest::vote::{VoteParams, cast_votes};
+use armpose_forest::{Classifier, Forest};
+use armpose_messages::{
+    DepthHeader, FORMAT_VERSION, LabelHeader, LabelPixel, Stage, Vote, VotesHeader, now_ns, topics,
+};
+use armpose_stage::{ConfigError, Ports, Shutdown, StageArgs, frames};
+
+/// Labels depth pixels with robot parts and casts joint votes.
+#[derive(clap::Parser, Debug)]
+#[command(name = "armpose-classify", version)]
+pub struct Args {
+    #[command(flatten)]
+    stage: StageArgs,
+    /// The forest file (default: the shipped forest of the default robot).
+    #[arg(long)]
+    forest: Option<PathBuf>,
+    /// Classify every n-th pixel in x and y.
+    #[arg(long, default_value_t = 1)]
+    stride: u32,
+    /// Votes per joint at most (K): the votes message's capacity.
+    #[arg(long, default_value_t = armpose_messages::DEFAULT_VOTES_PER_JOINT)]
+    votes_per_joint: usize,
+}
+
+/// Runs the stage until Ctrl-C, SIGTERM or (for a finite source) its end.
+pub fn run(args: Args) -> anyhow::Result<()> {
+    args.stage.apply_threads()?;
+    let shutdown = Shutdown::install()?;
+    let robot = args.stage.load_robot()?;
+    frames::check_capacity(&robot)?;
+    let (forest, source) = armpose_models::forest_for(args.forest.as_deref(), &robot)
+        .map_err(|e| ConfigError::new(format!("the forest does not fit this pipeline: {e}")))?;
+    if args.stride == 0 || args.votes_per_joint == 0 {
+        return Err(ConfigError::new(
+            "--stride and --votes-per-joint must be at least 1",
+        ));
+    }
+    let n_joints = forest.header.classes.n_joints();
+    if n_joints != robot.parts.estimated.len() {
+        return Err(ConfigError::new(format!(
+            "forest {source} votes for {n_joints} joints; robot '{}' estimates {}",
+            robot.name,
+            robot.parts.estimated.len()
+        )));
+    }
+    tracing::info!(
+        "forest {source}: {} trees, robot '{}', stride {}, {} threads",
+        forest.trees.len(),
+        robot.name,
+        args.stride,
+        args.stage.threads
+    );
+    let params = VoteParams {
+        max_votes_per_joint: args.votes_per_joint,
+        ..VoteParams::default()
+    };
+    let k = args.votes_per_joint;
+
+    let ports = Ports::new("armpose-classify", &args.stage.namespace)?;
+    let depth = ports.slice_input::<u16, DepthHeader>(topics::DEPTH, |h| h.meta.seq_key())?;
+    // Room for the largest grid: a VGA frame at this stride.
+    let labels = ports.slice_output::<LabelPixel, LabelHeader>(
+        topics::LABELS,
+        (640u32.div_ceil(args.stride) * 480u32.div_ceil(args.stride)) as usize,
+    )?;
+    let votes = ports.slice_output::<Vote, VotesHeader>(topics::VOTES, n_joints * k)?;
+
+    let mut classifier: Option<Classifier> = None;
+    let forest_for_size = forest;
+    let mut done = 0u64;
+    let mut busy = Duration::ZERO;
+    let mut last_status = Instant::now();
+    let status_every = Duration::from_secs_f64(args.stage.status_every.max(0.1));
+    ports.run(&shutdown, &[depth.listener()], Duration::from_millis(200), |_wake| {
+        if let Some(sample) = depth.newest()? {
+            let received = now_ns();
+            let t0 = Instant::now();
+            let h = *sample.user_header();
+            frames::check_robot_hash("the depth frame", h.meta.robot_hash, &robot)?;
+            let px = sample.payload();
+            if h.meta.version != FORMAT_VERSION {
+                tracing::error!("frame {}: message format {} (expected {FORMAT_VERSION}); skipped", h.meta.seq, h.meta.version);
+                return Ok(true);
+            }
+            if px.len() != (h.width as usize) * (h.height as usize) || h.width == 0 {
+                tracing::error!(
+                    "frame {}: {} depth values for a {}x{} frame; skipped",
+                    h.meta.seq,
+                    px.len(),
+                    h.width,
+                    h.height
+                );
+                return Ok(true);
+            }
+            let c = classifier
+                .get_or_insert_with(|| make_classifier(&forest_for_size, h.width, h.height, args.stride));
+            if c.size() != (h.width, h.height) {
+                *c = make_classifier(&forest_for_size, h.width, h.height, args.stride);
+            }
+            let classification = match c.classify(px) {
+                Ok(r) => r,
+                Err(e) => {
+                    tracing::error!("frame {}: {e}; skipped", h.meta.seq);
+                    return Ok(true);
+                }
+            };
+            let camera = CameraRecord {
+                width: h.width,
+                height: h.height,
+                fx: h.fx,
+                fy: h.fy,
+                cx: h.cx,
+                cy: h.cy,
+            };
+            let cast = cast_votes(&c.forest, &classification, px, &camera, &params);
+            let mut meta = h.meta;
+            meta.trace.received_ns[Stage::Classify as usize] = received;
+            meta.skipped[Stage::Classify as usize] = depth.counts().1 as u32;
+            drop(sample);
+            meta.trace.published_ns[Stage::Classify as usize] = now_ns();
+            let grid = &classification;
+            labels.send_from_fn(
+                LabelHeader {
+                    meta,
+                    width: grid.width,
+                    height: grid.height,
+                    stride: grid.stride,
+                    n_trees: grid.n_trees as u32,
+                },
+                grid.labels.len(),
+                |i| LabelPixel {
+                    label: grid.labels[i],
+                    confidence: grid.confidence[i],
+                },
+            )?;
+            let mut header = VotesHeader {
+                meta,
+                n_joints: n_joints as u32,
+                per_joint: k as u32,
+                ..Default::default()
+            };
+            for (j, v) in cast.per_joint.iter().enumerate() {
+                header.counts[j] = v.len().min(k) as u32;
+            }
+            votes.send_from_fn(header, n_joints * k, |i| {
+                let (j, n) = (i / k, i % k);
+                match cast.per_joint[j].get(n) {
+                    Some(v) => Vote {
+                        point: v.point,
+                        weight: v.weight,
+                    },
+                    None => Vote::default(),
+                }
+            })?;
+            done += 1;
+            busy += t0.elapsed();
+        }
+        if args.stage.status_every > 0.0 && last_status.elapsed() >= status_every {
+            let (received, skipped) = depth.counts();
+            tracing::info!(
+                "classified {done} frames ({:.1} ms each), received {received}, skipped {skipped}",
+                busy.as_secs_f64() * 1e3 / done.max(1) as f64
+            );
+            last_status = Instant::now();
+        }
+        Ok(true)
+    })
+}
+
+fn make_classifier(forest: &Forest, width: u32, height: u32, stride: u32) -> Classifier {
+    tracing::info!("compiling the forest for {width}x{height} frames");
+    Classifier::new(forest.clone(), width, height, stride)
+}

@@ -1,0 +1,117 @@
+//! `armpose-vote`: pools each joint's votes of the newest frame by weighted mean-shift
+//! (bandwidth b, bin seeding 2 b, seed threshold the mean vote weight) and publishes the joint
+//! estimates with their confidences.
+
+use std::time::{Duration, Instant};
+
+use armpose_forest::vote::{self, VoteParams, Votes, estimate_joints};
+use armpose_messages::{
+    FORMAT_VERSION, JointEstimate, JointEstimates, MAX_ESTIMATED, Stage, Vote, VotesHeader, now_ns,
+    topics,
+};
+use armpose_stage::{ConfigError, Ports, Shutdown, StageArgs, frames};
+
+/// Turns joint votes into joint estimates.
+#[derive(clap::Parser, Debug)]
+#[command(name = "armpose-vote", version)]
+pub struct Args {
+    #[command(flatten)]
+    stage: StageArgs,
+    /// Mean-shift bandwidth b, metres.
+    #[arg(long, default_value_t = 0.07)]
+    bandwidth: f32,
+}
+
+/// Runs the stage until Ctrl-C, SIGTERM or (for a finite source) its end.
+pub fn run(args: Args) -> anyhow::Result<()> {
+    args.stage.apply_threads()?;
+    let shutdown = Shutdown::install()?;
+    let robot = args.stage.load_robot()?;
+    frames::check_capacity(&robot)?;
+    if !(args.bandwidth > 0.0 && args.bandwidth.is_finite()) {
+        return Err(ConfigError::new(format!(
+            "--bandwidth must be positive, got {}",
+            args.bandwidth
+        )));
+    }
+    let params = VoteParams {
+        bandwidth: args.bandwidth,
+        ..VoteParams::default()
+    };
+    let ports = Ports::new("armpose-vote", &args.stage.namespace)?;
+    let input = ports.slice_input::<Vote, VotesHeader>(topics::VOTES, |h| h.meta.seq_key())?;
+    let output = ports.output::<JointEstimates>(topics::JOINTS)?;
+    let n_est = robot.parts.estimated.len();
+    let mut votes = Votes {
+        per_joint: vec![Vec::new(); n_est],
+    };
+    let mut done = 0u64;
+    let mut busy = Duration::ZERO;
+    let mut last_status = Instant::now();
+    let status_every = Duration::from_secs_f64(args.stage.status_every.max(0.1));
+    ports.run(&shutdown, &[input.listener()], Duration::from_millis(200), |_| {
+        if let Some(sample) = input.newest()? {
+            let received = now_ns();
+            let t0 = Instant::now();
+            let h = *sample.user_header();
+            frames::check_robot_hash("the votes message", h.meta.robot_hash, &robot)?;
+            let (nj, k) = (h.n_joints as usize, h.per_joint as usize);
+            if h.meta.version != FORMAT_VERSION
+                || nj != n_est
+                || nj > MAX_ESTIMATED
+                || sample.payload().len() != nj * k
+            {
+                tracing::error!(
+                    "frame {}: votes message (format {}, {nj} joints x {k}, {} votes) does not fit \
+                     robot '{}' ({n_est} estimated joints); skipped",
+                    h.meta.seq,
+                    h.meta.version,
+                    sample.payload().len(),
+                    robot.name
+                );
+                return Ok(true);
+            }
+            let all = sample.payload();
+            for (j, out) in votes.per_joint.iter_mut().enumerate() {
+                out.clear();
+                let n = (h.counts[j] as usize).min(k);
+                out.extend(all[j * k..j * k + n].iter().filter(|v| v.weight.is_finite() && v.point.iter().all(|c| c.is_finite())).map(|v| vote::Vote {
+                    point: v.point,
+                    weight: v.weight,
+                }));
+            }
+            drop(sample);
+            let estimates = estimate_joints(&votes, &params);
+            let mut msg = JointEstimates {
+                meta: h.meta,
+                n_joints: nj as u32,
+                ..Default::default()
+            };
+            for (j, e) in estimates.iter().enumerate() {
+                if let Some(e) = e {
+                    msg.joints[j] = JointEstimate {
+                        position: e.position,
+                        confidence: e.confidence,
+                        support: e.support,
+                        valid: 1,
+                    };
+                }
+            }
+            msg.meta.trace.received_ns[Stage::Vote as usize] = received;
+            msg.meta.skipped[Stage::Vote as usize] = input.counts().1 as u32;
+            msg.meta.trace.published_ns[Stage::Vote as usize] = now_ns();
+            output.send(&msg)?;
+            done += 1;
+            busy += t0.elapsed();
+        }
+        if args.stage.status_every > 0.0 && last_status.elapsed() >= status_every {
+            let (received, skipped) = input.counts();
+            tracing::info!(
+                "estimated {done} frames ({:.2} ms each), received {received}, skipped {skipped}",
+                busy.as_secs_f64() * 1e3 / done.max(1) as f64
+            );
+            last_status = Instant::now();
+        }
+        Ok(true)
+    })
+}

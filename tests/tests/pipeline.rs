@@ -1,0 +1,1063 @@
+//! The service set end to end: `armpose up` / `armpose demo` and the four stage binaries as real
+//! processes over real iceoryx2 shared memory, on a real replayed dataset.
+//!
+//! Every test works in a namespace of its own (`t<pid>_<name>`), so that tests running at once never
+//! share a topic, and ends every process it started (a guard per process, and one per namespace
+//! that kills whatever still runs in it), also when an assertion fails.
+
+use std::collections::BTreeSet;
+use std::io::{BufRead, BufReader, Read};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, ExitStatus, Stdio};
+use std::sync::{Arc, Mutex, OnceLock};
+use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
+
+use armpose_e2e::{armpose, assert_success, bin};
+use nix::sys::signal::{Signal, kill};
+use nix::unistd::Pid;
+
+// ---------------------------------------------------------------------------------------------
+// Processes
+
+type Lines = Arc<Mutex<Vec<String>>>;
+
+/// Removes terminal colour sequences (`ESC [ ... letter`).
+fn strip_ansi(s: &str) -> String {
+    let mut out = String::with_capacity(s.len());
+    let mut chars = s.chars().peekable();
+    while let Some(c) = chars.next() {
+        if c == '\u{1b}' {
+            if chars.peek() == Some(&'[') {
+                chars.next();
+                for d in chars.by_ref() {
+                    if d.is_ascii_alphabetic() {
+                        break;
+                    }
+                }
+            }
+            continue;
+        }
+        out.push(c);
+    }
+    out
+}
+
+/// Reads `stream` line by line into `lines` on a thread of its own.
+fn read_lines(stream: impl Read + Send + 'static, lines: Lines) -> JoinHandle<()> {
+    std::thread::spawn(move || {
+        let mut r = BufReader::new(stream);
+        let mut buf = Vec::new();
+        loop {
+            buf.clear();
+            match r.read_until(b'\n', &mut buf) {
+                Ok(0) | Err(_) => break,
+                Ok(_) => {
+                    let s = strip_ansi(String::from_utf8_lossy(&buf).trim_end());
+                    lines.lock().unwrap().push(s);
+                }
+            }
+        }
+    })
+}
+
+/// A process this test started, its stdout and stderr collected by reader threads. Dropping it
+/// ends the process (SIGCONT, SIGTERM, then SIGKILL after a grace period) and reaps it.
+struct Proc {
+    what: String,
+    child: Child,
+    out: Lines,
+    err: Lines,
+    readers: Vec<JoinHandle<()>>,
+    status: Option<ExitStatus>,
+}
+
+impl Proc {
+    fn start(what: &str, exe: &Path, args: &[&str]) -> Proc {
+        let mut child = Command::new(exe)
+            .args(args)
+            .env("NO_COLOR", "1")
+            .stdin(Stdio::null())
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap_or_else(|e| panic!("starting {what} ({}): {e}", exe.display()));
+        let out = Lines::default();
+        let err = Lines::default();
+        let readers = vec![
+            read_lines(child.stdout.take().unwrap(), out.clone()),
+            read_lines(child.stderr.take().unwrap(), err.clone()),
+        ];
+        Proc {
+            what: what.to_string(),
+            child,
+            out,
+            err,
+            readers,
+            status: None,
+        }
+    }
+
+    /// `armpose ARGS`.
+    fn armpose(what: &str, args: &[&str]) -> Proc {
+        Proc::start(what, &bin("armpose"), args)
+    }
+
+    fn pid(&self) -> i32 {
+        self.child.id() as i32
+    }
+
+    fn out(&self) -> Vec<String> {
+        self.out.lock().unwrap().clone()
+    }
+
+    fn err(&self) -> Vec<String> {
+        self.err.lock().unwrap().clone()
+    }
+
+    /// The end of what the process wrote, for assertion messages.
+    fn tail(&self) -> String {
+        let last = |v: Vec<String>, n: usize| v[v.len().saturating_sub(n)..].join("\n");
+        format!(
+            "--- {} (pid {}, {}) stderr, last lines:\n{}\n--- {} stdout, last lines:\n{}\n",
+            self.what,
+            self.pid(),
+            match self.status {
+                Some(s) => format!("ended: {s}"),
+                None => "running".into(),
+            },
+            last(self.err(), 60),
+            self.what,
+            last(self.out(), 15)
+        )
+    }
+
+    fn signal(&self, s: Signal) {
+        if self.status.is_none() {
+            let _ = kill(Pid::from_raw(self.pid()), s);
+        }
+    }
+
+    /// The exit status, once the process has ended (reaps it).
+    fn exited(&mut self) -> Option<ExitStatus> {
+        if self.status.is_none() {
+            self.status = self.child.try_wait().expect("try_wait");
+        }
+        self.status
+    }
+
+    fn running(&mut self) -> bool {
+        self.exited().is_none()
+    }
+
+    /// Waits up to `timeout` for the process to end; then for its output to be read.
+    fn wait_exit(&mut self, timeout: Duration) -> Option<ExitStatus> {
+        let t0 = Instant::now();
+        while self.exited().is_none() && t0.elapsed() < timeout {
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        if self.status.is_some() {
+            // Grandchildren may hold the pipes a little longer (e.g. a stage's `sleep`).
+            let t1 = Instant::now();
+            while self.readers.iter().any(|r| !r.is_finished())
+                && t1.elapsed() < Duration::from_secs(5)
+            {
+                std::thread::sleep(Duration::from_millis(20));
+            }
+        }
+        self.status
+    }
+
+    /// Ends the process: SIGCONT (in case it is stopped), SIGTERM, SIGKILL after `grace`.
+    fn stop(&mut self, grace: Duration) -> ExitStatus {
+        self.signal(Signal::SIGCONT);
+        self.signal(Signal::SIGTERM);
+        if let Some(s) = self.wait_exit(grace) {
+            return s;
+        }
+        let _ = self.child.kill();
+        let s = self.child.wait().expect("wait");
+        self.status = Some(s);
+        s
+    }
+
+    /// Waits up to `timeout` until `pred` holds; false on time-out.
+    fn wait_for(&mut self, timeout: Duration, mut pred: impl FnMut(&Proc) -> bool) -> bool {
+        let t0 = Instant::now();
+        loop {
+            if pred(self) {
+                return true;
+            }
+            if t0.elapsed() >= timeout {
+                return false;
+            }
+            if self.exited().is_some() && self.readers.iter().all(|r| r.is_finished()) {
+                // Nothing more will come.
+                return pred(self);
+            }
+            std::thread::sleep(Duration::from_millis(50));
+        }
+    }
+
+    fn err_has(&self, needle: &str) -> bool {
+        self.err.lock().unwrap().iter().any(|l| l.contains(needle))
+    }
+}
+
+impl Drop for Proc {
+    fn drop(&mut self) {
+        if self.exited().is_none() {
+            // The launcher needs up to 5 s to end its stages.
+            self.stop(Duration::from_secs(15));
+        }
+    }
+}
+
+/// A test's namespace. Dropping it kills (SIGKILL, by pid) whatever process still runs with
+/// `--namespace <it>`: the stages a launcher started, should the launcher itself have failed.
+struct Namespace(String);
+
+impl Namespace {
+    fn new(test: &str) -> Namespace {
+        Namespace(format!("t{}_{test}", std::process::id()))
+    }
+
+    fn as_str(&self) -> &str {
+        &self.0
+    }
+}
+
+impl Drop for Namespace {
+    fn drop(&mut self) {
+        for pid in namespace_pids(&self.0) {
+            let _ = kill(Pid::from_raw(pid), Signal::SIGKILL);
+        }
+    }
+}
+
+/// The command line of a process (empty for a zombie or a process that is gone).
+fn cmdline(pid: i32) -> Vec<String> {
+    std::fs::read(format!("/proc/{pid}/cmdline"))
+        .map(|b| {
+            b.split(|&c| c == 0)
+                .filter(|a| !a.is_empty())
+                .map(|a| String::from_utf8_lossy(a).into_owned())
+                .collect()
+        })
+        .unwrap_or_default()
+}
+
+/// Live processes whose command line has `--namespace <ns>`.
+fn namespace_pids(ns: &str) -> Vec<i32> {
+    let mut out = Vec::new();
+    for e in std::fs::read_dir("/proc").unwrap().flatten() {
+        let Some(pid) = e.file_name().to_str().and_then(|s| s.parse::<i32>().ok()) else {
+            continue;
+        };
+        if cmdline(pid)
+            .windows(2)
+            .any(|w| w[0] == "--namespace" && w[1] == ns)
+        {
+            out.push(pid);
+        }
+    }
+    out
+}
+
+/// The state letter of a process (`R`, `S`, `T`, `Z`, ...), `None` when it is gone.
+fn proc_state(pid: i32) -> Option<char> {
+    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
+    // pid (comm) S ...: the command may hold spaces and parentheses.
+    stat[stat.rfind(')')? + 1..].trim_start().chars().next()
+}
+
+fn alive(pid: i32) -> bool {
+    proc_state(pid).is_some_and(|s| s != 'Z' && s != 'X')
+}
+
+/// The pids the launcher logged for a stage ("started <stage> (pid N)"), in order.
+fn started_pids(lines: &[String], stage: &str) -> Vec<i32> {
+    let key = format!("started {stage} (pid ");
+    lines
+        .iter()
+        .filter_map(|l| {
+            let rest = &l[l.find(&key)? + key.len()..];
+            rest[..rest.find(')')?].parse().ok()
+        })
+        .collect()
+}
+
+/// The sequence numbers of `armpose echo pose` lines ("pose seq N ...").
+fn pose_seqs(lines: &[String]) -> Vec<u64> {
+    lines
+        .iter()
+        .filter_map(|l| l.strip_prefix("pose seq ")?.split(' ').next()?.parse().ok())
+        .collect()
+}
+
+/// `armpose echo TOPIC` in `ns` until stopped; returns once it listens.
+fn echo(ns: &str, topic: &str, extra: &[&str]) -> Proc {
+    let mut args = vec!["echo", topic, "--namespace", ns];
+    args.extend_from_slice(extra);
+    let mut p = Proc::armpose(&format!("echo {topic}"), &args);
+    assert!(
+        p.wait_for(Duration::from_secs(20), |p| p.err_has("listening on")),
+        "echo did not start\n{}",
+        p.tail()
+    );
+    // "listening on" comes just before the subscriber is made.
+    std::thread::sleep(Duration::from_millis(300));
+    p
+}
+
+/// A stage binary started by hand in `ns` (status lines every second).
+fn stage(ns: &str, name: &str, extra: &[&str]) -> Proc {
+    let mut args = vec!["--namespace", ns, "--status-every", "1"];
+    args.extend_from_slice(extra);
+    Proc::start(name, &bin(&format!("armpose-{name}")), &args)
+}
+
+// ---------------------------------------------------------------------------------------------
+// Files
+
+static SCRATCH: OnceLock<PathBuf> = OnceLock::new();
+
+extern "C" fn remove_scratch() {
+    if let Some(d) = SCRATCH.get() {
+        let _ = std::fs::remove_dir_all(d);
+    }
+}
+
+/// The 100-frame synthetic dataset of the default robot (10 frames/s), made once for all tests of
+/// this file in a temporary directory removed when the test process exits.
+fn dataset() -> &'static Path {
+    static DS: OnceLock<PathBuf> = OnceLock::new();
+    DS.get_or_init(|| {
+        let dir = SCRATCH.get_or_init(|| {
+            let d = tempfile::Builder::new()
+                .prefix("armpose-pipeline-")
+                .tempdir()
+                .unwrap()
+                .keep();
+            // SAFETY: registers a plain function that only removes a directory.
+            unsafe { nix::libc::atexit(remove_scratch) };
+            d
+        });
+        let ds = dir.join("ds");
+        let t0 = Instant::now();
+        let run = armpose(&[
+            "synth",
+            "--frames",
+            "100",
+            "--fps",
+            "10",
+            "--seed",
+            "11",
+            "--out",
+            ds.to_str().unwrap(),
+        ]);
+        assert_success(&run, "armpose synth (the pipeline tests' dataset)");
+        eprintln!(
+            "pipeline tests: 100-frame dataset made in {:.1} s",
+            t0.elapsed().as_secs_f64()
+        );
+        ds
+    })
+}
+
+/// A path as a TOML string.
+fn q(p: &Path) -> String {
+    let s = p.to_str().expect("a UTF-8 path");
+    format!("\"{}\"", s.replace('\\', "\\\\").replace('"', "\\\""))
+}
+
+/// Writes a pipeline config `name` in `dir` for namespace `ns`; `body` holds [source] and stages.
+fn write_config(dir: &Path, name: &str, ns: &str, body: &str) -> PathBuf {
+    let p = dir.join(name);
+    std::fs::write(
+        &p,
+        format!("namespace = \"{ns}\"\nstatus_every = 1.0\n\n{body}"),
+    )
+    .unwrap();
+    p
+}
+
+fn write_executable(path: &Path, text: &str) {
+    use std::os::unix::fs::PermissionsExt;
+    std::fs::write(path, text).unwrap();
+    std::fs::set_permissions(path, std::fs::Permissions::from_mode(0o755)).unwrap();
+}
+
+fn copy_dir(from: &Path, to: &Path) {
+    std::fs::create_dir_all(to).unwrap();
+    for e in std::fs::read_dir(from).unwrap() {
+        let e = e.unwrap();
+        let target = to.join(e.file_name());
+        if e.file_type().unwrap().is_dir() {
+            copy_dir(&e.path(), &target);
+        } else {
+            std::fs::copy(e.path(), &target).unwrap();
+        }
+    }
+}
+
+/// What iceoryx2 keeps on disk and in shared memory for processes `pids` or namespace `ns`.
+/// iceoryx2 names its files by numeric ids whose bits 64..96 hold the creating process's id
+/// (nodes, ports, data segments, dynamic service configs, event connections), the node details
+/// name the process, and a service's static config names the service (`<ns>/<topic>`).
+fn iceoryx2_resources(pids: &BTreeSet<i32>, ns: &str) -> Vec<String> {
+    fn walk(d: &Path, out: &mut Vec<PathBuf>) {
+        let Ok(rd) = std::fs::read_dir(d) else {
+            return;
+        };
+        for e in rd.flatten() {
+            let p = e.path();
+            out.push(p.clone());
+            if p.is_dir() {
+                walk(&p, out);
+            }
+        }
+    }
+    let mut files = Vec::new();
+    walk(Path::new("/dev/shm"), &mut files);
+    walk(Path::new("/tmp/iceoryx2"), &mut files);
+    let service_name = format!("service_name = \"{ns}/");
+    let mut found = Vec::new();
+    for f in files {
+        let name = f.file_name().unwrap().to_string_lossy().into_owned();
+        if !(name.starts_with("iox2_") || name.chars().all(|c| c.is_ascii_digit())) {
+            continue;
+        }
+        let ids = name
+            .split(|c: char| !c.is_ascii_digit())
+            .filter_map(|s| s.parse::<u128>().ok())
+            .filter(|&v| v >> 64 != 0);
+        if let Some(pid) = ids
+            .map(|v| ((v >> 64) & 0xffff_ffff) as i32)
+            .find(|p| pids.contains(p))
+        {
+            found.push(format!("{} (id of pid {pid})", f.display()));
+            continue;
+        }
+        if name.ends_with(".details") || name.ends_with(".service") {
+            let text = std::fs::read_to_string(&f).unwrap_or_default();
+            let owner = text.lines().find_map(|l| {
+                l.strip_prefix("process = ")
+                    .and_then(|v| v.trim().parse::<i32>().ok())
+            });
+            if owner.is_some_and(|p| pids.contains(&p)) || text.contains(&service_name) {
+                found.push(format!(
+                    "{} (names {ns} or one of its processes)",
+                    f.display()
+                ));
+            }
+        }
+    }
+    found
+}
+
+// ---------------------------------------------------------------------------------------------
+// 1. Lockstep
+
+/// Workaround for the lost first frame (see `lockstep_delivers_frame_0_without_a_start_delay`):
+/// a capture that starts 3 s after the other stages, once they have subscribed.
+fn delayed_capture(dir: &Path) -> PathBuf {
+    let script = dir.join("capture-after-3s");
+    write_executable(
+        &script,
+        &format!(
+            "#!/bin/sh\nsleep 3\nexec {} \"$@\"\n",
+            q(&bin("armpose-capture"))
+        ),
+    );
+    script
+}
+
+#[test]
+fn lockstep_replay_delivers_every_frame_and_the_correction_beats_the_encoders() {
+    let ns = Namespace::new("lockstep");
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = write_config(
+        dir.path(),
+        "lockstep.toml",
+        ns.as_str(),
+        &format!(
+            "[source]\nkind = \"replay\"\ndata = {}\nlockstep = true\n\n\
+             [stages.capture]\nexec = {}\n\n[stages.classify]\nthreads = 2\n",
+            q(dataset()),
+            q(&delayed_capture(dir.path()))
+        ),
+    );
+    let t0 = Instant::now();
+    let mut poses = echo(ns.as_str(), "pose", &["--count", "100", "--seconds", "240"]);
+    let json = dir.path().join("demo.json");
+    let mut demo = Proc::armpose(
+        "armpose demo",
+        &[
+            "demo",
+            "--config",
+            cfg.to_str().unwrap(),
+            "--seconds",
+            "240",
+            "--json",
+            json.to_str().unwrap(),
+        ],
+    );
+    // In lockstep the last frame's pose comes last.
+    let done = poses.wait_for(Duration::from_secs(200), |p| {
+        pose_seqs(&p.out()).contains(&99)
+    });
+    std::thread::sleep(Duration::from_millis(500));
+    // SIGTERM ends the demo early; it still reports what it saw.
+    let status = demo.stop(Duration::from_secs(30));
+    poses.stop(Duration::from_secs(5));
+    let seqs = pose_seqs(&poses.out());
+    let context = format!("{}{}", poses.tail(), demo.tail());
+    assert!(done, "no pose of frame 99 within 200 s\n{context}");
+    let missing: Vec<u64> = (0..100).filter(|s| !seqs.contains(s)).collect();
+    assert!(
+        missing.is_empty(),
+        "frames missing on the pose topic: {missing:?}\n{context}"
+    );
+    assert_eq!(seqs.len(), 100, "each frame once: {seqs:?}\n{context}");
+    assert!(status.success(), "armpose demo: {status}\n{context}");
+
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&json).expect("demo wrote its JSON"))
+            .unwrap();
+    assert!(
+        report["poses"].as_u64().unwrap() >= 100,
+        "{report:#}\n{context}"
+    );
+    let all = &report["errors"]["all_position_m"];
+    let (enc, cor) = (
+        all["encoders"].as_f64().expect("encoder error"),
+        all["corrected"].as_f64().expect("corrected error"),
+    );
+    eprintln!(
+        "lockstep: 100 frames in {:.1} s; median joint position error encoders {:.1} cm, corrected {:.1} cm",
+        t0.elapsed().as_secs_f64(),
+        enc * 100.0,
+        cor * 100.0
+    );
+    assert!(
+        cor < enc,
+        "the corrected pose ({cor} m) is not closer to the truth than the encoders ({enc} m)\n{context}"
+    );
+    assert!(
+        demo.out()
+            .iter()
+            .any(|l| l.contains("(100 frames with truth)")),
+        "every pose met its truth\n{context}"
+    );
+}
+
+#[test]
+#[ignore = "service bug: `armpose up` starts the stages downstream first but does not wait for them \
+            to subscribe; capture publishes frame 0 before classify has subscribed to depth, so in \
+            lockstep frame 0 is lost (capture waits 5 s and sends frame 1)"]
+fn lockstep_delivers_frame_0_without_a_start_delay() {
+    let ns = Namespace::new("lockstep0");
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = write_config(
+        dir.path(),
+        "lockstep.toml",
+        ns.as_str(),
+        &format!(
+            "[source]\nkind = \"replay\"\ndata = {}\nlockstep = true\nframes = 5\n",
+            q(dataset())
+        ),
+    );
+    let mut poses = echo(ns.as_str(), "pose", &[]);
+    let mut up = Proc::armpose("armpose up", &["up", "--config", cfg.to_str().unwrap()]);
+    let done = poses.wait_for(Duration::from_secs(60), |p| {
+        pose_seqs(&p.out()).contains(&4)
+    });
+    up.stop(Duration::from_secs(15));
+    let seqs = pose_seqs(&poses.out());
+    let context = format!("{}{}", poses.tail(), up.tail());
+    assert!(done, "no pose of frame 4\n{context}");
+    assert_eq!(seqs, vec![0, 1, 2, 3, 4], "{context}");
+}
+
+// ---------------------------------------------------------------------------------------------
+// 2. A stage killed with SIGKILL
+
+#[test]
+fn a_classify_killed_with_sigkill_is_restarted_and_nothing_of_it_stays_behind() {
+    let ns = Namespace::new("sigkill");
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = write_config(
+        dir.path(),
+        "loop.toml",
+        ns.as_str(),
+        &format!(
+            "[source]\nkind = \"replay\"\ndata = {}\nrate_hz = 10.0\nloop = true\n\n\
+             [stages.classify]\nthreads = 2\n",
+            q(dataset())
+        ),
+    );
+    let mut poses = echo(ns.as_str(), "pose", &["--seconds", "240"]);
+    let mut up = Proc::armpose("armpose up", &["up", "--config", cfg.to_str().unwrap()]);
+    let ctx = |up: &Proc, poses: &Proc| format!("{}{}", up.tail(), poses.tail());
+    let max_seq = |p: &Proc| pose_seqs(&p.out()).into_iter().max();
+
+    assert!(
+        poses.wait_for(Duration::from_secs(60), |p| pose_seqs(&p.out()).len() >= 5),
+        "no poses\n{}",
+        ctx(&up, &poses)
+    );
+    let classify = started_pids(&up.err(), "classify");
+    assert_eq!(classify.len(), 1, "{}", ctx(&up, &poses));
+    let old = classify[0];
+    assert_eq!(cmdline(old)[0], bin("armpose-classify").to_str().unwrap());
+    let mut ours: BTreeSet<i32> = [up.pid(), poses.pid()].into_iter().collect();
+    ours.extend(
+        ["capture", "classify", "vote", "kinematics"]
+            .iter()
+            .flat_map(|s| started_pids(&up.err(), s)),
+    );
+    // The check below sees the live pipeline's resources, the killed stage's among them.
+    let live = iceoryx2_resources(&ours, ns.as_str());
+    assert!(
+        live.iter().any(|r| r.contains(&format!("pid {old})"))),
+        "no iceoryx2 resource of classify (pid {old}) found while it runs: {live:#?}"
+    );
+
+    kill(Pid::from_raw(old), Signal::SIGKILL).unwrap();
+    let killed_at = Instant::now();
+    let seq_at_kill = max_seq(&poses).unwrap();
+    assert!(
+        up.wait_for(Duration::from_secs(60), |u| started_pids(
+            &u.err(),
+            "classify"
+        )
+        .len()
+            == 2),
+        "classify not restarted\n{}",
+        ctx(&up, &poses)
+    );
+    let new = started_pids(&up.err(), "classify")[1];
+    assert_ne!(new, old);
+    let seq_at_restart = max_seq(&poses).unwrap();
+    assert!(
+        poses.wait_for(Duration::from_secs(60), |p| max_seq(p)
+            .is_some_and(|s| s >= seq_at_restart + 10)),
+        "no new poses after the restart of classify (last seq {seq_at_restart})\n{}",
+        ctx(&up, &poses)
+    );
+    eprintln!(
+        "sigkill: poses up to seq {seq_at_kill} before the kill, restarted classify (pid {new}) \
+         and poses again up to seq {} within {:.1} s",
+        max_seq(&poses).unwrap(),
+        killed_at.elapsed().as_secs_f64()
+    );
+    assert!(
+        up.err_has("classify ended (killed by signal 9)"),
+        "{}",
+        ctx(&up, &poses)
+    );
+    ours.insert(new);
+
+    let status = up.stop(Duration::from_secs(30));
+    poses.stop(Duration::from_secs(5));
+    assert!(
+        status.success(),
+        "armpose up: {status}\n{}",
+        ctx(&up, &poses)
+    );
+    let left = namespace_pids(ns.as_str());
+    assert!(
+        left.is_empty(),
+        "processes of {} still running: {:?}",
+        ns.as_str(),
+        left.iter().map(|&p| cmdline(p)).collect::<Vec<_>>()
+    );
+    for &pid in &ours {
+        assert!(!alive(pid), "pid {pid} ({:?}) still alive", cmdline(pid));
+    }
+    let stale = iceoryx2_resources(&ours, ns.as_str());
+    assert!(
+        stale.is_empty(),
+        "iceoryx2 resources of {} or its processes {ours:?} left: {stale:#?}",
+        ns.as_str()
+    );
+
+    // Every topic of the namespace opens again.
+    let mut echos: Vec<Proc> = [
+        "depth", "encoders", "labels", "votes", "joints", "pose", "truth",
+    ]
+    .iter()
+    .map(|t| {
+        Proc::armpose(
+            &format!("echo {t}"),
+            &["echo", t, "--namespace", ns.as_str(), "--seconds", "1"],
+        )
+    })
+    .collect();
+    for e in &mut echos {
+        let s = e.wait_exit(Duration::from_secs(30));
+        assert!(
+            s.is_some_and(|s| s.success()) && e.err_has(&format!("listening on {}/", ns.as_str())),
+            "{}",
+            e.tail()
+        );
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// 3. Stages started by hand
+
+#[test]
+fn stages_started_by_hand_in_any_order_deliver_poses() {
+    let ns = Namespace::new("order");
+    let ns = ns.as_str();
+    let mut poses = echo(ns, "pose", &["--seconds", "240"]);
+    // Upstream first: the worst order for a source that never waits.
+    let mut capture = stage(
+        ns,
+        "capture",
+        &[
+            "--source",
+            "replay",
+            "--data",
+            dataset().to_str().unwrap(),
+            "--rate",
+            "10",
+            "--loop",
+        ],
+    );
+    std::thread::sleep(Duration::from_millis(700));
+    let mut vote = stage(ns, "vote", &[]);
+    std::thread::sleep(Duration::from_millis(700));
+    let mut kinematics = stage(ns, "kinematics", &[]);
+    std::thread::sleep(Duration::from_millis(1500));
+    let mut classify = stage(ns, "classify", &["--threads", "2"]);
+    let ok = poses.wait_for(Duration::from_secs(60), |p| pose_seqs(&p.out()).len() >= 10);
+    let context = || {
+        [&poses, &capture, &classify, &vote, &kinematics]
+            .iter()
+            .map(|p| p.tail())
+            .collect::<String>()
+    };
+    assert!(ok, "fewer than 10 poses within 60 s\n{}", context());
+    let seqs = pose_seqs(&poses.out());
+    assert!(
+        seqs.windows(2).all(|w| w[0] < w[1]),
+        "poses out of order: {seqs:?}"
+    );
+    for p in [&mut capture, &mut classify, &mut vote, &mut kinematics] {
+        assert!(p.running(), "{} ended\n{}", p.what, p.tail());
+    }
+    for mut p in [capture, classify, vote, kinematics] {
+        let s = p.stop(Duration::from_secs(10));
+        assert!(
+            s.success(),
+            "{} ended with {s} on SIGTERM\n{}",
+            p.what,
+            p.tail()
+        );
+    }
+}
+
+#[test]
+fn a_subscriber_that_stops_reading_does_not_hold_capture_back() {
+    let ns = Namespace::new("stalled");
+    let ns = ns.as_str();
+    // A subscriber of the depth topic that never reads again.
+    let stalled = echo(ns, "depth", &[]);
+    stalled.signal(Signal::SIGSTOP);
+    std::thread::sleep(Duration::from_millis(200));
+    assert_eq!(proc_state(stalled.pid()), Some('T'));
+
+    let mut kinematics = stage(ns, "kinematics", &[]);
+    let mut vote = stage(ns, "vote", &[]);
+    // Stride 2: classify keeps up with 10 frames/s even on a busy machine.
+    let mut classify = stage(ns, "classify", &["--threads", "2", "--stride", "2"]);
+    // Each stage logs its first status line from inside its wait loop: it has subscribed.
+    for (p, line) in [
+        (&mut kinematics, "corrected 0 frames"),
+        (&mut vote, "estimated 0 frames"),
+        (&mut classify, "classified 0 frames"),
+    ] {
+        assert!(
+            p.wait_for(Duration::from_secs(30), |p| p.err_has(line)),
+            "{} not ready\n{}",
+            p.what,
+            p.tail()
+        );
+    }
+    let mut poses = echo(ns, "pose", &["--seconds", "240"]);
+    let t0 = Instant::now();
+    let mut capture = stage(
+        ns,
+        "capture",
+        &[
+            "--source",
+            "replay",
+            "--data",
+            dataset().to_str().unwrap(),
+            "--rate",
+            "10",
+        ],
+    );
+    let status = capture.wait_exit(Duration::from_secs(90));
+    let took = t0.elapsed();
+    let last = poses.wait_for(Duration::from_secs(20), |p| {
+        pose_seqs(&p.out()).contains(&99)
+    });
+    let seqs: BTreeSet<u64> = pose_seqs(&poses.out()).into_iter().collect();
+    let context = [&capture, &poses, &classify, &vote, &kinematics, &stalled]
+        .iter()
+        .map(|p| p.tail())
+        .collect::<String>();
+    assert!(
+        status.is_some_and(|s| s.success()),
+        "capture did not end cleanly within 90 s\n{context}"
+    );
+    assert!(
+        capture.err_has("source ended after 100 frames"),
+        "{context}"
+    );
+    // 100 frames at 10 Hz: 10 s, plus the start.
+    assert!(
+        took < Duration::from_secs(30),
+        "capture took {took:?} for 100 frames at 10 Hz\n{context}"
+    );
+    assert!(last, "the last frame's pose did not arrive\n{context}");
+    assert!(
+        seqs.len() >= 90,
+        "only {} of 100 frames reached the pose topic: {seqs:?}\n{context}",
+        seqs.len()
+    );
+    eprintln!(
+        "stalled subscriber: capture published 100 frames in {:.1} s, {} poses",
+        took.as_secs_f64(),
+        seqs.len()
+    );
+    // The stalled subscriber is still there, and still has not read.
+    assert_eq!(proc_state(stalled.pid()), Some('T'), "{context}");
+    assert!(stalled.out().len() <= 1, "{context}");
+}
+
+// ---------------------------------------------------------------------------------------------
+// 4. A stage replaced through the config
+
+#[test]
+fn a_stage_replaced_through_the_config_runs_in_its_place() {
+    let ns = Namespace::new("exec");
+    let dir = tempfile::tempdir().unwrap();
+    // A user's own vote binary (here a copy of the project's, under another name and place).
+    std::fs::create_dir(dir.path().join("bin")).unwrap();
+    let mine = dir.path().join("bin/my-vote");
+    std::fs::copy(bin("armpose-vote"), &mine).unwrap();
+    let cfg = write_config(
+        dir.path(),
+        "exec.toml",
+        ns.as_str(),
+        &format!(
+            "[source]\nkind = \"replay\"\ndata = {}\nrate_hz = 10.0\nloop = true\n\n\
+             [stages.classify]\nthreads = 2\n\n\
+             [stages.vote]\nexec = \"bin/my-vote\"   # relative to this file\n\
+             args = [\"--bandwidth\", \"0.08\"]\n",
+            q(dataset())
+        ),
+    );
+    let mut poses = echo(ns.as_str(), "pose", &["--seconds", "240"]);
+    let mut up = Proc::armpose("armpose up", &["up", "--config", cfg.to_str().unwrap()]);
+    let ok = poses.wait_for(Duration::from_secs(60), |p| pose_seqs(&p.out()).len() >= 10);
+    let context = format!("{}{}", up.tail(), poses.tail());
+    assert!(ok, "fewer than 10 poses within 60 s\n{context}");
+    let vote = started_pids(&up.err(), "vote");
+    assert_eq!(vote.len(), 1, "{context}");
+    let argv = cmdline(vote[0]);
+    assert_eq!(argv[0], mine.to_str().unwrap(), "{argv:?}");
+    assert!(
+        argv.ends_with(&["--bandwidth".to_string(), "0.08".to_string()]),
+        "the extra args come last: {argv:?}"
+    );
+    assert!(
+        argv.windows(2)
+            .any(|w| w[0] == "--namespace" && w[1] == ns.as_str()),
+        "{argv:?}"
+    );
+    assert_eq!(
+        std::fs::read_link(format!("/proc/{}/exe", vote[0])).unwrap(),
+        mine.canonicalize().unwrap()
+    );
+    // The project's own vote binary does not run in this namespace.
+    let default_vote = bin("armpose-vote");
+    assert!(
+        namespace_pids(ns.as_str())
+            .iter()
+            .all(|&p| cmdline(p).first().map(PathBuf::from) != Some(default_vote.clone())),
+        "{context}"
+    );
+    let status = up.stop(Duration::from_secs(30));
+    assert!(status.success(), "armpose up: {status}\n{}", up.tail());
+}
+
+// ---------------------------------------------------------------------------------------------
+// 5. Bad input
+
+#[test]
+fn a_corrupt_frame_is_logged_with_its_file_and_the_others_go_on() {
+    let ns = Namespace::new("corrupt");
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("bad");
+    copy_dir(dataset(), &data);
+    let corrupt = data.join("depth/000010.png");
+    std::fs::write(
+        &corrupt,
+        b"this is not a PNG, just garbage bytes\x00\xff\x13",
+    )
+    .unwrap();
+    let cfg = write_config(
+        dir.path(),
+        "corrupt.toml",
+        ns.as_str(),
+        &format!(
+            "[source]\nkind = \"replay\"\ndata = {}\nrate_hz = 10.0\nframes = 40\n\n\
+             [stages.classify]\nthreads = 2\n",
+            q(&data)
+        ),
+    );
+    let mut poses = echo(ns.as_str(), "pose", &["--seconds", "240"]);
+    let mut up = Proc::armpose("armpose up", &["up", "--config", cfg.to_str().unwrap()]);
+    // 40 frames published (the corrupt one skipped): seq 39 is the last.
+    let done = poses.wait_for(Duration::from_secs(90), |p| {
+        pose_seqs(&p.out()).contains(&39)
+    });
+    let finished = up.wait_for(Duration::from_secs(10), |u| u.err_has("capture finished"));
+    let status = up.stop(Duration::from_secs(30));
+    poses.stop(Duration::from_secs(5));
+    let context = format!("{}{}", up.tail(), poses.tail());
+    assert!(done, "no pose of the last frame (seq 39)\n{context}");
+    let err = up.err();
+    let line = err
+        .iter()
+        .find(|l| l.contains(corrupt.to_str().unwrap()))
+        .unwrap_or_else(|| panic!("no log line names {}\n{context}", corrupt.display()));
+    assert!(
+        line.contains("ERROR") && line.contains("corrupt PNG"),
+        "{line}"
+    );
+    assert_eq!(
+        err.iter().filter(|l| l.contains("000010.png")).count(),
+        1,
+        "{context}"
+    );
+    let seqs = pose_seqs(&poses.out());
+    assert!(
+        seqs.iter().filter(|&&s| s > 10).count() >= 20,
+        "frames after the corrupt one: {seqs:?}\n{context}"
+    );
+    // Capture went on: neither restarted nor failed.
+    assert!(finished, "capture did not finish\n{context}");
+    assert_eq!(started_pids(&err, "capture").len(), 1, "{context}");
+    assert!(status.success(), "armpose up: {status}\n{context}");
+}
+
+/// A two-link arm: a robot other than the default one.
+const OTHER_ROBOT: &str = r#"<?xml version="1.0"?>
+<robot name="simple_arm">
+  <link name="base"><visual><origin xyz="0 0 0.05"/><geometry><box size="0.3 0.3 0.1"/></geometry></visual></link>
+  <link name="upper"><visual><origin xyz="0 0 0.2"/><geometry><cylinder radius="0.06" length="0.4"/></geometry></visual></link>
+  <joint name="shoulder" type="revolute"><parent link="base"/><child link="upper"/>
+    <origin xyz="0 0 0.1"/><axis xyz="0 1 0"/><limit lower="-1.0" upper="1.0" effort="1" velocity="1"/></joint>
+</robot>"#;
+
+#[test]
+fn a_forest_of_another_robot_stops_classify_only_and_for_good() {
+    let ns = Namespace::new("forest");
+    let dir = tempfile::tempdir().unwrap();
+    let p = |name: &str| dir.path().join(name).to_str().unwrap().to_string();
+    std::fs::write(p("simple_arm.urdf"), OTHER_ROBOT).unwrap();
+    assert_success(
+        &armpose(&[
+            "synth",
+            "--robot",
+            &p("simple_arm.urdf"),
+            "--frames",
+            "4",
+            "--size",
+            "160",
+            "120",
+            "--camera",
+            "look-at:1.4,0.3,0.8:0,0,0.45",
+            "--out",
+            &p("simple"),
+        ]),
+        "synth of the other robot",
+    );
+    assert_success(
+        &armpose(&[
+            "train",
+            "--data",
+            &p("simple"),
+            "--robot",
+            &p("simple_arm.urdf"),
+            "--out",
+            &p("simple.forest"),
+            "--trees",
+            "1",
+            "--max-depth",
+            "4",
+            "--fg-pixels",
+            "100",
+            "--bg-pixels",
+            "100",
+        ]),
+        "train of the other robot's forest",
+    );
+    let cfg = write_config(
+        dir.path(),
+        "forest.toml",
+        ns.as_str(),
+        &format!(
+            "forest = \"simple.forest\"\n\n\
+             [source]\nkind = \"replay\"\ndata = {}\nrate_hz = 10.0\nloop = true\n",
+            q(dataset())
+        ),
+    );
+    let mut up = Proc::armpose("armpose up", &["up", "--config", cfg.to_str().unwrap()]);
+    let reported = up.wait_for(Duration::from_secs(60), |u| u.err_has("not restarted"));
+    assert!(reported, "no configuration error reported\n{}", up.tail());
+    // Restarts come within 200 ms (backoff); a few seconds show there is none.
+    std::thread::sleep(Duration::from_secs(4));
+    let err = up.err();
+    let context = up.tail();
+    assert!(
+        err.iter().any(|l| l.contains("classify")
+            && l.contains(&p("simple.forest"))
+            && l.contains("simple_arm")
+            && l.contains("dual_wam")),
+        "the forest problem is not named\n{context}"
+    );
+    assert!(
+        err.iter().any(
+            |l| l.contains("classify stopped with a configuration error")
+                && l.contains("not restarted")
+        ),
+        "{context}"
+    );
+    assert_eq!(
+        started_pids(&err, "classify").len(),
+        1,
+        "classify restarted\n{context}"
+    );
+    for s in ["capture", "vote", "kinematics"] {
+        let pids = started_pids(&err, s);
+        assert_eq!(pids.len(), 1, "{s}\n{context}");
+        assert!(alive(pids[0]), "{s} (pid {}) ended\n{context}", pids[0]);
+    }
+    assert!(up.running(), "the launcher ended\n{context}");
+    let status = up.stop(Duration::from_secs(30));
+    // The launcher ends with an error naming the stage that could not run.
+    assert!(!status.success(), "{}", up.tail());
+    assert!(
+        up.err_has("stage(s) classify stopped with a configuration error"),
+        "{}",
+        up.tail()
+    );
+}

@@ -1,0 +1,503 @@
+//! The Python examples (services/examples/python) against the real binaries: the pose consumer
+//! reading what `armpose up` computes, and the Python publisher feeding the processing stages
+//! in the capture stage's place. Skipped (with a message) when `python3` with the `iceoryx2`
+//! package is not there.
+
+use std::fs::File;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+use armpose_dataset::Dataset;
+use armpose_e2e::{armpose, assert_success, bin, repo_root};
+
+/// Seconds the consumer waits for each pose: generous, the tests share two cores.
+const POSE_TIMEOUT_S: &str = "120";
+
+/// True when `python3 -c "import iceoryx2"` works; otherwise says why the test is skipped.
+fn python_with_iceoryx2() -> bool {
+    match Command::new("python3")
+        .args(["-c", "import iceoryx2"])
+        .output()
+    {
+        Ok(o) if o.status.success() => true,
+        Ok(o) => {
+            let err = String::from_utf8_lossy(&o.stderr);
+            eprintln!(
+                "skipped: python3 with iceoryx2 not available ({}); pip install iceoryx2==0.10.0",
+                err.lines().last().unwrap_or("import failed")
+            );
+            false
+        }
+        Err(e) => {
+            eprintln!("skipped: python3 with iceoryx2 not available (python3: {e})");
+            false
+        }
+    }
+}
+
+fn script(name: &str) -> PathBuf {
+    let p = repo_root().join("services/examples/python").join(name);
+    assert!(p.is_file(), "{} is missing", p.display());
+    p
+}
+
+/// A namespace of this test alone, so that tests running at once do not see each other's topics.
+fn namespace(test: &str) -> String {
+    format!("pytest_{}_{test}", std::process::id())
+}
+
+/// A small synthetic dataset of the default robot.
+fn synth_dataset(dir: &Path, frames: usize) -> Dataset {
+    let out = armpose(&[
+        "synth",
+        "--frames",
+        &frames.to_string(),
+        "--out",
+        dir.to_str().unwrap(),
+    ]);
+    assert_success(&out, "armpose synth");
+    Dataset::open(dir).expect("the synthetic dataset opens")
+}
+
+/// A pipeline config replaying `data` in a loop in `ns`, plus `extra` TOML.
+fn write_config(path: &Path, ns: &str, data: &Path, extra: &str) {
+    let text = format!(
+        "namespace = {ns:?}\nstatus_every = 5.0\n\n[source]\nkind = \"replay\"\ndata = {data:?}\n\
+         rate_hz = 5.0\nloop = true\n\n{extra}\n",
+        data = data.display().to_string()
+    );
+    std::fs::write(path, text).unwrap();
+}
+
+/// The processes of a test. On drop: SIGTERM to each one still running, then waits for them all
+/// (killing what has not ended after 20 s).
+struct Procs {
+    dir: PathBuf,
+    children: Vec<(String, Child)>,
+}
+
+impl Procs {
+    fn new(dir: &Path) -> Procs {
+        Procs {
+            dir: dir.to_path_buf(),
+            children: Vec::new(),
+        }
+    }
+
+    /// Starts `cmd` as `name`, its stdout and stderr to `<name>.out` and `<name>.err`.
+    fn spawn(&mut self, name: &str, cmd: &mut Command) {
+        let out = File::create(self.dir.join(format!("{name}.out"))).unwrap();
+        let err = File::create(self.dir.join(format!("{name}.err"))).unwrap();
+        let child = cmd
+            .stdin(Stdio::null())
+            .stdout(out)
+            .stderr(err)
+            .env("PYTHONUNBUFFERED", "1")
+            .spawn()
+            .unwrap_or_else(|e| panic!("starting {name} ({cmd:?}): {e}"));
+        self.children.push((name.to_string(), child));
+    }
+
+    fn python(&mut self, name: &str, script_name: &str, args: &[&str]) {
+        let mut cmd = Command::new("python3");
+        cmd.arg(script(script_name)).args(args);
+        self.spawn(name, &mut cmd);
+    }
+
+    /// Waits for `name` to end by itself (at most `limit`); returns whether it succeeded and its
+    /// stdout.
+    fn wait(&mut self, name: &str, limit: Duration) -> (bool, String) {
+        let deadline = Instant::now() + limit;
+        let (_, child) = self
+            .children
+            .iter_mut()
+            .find(|(n, _)| n == name)
+            .unwrap_or_else(|| panic!("no process {name}"));
+        let status = loop {
+            if let Some(s) = child.try_wait().unwrap() {
+                break Some(s);
+            }
+            if Instant::now() >= deadline {
+                break None;
+            }
+            std::thread::sleep(Duration::from_millis(100));
+        };
+        let stdout = std::fs::read_to_string(self.dir.join(format!("{name}.out"))).unwrap();
+        match status {
+            Some(s) => (s.success(), stdout),
+            None => {
+                eprintln!("{name} did not end within {limit:?}");
+                (false, stdout)
+            }
+        }
+    }
+
+    /// The output of every process so far, for failure messages.
+    fn logs(&self) -> String {
+        let mut s = String::new();
+        for (name, _) in &self.children {
+            for ext in ["out", "err"] {
+                let text = std::fs::read_to_string(self.dir.join(format!("{name}.{ext}")))
+                    .unwrap_or_default();
+                let lines: Vec<&str> = text.lines().collect();
+                let tail = &lines[lines.len().saturating_sub(25)..];
+                s += &format!(
+                    "--- {name} {ext} (last {} lines)\n{}\n",
+                    tail.len(),
+                    tail.join("\n")
+                );
+            }
+        }
+        s
+    }
+}
+
+impl Drop for Procs {
+    fn drop(&mut self) {
+        for (_, c) in &mut self.children {
+            if let Ok(None) = c.try_wait() {
+                let _ = Command::new("kill")
+                    .args(["-TERM", &c.id().to_string()])
+                    .status();
+            }
+        }
+        let deadline = Instant::now() + Duration::from_secs(20);
+        for (name, c) in &mut self.children {
+            loop {
+                match c.try_wait() {
+                    Ok(Some(_)) | Err(_) => break,
+                    Ok(None) if Instant::now() >= deadline => {
+                        eprintln!("{name} did not end after SIGTERM: killed");
+                        let _ = c.kill();
+                        let _ = c.wait();
+                        break;
+                    }
+                    Ok(None) => std::thread::sleep(Duration::from_millis(50)),
+                }
+            }
+        }
+    }
+}
+
+/// One line of pose_consumer.py.
+#[derive(Debug)]
+struct PoseLine {
+    seq: u64,
+    joints: usize,
+    latency_ms: f64,
+    corrected: Vec<f64>,
+}
+
+/// The value after `key` in a line of `key value` words.
+fn after<'a>(line: &'a str, key: &str) -> &'a str {
+    let mut words = line.split_whitespace();
+    words
+        .find(|w| *w == key)
+        .and_then(|_| words.next())
+        .unwrap_or_else(|| panic!("no {key:?} in {line:?}"))
+}
+
+fn pose_lines(stdout: &str) -> Vec<PoseLine> {
+    stdout
+        .lines()
+        .filter(|l| l.starts_with("pose seq "))
+        .map(|l| {
+            let list = l
+                .split_once('[')
+                .and_then(|(_, r)| r.split_once(']'))
+                .unwrap_or_else(|| panic!("no corrected angles in {l:?}"))
+                .0;
+            PoseLine {
+                seq: after(l, "seq").parse().unwrap(),
+                joints: after(l, "joints").parse().unwrap(),
+                latency_ms: after(l, "latency").parse().unwrap(),
+                corrected: list
+                    .split(", ")
+                    .filter(|w| *w != "...")
+                    .map(|w| w.parse().unwrap_or(f64::NAN))
+                    .collect(),
+            }
+        })
+        .collect()
+}
+
+/// Checks the consumer's poses: `count` of them, increasing seq, the default robot's joints,
+/// finite angles, a plausible latency.
+fn check_poses(stdout: &str, count: usize, logs: &str) -> Vec<PoseLine> {
+    let robot = armpose_models::default_robot().unwrap();
+    let poses = pose_lines(stdout);
+    assert_eq!(poses.len(), count, "pose lines:\n{stdout}\nlogs:\n{logs}");
+    for w in poses.windows(2) {
+        assert!(w[1].seq > w[0].seq, "seq not increasing: {poses:?}");
+    }
+    for p in &poses {
+        assert_eq!(p.joints, robot.actuated.len(), "{p:?}");
+        assert_eq!(
+            p.joints, 24,
+            "the default robot has 24 actuated joints: {p:?}"
+        );
+        assert_eq!(p.corrected.len(), 4, "{p:?}");
+        assert!(
+            p.corrected.iter().all(|a| a.is_finite() && a.abs() < 10.0),
+            "implausible angles: {p:?}"
+        );
+        assert!(
+            (0.0..60_000.0).contains(&p.latency_ms),
+            "implausible capture-to-receive latency: {p:?}"
+        );
+    }
+    poses
+}
+
+#[test]
+fn message_layouts_match_the_rust_structs() {
+    if !python_with_iceoryx2() {
+        return;
+    }
+    let out = Command::new("python3")
+        .arg(script("armpose_messages.py"))
+        .output()
+        .unwrap();
+    assert_success(&out, "python3 armpose_messages.py");
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    // The sizes of the Rust structs (repr(C)); opening a service with another size fails anyway.
+    for (name, size) in [
+        ("armpose::FrameMeta", 168),
+        ("armpose::DepthHeader", 208),
+        ("armpose::EncoderReading", 544),
+        ("armpose::Pose", 1800),
+        ("armpose::Truth", 1512),
+    ] {
+        let line = stdout
+            .lines()
+            .find(|l| l.split_whitespace().next() == Some(name))
+            .unwrap_or_else(|| panic!("no {name} in:\n{stdout}"));
+        assert_eq!(after(line, "size"), size.to_string(), "{line}");
+    }
+    assert!(stdout.contains("layout matches"), "{stdout}");
+}
+
+#[test]
+fn python_consumer_reads_the_poses_of_armpose_up() {
+    if !python_with_iceoryx2() {
+        return;
+    }
+    let tmp = tempfile::tempdir().unwrap();
+    let data = tmp.path().join("ds");
+    synth_dataset(&data, 20);
+    let ns = namespace("up");
+    let config = tmp.path().join("pipeline.toml");
+    write_config(&config, &ns, &data, "");
+
+    let mut procs = Procs::new(tmp.path());
+    procs.spawn(
+        "up",
+        Command::new(bin("armpose")).args([
+            "up",
+            "--config",
+            config.to_str().unwrap(),
+            "--seconds",
+            "600",
+        ]),
+    );
+    procs.python(
+        "consumer",
+        "pose_consumer.py",
+        &[
+            "--namespace",
+            &ns,
+            "--count",
+            "5",
+            "--timeout",
+            POSE_TIMEOUT_S,
+        ],
+    );
+    let (ok, stdout) = procs.wait("consumer", Duration::from_secs(300));
+    assert!(ok, "pose_consumer.py failed:\n{}", procs.logs());
+    check_poses(&stdout, 5, &procs.logs());
+}
+
+#[test]
+fn python_publisher_feeds_the_processing_stages() {
+    if !python_with_iceoryx2() {
+        return;
+    }
+    let tmp = tempfile::tempdir().unwrap();
+    let data = tmp.path().join("ds");
+    let ds = synth_dataset(&data, 20);
+    let robot = armpose_models::default_robot().unwrap();
+    let ns = namespace("publisher");
+
+    let mut procs = Procs::new(tmp.path());
+    for stage in ["classify", "vote", "kinematics"] {
+        procs.spawn(
+            stage,
+            Command::new(bin(&format!("armpose-{stage}"))).args(["--namespace", &ns]),
+        );
+    }
+    // Rust subscribers check what the Python publisher wrote: encoder values and depth pixels.
+    for topic in ["encoders", "depth"] {
+        procs.spawn(
+            &format!("echo-{topic}"),
+            Command::new(bin("armpose")).args([
+                "echo",
+                topic,
+                "--namespace",
+                &ns,
+                "--count",
+                "3",
+                "--seconds",
+                "180",
+            ]),
+        );
+    }
+    procs.python(
+        "consumer",
+        "pose_consumer.py",
+        &[
+            "--namespace",
+            &ns,
+            "--count",
+            "3",
+            "--timeout",
+            POSE_TIMEOUT_S,
+        ],
+    );
+    procs.python(
+        "publisher",
+        "publish_dataset.py",
+        &[
+            "--data",
+            data.to_str().unwrap(),
+            "--namespace",
+            &ns,
+            "--rate",
+            "5",
+            "--loop",
+        ],
+    );
+
+    let (ok, stdout) = procs.wait("consumer", Duration::from_secs(300));
+    assert!(ok, "pose_consumer.py failed:\n{}", procs.logs());
+    check_poses(&stdout, 3, &procs.logs());
+
+    // Encoders: the dataset's values, in the robot's actuated (URDF) order.
+    let (ok, enc) = procs.wait("echo-encoders", Duration::from_secs(200));
+    assert!(ok, "armpose echo encoders failed:\n{}", procs.logs());
+    let names = robot.actuated_names();
+    let lines: Vec<&str> = enc
+        .lines()
+        .filter(|l| l.starts_with("encoders seq "))
+        .collect();
+    assert_eq!(lines.len(), 3, "{enc}");
+    for l in lines {
+        let seq: usize = after(l, "seq").parse().unwrap();
+        assert_eq!(after(l, "joints"), names.len().to_string(), "{l}");
+        let rec = &ds.records()[seq % ds.len()];
+        let got: Vec<f64> = l
+            .split_once('[')
+            .and_then(|(_, r)| r.split_once(']'))
+            .unwrap()
+            .0
+            .split(", ")
+            .map(|v| v.parse().unwrap())
+            .collect();
+        assert_eq!(got.len(), 4, "{l}");
+        for (k, v) in got.iter().enumerate() {
+            let want = rec.encoders[names[k]];
+            assert!(
+                (v - want).abs() < 1e-12,
+                "encoder {} of reading {seq}: {v}, the dataset says {want} ({l})",
+                names[k]
+            );
+        }
+    }
+
+    // Depth: the frame's size and its share of valid pixels, as the Rust reader decodes it.
+    let (ok, depth) = procs.wait("echo-depth", Duration::from_secs(200));
+    assert!(ok, "armpose echo depth failed:\n{}", procs.logs());
+    let m = ds.manifest();
+    let lines: Vec<&str> = depth
+        .lines()
+        .filter(|l| l.starts_with("depth seq "))
+        .collect();
+    assert_eq!(lines.len(), 3, "{depth}");
+    for l in lines {
+        let seq: usize = after(l, "seq").parse().unwrap();
+        let f = ds.frame(seq % ds.len()).unwrap();
+        let valid = f.depth_mm.iter().filter(|&&d| d > 0).count();
+        let want = format!("{:.1}%", 100.0 * valid as f64 / f.depth_mm.len() as f64);
+        // "depth seq N WxH valid P% age A ms"
+        assert_eq!(
+            l.split_whitespace().nth(3),
+            Some(format!("{}x{}", m.camera.width, m.camera.height).as_str()),
+            "{l}"
+        );
+        assert_eq!(after(l, "valid"), want, "frame {seq}: {l}");
+    }
+}
+
+#[test]
+fn python_publisher_as_the_capture_stage_of_armpose_up() {
+    if !python_with_iceoryx2() {
+        return;
+    }
+    let publisher = script("publish_dataset.py");
+    {
+        use std::os::unix::fs::PermissionsExt;
+        let mode = std::fs::metadata(&publisher).unwrap().permissions().mode();
+        assert!(
+            mode & 0o111 != 0,
+            "{} must be executable to run as a stage (chmod +x)",
+            publisher.display()
+        );
+    }
+    let tmp = tempfile::tempdir().unwrap();
+    let data = tmp.path().join("ds");
+    synth_dataset(&data, 20);
+    let ns = namespace("capture");
+    let config = tmp.path().join("pipeline.toml");
+    write_config(
+        &config,
+        &ns,
+        &data,
+        &format!(
+            "[stages.capture]\nexec = {:?}\n",
+            publisher.display().to_string()
+        ),
+    );
+
+    let mut procs = Procs::new(tmp.path());
+    procs.spawn(
+        "up",
+        Command::new(bin("armpose")).args([
+            "up",
+            "--config",
+            config.to_str().unwrap(),
+            "--seconds",
+            "600",
+        ]),
+    );
+    procs.python(
+        "consumer",
+        "pose_consumer.py",
+        &[
+            "--namespace",
+            &ns,
+            "--count",
+            "3",
+            "--timeout",
+            POSE_TIMEOUT_S,
+        ],
+    );
+    let (ok, stdout) = procs.wait("consumer", Duration::from_secs(300));
+    assert!(ok, "pose_consumer.py failed:\n{}", procs.logs());
+    check_poses(&stdout, 3, &procs.logs());
+    let up_log = std::fs::read_to_string(tmp.path().join("up.err")).unwrap();
+    assert!(
+        up_log.contains("PNG decoder"),
+        "the capture stage is not the Python publisher:\n{}",
+        procs.logs()
+    );
+}
