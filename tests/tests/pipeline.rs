@@ -329,7 +329,9 @@ extern "C" fn remove_scratch() {
 }
 
 /// The 100-frame synthetic dataset of the default robot (10 frames/s), made once for all tests of
-/// this file in a temporary directory removed when the test process exits.
+/// this file in a temporary directory removed when the test process exits. Seed 2: its encoders
+/// are off by a typical amount (the median joint position error is ~12 cm); with some seeds
+/// (e.g. 11, ~5 cm) the encoders are already about as good as the correction gets.
 fn dataset() -> &'static Path {
     static DS: OnceLock<PathBuf> = OnceLock::new();
     DS.get_or_init(|| {
@@ -352,7 +354,7 @@ fn dataset() -> &'static Path {
             "--fps",
             "10",
             "--seed",
-            "11",
+            "2",
             "--out",
             ds.to_str().unwrap(),
         ]);
@@ -460,14 +462,15 @@ fn iceoryx2_resources(pids: &BTreeSet<i32>, ns: &str) -> Vec<String> {
 // 1. Lockstep
 
 /// Workaround for the lost first frame (see `lockstep_delivers_frame_0_without_a_start_delay`):
-/// a capture that starts 3 s after the other stages, once they have subscribed.
+/// the launcher's own capture (`armpose stage capture`), started 3 s after the other stages, once
+/// they have subscribed.
 fn delayed_capture(dir: &Path) -> PathBuf {
     let script = dir.join("capture-after-3s");
     write_executable(
         &script,
         &format!(
-            "#!/bin/sh\nsleep 3\nexec {} \"$@\"\n",
-            q(&bin("armpose-capture"))
+            "#!/bin/sh\nsleep 3\nexec {} stage capture \"$@\"\n",
+            q(&bin("armpose"))
         ),
     );
     script
@@ -610,7 +613,12 @@ fn a_classify_killed_with_sigkill_is_restarted_and_nothing_of_it_stays_behind() 
     let classify = started_pids(&up.err(), "classify");
     assert_eq!(classify.len(), 1, "{}", ctx(&up, &poses));
     let old = classify[0];
-    assert_eq!(cmdline(old)[0], bin("armpose-classify").to_str().unwrap());
+    let argv = cmdline(old);
+    assert!(
+        argv.windows(2).any(|w| w == ["stage", "classify"])
+            || argv[0].ends_with("armpose-classify"),
+        "pid {old} is not classify: {argv:?}"
+    );
     let mut ours: BTreeSet<i32> = [up.pid(), poses.pid()].into_iter().collect();
     ours.extend(
         ["capture", "classify", "vote", "kinematics"]
@@ -847,10 +855,10 @@ fn a_subscriber_that_stops_reading_does_not_hold_capture_back() {
 fn a_stage_replaced_through_the_config_runs_in_its_place() {
     let ns = Namespace::new("exec");
     let dir = tempfile::tempdir().unwrap();
-    // A user's own vote binary (here a copy of the project's, under another name and place).
-    std::fs::create_dir(dir.path().join("bin")).unwrap();
-    let mine = dir.path().join("bin/my-vote");
-    std::fs::copy(bin("armpose-vote"), &mine).unwrap();
+    // The alternative vote stage of services/examples, named relative to the config file (through
+    // a link to the binaries' directory).
+    let centroid = bin("armpose-vote-centroid");
+    std::os::unix::fs::symlink(centroid.parent().unwrap(), dir.path().join("bin")).unwrap();
     let cfg = write_config(
         dir.path(),
         "exec.toml",
@@ -858,8 +866,8 @@ fn a_stage_replaced_through_the_config_runs_in_its_place() {
         &format!(
             "[source]\nkind = \"replay\"\ndata = {}\nrate_hz = 10.0\nloop = true\n\n\
              [stages.classify]\nthreads = 2\n\n\
-             [stages.vote]\nexec = \"bin/my-vote\"   # relative to this file\n\
-             args = [\"--bandwidth\", \"0.08\"]\n",
+             [stages.vote]\nexec = \"bin/armpose-vote-centroid\"   # relative to this file\n\
+             args = [\"--voxel\", \"0.08\"]\n",
             q(dataset())
         ),
     );
@@ -868,12 +876,29 @@ fn a_stage_replaced_through_the_config_runs_in_its_place() {
     let ok = poses.wait_for(Duration::from_secs(60), |p| pose_seqs(&p.out()).len() >= 10);
     let context = format!("{}{}", up.tail(), poses.tail());
     assert!(ok, "fewer than 10 poses within 60 s\n{context}");
+    // The poses carry the replacement's joint estimates: most corrections use many of them.
+    let used: Vec<u32> = poses
+        .out()
+        .iter()
+        .filter_map(|l| l.split(" used ").nth(1)?.split(' ').next()?.parse().ok())
+        .collect();
+    assert!(
+        used.iter().filter(|&&u| u >= 10).count() * 2 >= used.len(),
+        "joint estimates used per pose: {used:?}\n{context}"
+    );
     let vote = started_pids(&up.err(), "vote");
     assert_eq!(vote.len(), 1, "{context}");
     let argv = cmdline(vote[0]);
-    assert_eq!(argv[0], mine.to_str().unwrap(), "{argv:?}");
+    assert_eq!(
+        argv[0],
+        dir.path()
+            .join("bin/armpose-vote-centroid")
+            .to_str()
+            .unwrap(),
+        "{argv:?}"
+    );
     assert!(
-        argv.ends_with(&["--bandwidth".to_string(), "0.08".to_string()]),
+        argv.ends_with(&["--voxel".to_string(), "0.08".to_string()]),
         "the extra args come last: {argv:?}"
     );
     assert!(
@@ -883,16 +908,17 @@ fn a_stage_replaced_through_the_config_runs_in_its_place() {
     );
     assert_eq!(
         std::fs::read_link(format!("/proc/{}/exe", vote[0])).unwrap(),
-        mine.canonicalize().unwrap()
+        centroid.canonicalize().unwrap()
     );
-    // The project's own vote binary does not run in this namespace.
-    let default_vote = bin("armpose-vote");
-    assert!(
-        namespace_pids(ns.as_str())
-            .iter()
-            .all(|&p| cmdline(p).first().map(PathBuf::from) != Some(default_vote.clone())),
-        "{context}"
-    );
+    // The project's own vote stage does not run in this namespace.
+    for pid in namespace_pids(ns.as_str()) {
+        let argv = cmdline(pid);
+        assert!(
+            !argv.windows(2).any(|w| w == ["stage", "vote"]) && !argv[0].ends_with("armpose-vote"),
+            "{argv:?}\n{context}"
+        );
+    }
+    assert!(up.running(), "{context}");
     let status = up.stop(Duration::from_secs(30));
     assert!(status.success(), "armpose up: {status}\n{}", up.tail());
 }

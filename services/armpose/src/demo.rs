@@ -244,8 +244,18 @@ impl Report {
                 serde_json::json!({"encoders": b, "corrected": a}),
             );
         }
+        let cdf: Vec<serde_json::Value> = (0..=100)
+            .map(|k| {
+                let q = if k == 100 { 1.0 } else { k as f64 / 100.0 };
+                serde_json::json!({"quantile": q, "ms": ms(&s.latency_us, q)})
+            })
+            .collect();
         let json = serde_json::json!({
+            "latency_cdf": cdf,
+            "hops_p50_sum_ms": (0..4).map(|i| ms(&s.hop_us[i], 0.5)).sum::<f64>(),
             "poses": s.frames,
+            "first_seq": s.first_seq,
+            "last_seq": s.last_seq,
             "fps": s.fps(),
             "skipped": {"classify": s.skipped[1], "vote": s.skipped[2], "kinematics": s.skipped[3]},
             "latency_ms": {"p50": ms(&s.latency_us, 0.5), "p99": ms(&s.latency_us, 0.99), "max": s.latency_us.max() as f64 / 1000.0},

@@ -4,7 +4,7 @@
 Subscribes to ``<namespace>/pose`` and sleeps on the topic's event service (which the kinematics
 stage notifies after each pose) until a pose arrives; prints one line per pose:
 
-    pose seq 12 status converged joints 24 used 28 iterations 3 residual 0.0042 m latency 61.3 ms corrected [0.123, -0.456, ...]
+    pose seq 5 status converged joints 24 used 30 iterations 7 residual 0.3242 m latency 265.0 ms corrected [-0.3318, 1.2129, 0.7016, 1.4591, ...]
 
 ``latency`` is the pose's age when it was received: now minus the frame's capture time (both
 nanoseconds since the Unix epoch; the processes share the machine's clock).

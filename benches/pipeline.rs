@@ -1,0 +1,324 @@
+//! The end-to-end latency harness: starts the real service set (launcher, real processes, the
+//! committed default config's threads and stride) on a replay source, decoded ahead of time,
+//! (1) at 30 Hz for 60 s, (2) in lockstep as fast as it goes, and (3) kills a stage with SIGKILL
+//! and times the next pose that passed through its successor. Reads the traces in the messages
+//! (through `armpose demo --json`) and writes benches/results/pipeline.json plus plots.
+//!
+//! `cargo run --release -p armpose-benches --bin pipeline [-- --seconds 60 --quick]`
+
+use std::io::{BufRead, BufReader};
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::sync::mpsc;
+use std::time::{Duration, Instant};
+
+use anyhow::{Context, bail};
+use armpose_messages::{Pose, Stage, now_ns, topics};
+use armpose_stage::{Ports, Shutdown};
+use nix::sys::signal::{Signal, kill};
+use nix::unistd::Pid;
+
+fn main() -> anyhow::Result<()> {
+    let args: Vec<String> = std::env::args().collect();
+    let quick = args.iter().any(|a| a == "--quick");
+    let seconds: f64 = args
+        .windows(2)
+        .find(|w| w[0] == "--seconds")
+        .map(|w| w[1].parse())
+        .transpose()?
+        .unwrap_or(if quick { 10.0 } else { 60.0 });
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .parent()
+        .unwrap()
+        .to_path_buf();
+    let bin = std::env::current_exe()?.parent().unwrap().join("armpose");
+    if !bin.is_file() {
+        bail!(
+            "{} not found: build with `cargo build --release --workspace`",
+            bin.display()
+        );
+    }
+    let work = std::env::temp_dir().join("armpose-pipeline-bench");
+    std::fs::create_dir_all(&work)?;
+    let data = work.join("replay300");
+    if !data.join("manifest.json").is_file() {
+        eprintln!(
+            "making the replay dataset (300 frames, 30 Hz) in {}",
+            data.display()
+        );
+        let st = Command::new(&bin)
+            .args([
+                "synth",
+                "--frames",
+                "300",
+                "--fps",
+                "30",
+                "--seed",
+                "5",
+                "--overwrite",
+                "--out",
+            ])
+            .arg(&data)
+            .status()?;
+        if !st.success() {
+            bail!("armpose synth failed");
+        }
+    }
+    let started = Instant::now();
+    let machine = machine();
+    let ns = format!("bench{}", std::process::id());
+
+    // (1) 30 Hz for `seconds`.
+    let cfg30 = write_config(&work, &ns, &data, false, "cfg30.toml")?;
+    let r30 = run_demo(&bin, &cfg30, seconds, &work.join("r30.json"))?;
+    // (2) lockstep, as fast as it goes.
+    let cfgl = write_config(&work, &format!("{ns}l"), &data, true, "cfglock.toml")?;
+    let rlock = run_demo(
+        &bin,
+        &cfgl,
+        if quick { 10.0 } else { 30.0 },
+        &work.join("rlock.json"),
+    )?;
+    // (3) kill -9 of each stage in turn: time to the next pose through its successor.
+    let restarts = restart_times(&bin, &cfg30, &format!("{ns}"), if quick { 1 } else { 3 })?;
+
+    let report = serde_json::json!({
+        "machine": machine,
+        "command": "cargo run --release -p armpose-benches --bin pipeline",
+        "seconds": seconds,
+        "wall_s": started.elapsed().as_secs_f64(),
+        "at_30hz": r30,
+        "lockstep": rlock,
+        "kill9_to_next_pose_ms": restarts,
+    });
+    let out = root.join("benches/results");
+    std::fs::create_dir_all(&out)?;
+    std::fs::write(
+        out.join("pipeline.json"),
+        serde_json::to_string_pretty(&report)?,
+    )?;
+    plots(&out, &r30, &rlock)?;
+    print_summary(&report);
+    Ok(())
+}
+
+fn machine() -> serde_json::Value {
+    let cpu = std::fs::read_to_string("/proc/cpuinfo")
+        .ok()
+        .and_then(|c| {
+            c.lines()
+                .find(|l| l.starts_with("model name"))
+                .map(|l| l.split(':').nth(1).unwrap_or("").trim().to_string())
+        })
+        .unwrap_or_default();
+    serde_json::json!({
+        "cpu": cpu,
+        "cores": std::thread::available_parallelism().map(|n| n.get()).unwrap_or(0),
+    })
+}
+
+/// A config of the committed default's stages (threads, stride) on a replay source.
+fn write_config(
+    work: &Path,
+    ns: &str,
+    data: &Path,
+    lockstep: bool,
+    name: &str,
+) -> anyhow::Result<PathBuf> {
+    let mut cfg: toml::Table = toml::from_str(include_str!("../models/pipeline.toml"))?;
+    cfg.insert("namespace".into(), ns.into());
+    let mut src = toml::Table::new();
+    src.insert("kind".into(), "replay".into());
+    src.insert("data".into(), data.display().to_string().into());
+    src.insert("loop".into(), true.into());
+    if lockstep {
+        src.insert("lockstep".into(), true.into());
+    } else {
+        src.insert("rate_hz".into(), 30.0.into());
+    }
+    cfg.insert("source".into(), src.into());
+    let path = work.join(name);
+    std::fs::write(&path, toml::to_string(&cfg)?)?;
+    Ok(path)
+}
+
+fn run_demo(
+    bin: &Path,
+    cfg: &Path,
+    seconds: f64,
+    json: &Path,
+) -> anyhow::Result<serde_json::Value> {
+    eprintln!("running {} for {seconds} s", cfg.display());
+    let st = Command::new(bin)
+        .args(["demo", "--seconds", &seconds.to_string(), "--config"])
+        .arg(cfg)
+        .arg("--json")
+        .arg(json)
+        .stdout(Stdio::inherit())
+        .status()?;
+    if !st.success() {
+        bail!("armpose demo with {} failed", cfg.display());
+    }
+    Ok(serde_json::from_str(&std::fs::read_to_string(json)?)?)
+}
+
+/// Starts the set, kills each stage (classify, vote, kinematics) `rounds` times with SIGKILL and
+/// measures the time from the kill to the first pose that its successor processed.
+fn restart_times(
+    bin: &Path,
+    cfg: &Path,
+    ns: &str,
+    rounds: usize,
+) -> anyhow::Result<serde_json::Value> {
+    let mut child = Command::new(bin)
+        .args(["up", "--config"])
+        .arg(cfg)
+        .env("RUST_LOG", "info")
+        .stderr(Stdio::piped())
+        .stdout(Stdio::null())
+        .spawn()?;
+    let (tx, rx) = mpsc::channel::<(String, u32)>();
+    let stderr = child.stderr.take().context("launcher stderr")?;
+    std::thread::spawn(move || {
+        for line in BufReader::new(stderr).lines().map_while(Result::ok) {
+            if let Some(i) = line.find("started ") {
+                let rest = &line[i + 8..];
+                let mut it = rest.split(" (pid ");
+                if let (Some(stage), Some(pid)) = (it.next(), it.next()) {
+                    if let Ok(pid) = pid.trim_end_matches(')').parse() {
+                        let _ = tx.send((stage.to_string(), pid));
+                    }
+                }
+            }
+        }
+    });
+    let result = (|| -> anyhow::Result<serde_json::Value> {
+        let shutdown = Shutdown::install()?;
+        let ports = Ports::new("armpose-bench", ns)?;
+        let pose = ports.input::<Pose>(topics::POSE, |p| p.meta.seq_key())?;
+        let mut pids = std::collections::HashMap::new();
+        let mut out = serde_json::Map::new();
+        // Wait for the first poses.
+        wait_pose(&ports, &shutdown, &pose, Duration::from_secs(60), |_| true)?;
+        for (stage, slot) in [
+            ("classify", Stage::Classify),
+            ("vote", Stage::Vote),
+            ("kinematics", Stage::Kinematics),
+        ] {
+            let mut times = Vec::new();
+            for _ in 0..rounds {
+                while let Ok((s, p)) = rx.try_recv() {
+                    pids.insert(s, p);
+                }
+                let pid = *pids.get(stage).context("no pid for the stage")?;
+                std::thread::sleep(Duration::from_secs(2));
+                let t_kill = now_ns();
+                kill(Pid::from_raw(pid as i32), Signal::SIGKILL)?;
+                let got = wait_pose(&ports, &shutdown, &pose, Duration::from_secs(30), |p| {
+                    p.meta.trace.received_ns[slot as usize] > t_kill
+                })?;
+                times.push((got - t_kill) as f64 / 1e6);
+                std::thread::sleep(Duration::from_millis(500));
+                while let Ok((s, p)) = rx.try_recv() {
+                    pids.insert(s, p);
+                }
+            }
+            out.insert(stage.into(), serde_json::json!(times));
+        }
+        Ok(out.into())
+    })();
+    let _ = kill(Pid::from_raw(child.id() as i32), Signal::SIGTERM);
+    let _ = child.wait();
+    result
+}
+
+/// Waits for a pose that `accept`s; returns its arrival time.
+fn wait_pose(
+    ports: &Ports,
+    shutdown: &Shutdown,
+    pose: &armpose_stage::Input<Pose>,
+    timeout: Duration,
+    accept: impl Fn(&Pose) -> bool,
+) -> anyhow::Result<u64> {
+    let start = Instant::now();
+    let mut got = None;
+    ports.run(
+        shutdown,
+        &[pose.listener()],
+        Duration::from_millis(20),
+        |_| {
+            pose.drain(|p| {
+                if got.is_none() && accept(p) {
+                    got = Some(now_ns());
+                }
+            })?;
+            Ok(got.is_none() && start.elapsed() < timeout)
+        },
+    )?;
+    got.context("no pose arrived in time")
+}
+
+fn plots(out: &Path, r30: &serde_json::Value, rlock: &serde_json::Value) -> anyhow::Result<()> {
+    let cdf = |r: &serde_json::Value| -> Vec<(f64, f64)> {
+        r["latency_cdf"]
+            .as_array()
+            .map(|a| {
+                a.iter()
+                    .filter_map(|p| Some((p["ms"].as_f64()?, p["quantile"].as_f64()?)))
+                    .collect()
+            })
+            .unwrap_or_default()
+    };
+    armpose_metrics::plots::line_chart(
+        out.join("pipeline_latency_cdf.png"),
+        "Capture-to-pose latency (CDF)",
+        "latency (ms)",
+        "fraction of frames",
+        &[("30 Hz".into(), cdf(r30)), ("lockstep".into(), cdf(rlock))],
+    )?;
+    let names: Vec<String> = ["capture", "classify", "vote", "kinematics"]
+        .iter()
+        .map(|s| s.to_string())
+        .chain(
+            [
+                "capture->classify",
+                "classify->vote",
+                "vote->kinematics",
+                "kinematics->consumer",
+            ]
+            .iter()
+            .map(|h| format!("hop {h}")),
+        )
+        .collect();
+    let values: Vec<Option<f64>> = names
+        .iter()
+        .map(|n| r30["stages"][n]["p50_ms"].as_f64())
+        .collect();
+    let top = values.iter().flatten().cloned().fold(1.0, f64::max) * 1.1;
+    armpose_metrics::plots::bar_chart(
+        out.join("pipeline_stages.png"),
+        "Per-stage and per-hop p50 at 30 Hz (ms)",
+        "ms",
+        &names,
+        &values,
+        (0.0, top),
+    )?;
+    Ok(())
+}
+
+fn print_summary(r: &serde_json::Value) {
+    for (name, k) in [("30 Hz", "at_30hz"), ("lockstep", "lockstep")] {
+        let x = &r[k];
+        println!(
+            "{name}: {} poses, {:.1} fps, latency p50 {:.1} ms p99 {:.1} ms max {:.1} ms, hops p50 sum {:.3} ms, skipped {}",
+            x["poses"],
+            x["fps"].as_f64().unwrap_or(0.0),
+            x["latency_ms"]["p50"].as_f64().unwrap_or(0.0),
+            x["latency_ms"]["p99"].as_f64().unwrap_or(0.0),
+            x["latency_ms"]["max"].as_f64().unwrap_or(0.0),
+            x["hops_p50_sum_ms"].as_f64().unwrap_or(0.0),
+            x["skipped"]
+        );
+    }
+    println!("kill -9 to next pose (ms): {}", r["kill9_to_next_pose_ms"]);
+}
