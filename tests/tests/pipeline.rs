@@ -556,9 +556,6 @@ fn lockstep_replay_delivers_every_frame_and_the_correction_beats_the_encoders() 
 }
 
 #[test]
-#[ignore = "service bug: `armpose up` starts the stages downstream first but does not wait for them \
-            to subscribe; capture publishes frame 0 before classify has subscribed to depth, so in \
-            lockstep frame 0 is lost (capture waits 5 s and sends frame 1)"]
 fn lockstep_delivers_frame_0_without_a_start_delay() {
     let ns = Namespace::new("lockstep0");
     let dir = tempfile::tempdir().unwrap();

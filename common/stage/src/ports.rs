@@ -246,6 +246,11 @@ struct SeqTracker {
 }
 
 impl SeqTracker {
+    /// True when `seq` is the frame seen last (a source sending a frame again): not processed twice.
+    fn is_repeat(&self, seq: u64) -> bool {
+        self.last.get().is_some_and(|(last, _)| last == seq)
+    }
+
     /// Sees a frame: its sequence number and the upstream stages' skip total it carries.
     fn see(&self, (seq, upstream): (u64, u64)) {
         if let Some((last, last_up)) = self.last.get() {
@@ -299,7 +304,8 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Input<T> {
         &self.listener
     }
 
-    /// The newest sample, dropping older buffered ones (they count as skipped).
+    /// The newest sample, dropping older buffered ones (they count as skipped); `None` also when
+    /// it repeats the frame seen last.
     pub fn newest(&self) -> anyhow::Result<Option<Sample<ipc::Service, T, ()>>> {
         let mut newest: Option<Sample<ipc::Service, T, ()>> = None;
         // Older samples are dropped unprocessed: the gap in sequence numbers counts them.
@@ -307,7 +313,11 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Input<T> {
             newest = Some(s);
         }
         if let Some(s) = &newest {
-            self.tracker.see((self.seq)(s.payload()));
+            let key = (self.seq)(s.payload());
+            if self.tracker.is_repeat(key.0) {
+                return Ok(None);
+            }
+            self.tracker.see(key);
         }
         Ok(newest)
     }
@@ -364,7 +374,11 @@ impl<T: Debug + ZeroCopySend + Copy + 'static, H: Debug + ZeroCopySend + 'static
             }
         }
         if let Some(s) = &newest {
-            self.tracker.see((self.seq)(s.user_header()));
+            let key = (self.seq)(s.user_header());
+            if self.tracker.is_repeat(key.0) {
+                return Ok(None);
+            }
+            self.tracker.see(key);
         }
         Ok(newest)
     }

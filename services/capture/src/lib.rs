@@ -86,6 +86,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
 
     let mut seq = 0u64;
     let mut waiting_for: Option<(u64, Instant)> = None;
+    // Lockstep: the frame last sent (sent again while the stages start) and whether any pose came.
+    let mut last_sent: Option<Produced> = None;
+    let mut pipeline_up = false;
     let mut late = 0u64;
     let lockstep_timeout = Duration::from_secs_f64(args.lockstep_timeout.max(0.01));
     let tick = if args.lockstep {
@@ -97,7 +100,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let status_every = Duration::from_secs_f64(args.stage.status_every.max(0.1));
     let mut ended = false;
 
-    let publish = |p: Produced, seq: u64| -> anyhow::Result<()> {
+    let publish = |p: &Produced, seq: u64| -> anyhow::Result<()> {
         let captured = now_ns();
         let mut meta = FrameMeta::new(seq, captured, hash);
         meta.trace.received_ns[Stage::Capture as usize] = captured;
@@ -150,9 +153,22 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                     arrived = true;
                 }
             })?;
+            if arrived {
+                pipeline_up = true;
+            }
             match waiting_for {
                 None => true,
                 Some(_) if arrived => true,
+                // Until the first pose, the stages may still be starting and subscribing: the
+                // frame is sent again (same sequence number) every second, so none is lost.
+                Some((s, t)) if !pipeline_up && t.elapsed() >= Duration::from_secs(1) => {
+                    if let Some(p) = &last_sent {
+                        tracing::info!("lockstep: no pose for frame {s} yet; sending it again");
+                        publish(p, s)?;
+                    }
+                    waiting_for = Some((s, Instant::now()));
+                    false
+                }
                 Some((s, t)) if t.elapsed() >= lockstep_timeout => {
                     tracing::warn!("lockstep: no pose for frame {s} within {lockstep_timeout:?}; sending the next");
                     true
@@ -165,9 +181,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         if send_now {
             match next_frame(&rx, args.lockstep)? {
                 Some(p) => {
-                    publish(p, seq)?;
+                    publish(&p, seq)?;
                     if args.lockstep {
                         waiting_for = Some((seq, Instant::now()));
+                        last_sent = Some(p);
                     }
                     seq += 1;
                 }

@@ -1,0 +1,1367 @@
+//! Transport comparison: one hop of a depth frame between two processes, through iceoryx2 shared
+//! memory against the copying baseline a user would otherwise write (a Unix domain stream socket
+//! carrying length-prefixed, bincode-serialized frames), for payloads from 4 KB to 2.4 MB
+//! (614400 B is one 640 x 480 u16 depth frame; 2.4 MB is four of them).
+//!
+//! The binary spawns itself (`--role receiver`) as the receiving process, once per payload size
+//! and receiver mode, so that sender and receiver are two real processes.
+//!
+//! What one hop measures (CLOCK_MONOTONIC, which is system-wide on Linux, read in both processes):
+//! - iceoryx2: from just before `send()` (the sender has loaned the sample and written the whole
+//!   frame into it: a real source writes its frame there, so that write is the sender's cost,
+//!   not the hop's) until the receiver holds the sample and has read one u16 in every 4 KB page
+//!   of it (so that the receiver could read the whole frame and any page fault is paid; after
+//!   the warm-up the sample pool's pages are mapped and none is left). Then the sender calls
+//!   `notify()` on the event service of the same name to wake a sleeping receiver.
+//! - Unix socket: from just before serialization (the frame sits in the sender's `Vec<u16>`)
+//!   until the receiver has read the length prefix and all the bytes and decoded them into its
+//!   own `Frame { seq, t_ns, data: Vec<u16> }` (bincode 2, `config::standard()`).
+//!
+//! Receiver modes: `poll` spins on `subscriber.receive()` / on a nonblocking socket (the cost of
+//! moving the data); the sleeping modes pay the wake-up: `listener` (`Listener::blocking_wait`),
+//! `waitset` (a `WaitSet` with the listener attached), `spin+block` (sleeps in `ppoll` on the
+//! listener's file descriptor until shortly before the frame expected from the last two send
+//! times, so that an early frame still wakes it, spins on `receive()` through the expected
+//! arrival, then blocks on the listener), and for the socket a blocking read. The sender is paced (not back-to-back) so that sleeping receivers really sleep
+//! between messages. Finally each sleeping strategy's CPU use (getrusage RUSAGE_SELF in the
+//! receiver, user + system) is measured idle (no messages) and while receiving at 30 Hz.
+//!
+//! Usage: `cargo run --release -p armpose-benches --bin transport [-- --quick]`; writes
+//! `benches/results/transport.json`, `transport_p50.png` and `transport_p99.png` (not with
+//! `--quick` unless `--out-dir` is given).
+
+use std::hint::black_box;
+use std::io::{BufRead, BufReader, ErrorKind, Read, Write};
+use std::os::fd::BorrowedFd;
+use std::os::unix::net::{UnixListener, UnixStream};
+use std::path::PathBuf;
+use std::process::{Child, Command, Stdio};
+use std::sync::mpsc::{Receiver, RecvTimeoutError, channel};
+use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
+
+use anyhow::{Context, anyhow, bail};
+use clap::Parser;
+use iceoryx2::port::listener::Listener;
+use iceoryx2::port::notifier::Notifier;
+use iceoryx2::port::publisher::Publisher;
+use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::prelude::*;
+use nix::poll::{PollFd, PollFlags, ppoll};
+use nix::sys::resource::{UsageWho, getrusage};
+use nix::sys::time::TimeSpec;
+use nix::time::{ClockId, clock_gettime};
+use serde::{Deserialize, Serialize};
+use serde_json::json;
+
+/// Payload sizes in bytes (all even: they are sent as u16 slices), with their labels.
+const SIZES: [(usize, &str); 7] = [
+    (4096, "4 KB"),
+    (16384, "16 KB"),
+    (65536, "64 KB"),
+    (262144, "256 KB"),
+    (614400, "614 KB"),
+    (1048576, "1 MB"),
+    (2457600, "2.4 MB"),
+];
+
+/// One 640 x 480 u16 depth frame.
+const FRAME_BYTES: usize = 640 * 480 * 2;
+
+/// u16 elements per 4 KB page.
+const PAGE_ELEMENTS: usize = 4096 / 2;
+
+/// Subscriber buffer (the newest samples are kept: safe overflow).
+const BUFFER: usize = 2;
+
+/// Receivers that pass this CPU share of a core while idle count as not burning a core.
+const IDLE_CPU_LIMIT_PCT: f64 = 2.0;
+
+#[derive(Parser, Debug)]
+#[command(about = "One hop of a depth frame: iceoryx2 against a Unix socket with bincode")]
+struct Args {
+    /// Short smoke run: few messages, short idle tests, no files written unless --out-dir.
+    #[arg(long)]
+    quick: bool,
+    /// Where to write transport.json and the plots [default: benches/results].
+    #[arg(long)]
+    out_dir: Option<PathBuf>,
+    /// Messages measured per size and mode, after the warm-up [default: 2000, 200 with --quick;
+    /// half of it for 2.4 MB].
+    #[arg(long)]
+    count: Option<u64>,
+    /// Only these payload sizes in bytes (comma separated, even numbers).
+    #[arg(long, value_delimiter = ',')]
+    sizes: Option<Vec<usize>>,
+    /// spin+block: how long before the expected frame the receiver stops sleeping and spins.
+    #[arg(long, default_value_t = 150)]
+    spin_lead_us: u64,
+    /// spin+block: how long after the expected frame it keeps spinning before it blocks.
+    #[arg(long, default_value_t = 50)]
+    spin_after_us: u64,
+    /// Skip the idle-CPU measurement.
+    #[arg(long)]
+    skip_idle: bool,
+    /// Internal: `receiver` runs this process as the receiving side.
+    #[arg(long, hide = true)]
+    role: Option<String>,
+    /// Internal: the receiver's job, as JSON.
+    #[arg(long, hide = true)]
+    spec: Option<String>,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+enum Transport {
+    Iox,
+    Uds,
+}
+
+impl Transport {
+    fn label(self) -> &'static str {
+        match self {
+            Transport::Iox => "iceoryx2",
+            Transport::Uds => "UDS+bincode",
+        }
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+enum Mode {
+    /// Busy loop on receive() / a nonblocking read.
+    Poll,
+    /// Listener::blocking_wait.
+    Listener,
+    /// WaitSet with the listener attached.
+    WaitSet,
+    /// Timed sleep until shortly before the expected frame, spin, then block.
+    Hybrid,
+    /// Blocking read on the socket.
+    Blocking,
+}
+
+impl Mode {
+    fn label(self) -> &'static str {
+        match self {
+            Mode::Poll => "poll",
+            Mode::Listener => "listener",
+            Mode::WaitSet => "waitset",
+            Mode::Hybrid => "spin+block",
+            Mode::Blocking => "blocking read",
+        }
+    }
+
+    fn sleeps(self) -> bool {
+        self != Mode::Poll
+    }
+}
+
+/// The (transport, receiver mode) pairs measured per size, in this order.
+const CASES: [(Transport, Mode); 6] = [
+    (Transport::Iox, Mode::Poll),
+    (Transport::Uds, Mode::Poll),
+    (Transport::Iox, Mode::Listener),
+    (Transport::Iox, Mode::WaitSet),
+    (Transport::Iox, Mode::Hybrid),
+    (Transport::Uds, Mode::Blocking),
+];
+
+/// The (transport, receiver mode) pairs of the idle-CPU measurement.
+const IDLE_CASES: [(Transport, Mode); 5] = [
+    (Transport::Iox, Mode::Listener),
+    (Transport::Iox, Mode::WaitSet),
+    (Transport::Iox, Mode::Hybrid),
+    (Transport::Uds, Mode::Blocking),
+    (Transport::Iox, Mode::Poll),
+];
+
+/// User header of the iceoryx2 samples.
+#[derive(Debug, Clone, Copy, Default, ZeroCopySend)]
+#[type_name("armpose::bench::HopHeader")]
+#[repr(C)]
+struct HopHeader {
+    seq: u64,
+    /// CLOCK_MONOTONIC at send, ns.
+    t_send_ns: u64,
+}
+
+/// The frame as a user would send it over a socket.
+#[derive(Debug, Serialize, Deserialize)]
+struct Frame {
+    seq: u64,
+    t_ns: u64,
+    data: Vec<u16>,
+}
+
+/// What the receiving process is to do.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+struct ReceiverSpec {
+    transport: Transport,
+    mode: Mode,
+    elements: usize,
+    /// Messages the sender sends (sequence numbers 0..total); the receiver ends at the last.
+    total: u64,
+    service: String,
+    socket: String,
+    spin_lead_ns: u64,
+    spin_after_ns: u64,
+    /// Idle test: message 0 ends the idle period, the rest are the active period.
+    idle_test: bool,
+}
+
+/// What the receiving process reports.
+#[derive(Debug, Default, Serialize, Deserialize)]
+struct ReceiverReport {
+    /// (sequence number, hop latency in ns) of every message received.
+    samples: Vec<(u64, u64)>,
+    /// Sequence numbers skipped (dropped by the safe overflow).
+    lost: u64,
+    /// spin+block: messages found while spinning (the rest needed a wake-up).
+    spin_hits: u64,
+    /// Keeps the reads of the payload from being optimised away.
+    checksum: u64,
+    /// Idle test: wall and CPU time of the idle period and of the active period, ns.
+    idle_wall_ns: u64,
+    idle_cpu_ns: u64,
+    active_wall_ns: u64,
+    active_cpu_ns: u64,
+}
+
+fn main() -> anyhow::Result<()> {
+    let args = Args::parse();
+    match args.role.as_deref() {
+        Some("receiver") => {
+            let spec: ReceiverSpec = serde_json::from_str(
+                args.spec
+                    .as_deref()
+                    .ok_or_else(|| anyhow!("--role receiver needs --spec"))?,
+            )
+            .context("parsing --spec")?;
+            receiver_main(&spec)
+        }
+        Some(other) => bail!("unknown role {other:?}"),
+        None => sender_main(&args),
+    }
+}
+
+/// CLOCK_MONOTONIC in ns (system-wide on Linux, so comparable between processes).
+fn now_ns() -> u64 {
+    let t = clock_gettime(ClockId::CLOCK_MONOTONIC).expect("CLOCK_MONOTONIC");
+    t.tv_sec() as u64 * 1_000_000_000 + t.tv_nsec() as u64
+}
+
+/// User + system CPU time of this process, ns.
+fn cpu_ns() -> u64 {
+    let u = getrusage(UsageWho::RUSAGE_SELF).expect("getrusage");
+    let ns =
+        |t: nix::sys::time::TimeVal| t.tv_sec() as u64 * 1_000_000_000 + t.tv_usec() as u64 * 1000;
+    ns(u.user_time()) + ns(u.system_time())
+}
+
+/// A depth-like value (500 ... 3570 mm) for element `i` of message `seq`.
+#[inline(always)]
+fn depth(i: usize, seq: u64) -> u16 {
+    (500 + (i & 2047) + (seq as usize & 1023)) as u16
+}
+
+/// Reads one u16 in every 4 KB page, and the last one.
+#[inline(never)]
+fn touch_pages(data: &[u16]) -> u64 {
+    let mut acc = 0u64;
+    let mut i = 0;
+    while i < data.len() {
+        acc = acc.wrapping_add(u64::from(data[i]));
+        i += PAGE_ELEMENTS;
+    }
+    if let Some(&last) = data.last() {
+        acc = acc.wrapping_add(u64::from(last));
+    }
+    black_box(acc)
+}
+
+trait IoxResult<T> {
+    fn iox(self, what: &str) -> anyhow::Result<T>;
+}
+
+impl<T, E: std::fmt::Debug> IoxResult<T> for Result<T, E> {
+    fn iox(self, what: &str) -> anyhow::Result<T> {
+        self.map_err(|e| anyhow!("{what}: {e:?}"))
+    }
+}
+
+type PubSub =
+    iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, [u16], HopHeader>;
+type Event = iceoryx2::service::port_factory::event::PortFactory<ipc::Service>;
+
+fn new_node() -> anyhow::Result<Node<ipc::Service>> {
+    set_log_level_from_env_or(LogLevel::Error);
+    NodeBuilder::new()
+        .signal_handling_mode(SignalHandlingMode::Disabled)
+        .create::<ipc::Service>()
+        .iox("creating the iceoryx2 node")
+}
+
+/// Opens (or creates) the frame service and the event service of the same name.
+fn open_services(node: &Node<ipc::Service>, name: &str) -> anyhow::Result<(PubSub, Event)> {
+    let service_name = ServiceName::new(name).iox("service name")?;
+    let pubsub = node
+        .service_builder(&service_name)
+        .publish_subscribe::<[u16]>()
+        .user_header::<HopHeader>()
+        .enable_safe_overflow(true)
+        .max_publishers(1)
+        .max_subscribers(1)
+        .subscriber_max_buffer_size(BUFFER)
+        .history_size(0)
+        .subscriber_max_borrowed_samples(2)
+        .open_or_create()
+        .iox("opening the frame service")?;
+    let event = node
+        .service_builder(&service_name)
+        .event()
+        .max_notifiers(2)
+        .max_listeners(2)
+        .open_or_create()
+        .iox("opening the event service")?;
+    Ok((pubsub, event))
+}
+
+// ------------------------------------------------------------------------------------------------
+// Receiver process
+
+/// Records the hops as they arrive.
+struct Recorder {
+    total: u64,
+    idle_test: bool,
+    report: ReceiverReport,
+    last: Option<(u64, u64)>,
+    interval_ns: Option<u64>,
+    t_ready: u64,
+    cpu_ready: u64,
+    t_first: u64,
+    cpu_first: u64,
+}
+
+impl Recorder {
+    fn new(spec: &ReceiverSpec) -> Recorder {
+        Recorder {
+            total: spec.total,
+            idle_test: spec.idle_test,
+            report: ReceiverReport {
+                samples: Vec::with_capacity(spec.total as usize + 16),
+                ..ReceiverReport::default()
+            },
+            last: None,
+            interval_ns: None,
+            t_ready: 0,
+            cpu_ready: 0,
+            t_first: 0,
+            cpu_first: 0,
+        }
+    }
+
+    /// Tells the sender that this receiver is set up.
+    fn ready(&mut self) {
+        println!("ready");
+        let _ = std::io::stdout().flush();
+        self.t_ready = now_ns();
+        self.cpu_ready = cpu_ns();
+    }
+
+    /// Records one message received at `t_recv`; true when it was the last.
+    fn record(&mut self, seq: u64, t_send: u64, t_recv: u64, checksum: u64) -> bool {
+        self.report
+            .samples
+            .push((seq, t_recv.saturating_sub(t_send)));
+        self.report.checksum = self.report.checksum.wrapping_add(checksum);
+        if let Some((last_seq, last_t)) = self.last {
+            if seq > last_seq + 1 {
+                self.report.lost += seq - last_seq - 1;
+            }
+            self.interval_ns = (seq == last_seq + 1 && t_send > last_t).then(|| t_send - last_t);
+        }
+        self.last = Some((seq, t_send));
+        if self.idle_test && seq == 0 {
+            self.t_first = now_ns();
+            self.cpu_first = cpu_ns();
+            self.report.idle_wall_ns = self.t_first - self.t_ready;
+            self.report.idle_cpu_ns = self.cpu_first - self.cpu_ready;
+        }
+        let done = seq + 1 >= self.total;
+        if done && self.idle_test {
+            self.report.active_wall_ns = now_ns() - self.t_first;
+            self.report.active_cpu_ns = cpu_ns() - self.cpu_first;
+        }
+        done
+    }
+
+    /// When the next message is expected to be sent: the last send time plus the last interval.
+    fn predicted_ns(&self) -> Option<u64> {
+        match (self.last, self.interval_ns) {
+            (Some((_, t)), Some(iv)) if iv < 1_000_000_000 => Some(t + iv),
+            _ => None,
+        }
+    }
+}
+
+fn receiver_main(spec: &ReceiverSpec) -> anyhow::Result<()> {
+    if spec.mode == Mode::Hybrid {
+        // Timed sleeps end when asked, not up to 50 us later (the default timer slack).
+        let _ = nix::sys::prctl::set_timerslack(1_000);
+    }
+    let mut rec = Recorder::new(spec);
+    match spec.transport {
+        Transport::Iox => iox_receiver(spec, &mut rec)?,
+        Transport::Uds => uds_receiver(spec, &mut rec)?,
+    }
+    println!("{}", serde_json::to_string(&rec.report)?);
+    Ok(())
+}
+
+/// Takes every available sample; returns how many and whether the last message was among them.
+fn drain(
+    sub: &Subscriber<ipc::Service, [u16], HopHeader>,
+    elements: usize,
+    rec: &mut Recorder,
+) -> anyhow::Result<(u64, bool)> {
+    let mut n = 0;
+    let mut done = false;
+    while let Some(sample) = sub.receive().iox("receiving")? {
+        let sum = touch_pages(sample.payload());
+        let t_recv = now_ns();
+        if sample.payload().len() != elements {
+            bail!(
+                "received {} elements, expected {elements}",
+                sample.payload().len()
+            );
+        }
+        let h = *sample.user_header();
+        done |= rec.record(h.seq, h.t_send_ns, t_recv, sum);
+        n += 1;
+    }
+    Ok((n, done))
+}
+
+fn iox_receiver(spec: &ReceiverSpec, rec: &mut Recorder) -> anyhow::Result<()> {
+    let node = new_node()?;
+    let (pubsub, event) = open_services(&node, &spec.service)?;
+    let sub = pubsub
+        .subscriber_builder()
+        .buffer_size(BUFFER)
+        .create()
+        .iox("creating the subscriber")?;
+    let listener: Option<Listener<ipc::Service>> = if spec.mode.sleeps() {
+        Some(
+            event
+                .listener_builder()
+                .create()
+                .iox("creating the listener")?,
+        )
+    } else {
+        None
+    };
+    let n = spec.elements;
+    match (spec.mode, listener.as_ref()) {
+        (Mode::Poll, _) => {
+            rec.ready();
+            loop {
+                let (got, done) = drain(&sub, n, rec)?;
+                if done {
+                    break;
+                }
+                if got == 0 {
+                    std::hint::spin_loop();
+                }
+            }
+        }
+        (Mode::Listener, Some(listener)) => {
+            rec.ready();
+            loop {
+                if drain(&sub, n, rec)?.1 {
+                    break;
+                }
+                listener
+                    .blocking_wait(|_| {})
+                    .iox("waiting on the listener")?;
+            }
+        }
+        (Mode::WaitSet, Some(listener)) => {
+            let waitset = WaitSetBuilder::new()
+                .signal_handling_mode(SignalHandlingMode::Disabled)
+                .create::<ipc::Service>()
+                .iox("creating the waitset")?;
+            let guard = waitset
+                .attach_notification(listener)
+                .iox("attaching the listener")?;
+            rec.ready();
+            let mut done = false;
+            let mut error = None;
+            while !done {
+                waitset
+                    .wait_and_process_once(|id| {
+                        if id.has_event_from(&guard) {
+                            let _ = listener.try_wait(|_| {});
+                            match drain(&sub, n, rec) {
+                                Ok((_, d)) => done |= d,
+                                Err(e) => {
+                                    error = Some(e);
+                                    return CallbackProgression::Stop;
+                                }
+                            }
+                        }
+                        CallbackProgression::Continue
+                    })
+                    .iox("waiting on the waitset")?;
+                if let Some(e) = error.take() {
+                    return Err(e);
+                }
+            }
+        }
+        (Mode::Hybrid, Some(listener)) => {
+            rec.ready();
+            hybrid_loop(spec, &sub, listener, rec)?;
+        }
+        (mode, _) => bail!("mode {mode:?} is not an iceoryx2 receiver mode"),
+    }
+    Ok(())
+}
+
+/// Sleeps on the listener until `spin_lead` before the expected frame, spins on `receive()`
+/// until `spin_after` past it, then blocks on the listener.
+fn hybrid_loop(
+    spec: &ReceiverSpec,
+    sub: &Subscriber<ipc::Service, [u16], HopHeader>,
+    listener: &Listener<ipc::Service>,
+    rec: &mut Recorder,
+) -> anyhow::Result<()> {
+    let n = spec.elements;
+    'frames: loop {
+        if drain(sub, n, rec)?.1 {
+            return Ok(());
+        }
+        if let Some(expected) = rec.predicted_ns() {
+            // Sleep until shortly before the frame; a frame that comes early wakes us.
+            let wake = expected.saturating_sub(spec.spin_lead_ns);
+            loop {
+                let now = now_ns();
+                if now >= wake {
+                    break;
+                }
+                if sleep_on(listener, wake - now)? {
+                    let _ = listener.try_wait(|_| {});
+                }
+                let (got, done) = drain(sub, n, rec)?;
+                if done {
+                    return Ok(());
+                }
+                if got > 0 {
+                    continue 'frames;
+                }
+            }
+            // Spin through the expected arrival.
+            let end = expected + spec.spin_after_ns;
+            while now_ns() < end {
+                let (got, done) = drain(sub, n, rec)?;
+                rec.report.spin_hits += got;
+                if done {
+                    return Ok(());
+                }
+                if got > 0 {
+                    // The notification of what we just took would wake the next sleep at once.
+                    let _ = listener.try_wait(|_| {});
+                    continue 'frames;
+                }
+                std::hint::spin_loop();
+            }
+        }
+        listener
+            .blocking_wait(|_| {})
+            .iox("waiting on the listener")?;
+    }
+}
+
+/// Waits up to `timeout_ns` for the listener's socket to become readable (a notification);
+/// true if it did. `Listener::timed_wait` (a socket timeout) and the WaitSet's timed wait
+/// (`epoll_wait`) both round the timeout up to whole milliseconds (or jiffies): too coarse to
+/// wake shortly before a frame, hence `ppoll` on the listener's file descriptor.
+fn sleep_on(listener: &Listener<ipc::Service>, timeout_ns: u64) -> anyhow::Result<bool> {
+    // SAFETY: the listener, and so its file descriptor, outlives this call.
+    let fd = unsafe { BorrowedFd::borrow_raw(listener.file_descriptor().native_handle()) };
+    let mut fds = [PollFd::new(fd, PollFlags::POLLIN)];
+    let timeout = TimeSpec::from_duration(Duration::from_nanos(timeout_ns));
+    match ppoll(&mut fds, Some(timeout), None) {
+        Ok(k) => Ok(k > 0),
+        Err(nix::errno::Errno::EINTR) => Ok(false),
+        Err(e) => Err(anyhow!("ppoll on the listener: {e}")),
+    }
+}
+
+/// Reads exactly `buf.len()` bytes, spinning on WouldBlock if the socket is nonblocking.
+fn read_full(stream: &mut UnixStream, buf: &mut [u8]) -> anyhow::Result<()> {
+    let mut off = 0;
+    while off < buf.len() {
+        match stream.read(&mut buf[off..]) {
+            Ok(0) => bail!("the sender closed the socket"),
+            Ok(k) => off += k,
+            Err(e) if e.kind() == ErrorKind::WouldBlock => std::hint::spin_loop(),
+            Err(e) if e.kind() == ErrorKind::Interrupted => {}
+            Err(e) => return Err(e).context("reading the socket"),
+        }
+    }
+    Ok(())
+}
+
+fn uds_receiver(spec: &ReceiverSpec, rec: &mut Recorder) -> anyhow::Result<()> {
+    let mut stream = UnixStream::connect(&spec.socket)
+        .with_context(|| format!("connecting to {}", spec.socket))?;
+    match spec.mode {
+        Mode::Poll => stream.set_nonblocking(true)?,
+        Mode::Blocking => {}
+        mode => bail!("mode {mode:?} is not a socket receiver mode"),
+    }
+    rec.ready();
+    let mut len = [0u8; 4];
+    let mut buf = Vec::new();
+    loop {
+        read_full(&mut stream, &mut len)?;
+        buf.resize(u32::from_le_bytes(len) as usize, 0);
+        read_full(&mut stream, &mut buf)?;
+        let (frame, _): (Frame, usize) =
+            bincode::serde::decode_from_slice(&buf, bincode::config::standard())
+                .context("decoding a frame")?;
+        let t_recv = now_ns();
+        if frame.data.len() != spec.elements {
+            bail!(
+                "received {} elements, expected {}",
+                frame.data.len(),
+                spec.elements
+            );
+        }
+        let sum = u64::from(frame.data[0]) + u64::from(frame.data[frame.data.len() - 1]);
+        if rec.record(frame.seq, frame.t_ns, t_recv, sum) {
+            return Ok(());
+        }
+    }
+}
+
+// ------------------------------------------------------------------------------------------------
+// Sender process
+
+/// One measurement: a payload size, a transport, a receiver mode and a sending plan.
+#[derive(Debug, Clone)]
+struct Job {
+    bytes: usize,
+    transport: Transport,
+    mode: Mode,
+    warmup: u64,
+    count: u64,
+    period_ns: u64,
+    /// Idle test: this long without messages before message 0.
+    idle_ns: Option<u64>,
+}
+
+/// Waits until `t` (CLOCK_MONOTONIC ns): sleeps, then spins the last 200 us so that the frames
+/// leave on time.
+fn wait_until(t: u64) {
+    loop {
+        let now = now_ns();
+        if now >= t {
+            return;
+        }
+        let left = t - now;
+        if left > 300_000 {
+            std::thread::sleep(Duration::from_nanos(left - 200_000));
+        } else {
+            std::hint::spin_loop();
+        }
+    }
+}
+
+/// Sends on a fixed schedule; a late frame leaves at once and the schedule moves with it.
+struct Pacer {
+    next: u64,
+    period: u64,
+}
+
+impl Pacer {
+    fn new(period: u64) -> Pacer {
+        Pacer {
+            next: now_ns() + period,
+            period,
+        }
+    }
+
+    fn wait(&mut self) {
+        let tick = self.next.max(now_ns());
+        wait_until(tick);
+        self.next = tick + self.period;
+    }
+}
+
+/// The sending side of one job.
+enum Sender {
+    Iox {
+        publisher: Publisher<ipc::Service, [u16], HopHeader>,
+        notifier: Notifier<ipc::Service>,
+        pubsub: PubSub,
+    },
+    Uds {
+        listener: UnixListener,
+        path: PathBuf,
+        stream: Option<UnixStream>,
+        frame: Frame,
+    },
+}
+
+impl Sender {
+    fn send(&mut self, seq: u64, elements: usize) -> anyhow::Result<()> {
+        match self {
+            Sender::Iox {
+                publisher,
+                notifier,
+                ..
+            } => {
+                let sample = publisher.loan_slice_uninit(elements).iox("loaning")?;
+                // The source writes its frame into shared memory: the sender's cost.
+                let mut sample = sample.write_from_fn(|i| depth(i, seq));
+                let t = now_ns();
+                *sample.user_header_mut() = HopHeader { seq, t_send_ns: t };
+                sample.send().iox("sending")?;
+                notifier.notify().iox("notifying")?;
+            }
+            Sender::Uds { stream, frame, .. } => {
+                let stream = stream.as_mut().ok_or_else(|| anyhow!("not connected"))?;
+                // The source writes its frame into its own buffer: the sender's cost.
+                frame
+                    .data
+                    .iter_mut()
+                    .enumerate()
+                    .for_each(|(i, v)| *v = depth(i, seq));
+                frame.seq = seq;
+                frame.t_ns = now_ns();
+                let bytes = bincode::serde::encode_to_vec(&*frame, bincode::config::standard())
+                    .context("encoding a frame")?;
+                stream.write_all(&(bytes.len() as u32).to_le_bytes())?;
+                stream.write_all(&bytes)?;
+            }
+        }
+        Ok(())
+    }
+}
+
+impl Drop for Sender {
+    fn drop(&mut self) {
+        if let Sender::Uds { path, .. } = self {
+            let _ = std::fs::remove_file(path);
+        }
+    }
+}
+
+/// Removes what dead processes (e.g. a killed earlier run) left in shared memory.
+fn cleanup_dead_nodes() {
+    let _ = Node::<ipc::Service>::list(Config::global_config(), |state| {
+        if let NodeState::<ipc::Service>::Dead(view) = state {
+            let _ = view.try_remove_stale_resources();
+        }
+        CallbackProgression::Continue
+    });
+}
+
+/// The child's stdout, line by line, read by a thread.
+fn line_reader(child: &mut Child) -> anyhow::Result<Receiver<std::io::Result<String>>> {
+    let stdout = child
+        .stdout
+        .take()
+        .ok_or_else(|| anyhow!("no stdout pipe"))?;
+    let (tx, rx) = channel();
+    std::thread::spawn(move || {
+        for line in BufReader::new(stdout).lines() {
+            if tx.send(line).is_err() {
+                break;
+            }
+        }
+    });
+    Ok(rx)
+}
+
+fn next_line(rx: &Receiver<std::io::Result<String>>, timeout: Duration) -> anyhow::Result<String> {
+    match rx.recv_timeout(timeout) {
+        Ok(line) => Ok(line?),
+        Err(RecvTimeoutError::Timeout) => bail!("the receiver did not answer in {timeout:?}"),
+        Err(RecvTimeoutError::Disconnected) => bail!("the receiver exited"),
+    }
+}
+
+struct Runner {
+    node: Node<ipc::Service>,
+    jobs_run: u64,
+    spin_lead_ns: u64,
+    spin_after_ns: u64,
+}
+
+impl Runner {
+    /// Runs one job: sets up the sending side, spawns the receiver, sends, collects its report.
+    fn run(&mut self, job: &Job) -> anyhow::Result<ReceiverReport> {
+        let pid = std::process::id();
+        self.jobs_run += 1;
+        let k = self.jobs_run;
+        let elements = job.bytes / 2;
+        let total = if job.idle_ns.is_some() {
+            1 + job.count
+        } else {
+            job.warmup + job.count
+        };
+        let service = format!("armpose-bench/transport/{pid}/{k}");
+        let socket = std::env::temp_dir().join(format!("armpose-transport-{pid}-{k}.sock"));
+        let mut sender = match job.transport {
+            Transport::Iox => {
+                let (pubsub, event) = open_services(&self.node, &service)?;
+                let publisher = pubsub
+                    .publisher_builder()
+                    .initial_max_slice_len(elements)
+                    .max_loaned_samples(2)
+                    .create()
+                    .iox("creating the publisher")?;
+                let notifier = event
+                    .notifier_builder()
+                    .create()
+                    .iox("creating the notifier")?;
+                Sender::Iox {
+                    publisher,
+                    notifier,
+                    pubsub,
+                }
+            }
+            Transport::Uds => {
+                let _ = std::fs::remove_file(&socket);
+                let listener = UnixListener::bind(&socket)
+                    .with_context(|| format!("binding {}", socket.display()))?;
+                Sender::Uds {
+                    listener,
+                    path: socket.clone(),
+                    stream: None,
+                    frame: Frame {
+                        seq: 0,
+                        t_ns: 0,
+                        data: vec![0; elements],
+                    },
+                }
+            }
+        };
+        let spec = ReceiverSpec {
+            transport: job.transport,
+            mode: job.mode,
+            elements,
+            total,
+            service,
+            socket: socket.to_string_lossy().into_owned(),
+            spin_lead_ns: self.spin_lead_ns,
+            spin_after_ns: self.spin_after_ns,
+            idle_test: job.idle_ns.is_some(),
+        };
+        let mut child = Command::new(std::env::current_exe()?)
+            .args([
+                "--role",
+                "receiver",
+                "--spec",
+                &serde_json::to_string(&spec)?,
+            ])
+            .stdin(Stdio::null())
+            .stdout(Stdio::piped())
+            .stderr(Stdio::inherit())
+            .spawn()
+            .context("spawning the receiver")?;
+        let result = self.drive(job, &spec, &mut sender, &mut child);
+        if result.is_err() {
+            let _ = child.kill();
+        }
+        let _ = child.wait();
+        result
+    }
+
+    fn drive(
+        &mut self,
+        job: &Job,
+        spec: &ReceiverSpec,
+        sender: &mut Sender,
+        child: &mut Child,
+    ) -> anyhow::Result<ReceiverReport> {
+        let lines = line_reader(child)?;
+        let ready = next_line(&lines, Duration::from_secs(20))?;
+        if ready != "ready" {
+            bail!("the receiver said {ready:?} instead of ready");
+        }
+        match sender {
+            Sender::Iox { pubsub, .. } => {
+                let t0 = Instant::now();
+                while pubsub.dynamic_config().number_of_subscribers() == 0 {
+                    if t0.elapsed() > Duration::from_secs(5) {
+                        bail!("the receiver's subscriber did not show up");
+                    }
+                    std::thread::sleep(Duration::from_millis(1));
+                }
+            }
+            Sender::Uds {
+                listener, stream, ..
+            } => {
+                let (s, _) = listener.accept().context("accepting the receiver")?;
+                *stream = Some(s);
+            }
+        }
+        // Let the receiver get to its wait.
+        std::thread::sleep(Duration::from_millis(20));
+        let elements = spec.elements;
+        if let Some(idle) = job.idle_ns {
+            std::thread::sleep(Duration::from_nanos(idle));
+            sender.send(0, elements)?;
+        }
+        let first = u64::from(job.idle_ns.is_some());
+        let mut pacer = Pacer::new(job.period_ns);
+        for seq in first..spec.total {
+            pacer.wait();
+            sender.send(seq, elements)?;
+        }
+        // The report; should the last sample have gone missing, send more (never measured).
+        let mut extra = spec.total;
+        loop {
+            match lines.recv_timeout(Duration::from_secs(2)) {
+                Ok(line) => {
+                    let line = line?;
+                    return serde_json::from_str(&line)
+                        .with_context(|| format!("parsing the receiver's report {line:?}"));
+                }
+                Err(RecvTimeoutError::Timeout) if extra < spec.total + 5 => {
+                    sender.send(extra, elements)?;
+                    extra += 1;
+                }
+                Err(RecvTimeoutError::Timeout) => bail!("the receiver never finished"),
+                Err(RecvTimeoutError::Disconnected) => {
+                    bail!("the receiver exited without a report")
+                }
+            }
+        }
+    }
+}
+
+/// Latency statistics of one job, in microseconds.
+#[derive(Debug, Clone, Serialize)]
+struct Row {
+    bytes: usize,
+    size: &'static str,
+    transport: &'static str,
+    mode: &'static str,
+    p50_us: f64,
+    p99_us: f64,
+    max_us: f64,
+    mean_us: f64,
+    n: usize,
+    lost: u64,
+    period_us: f64,
+    /// spin+block only: share of messages caught by the spin, %.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    spin_hit_pct: Option<f64>,
+    #[serde(skip)]
+    key: (Transport, Mode),
+}
+
+/// Nearest-rank percentile of sorted values.
+fn percentile(sorted: &[u64], p: f64) -> u64 {
+    if sorted.is_empty() {
+        return 0;
+    }
+    let rank = ((p / 100.0) * sorted.len() as f64).ceil() as usize;
+    sorted[rank.clamp(1, sorted.len()) - 1]
+}
+
+/// Sorted latencies (ns) of the measured messages (sequence numbers from..to).
+fn measured(report: &ReceiverReport, from: u64, to: u64) -> Vec<u64> {
+    let mut v: Vec<u64> = report
+        .samples
+        .iter()
+        .filter(|(seq, _)| *seq >= from && *seq < to)
+        .map(|&(_, lat)| lat)
+        .collect();
+    v.sort_unstable();
+    v
+}
+
+fn us(ns: u64) -> f64 {
+    ns as f64 / 1000.0
+}
+
+fn row(job: &Job, size: &'static str, report: &ReceiverReport) -> Row {
+    let lat = measured(report, job.warmup, job.warmup + job.count);
+    let mean = if lat.is_empty() {
+        0.0
+    } else {
+        lat.iter().sum::<u64>() as f64 / lat.len() as f64 / 1000.0
+    };
+    let spin_hit_pct = (job.mode == Mode::Hybrid)
+        .then(|| 100.0 * report.spin_hits as f64 / report.samples.len().max(1) as f64);
+    Row {
+        bytes: job.bytes,
+        size,
+        transport: job.transport.label(),
+        mode: job.mode.label(),
+        p50_us: us(percentile(&lat, 50.0)),
+        p99_us: us(percentile(&lat, 99.0)),
+        max_us: us(lat.last().copied().unwrap_or(0)),
+        mean_us: mean,
+        n: lat.len(),
+        lost: report.lost,
+        period_us: us(job.period_ns),
+        spin_hit_pct,
+        key: (job.transport, job.mode),
+    }
+}
+
+/// CPU use of a receiver idle and at 30 Hz.
+#[derive(Debug, Clone, Serialize)]
+struct IdleRow {
+    transport: &'static str,
+    mode: &'static str,
+    idle_s: f64,
+    idle_cpu_pct: f64,
+    active_s: f64,
+    active_msgs: u64,
+    active_cpu_pct: f64,
+    /// Hop latency of the 30 Hz messages (614 KB).
+    p50_us_30hz: f64,
+    p99_us_30hz: f64,
+    max_us_30hz: f64,
+    #[serde(skip)]
+    key: (Transport, Mode),
+}
+
+fn read_first_line(path: &str, key: &str) -> Option<String> {
+    let text = std::fs::read_to_string(path).ok()?;
+    text.lines()
+        .find(|l| l.starts_with(key))
+        .and_then(|l| l.split(':').nth(1))
+        .map(|s| s.trim().to_string())
+}
+
+fn loadavg() -> String {
+    std::fs::read_to_string("/proc/loadavg")
+        .map(|s| s.split_whitespace().take(3).collect::<Vec<_>>().join(" "))
+        .unwrap_or_default()
+}
+
+/// Now as an ISO 8601 UTC date and time.
+fn utc_now() -> String {
+    let secs = SystemTime::now()
+        .duration_since(UNIX_EPOCH)
+        .map(|d| d.as_secs())
+        .unwrap_or(0) as i64;
+    let (days, rem) = (secs.div_euclid(86_400), secs.rem_euclid(86_400));
+    // Civil date from days since 1970-01-01 (H. Hinnant's algorithm).
+    let z = days + 719_468;
+    let era = z.div_euclid(146_097);
+    let doe = z - era * 146_097;
+    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
+    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
+    let mp = (5 * doy + 2) / 153;
+    let d = doy - (153 * mp + 2) / 5 + 1;
+    let m = if mp < 10 { mp + 3 } else { mp - 9 };
+    let y = yoe + era * 400 + i64::from(m <= 2);
+    format!(
+        "{y:04}-{m:02}-{d:02}T{:02}:{:02}:{:02}Z",
+        rem / 3600,
+        rem % 3600 / 60,
+        rem % 60
+    )
+}
+
+fn sender_main(args: &Args) -> anyhow::Result<()> {
+    let wall = Instant::now();
+    set_log_level_from_env_or(LogLevel::Error);
+    cleanup_dead_nodes();
+    let nproc = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let cpu_model = read_first_line("/proc/cpuinfo", "model name").unwrap_or_default();
+    let load_start = loadavg();
+    println!("transport benchmark: {cpu_model}, {nproc} cores, load average {load_start}");
+    if let Some(l1) = load_start
+        .split_whitespace()
+        .next()
+        .and_then(|s| s.parse::<f64>().ok())
+        && l1 > 0.5 * nproc as f64
+    {
+        println!("  warning: the machine is busy (1-min load {l1}); latencies will suffer");
+    }
+
+    let quick = args.quick;
+    let count = args.count.unwrap_or(if quick { 200 } else { 2000 });
+    let warmup = if quick { 20 } else { 100 };
+    let sizes: Vec<(usize, &'static str)> = match &args.sizes {
+        None => SIZES.to_vec(),
+        Some(list) => list
+            .iter()
+            .map(|&b| {
+                let label = SIZES
+                    .iter()
+                    .find(|(s, _)| *s == b)
+                    .map_or("custom", |(_, l)| l);
+                (b, label)
+            })
+            .collect(),
+    };
+    if let Some((b, _)) = sizes.iter().find(|(b, _)| *b < 2 || b % 2 != 0) {
+        bail!("payload size {b} is not an even number of bytes");
+    }
+    let mut runner = Runner {
+        node: new_node()?,
+        jobs_run: 0,
+        spin_lead_ns: args.spin_lead_us * 1000,
+        spin_after_ns: args.spin_after_us * 1000,
+    };
+
+    // Pacing: the polling receivers get 1 kHz, the sleeping ones 500 Hz (they sleep ~2 ms
+    // between frames); large socket frames get more room so that none queues behind the last.
+    let period_for = |bytes: usize, transport: Transport, mode: Mode| -> u64 {
+        let base: u64 = if mode.sleeps() { 2_000_000 } else { 1_000_000 };
+        match transport {
+            Transport::Iox => base,
+            // A socket hop of a large frame takes about a millisecond per MB here: leave room
+            // for about three of them between frames.
+            Transport::Uds => base.max(bytes as u64 * 3),
+        }
+    };
+
+    println!(
+        "{:>8} {:>12} {:>14} {:>9} {:>9} {:>9} {:>6} {:>5}",
+        "size", "transport", "receiver", "p50 us", "p99 us", "max us", "n", "lost"
+    );
+    let mut rows = Vec::new();
+    for &(bytes, size) in &sizes {
+        for &(transport, mode) in &CASES {
+            let job = Job {
+                bytes,
+                transport,
+                mode,
+                warmup,
+                count: if bytes > 2_000_000 { count / 2 } else { count },
+                period_ns: period_for(bytes, transport, mode),
+                idle_ns: None,
+            };
+            let report = runner
+                .run(&job)
+                .with_context(|| format!("{size} {transport:?} {mode:?}"))?;
+            let r = row(&job, size, &report);
+            let hits = r
+                .spin_hit_pct
+                .map(|p| format!("  ({p:.0} % caught spinning)"))
+                .unwrap_or_default();
+            println!(
+                "{:>8} {:>12} {:>14} {:>9.1} {:>9.1} {:>9.1} {:>6} {:>5}{hits}",
+                r.size, r.transport, r.mode, r.p50_us, r.p99_us, r.max_us, r.n, r.lost
+            );
+            black_box(report.checksum);
+            rows.push(r);
+        }
+    }
+
+    // Idle CPU of the receivers: no messages for a while, then 30 Hz of 614 KB frames.
+    let mut idle_rows = Vec::new();
+    if !args.skip_idle {
+        let (idle_s, active_s) = if quick { (0.5, 0.5) } else { (3.0, 3.0) };
+        println!(
+            "\nreceiver CPU (getrusage, user+sys, % of one core): idle {idle_s} s, then 30 Hz \
+             for {active_s} s (614 KB frames)"
+        );
+        println!(
+            "{:>12} {:>14} {:>9} {:>10} {:>12} {:>12}",
+            "transport", "receiver", "idle %", "30 Hz %", "30Hz p50 us", "30Hz p99 us"
+        );
+        for &(transport, mode) in &IDLE_CASES {
+            let (idle, active) = if mode == Mode::Poll {
+                (idle_s / 2.0, active_s / 2.0)
+            } else {
+                (idle_s, active_s)
+            };
+            let period_ns = 1_000_000_000 / 30;
+            let active_msgs = ((active * 1e9) / period_ns as f64).round() as u64;
+            let job = Job {
+                bytes: FRAME_BYTES,
+                transport,
+                mode,
+                warmup: 1,
+                count: active_msgs,
+                period_ns,
+                idle_ns: Some((idle * 1e9) as u64),
+            };
+            let report = runner
+                .run(&job)
+                .with_context(|| format!("idle test {transport:?} {mode:?}"))?;
+            let lat = measured(&report, 1, 1 + active_msgs);
+            let pct = |cpu: u64, wall: u64| 100.0 * cpu as f64 / wall.max(1) as f64;
+            let r = IdleRow {
+                transport: transport.label(),
+                mode: mode.label(),
+                idle_s: report.idle_wall_ns as f64 / 1e9,
+                idle_cpu_pct: pct(report.idle_cpu_ns, report.idle_wall_ns),
+                active_s: report.active_wall_ns as f64 / 1e9,
+                active_msgs,
+                active_cpu_pct: pct(report.active_cpu_ns, report.active_wall_ns),
+                p50_us_30hz: us(percentile(&lat, 50.0)),
+                p99_us_30hz: us(percentile(&lat, 99.0)),
+                max_us_30hz: us(lat.last().copied().unwrap_or(0)),
+                key: (transport, mode),
+            };
+            println!(
+                "{:>12} {:>14} {:>9.2} {:>10.2} {:>12.1} {:>12.1}",
+                r.transport, r.mode, r.idle_cpu_pct, r.active_cpu_pct, r.p50_us_30hz, r.p99_us_30hz
+            );
+            idle_rows.push(r);
+        }
+    }
+
+    // The frame-size verdicts.
+    let find = |t: Transport, m: Mode| {
+        rows.iter()
+            .find(|r| r.bytes == FRAME_BYTES && r.key == (t, m))
+    };
+    let mut verdict = serde_json::Map::new();
+    if let (Some(iox), Some(uds)) = (
+        find(Transport::Iox, Mode::Poll),
+        find(Transport::Uds, Mode::Poll),
+    ) {
+        let r50 = uds.p50_us / iox.p50_us.max(1e-3);
+        let r99 = uds.p99_us / iox.p99_us.max(1e-3);
+        println!(
+            "\n614 KB frame, polling receiver: iceoryx2 p50 {:.1} us / p99 {:.1} us, UDS p50 {:.1} \
+             us / p99 {:.1} us: UDS/iceoryx2 = {r50:.0}x at p50, {r99:.0}x at p99",
+            iox.p50_us, iox.p99_us, uds.p50_us, uds.p99_us
+        );
+        let ok_p99 = iox.p99_us <= 10.0;
+        let ok_ratio = r50 >= 20.0 && r99 >= 20.0;
+        println!(
+            "  bar iceoryx2 p99 <= 10 us: {}; bar >= 20x at p50 and p99: {}",
+            pass(ok_p99),
+            pass(ok_ratio)
+        );
+        verdict.insert(
+            "poll_614k".into(),
+            json!({"iceoryx2_p50_us": iox.p50_us, "iceoryx2_p99_us": iox.p99_us,
+                   "uds_p50_us": uds.p50_us, "uds_p99_us": uds.p99_us,
+                   "ratio_p50": r50, "ratio_p99": r99,
+                   "bar_iceoryx2_p99_le_10us": ok_p99, "bar_ratio_ge_20x": ok_ratio}),
+        );
+    }
+    // The best wake-up strategy that does not burn a core (idle < 2 % of a core).
+    let sleeping = [Mode::Listener, Mode::WaitSet, Mode::Hybrid];
+    let mut best: Option<(&Row, Option<&IdleRow>)> = None;
+    for mode in sleeping {
+        let Some(r) = find(Transport::Iox, mode) else {
+            continue;
+        };
+        let idle = idle_rows.iter().find(|i| i.key == (Transport::Iox, mode));
+        if idle.is_some_and(|i| i.idle_cpu_pct >= IDLE_CPU_LIMIT_PCT) {
+            continue;
+        }
+        if best.is_none_or(|(b, _)| r.p99_us < b.p99_us) {
+            best = Some((r, idle));
+        }
+    }
+    if let Some((b, idle)) = best {
+        let ok = b.p99_us <= 50.0;
+        let idle_txt = idle
+            .map(|i| {
+                format!(
+                    "idle {:.2} % / 30 Hz {:.2} % of a core",
+                    i.idle_cpu_pct, i.active_cpu_pct
+                )
+            })
+            .unwrap_or_else(|| "idle CPU not measured".into());
+        println!(
+            "614 KB frame with wake-up: best strategy that does not burn a core: {} (p50 {:.1} us, \
+             p99 {:.1} us; {idle_txt}); bar p99 <= 50 us: {}",
+            b.mode,
+            b.p50_us,
+            b.p99_us,
+            pass(ok)
+        );
+        verdict.insert(
+            "wakeup_614k".into(),
+            json!({"best_mode": b.mode, "p50_us": b.p50_us, "p99_us": b.p99_us,
+                   "idle_cpu_pct": idle.map(|i| i.idle_cpu_pct),
+                   "active_30hz_cpu_pct": idle.map(|i| i.active_cpu_pct),
+                   "bar_p99_le_50us": ok}),
+        );
+    }
+
+    let wall_s = wall.elapsed().as_secs_f64();
+    let load_end = loadavg();
+    println!("wall time {wall_s:.1} s; load average at the end {load_end}");
+
+    let out_dir = match (&args.out_dir, quick) {
+        (Some(d), _) => Some(d.clone()),
+        (None, false) => Some(PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("results")),
+        (None, true) => None,
+    };
+    if let Some(dir) = out_dir {
+        std::fs::create_dir_all(&dir)?;
+        let command = std::env::args().collect::<Vec<_>>().join(" ");
+        let doc = json!({
+            "benchmark": "transport",
+            "date_utc": utc_now(),
+            "command": command,
+            "machine": {
+                "cpu_model": cpu_model,
+                "nproc": nproc,
+                "kernel": std::fs::read_to_string("/proc/sys/kernel/osrelease")
+                    .map(|s| s.trim().to_string()).unwrap_or_default(),
+                "loadavg_start": load_start,
+                "loadavg_end": load_end,
+            },
+            "settings": {
+                "quick": quick,
+                "warmup": warmup,
+                "count": count,
+                "count_note": "half the count for payloads above 2 MB",
+                "subscriber_buffer": BUFFER,
+                "spin_lead_us": args.spin_lead_us,
+                "spin_after_us": args.spin_after_us,
+                "bincode_config": "standard (varint integers)",
+                "iceoryx2_latency": "before send() (frame already written into the loaned \
+                    sample) -> receiver holds the sample and has read one u16 per 4 KB page",
+                "uds_latency": "before bincode encoding -> receiver has read and decoded the \
+                    whole frame into a Vec<u16>",
+                "clock": "CLOCK_MONOTONIC in both processes",
+            },
+            "results": rows,
+            "idle_cpu": idle_rows,
+            "verdict": verdict,
+            "wall_s": wall_s,
+        });
+        let json_path = dir.join("transport.json");
+        std::fs::write(&json_path, serde_json::to_string_pretty(&doc)? + "\n")?;
+        for (pct, name) in [(50, "transport_p50.png"), (99, "transport_p99.png")] {
+            let series: Vec<(String, Vec<(f64, f64)>)> = CASES
+                .iter()
+                .map(|&(t, m)| {
+                    let pts = rows
+                        .iter()
+                        .filter(|r| r.key == (t, m))
+                        .map(|r| {
+                            let y = if pct == 50 { r.p50_us } else { r.p99_us };
+                            ((r.bytes as f64 / 1024.0).log2(), y.max(0.01).log10())
+                        })
+                        .collect();
+                    (format!("{} {}", t.label(), m.label()), pts)
+                })
+                .collect();
+            armpose_metrics::plots::line_chart(
+                dir.join(name),
+                &format!("One hop between two processes, p{pct}"),
+                "log2(payload / KiB)   (2 = 4 KB, 9.2 = 614 KB frame, 11.2 = 2.4 MB)",
+                &format!("log10(p{pct} latency / us)"),
+                &series,
+            )
+            .map_err(|e| anyhow!("writing {name}: {e}"))?;
+        }
+        println!("wrote {}", json_path.display());
+    }
+    Ok(())
+}
+
+fn pass(ok: bool) -> &'static str {
+    if ok { "PASS" } else { "FAIL" }
+}
