@@ -1,9 +1,10 @@
 //! Classification, voting and mean-shift on the shipped forest, on frames of the default robot in
-//! the room with the structured-light model. Run: cargo bench -p armpose-benches --bench classify
+//! the room with the structured-light model, and one kinematic correction. Run: cargo bench -p armpose-benches --bench classify
 
 use armpose_forest::classify::Classifier;
 use armpose_forest::training_set::Camera;
 use armpose_forest::vote::{VoteParams, cast_votes, estimate_joints};
+use armpose_robot::{CorrectParams, Corrector, JointObservation};
 use armpose_synth::{Generator, SynthConfig};
 use criterion::{Criterion, criterion_group, criterion_main};
 
@@ -22,9 +23,10 @@ fn bench_classify(c: &mut Criterion) {
     cfg.seed = 99;
     cfg.fps = 1.0;
     let generator = Generator::new(&robot, cfg.clone()).expect("generator");
-    let frames: Vec<Vec<u16>> = (0..8)
-        .map(|i| generator.frame(i * 7).expect("frame").image.depth_mm())
+    let synth: Vec<_> = (0..8)
+        .map(|i| generator.frame(i * 7).expect("frame"))
         .collect();
+    let frames: Vec<Vec<u16>> = synth.iter().map(|f| f.image.depth_mm()).collect();
     let intr = cfg.intrinsics;
     let camera = Camera {
         width: intr.width,
@@ -77,6 +79,30 @@ fn bench_classify(c: &mut Criterion) {
                 i = (i + 1) % votes.len();
                 estimate_joints(&votes[i], &params)
             })
+        })
+    });
+    // One kinematic correction of the encoder pose with the frame's joint estimates.
+    let estimates: Vec<Vec<Option<JointObservation>>> = votes
+        .iter()
+        .map(|v| {
+            estimate_joints(v, &params)
+                .into_iter()
+                .map(|e| {
+                    e.map(|e| JointObservation {
+                        position: e.position.map(f64::from),
+                        confidence: e.confidence as f64,
+                    })
+                })
+                .collect()
+        })
+        .collect();
+    let mut corrector = Corrector::new(&robot, CorrectParams::default()).expect("corrector");
+    g.bench_function("kinematic_correction", |b| {
+        b.iter(|| {
+            i = (i + 1) % estimates.len();
+            corrector
+                .correct(&robot, &synth[i].encoders, &estimates[i], None)
+                .expect("correction")
         })
     });
     g.finish();

@@ -216,6 +216,12 @@ struct ReceiverReport {
     lost: u64,
     /// spin+block: messages found while spinning (the rest needed a wake-up).
     spin_hits: u64,
+    /// |send time - predicted send time|, median and 99th percentile, ns (spin+block).
+    pred_err_p50_ns: u64,
+    pred_err_p99_ns: u64,
+    /// How late the timed sleeps (ppoll) ended, median and 99th percentile, ns (spin+block).
+    overshoot_p50_ns: u64,
+    overshoot_p99_ns: u64,
     /// Keeps the reads of the payload from being optimised away.
     checksum: u64,
     /// Idle test: wall and CPU time of the idle period and of the active period, ns.
@@ -333,7 +339,14 @@ struct Recorder {
     idle_test: bool,
     report: ReceiverReport,
     last: Option<(u64, u64)>,
-    interval_ns: Option<u64>,
+    /// Smoothed interval between consecutive send times, ns.
+    interval_ns: Option<f64>,
+    /// Smoothed send time of the last message (phase-locked to the source), ns.
+    phase_ns: Option<f64>,
+    /// |send time - predicted send time| of the messages that had a prediction, ns.
+    pred_err_ns: Vec<u64>,
+    /// How late the timed sleeps ended, ns.
+    overshoot_ns: Vec<u64>,
     t_ready: u64,
     cpu_ready: u64,
     t_first: u64,
@@ -351,6 +364,9 @@ impl Recorder {
             },
             last: None,
             interval_ns: None,
+            phase_ns: None,
+            pred_err_ns: Vec::new(),
+            overshoot_ns: Vec::new(),
             t_ready: 0,
             cpu_ready: 0,
             t_first: 0,
@@ -372,12 +388,29 @@ impl Recorder {
             .samples
             .push((seq, t_recv.saturating_sub(t_send)));
         self.report.checksum = self.report.checksum.wrapping_add(checksum);
+        let predicted = self.predicted_ns();
+        let mut phase = t_send as f64;
         if let Some((last_seq, last_t)) = self.last {
             if seq > last_seq + 1 {
                 self.report.lost += seq - last_seq - 1;
             }
-            self.interval_ns = (seq == last_seq + 1 && t_send > last_t).then(|| t_send - last_t);
+            if seq == last_seq + 1 && t_send > last_t {
+                let iv = (t_send - last_t) as f64;
+                self.interval_ns = match self.interval_ns {
+                    // The same rhythm: follow it slowly.
+                    Some(est) if iv > 0.5 * est && iv < 1.5 * est => {
+                        if let Some(p) = predicted {
+                            self.pred_err_ns.push(t_send.abs_diff(p));
+                            phase = p as f64 + (t_send as f64 - p as f64) / 4.0;
+                        }
+                        Some(est + (iv - est) / 8.0)
+                    }
+                    // A new rhythm (or the first interval after a pause).
+                    _ => (iv < 1e9).then_some(iv),
+                };
+            }
         }
+        self.phase_ns = Some(phase);
         self.last = Some((seq, t_send));
         if self.idle_test && seq == 0 {
             self.t_first = now_ns();
@@ -393,12 +426,24 @@ impl Recorder {
         done
     }
 
-    /// When the next message is expected to be sent: the last send time plus the last interval.
+    /// When the next message is expected to be sent: the smoothed send time of the last message
+    /// plus the smoothed interval (a periodic source, such as a camera, is assumed).
     fn predicted_ns(&self) -> Option<u64> {
-        match (self.last, self.interval_ns) {
-            (Some((_, t)), Some(iv)) if iv < 1_000_000_000 => Some(t + iv),
+        match (self.phase_ns, self.interval_ns) {
+            (Some(t), Some(iv)) => Some((t + iv) as u64),
             _ => None,
         }
+    }
+
+    /// The report, with the prediction errors summarised.
+    fn finish(mut self) -> ReceiverReport {
+        self.pred_err_ns.sort_unstable();
+        self.report.pred_err_p50_ns = percentile(&self.pred_err_ns, 50.0);
+        self.report.pred_err_p99_ns = percentile(&self.pred_err_ns, 99.0);
+        self.overshoot_ns.sort_unstable();
+        self.report.overshoot_p50_ns = percentile(&self.overshoot_ns, 50.0);
+        self.report.overshoot_p99_ns = percentile(&self.overshoot_ns, 99.0);
+        self.report
     }
 }
 
@@ -412,7 +457,7 @@ fn receiver_main(spec: &ReceiverSpec) -> anyhow::Result<()> {
         Transport::Iox => iox_receiver(spec, &mut rec)?,
         Transport::Uds => uds_receiver(spec, &mut rec)?,
     }
-    println!("{}", serde_json::to_string(&rec.report)?);
+    println!("{}", serde_json::to_string(&rec.finish())?);
     Ok(())
 }
 
@@ -547,6 +592,8 @@ fn hybrid_loop(
                 }
                 if sleep_on(listener, wake - now)? {
                     let _ = listener.try_wait(|_| {});
+                } else {
+                    rec.overshoot_ns.push(now_ns().saturating_sub(wake));
                 }
                 let (got, done) = drain(sub, n, rec)?;
                 if done {
@@ -958,6 +1005,16 @@ struct Row {
     /// spin+block only: share of messages caught by the spin, %.
     #[serde(skip_serializing_if = "Option::is_none")]
     spin_hit_pct: Option<f64>,
+    /// spin+block only: |send time - predicted send time|, median and p99, us.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pred_err_p50_us: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pred_err_p99_us: Option<f64>,
+    /// spin+block only: how late its timed sleeps ended, median and p99, us.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    timer_late_p50_us: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    timer_late_p99_us: Option<f64>,
     #[serde(skip)]
     key: (Transport, Mode),
 }
@@ -1009,6 +1066,10 @@ fn row(job: &Job, size: &'static str, report: &ReceiverReport) -> Row {
         lost: report.lost,
         period_us: us(job.period_ns),
         spin_hit_pct,
+        pred_err_p50_us: (job.mode == Mode::Hybrid).then(|| us(report.pred_err_p50_ns)),
+        pred_err_p99_us: (job.mode == Mode::Hybrid).then(|| us(report.pred_err_p99_ns)),
+        timer_late_p50_us: (job.mode == Mode::Hybrid).then(|| us(report.overshoot_p50_ns)),
+        timer_late_p99_us: (job.mode == Mode::Hybrid).then(|| us(report.overshoot_p99_ns)),
         key: (job.transport, job.mode),
     }
 }
@@ -1147,7 +1208,16 @@ fn sender_main(args: &Args) -> anyhow::Result<()> {
             let r = row(&job, size, &report);
             let hits = r
                 .spin_hit_pct
-                .map(|p| format!("  ({p:.0} % caught spinning)"))
+                .map(|p| {
+                    format!(
+                        "  ({p:.0} % caught spinning; prediction error p50/p99 {:.0}/{:.0} us; \
+                         timed sleep late by p50/p99 {:.0}/{:.0} us)",
+                        r.pred_err_p50_us.unwrap_or(0.0),
+                        r.pred_err_p99_us.unwrap_or(0.0),
+                        r.timer_late_p50_us.unwrap_or(0.0),
+                        r.timer_late_p99_us.unwrap_or(0.0)
+                    )
+                })
                 .unwrap_or_default();
             println!(
                 "{:>8} {:>12} {:>14} {:>9.1} {:>9.1} {:>9.1} {:>6} {:>5}{hits}",

@@ -10,6 +10,12 @@ use crate::model::{Forest, LEAF_BIT};
 /// Pixels walked through a tree together.
 const LANES: usize = 16;
 
+thread_local! {
+    /// Per worker thread: a row's valid pixels and their class sums, kept between frames.
+    static ROW_SCRATCH: std::cell::RefCell<(Vec<u32>, Vec<u32>)> =
+        const { std::cell::RefCell::new((Vec::new(), Vec::new())) };
+}
+
 /// A split node compiled for one image layout: probe offsets as flat indices into the padded image.
 #[derive(Debug, Clone, Copy)]
 #[repr(C)]
@@ -102,6 +108,18 @@ impl Classifier {
 
     /// Classifies a frame of depth in millimetres (0 = invalid).
     pub fn classify(&mut self, depth_mm: &[u16]) -> Result<Classification, ForestError> {
+        let mut out = Classification::default();
+        self.classify_into(depth_mm, &mut out)?;
+        Ok(out)
+    }
+
+    /// Classifies a frame into `out`, reusing its buffers (no allocation once they have grown to
+    /// the frame's size: the steady state of a service).
+    pub fn classify_into(
+        &mut self,
+        depth_mm: &[u16],
+        out: &mut Classification,
+    ) -> Result<(), ForestError> {
         if depth_mm.len() != (self.width * self.height) as usize {
             return Err(ForestError::FrameSize {
                 width: self.width,
@@ -115,15 +133,17 @@ impl Classifier {
         let nt = self.trees.len();
         let nc = self.forest.header.classes.n_classes();
         let with_bg = self.forest.header.with_background;
-        let mut out = Classification {
-            width: gw,
-            height: gh,
-            stride: st,
-            labels: vec![0; (gw * gh) as usize],
-            confidence: vec![0; (gw * gh) as usize],
-            leaves: vec![u32::MAX; (gw * gh) as usize * nt],
-            n_trees: nt,
-        };
+        out.width = gw;
+        out.height = gh;
+        out.stride = st;
+        out.n_trees = nt;
+        let n = (gw * gh) as usize;
+        for (v, fill, len) in [(&mut out.labels, 0u8, n), (&mut out.confidence, 0u8, n)] {
+            v.clear();
+            v.resize(len, fill);
+        }
+        out.leaves.clear();
+        out.leaves.resize(n * nt, u32::MAX);
         let padded = &self.padded;
         let trees = &self.trees;
         let forest = &self.forest;
@@ -137,60 +157,74 @@ impl Classifier {
                 let y = gy as u32 * st;
                 // The row's valid pixels, walked through each tree 16 at a time in lockstep so that
                 // their node loads overlap instead of waiting on each other.
-                let xs: Vec<u32> = (0..gw)
-                    .filter(|&gx| depth_mm[(y * width + gx * st) as usize] != 0)
-                    .collect();
-                let mut acc = vec![0u32; xs.len() * nc];
-                let data = &padded.data;
-                for (t, nodes) in trees.iter().enumerate() {
-                    let hist = &forest.trees[t].leaf_hist;
-                    for (ci, chunk) in xs.chunks(LANES).enumerate() {
+                ROW_SCRATCH.with_borrow_mut(|(xs, acc)| {
+                    xs.clear();
+                    xs.extend((0..gw).filter(|&gx| depth_mm[(y * width + gx * st) as usize] != 0));
+                    acc.clear();
+                    acc.resize(xs.len() * nc, 0);
+                    let data = &padded.data;
+                    for (t, nodes) in trees.iter().enumerate() {
+                        let hist = &forest.trees[t].leaf_hist;
+                        // LANES pixels in flight; a lane whose pixel reached its leaf takes the next
+                        // pixel at once, so that no lane idles while others walk deeper paths.
+                        let mut lane_px = [usize::MAX; LANES];
                         let mut base = [0i64; LANES];
                         let mut node = [0u32; LANES];
-                        for (i, &gx) in chunk.iter().enumerate() {
-                            base[i] = padded.index(gx * st, y) as i64;
+                        let mut next = 0usize;
+                        let mut active = 0usize;
+                        for i in 0..LANES.min(xs.len()) {
+                            lane_px[i] = next;
+                            base[i] = padded.index(xs[next] * st, y) as i64;
+                            next += 1;
+                            active += 1;
                         }
-                        loop {
-                            let mut moving = false;
-                            for i in 0..chunk.len() {
+                        while active > 0 {
+                            for i in 0..LANES {
+                                let k = lane_px[i];
+                                if k == usize::MAX {
+                                    continue;
+                                }
                                 let nd = nodes[node[i] as usize];
                                 if nd.child & LEAF_BIT == 0 {
                                     let v = data[(base[i] + nd.off_u as i64) as usize] as i32
                                         - data[(base[i] + nd.off_v as i64) as usize] as i32;
                                     node[i] = nd.child + (v >= nd.threshold) as u32;
-                                    moving = true;
+                                    continue;
+                                }
+                                let leaf = nd.child & !LEAF_BIT;
+                                leafrow[xs[k] as usize * nt + t] = leaf;
+                                let h = &hist[leaf as usize * nc..(leaf as usize + 1) * nc];
+                                for (a, &p) in acc[k * nc..(k + 1) * nc].iter_mut().zip(h) {
+                                    *a += p as u32;
+                                }
+                                if next < xs.len() {
+                                    lane_px[i] = next;
+                                    base[i] = padded.index(xs[next] * st, y) as i64;
+                                    node[i] = 0;
+                                    next += 1;
+                                } else {
+                                    lane_px[i] = usize::MAX;
+                                    active -= 1;
                                 }
                             }
-                            if !moving {
-                                break;
-                            }
-                        }
-                        for (i, &gx) in chunk.iter().enumerate() {
-                            let leaf = nodes[node[i] as usize].child & !LEAF_BIT;
-                            leafrow[gx as usize * nt + t] = leaf;
-                            let k = ci * LANES + i;
-                            let h = &hist[leaf as usize * nc..(leaf as usize + 1) * nc];
-                            for (a, &p) in acc[k * nc..(k + 1) * nc].iter_mut().zip(h) {
-                                *a += p as u32;
-                            }
                         }
                     }
-                }
-                // Argmax; with no background class every valid pixel is a part.
-                let first = if with_bg { 0 } else { 1 };
-                for (k, &gx) in xs.iter().enumerate() {
-                    let a = &acc[k * nc..(k + 1) * nc];
-                    let (mut best, mut bv) = (first, 0u32);
-                    for (c, &v) in a.iter().enumerate().skip(first) {
-                        if v > bv {
-                            best = c;
-                            bv = v;
+                    // Argmax; with no background class every valid pixel is a part.
+                    let first = if with_bg { 0 } else { 1 };
+                    for (k, &gx) in xs.iter().enumerate() {
+                        let a = &acc[k * nc..(k + 1) * nc];
+                        let (mut best, mut bv) = (first, 0u32);
+                        for (c, &v) in a.iter().enumerate().skip(first) {
+                            if v > bv {
+                                best = c;
+                                bv = v;
+                            }
                         }
+                        lrow[gx as usize] = crate::label_of_class(best);
+                        crow[gx as usize] = (bv / nt as u32).min(255) as u8;
                     }
-                    lrow[gx as usize] = crate::label_of_class(best);
-                    crow[gx as usize] = (bv / nt as u32).min(255) as u8;
-                }
+                });
             });
-        Ok(out)
+        Ok(())
     }
 }

@@ -41,6 +41,18 @@ pub struct Vote {
 #[derive(Debug, Clone, Default)]
 pub struct Votes {
     pub per_joint: Vec<Vec<Vote>>,
+    /// Per-class counts reused between frames.
+    class_scratch: Vec<usize>,
+}
+
+impl Votes {
+    /// Votes with one (empty) list per joint.
+    pub fn with_joints(n: usize) -> Votes {
+        Votes {
+            per_joint: vec![Vec::new(); n],
+            class_scratch: Vec::new(),
+        }
+    }
 }
 
 /// A joint's estimate: the strongest mode of its votes and that mode's weight.
@@ -63,23 +75,43 @@ pub fn cast_votes(
     camera: &Camera,
     params: &VoteParams,
 ) -> Votes {
+    let mut votes = Votes::default();
+    cast_votes_into(forest, c, depth_mm, camera, params, &mut votes);
+    votes
+}
+
+/// [`cast_votes`] into `out`, reusing its buffers (no allocation in the steady state).
+pub fn cast_votes_into(
+    forest: &Forest,
+    c: &Classification,
+    depth_mm: &[u16],
+    camera: &Camera,
+    params: &VoteParams,
+    out: &mut Votes,
+) {
     let nj = forest.header.classes.n_joints();
     let nc = forest.header.classes.n_classes();
     let nt = c.n_trees.max(1);
     let k = params.max_votes_per_joint.max(1);
-    // Pixels per class, and the sub-sampling step of each class.
-    let mut per_class = vec![0usize; nc + 3];
+    // Pixels per class, then the sub-sampling step of each class.
+    let counts = &mut out.class_scratch;
+    counts.clear();
+    counts.resize(2 * (nc + 3), 0);
+    let (step, seen) = counts.split_at_mut(nc + 3);
     for &l in &c.labels {
         if l >= 3 {
-            per_class[crate::class_of_label(l).min(nc + 2)] += 1;
+            step[crate::class_of_label(l).min(nc + 2)] += 1;
         }
     }
-    let step: Vec<usize> = per_class
-        .iter()
-        .map(|&n| (n * nt).div_ceil(k).max(1))
-        .collect();
-    let mut seen = vec![0usize; nc + 3];
-    let mut per_joint: Vec<Vec<Vote>> = (0..nj).map(|_| Vec::with_capacity(2 * k)).collect();
+    for s in step.iter_mut() {
+        *s = (*s * nt).div_ceil(k).max(1);
+    }
+    out.per_joint.resize_with(nj, || Vec::with_capacity(2 * k));
+    out.per_joint.truncate(nj);
+    let per_joint = &mut out.per_joint;
+    for v in per_joint.iter_mut() {
+        v.clear();
+    }
     for gy in 0..c.height {
         for gx in 0..c.width {
             let g = (gy * c.width + gx) as usize;
@@ -121,12 +153,13 @@ pub fn cast_votes(
     for votes in per_joint.iter_mut() {
         if votes.len() > k {
             let n = votes.len();
-            // Evenly spaced over the image: keeps the spatial spread.
-            let kept: Vec<Vote> = (0..k).map(|i| votes[i * n / k]).collect();
-            *votes = kept;
+            // Evenly spaced over the image: keeps the spatial spread. In place: i * n / k >= i.
+            for i in 0..k {
+                votes[i] = votes[i * n / k];
+            }
+            votes.truncate(k);
         }
     }
-    Votes { per_joint }
 }
 
 /// Pools each joint's votes by weighted mean-shift (seeds: voxels of 2 b whose weight reaches the

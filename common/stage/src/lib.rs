@@ -7,12 +7,14 @@
 //! [`Ports`] node, creates its inputs and outputs, and runs [`Ports::run`] with a closure that
 //! handles new data; [`main_with`] maps its errors to the [`exit`] codes the launcher reads.
 
+mod alloc;
 mod args;
 mod error;
 pub mod frames;
 mod ports;
 mod run;
 
+pub use alloc::{AllocMeter, CountingAlloc, WARM_UP_FRAMES, allocations};
 pub use args::{StageArgs, pin_to_cpus};
 pub use error::{ConfigError, exit, main_with};
 pub use ports::{Input, Output, Ports, SliceInput, SliceOutput, cleanup_dead_nodes};

@@ -12,6 +12,10 @@ mod up;
 
 use clap::{Parser, Subcommand};
 
+/// Counts allocations, so that the stages run by this binary can report theirs per frame.
+#[global_allocator]
+static ALLOC: armpose_stage::CountingAlloc = armpose_stage::CountingAlloc;
+
 /// Marker-less robot arm pose estimation from a single depth image.
 #[derive(Parser)]
 #[command(name = "armpose", version, about)]

@@ -5,7 +5,8 @@ use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
 use armpose_dataset::CameraRecord;
-use armpose_forest::vote::{VoteParams, cast_votes};
+use armpose_forest::Classification;
+use armpose_forest::vote::{VoteParams, Votes, cast_votes_into};
 use armpose_forest::{Classifier, Forest};
 use armpose_messages::{
     DepthHeader, FORMAT_VERSION, LabelHeader, LabelPixel, Stage, Vote, VotesHeader, now_ns, topics,
@@ -73,8 +74,12 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let votes = ports.slice_output::<Vote, VotesHeader>(topics::VOTES, n_joints * k)?;
 
     let mut classifier: Option<Classifier> = None;
+    // Reused every frame: no allocation in the steady state.
+    let mut classification = Classification::default();
+    let mut cast = Votes::default();
     let forest_for_size = forest;
     let mut done = 0u64;
+    let mut allocs = armpose_stage::AllocMeter::default();
     let mut busy = Duration::ZERO;
     let mut last_status = Instant::now();
     let status_every = Duration::from_secs_f64(args.stage.status_every.max(0.1));
@@ -104,13 +109,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             if c.size() != (h.width, h.height) {
                 *c = make_classifier(&forest_for_size, h.width, h.height, args.stride);
             }
-            let classification = match c.classify(px) {
-                Ok(r) => r,
-                Err(e) => {
-                    tracing::error!("frame {}: {e}; skipped", h.meta.seq);
-                    return Ok(true);
-                }
-            };
+            if let Err(e) = c.classify_into(px, &mut classification) {
+                tracing::error!("frame {}: {e}; skipped", h.meta.seq);
+                return Ok(true);
+            }
             let camera = CameraRecord {
                 width: h.width,
                 height: h.height,
@@ -119,7 +121,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 cx: h.cx,
                 cy: h.cy,
             };
-            let cast = cast_votes(&c.forest, &classification, px, &camera, &params);
+            cast_votes_into(&c.forest, &classification, px, &camera, &params, &mut cast);
             let mut meta = h.meta;
             meta.trace.received_ns[Stage::Classify as usize] = received;
             meta.skipped[Stage::Classify as usize] = depth.counts().1 as u32;
@@ -161,12 +163,14 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             })?;
             done += 1;
             busy += t0.elapsed();
+            allocs.frame_done(done);
         }
         if args.stage.status_every > 0.0 && last_status.elapsed() >= status_every {
             let (received, skipped) = depth.counts();
             tracing::info!(
-                "classified {done} frames ({:.1} ms each), received {received}, skipped {skipped}",
-                busy.as_secs_f64() * 1e3 / done.max(1) as f64
+                "classified {done} frames ({:.1} ms each), received {received}, skipped {skipped}, allocations per frame {}",
+                busy.as_secs_f64() * 1e3 / done.max(1) as f64,
+                allocs.per_frame(done).map_or("(warming up)".to_string(), |a| format!("{a:.1}"))
             );
             last_status = Instant::now();
         }

@@ -65,6 +65,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let mut last_corrected: Option<Vec<f64>> = None;
     let mut observations = vec![None; n_est];
     let mut done = 0u64;
+    let mut allocs = armpose_stage::AllocMeter::default();
     let mut busy = Duration::ZERO;
     let mut last_status = Instant::now();
     let mut errors_logged = 0u32;
@@ -167,12 +168,14 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             output.send(&pose)?;
             done += 1;
             busy += t0.elapsed();
+            allocs.frame_done(done);
         }
         if args.stage.status_every > 0.0 && last_status.elapsed() >= status_every {
             let (received, skipped) = joints.counts();
             tracing::info!(
-                "corrected {done} frames ({:.2} ms each), received {received}, skipped {skipped}",
-                busy.as_secs_f64() * 1e3 / done.max(1) as f64
+                "corrected {done} frames ({:.2} ms each), received {received}, skipped {skipped}, allocations per frame {}",
+                busy.as_secs_f64() * 1e3 / done.max(1) as f64,
+                allocs.per_frame(done).map_or("(warming up)".to_string(), |a| format!("{a:.1}"))
             );
             last_status = Instant::now();
         }

@@ -42,10 +42,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let input = ports.slice_input::<Vote, VotesHeader>(topics::VOTES, |h| h.meta.seq_key())?;
     let output = ports.output::<JointEstimates>(topics::JOINTS)?;
     let n_est = robot.parts.estimated.len();
-    let mut votes = Votes {
-        per_joint: vec![Vec::new(); n_est],
-    };
+    let mut votes = Votes::with_joints(n_est);
     let mut done = 0u64;
+    let mut allocs = armpose_stage::AllocMeter::default();
     let mut busy = Duration::ZERO;
     let mut last_status = Instant::now();
     let status_every = Duration::from_secs_f64(args.stage.status_every.max(0.1));
@@ -103,12 +102,14 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             output.send(&msg)?;
             done += 1;
             busy += t0.elapsed();
+            allocs.frame_done(done);
         }
         if args.stage.status_every > 0.0 && last_status.elapsed() >= status_every {
             let (received, skipped) = input.counts();
             tracing::info!(
-                "estimated {done} frames ({:.2} ms each), received {received}, skipped {skipped}",
-                busy.as_secs_f64() * 1e3 / done.max(1) as f64
+                "estimated {done} frames ({:.2} ms each), received {received}, skipped {skipped}, allocations per frame {}",
+                busy.as_secs_f64() * 1e3 / done.max(1) as f64,
+                allocs.per_frame(done).map_or("(warming up)".to_string(), |a| format!("{a:.1}"))
             );
             last_status = Instant::now();
         }
