@@ -46,6 +46,7 @@ use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
+use iceoryx2::sample_mut::SampleMut;
 use nix::poll::{PollFd, PollFlags, ppoll};
 use nix::sys::resource::{UsageWho, getrusage};
 use nix::sys::time::TimeSpec;
@@ -209,6 +210,7 @@ struct ReceiverSpec {
 
 /// What the receiving process reports.
 #[derive(Debug, Default, Serialize, Deserialize)]
+#[serde(default)]
 struct ReceiverReport {
     /// (sequence number, hop latency in ns) of every message received.
     samples: Vec<(u64, u64)>,
@@ -222,6 +224,10 @@ struct ReceiverReport {
     /// How late the timed sleeps (ppoll) ended, median and 99th percentile, ns (spin+block).
     overshoot_p50_ns: u64,
     overshoot_p99_ns: u64,
+    /// Filled in by the sender: time from the scheduled send to the send timestamp (its own
+    /// wake-up, the loan and the writing of the frame), median and 99th percentile, ns.
+    sender_lag_p50_ns: u64,
+    sender_lag_p99_ns: u64,
     /// Keeps the reads of the payload from being optimised away.
     checksum: u64,
     /// Idle test: wall and CPU time of the idle period and of the active period, ns.
@@ -705,7 +711,7 @@ struct Job {
     idle_ns: Option<u64>,
 }
 
-/// Waits until `t` (CLOCK_MONOTONIC ns): sleeps, then spins the last 200 us so that the frames
+/// Waits until `t` (CLOCK_MONOTONIC ns): sleeps, then spins the last 300 us so that the frames
 /// leave on time.
 fn wait_until(t: u64) {
     loop {
@@ -714,8 +720,8 @@ fn wait_until(t: u64) {
             return;
         }
         let left = t - now;
-        if left > 300_000 {
-            std::thread::sleep(Duration::from_nanos(left - 200_000));
+        if left > 400_000 {
+            std::thread::sleep(Duration::from_nanos(left - 300_000));
         } else {
             std::hint::spin_loop();
         }
@@ -736,10 +742,12 @@ impl Pacer {
         }
     }
 
-    fn wait(&mut self) {
+    /// Waits for the next tick; returns it.
+    fn wait(&mut self) -> u64 {
         let tick = self.next.max(now_ns());
         wait_until(tick);
         self.next = tick + self.period;
+        tick
     }
 }
 
@@ -749,6 +757,8 @@ enum Sender {
         publisher: Publisher<ipc::Service, [u16], HopHeader>,
         notifier: Notifier<ipc::Service>,
         pubsub: PubSub,
+        /// The next frame, written into its loaned sample.
+        ready: Option<SampleMut<ipc::Service, [u16], HopHeader>>,
     },
     Uds {
         listener: UnixListener,
@@ -759,38 +769,52 @@ enum Sender {
 }
 
 impl Sender {
-    fn send(&mut self, seq: u64, elements: usize) -> anyhow::Result<()> {
+    /// Makes frame `seq`, as its source would: written straight into a loaned sample (iceoryx2)
+    /// or into the sender's own buffer (socket). The sender's cost, not the hop's.
+    fn prepare(&mut self, seq: u64, elements: usize) -> anyhow::Result<()> {
         match self {
             Sender::Iox {
-                publisher,
-                notifier,
-                ..
+                publisher, ready, ..
             } => {
                 let sample = publisher.loan_slice_uninit(elements).iox("loaning")?;
-                // The source writes its frame into shared memory: the sender's cost.
-                let mut sample = sample.write_from_fn(|i| depth(i, seq));
-                let t = now_ns();
-                *sample.user_header_mut() = HopHeader { seq, t_send_ns: t };
-                sample.send().iox("sending")?;
-                notifier.notify().iox("notifying")?;
+                *ready = Some(sample.write_from_fn(|i| depth(i, seq)));
             }
-            Sender::Uds { stream, frame, .. } => {
-                let stream = stream.as_mut().ok_or_else(|| anyhow!("not connected"))?;
-                // The source writes its frame into its own buffer: the sender's cost.
+            Sender::Uds { frame, .. } => {
+                frame.data.resize(elements, 0);
                 frame
                     .data
                     .iter_mut()
                     .enumerate()
                     .for_each(|(i, v)| *v = depth(i, seq));
+            }
+        }
+        Ok(())
+    }
+
+    /// Sends the prepared frame as message `seq`; returns its send timestamp.
+    fn send(&mut self, seq: u64) -> anyhow::Result<u64> {
+        match self {
+            Sender::Iox {
+                notifier, ready, ..
+            } => {
+                let mut sample = ready.take().ok_or_else(|| anyhow!("no frame prepared"))?;
+                let t = now_ns();
+                *sample.user_header_mut() = HopHeader { seq, t_send_ns: t };
+                sample.send().iox("sending")?;
+                notifier.notify().iox("notifying")?;
+                Ok(t)
+            }
+            Sender::Uds { stream, frame, .. } => {
+                let stream = stream.as_mut().ok_or_else(|| anyhow!("not connected"))?;
                 frame.seq = seq;
                 frame.t_ns = now_ns();
                 let bytes = bincode::serde::encode_to_vec(&*frame, bincode::config::standard())
                     .context("encoding a frame")?;
                 stream.write_all(&(bytes.len() as u32).to_le_bytes())?;
                 stream.write_all(&bytes)?;
+                Ok(frame.t_ns)
             }
         }
-        Ok(())
     }
 }
 
@@ -875,6 +899,7 @@ impl Runner {
                     publisher,
                     notifier,
                     pubsub,
+                    ready: None,
                 }
             }
             Transport::Uds => {
@@ -958,25 +983,38 @@ impl Runner {
         let elements = spec.elements;
         if let Some(idle) = job.idle_ns {
             std::thread::sleep(Duration::from_nanos(idle));
-            sender.send(0, elements)?;
+            sender.prepare(0, elements)?;
+            sender.send(0)?;
         }
         let first = u64::from(job.idle_ns.is_some());
         let mut pacer = Pacer::new(job.period_ns);
+        let mut lags = Vec::with_capacity(spec.total as usize);
         for seq in first..spec.total {
-            pacer.wait();
-            sender.send(seq, elements)?;
+            // The frame is made, then published on the frame clock (as a camera delivers
+            // frames at its frame rate): the receiver can predict the send times.
+            sender.prepare(seq, elements)?;
+            let tick = pacer.wait();
+            let t_send = sender.send(seq)?;
+            if seq >= job.warmup {
+                lags.push(t_send.saturating_sub(tick));
+            }
         }
+        lags.sort_unstable();
         // The report; should the last sample have gone missing, send more (never measured).
         let mut extra = spec.total;
         loop {
             match lines.recv_timeout(Duration::from_secs(2)) {
                 Ok(line) => {
                     let line = line?;
-                    return serde_json::from_str(&line)
-                        .with_context(|| format!("parsing the receiver's report {line:?}"));
+                    let mut report: ReceiverReport = serde_json::from_str(&line)
+                        .with_context(|| format!("parsing the receiver's report {line:?}"))?;
+                    report.sender_lag_p50_ns = percentile(&lags, 50.0);
+                    report.sender_lag_p99_ns = percentile(&lags, 99.0);
+                    return Ok(report);
                 }
                 Err(RecvTimeoutError::Timeout) if extra < spec.total + 5 => {
-                    sender.send(extra, elements)?;
+                    sender.prepare(extra, elements)?;
+                    sender.send(extra)?;
                     extra += 1;
                 }
                 Err(RecvTimeoutError::Timeout) => bail!("the receiver never finished"),
@@ -1015,6 +1053,9 @@ struct Row {
     timer_late_p50_us: Option<f64>,
     #[serde(skip_serializing_if = "Option::is_none")]
     timer_late_p99_us: Option<f64>,
+    /// Scheduled send -> send timestamp (sender wake-up, loan, writing the frame), us.
+    sender_lag_p50_us: f64,
+    sender_lag_p99_us: f64,
     #[serde(skip)]
     key: (Transport, Mode),
 }
@@ -1070,6 +1111,8 @@ fn row(job: &Job, size: &'static str, report: &ReceiverReport) -> Row {
         pred_err_p99_us: (job.mode == Mode::Hybrid).then(|| us(report.pred_err_p99_ns)),
         timer_late_p50_us: (job.mode == Mode::Hybrid).then(|| us(report.overshoot_p50_ns)),
         timer_late_p99_us: (job.mode == Mode::Hybrid).then(|| us(report.overshoot_p99_ns)),
+        sender_lag_p50_us: us(report.sender_lag_p50_ns),
+        sender_lag_p99_us: us(report.sender_lag_p99_ns),
         key: (job.transport, job.mode),
     }
 }
@@ -1211,11 +1254,13 @@ fn sender_main(args: &Args) -> anyhow::Result<()> {
                 .map(|p| {
                     format!(
                         "  ({p:.0} % caught spinning; prediction error p50/p99 {:.0}/{:.0} us; \
-                         timed sleep late by p50/p99 {:.0}/{:.0} us)",
+                         timed sleep late by p50/p99 {:.0}/{:.0} us; sender lag p50/p99 {:.0}/{:.0} us)",
                         r.pred_err_p50_us.unwrap_or(0.0),
                         r.pred_err_p99_us.unwrap_or(0.0),
                         r.timer_late_p50_us.unwrap_or(0.0),
-                        r.timer_late_p99_us.unwrap_or(0.0)
+                        r.timer_late_p99_us.unwrap_or(0.0),
+                        r.sender_lag_p50_us,
+                        r.sender_lag_p99_us
                     )
                 })
                 .unwrap_or_default();

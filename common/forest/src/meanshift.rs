@@ -1,7 +1,7 @@
 //! Weighted mean-shift with a Gaussian kernel and bin seeding: the leaf votes (offsets of the
 //! training samples, b* = 0.05 m) and the run-time joint estimates (votes, b = 0.07 m) both use it.
 
-use std::collections::HashMap;
+use rustc_hash::FxHashMap as HashMap;
 
 /// How to run mean-shift.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -54,7 +54,7 @@ pub fn voxel_centroids(
     points: impl IntoIterator<Item = ([f32; 3], f32)>,
     cell: f32,
 ) -> Vec<([f32; 3], f64)> {
-    let mut bins: HashMap<Cell, ([f64; 3], f64)> = HashMap::new();
+    let mut bins: HashMap<Cell, ([f64; 3], f64)> = HashMap::default();
     for (p, w) in points {
         if !(w.is_finite() && w > 0.0) || !p.iter().all(|c| c.is_finite()) {
             continue;
@@ -92,7 +92,7 @@ pub fn mean_shift(
         |i: usize| points[i].iter().all(|c| c.is_finite()) && w(i).is_finite() && w(i) > 0.0;
 
     // Neighbour grid with cells of the kernel's reach.
-    let mut grid: HashMap<Cell, Vec<u32>> = HashMap::new();
+    let mut grid: HashMap<Cell, Vec<u32>> = HashMap::default();
     for i in (0..points.len()).filter(|&i| valid(i)) {
         grid.entry(cell_of(&points[i], reach))
             .or_default()
