@@ -1,8 +1,6 @@
 //! Weighted mean-shift with a Gaussian kernel and bin seeding: the leaf votes (offsets of the
 //! training samples, b* = 0.05 m) and the run-time joint estimates (votes, b = 0.07 m) both use it.
 
-use rustc_hash::FxHashMap as HashMap;
-
 /// How to run mean-shift.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct MeanShiftParams {
@@ -48,29 +46,79 @@ fn cell_of(p: &[f32; 3], size: f32) -> Cell {
     )
 }
 
+/// Buffers that mean-shift and the voxel binning reuse between calls, so that a service's steady
+/// state does not allocate. One per thread.
+#[derive(Debug, Default, Clone)]
+pub struct MeanShiftScratch {
+    /// (voxel, point index), sorted: points grouped by voxel, in input order within a voxel.
+    keyed: Vec<(Cell, u32)>,
+    /// Each occupied voxel of the neighbour grid and its range in `keyed`.
+    cells: Vec<(Cell, u32, u32)>,
+    /// Seeding: (voxel, point index, point, weight), sorted.
+    binned: Vec<(Cell, u32, [f32; 3], f32)>,
+    seeds: Vec<([f32; 3], f64)>,
+    peaks: Vec<([f32; 3], f64)>,
+    modes: Vec<[f32; 3]>,
+    out: Vec<Mode>,
+}
+
 /// The weighted centroid and total weight of the points in each voxel of side `cell`, ordered by
 /// voxel. Points that are not finite or have no positive finite weight are left out.
 pub fn voxel_centroids(
     points: impl IntoIterator<Item = ([f32; 3], f32)>,
     cell: f32,
 ) -> Vec<([f32; 3], f64)> {
-    let mut bins: HashMap<Cell, ([f64; 3], f64)> = HashMap::default();
-    for (p, w) in points {
+    let mut binned = Vec::new();
+    let mut out = Vec::new();
+    voxel_centroids_into(points, cell, &mut binned, &mut out);
+    out
+}
+
+/// [`voxel_centroids`] into `out`, sorting in `scratch` (both reused: no allocation once grown).
+pub fn voxel_centroids_reusing(
+    points: impl IntoIterator<Item = ([f32; 3], f32)>,
+    cell: f32,
+    scratch: &mut MeanShiftScratch,
+    out: &mut Vec<([f32; 3], f64)>,
+) {
+    voxel_centroids_into(points, cell, &mut scratch.binned, out);
+}
+
+/// [`voxel_centroids`] into `out`, with `binned` as sorting space (both reused).
+fn voxel_centroids_into(
+    points: impl IntoIterator<Item = ([f32; 3], f32)>,
+    cell: f32,
+    binned: &mut Vec<(Cell, u32, [f32; 3], f32)>,
+    out: &mut Vec<([f32; 3], f64)>,
+) {
+    binned.clear();
+    out.clear();
+    for (i, (p, w)) in points.into_iter().enumerate() {
         if !(w.is_finite() && w > 0.0) || !p.iter().all(|c| c.is_finite()) {
             continue;
         }
-        let e = bins.entry(cell_of(&p, cell)).or_insert(([0.0; 3], 0.0));
-        for k in 0..3 {
-            e.0[k] += p[k] as f64 * w as f64;
-        }
-        e.1 += w as f64;
+        binned.push((cell_of(&p, cell), i as u32, p, w));
     }
-    let mut cells: Vec<(Cell, ([f64; 3], f64))> = bins.into_iter().collect();
-    cells.sort_by_key(|(k, _)| *k);
-    cells
-        .into_iter()
-        .map(|(_, (s, w))| ([(s[0] / w) as f32, (s[1] / w) as f32, (s[2] / w) as f32], w))
-        .collect()
+    // (voxel, index) keys are unique: an unstable sort is deterministic and keeps input order
+    // within a voxel.
+    binned.sort_unstable_by_key(|&(c, i, _, _)| (c, i));
+    let mut k = 0;
+    while k < binned.len() {
+        let c = binned[k].0;
+        let (mut s, mut sw) = ([0f64; 3], 0f64);
+        while k < binned.len() && binned[k].0 == c {
+            let (_, _, p, w) = binned[k];
+            for d in 0..3 {
+                s[d] += p[d] as f64 * w as f64;
+            }
+            sw += w as f64;
+            k += 1;
+        }
+        out.push((
+            [(s[0] / sw) as f32, (s[1] / sw) as f32, (s[2] / sw) as f32],
+            sw,
+        ));
+    }
 }
 
 fn dist2(a: &[f32; 3], b: &[f32; 3]) -> f32 {
@@ -84,51 +132,86 @@ pub fn mean_shift(
     weights: Option<&[f32]>,
     params: &MeanShiftParams,
 ) -> Vec<Mode> {
+    let mut scratch = MeanShiftScratch::default();
+    mean_shift_with(points, weights, params, &mut scratch).to_vec()
+}
+
+/// [`mean_shift`] with reused buffers; the modes live in `scratch` until its next use.
+pub fn mean_shift_with<'s>(
+    points: &[[f32; 3]],
+    weights: Option<&[f32]>,
+    params: &MeanShiftParams,
+    scratch: &'s mut MeanShiftScratch,
+) -> &'s [Mode] {
     let w = |i: usize| weights.map_or(1.0, |w| w[i]);
     let b = params.bandwidth.max(1e-6);
     let reach = 3.0 * b;
     let inv_2b2 = 1.0 / (2.0 * b * b);
     let valid =
         |i: usize| points[i].iter().all(|c| c.is_finite()) && w(i).is_finite() && w(i) > 0.0;
+    let MeanShiftScratch {
+        keyed,
+        cells,
+        binned,
+        seeds,
+        peaks,
+        modes,
+        out,
+    } = scratch;
+    out.clear();
 
-    // Neighbour grid with cells of the kernel's reach.
-    let mut grid: HashMap<Cell, Vec<u32>> = HashMap::default();
-    for i in (0..points.len()).filter(|&i| valid(i)) {
-        grid.entry(cell_of(&points[i], reach))
-            .or_default()
-            .push(i as u32);
+    // Neighbour grid with cells of the kernel's reach: points sorted by cell.
+    keyed.clear();
+    keyed.extend(
+        (0..points.len())
+            .filter(|&i| valid(i))
+            .map(|i| (cell_of(&points[i], reach), i as u32)),
+    );
+    if keyed.is_empty() {
+        return out;
     }
-    if grid.is_empty() {
-        return Vec::new();
+    keyed.sort_unstable();
+    cells.clear();
+    let mut k = 0;
+    while k < keyed.len() {
+        let (c, start) = (keyed[k].0, k);
+        while k < keyed.len() && keyed[k].0 == c {
+            k += 1;
+        }
+        cells.push((c, start as u32, k as u32));
     }
-    // The points in the 27 grid cells around x, as slices of indices.
+    let keyed = &*keyed;
+    let cells = &*cells;
+    // The points in the 27 grid cells around x, as slices of (cell, index).
     let neighbour_cells = |x: &[f32; 3]| {
         let c = cell_of(x, reach);
-        let mut cells: [&[u32]; 27] = [&[]; 27];
-        let mut k = 0;
+        let mut found: [&[(Cell, u32)]; 27] = [&[]; 27];
+        let mut n = 0;
         for dx in -1..=1 {
             for dy in -1..=1 {
                 for dz in -1..=1 {
-                    if let Some(list) = grid.get(&(c.0 + dx, c.1 + dy, c.2 + dz)) {
-                        cells[k] = list;
-                        k += 1;
+                    let key = (c.0 + dx, c.1 + dy, c.2 + dz);
+                    if let Ok(at) = cells.binary_search_by_key(&key, |&(k, _, _)| k) {
+                        let (_, s, e) = cells[at];
+                        found[n] = &keyed[s as usize..e as usize];
+                        n += 1;
                     }
                 }
             }
         }
-        (cells, k)
+        (found, n)
     };
 
     // Bin seeding.
-    let mut seeds: Vec<([f32; 3], f64)> = voxel_centroids(
+    voxel_centroids_into(
         (0..points.len()).map(|i| (points[i], w(i))),
         params.seed_voxel.max(1e-6),
-    )
-    .into_iter()
-    .filter(|(_, sw)| *sw >= params.seed_min_weight as f64)
-    .collect();
-    // A fixed order whatever the hash map did.
-    seeds.sort_by(|a, b| {
+        binned,
+        seeds,
+    );
+    seeds.retain(|(_, sw)| *sw >= params.seed_min_weight as f64);
+    // A fixed order: heaviest first, then by position.
+    seeds.sort_unstable_by(|a, b| {
         b.1.total_cmp(&a.1)
             .then(a.0[0].total_cmp(&b.0[0]))
             .then(a.0[1].total_cmp(&b.0[1]))
@@ -136,8 +219,8 @@ pub fn mean_shift(
     });
 
     // Climb from every seed; remember where it ended and the density there.
-    let mut peaks: Vec<([f32; 3], f64)> = Vec::with_capacity(seeds.len());
-    'seeds: for (seed, _) in seeds {
+    peaks.clear();
+    'seeds: for &(seed, _) in seeds.iter() {
         let mut x = seed;
         let mut density = 0.0f64;
         for _ in 0..params.max_iter {
@@ -146,9 +229,9 @@ pub fn mean_shift(
                 continue 'seeds;
             }
             let (mut acc, mut sw) = ([0f64; 3], 0f64);
-            let (cells, n_cells) = neighbour_cells(&x);
-            for list in &cells[..n_cells] {
-                for &i in *list {
+            let (found, n) = neighbour_cells(&x);
+            for list in &found[..n] {
+                for &(_, i) in *list {
                     let i = i as usize;
                     let d2 = dist2(&points[i], &x);
                     if d2 <= reach * reach {
@@ -177,23 +260,25 @@ pub fn mean_shift(
         }
         peaks.push((x, density));
     }
-    // Merge close peaks, densest first.
-    peaks.sort_by(|a, b| b.1.total_cmp(&a.1));
-    let mut modes: Vec<[f32; 3]> = Vec::new();
-    for (p, _) in peaks {
+    // Merge close peaks, densest first (ties by position, for a fixed order).
+    peaks.sort_unstable_by(|a, b| {
+        b.1.total_cmp(&a.1)
+            .then(a.0[0].total_cmp(&b.0[0]))
+            .then(a.0[1].total_cmp(&b.0[1]))
+            .then(a.0[2].total_cmp(&b.0[2]))
+    });
+    modes.clear();
+    for &(p, _) in peaks.iter() {
         if modes.iter().all(|m| dist2(m, &p) > b * b) {
             modes.push(p);
         }
     }
     // Each point belongs to its nearest mode within reach.
-    let mut out: Vec<Mode> = modes
-        .iter()
-        .map(|&m| Mode {
-            position: m,
-            weight: 0.0,
-            count: 0,
-        })
-        .collect();
+    out.extend(modes.iter().map(|&m| Mode {
+        position: m,
+        weight: 0.0,
+        count: 0,
+    }));
     for i in (0..points.len()).filter(|&i| valid(i)) {
         let mut best = (f32::INFINITY, usize::MAX);
         for (k, m) in modes.iter().enumerate() {
@@ -208,6 +293,13 @@ pub fn mean_shift(
         }
     }
     out.retain(|m| m.count > 0);
-    out.sort_by(|a, b| b.weight.total_cmp(&a.weight).then(b.count.cmp(&a.count)));
+    out.sort_unstable_by(|a, b| {
+        b.weight
+            .total_cmp(&a.weight)
+            .then(b.count.cmp(&a.count))
+            .then(a.position[0].total_cmp(&b.position[0]))
+            .then(a.position[1].total_cmp(&b.position[1]))
+            .then(a.position[2].total_cmp(&b.position[2]))
+    });
     out
 }

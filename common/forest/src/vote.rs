@@ -5,7 +5,9 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use crate::classify::Classification;
-use crate::meanshift::{MeanShiftParams, mean_shift, voxel_centroids};
+use crate::meanshift::{
+    MeanShiftParams, MeanShiftScratch, mean_shift_with, voxel_centroids_reusing,
+};
 use crate::model::Forest;
 use crate::training_set::Camera;
 
@@ -165,35 +167,60 @@ pub fn cast_votes_into(
 /// Pools each joint's votes by weighted mean-shift (seeds: voxels of 2 b whose weight reaches the
 /// mean vote weight); the strongest mode is the estimate.
 pub fn estimate_joints(votes: &Votes, params: &VoteParams) -> Vec<Option<JointEstimate>> {
-    votes
-        .per_joint
-        .par_iter()
-        .map(|vs| {
+    let mut out = Vec::new();
+    estimate_joints_into(votes, params, &mut out);
+    out
+}
+
+thread_local! {
+    /// Per worker thread: vote bins and mean-shift buffers, kept between frames.
+    static ESTIMATE_SCRATCH: std::cell::RefCell<(Vec<[f32; 3]>, Vec<f32>, Vec<([f32; 3], f64)>, MeanShiftScratch)> =
+        std::cell::RefCell::new(Default::default());
+}
+
+/// [`estimate_joints`] into `out` (one entry per joint), with per-thread buffers reused: no
+/// allocation in the steady state.
+pub fn estimate_joints_into(
+    votes: &Votes,
+    params: &VoteParams,
+    out: &mut Vec<Option<JointEstimate>>,
+) {
+    out.clear();
+    out.resize(votes.per_joint.len(), None);
+    out.par_iter_mut()
+        .zip(votes.per_joint.par_iter())
+        .for_each(|(slot, vs)| {
             if vs.is_empty() {
-                return None;
+                return;
             }
-            let mean = vs.iter().map(|v| v.weight).sum::<f32>() / vs.len() as f32;
-            // Votes in the same small voxel (half the bandwidth) merge into their weighted
-            // centroid: the density mean-shift sees is the same to well under a centimetre, with
-            // far fewer points.
-            let (points, weights): (Vec<[f32; 3]>, Vec<f32>) = voxel_centroids(
-                vs.iter().map(|v| (v.point, v.weight)),
-                params.bandwidth / 2.0,
-            )
-            .into_iter()
-            .map(|(p, w)| (p, w as f32))
-            .unzip();
-            let ms = MeanShiftParams {
-                seed_min_weight: mean,
-                ..MeanShiftParams::with_bandwidth(params.bandwidth)
-            };
-            mean_shift(&points, Some(&weights), &ms)
-                .first()
-                .map(|m| JointEstimate {
-                    position: m.position,
-                    confidence: m.weight,
-                    support: m.count,
-                })
-        })
-        .collect()
+            ESTIMATE_SCRATCH.with_borrow_mut(|(points, weights, bins, ms_scratch)| {
+                let mean = vs.iter().map(|v| v.weight).sum::<f32>() / vs.len() as f32;
+                // Votes in the same small voxel (half the bandwidth) merge into their weighted
+                // centroid: the density mean-shift sees is the same to well under a centimetre,
+                // with far fewer points.
+                voxel_centroids_reusing(
+                    vs.iter().map(|v| (v.point, v.weight)),
+                    params.bandwidth / 2.0,
+                    ms_scratch,
+                    bins,
+                );
+                points.clear();
+                weights.clear();
+                for &(p, w) in bins.iter() {
+                    points.push(p);
+                    weights.push(w as f32);
+                }
+                let ms = MeanShiftParams {
+                    seed_min_weight: mean,
+                    ..MeanShiftParams::with_bandwidth(params.bandwidth)
+                };
+                *slot = mean_shift_with(points, Some(weights), &ms, ms_scratch)
+                    .first()
+                    .map(|m| JointEstimate {
+                        position: m.position,
+                        confidence: m.weight,
+                        support: m.count,
+                    });
+            });
+        });
 }

@@ -25,7 +25,7 @@
 //! is clamped to the joint limits (continuous joints are unbounded), and is taken only when it
 //! lowers `F`; otherwise `lambda` grows tenfold and the step is retried.
 
-use nalgebra::{DMatrix, DVector, Isometry3, Point3, Vector3};
+use nalgebra::{DMatrix, DVector, Isometry3, Matrix3xX, Point3, Vector3};
 
 use crate::error::RobotError;
 use crate::kinematics::{Forward, JointConfig};
@@ -101,6 +101,21 @@ pub struct Correction {
     pub status: CorrectStatus,
 }
 
+impl Default for Correction {
+    /// An empty correction (no configuration, nothing used), to be filled by
+    /// [`Corrector::correct_into`].
+    fn default() -> Self {
+        Correction {
+            config: JointConfig(Vec::new()),
+            iterations: 0,
+            residual_m: 0.0,
+            initial_residual_m: 0.0,
+            used: 0,
+            status: CorrectStatus::NotEnoughEstimates,
+        }
+    }
+}
+
 /// One estimated joint position, in the camera frame (optical: x right, y down, z forward).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct JointObservation {
@@ -155,18 +170,30 @@ pub fn joint_positions_in_camera(
     q: &JointConfig,
     camera_pose: Option<&Isometry3<f64>>,
 ) -> Result<Vec<[f64; 3]>, RobotError> {
+    let mut fk = Forward::default();
+    let mut out = Vec::with_capacity(robot.parts.estimated.len());
+    joint_positions_in_camera_into(robot, q, camera_pose, &mut fk, &mut out)?;
+    Ok(out)
+}
+
+/// [`joint_positions_in_camera`] into `out` (cleared first), with `fk` as the forward-kinematics
+/// buffer: once both have been used for this robot, no allocation. On error `out` is unchanged.
+pub fn joint_positions_in_camera_into(
+    robot: &Robot,
+    q: &JointConfig,
+    camera_pose: Option<&Isometry3<f64>>,
+    fk: &mut Forward,
+    out: &mut Vec<[f64; 3]>,
+) -> Result<(), RobotError> {
     let camera = Camera::resolve(robot, camera_pose)?;
-    let fwd = robot.forward(q)?;
-    let cam_inv = camera.pose(&fwd).inverse();
-    Ok(robot
-        .parts
-        .estimated
-        .iter()
-        .map(|&j| {
-            let p = cam_inv * fwd.joint_point(j);
-            [p.x, p.y, p.z]
-        })
-        .collect())
+    robot.forward_into(q, fk)?;
+    let cam_inv = camera.pose(fk).inverse();
+    out.clear();
+    out.extend(robot.parts.estimated.iter().map(|&j| {
+        let p = cam_inv * fk.joint_point(j);
+        [p.x, p.y, p.z]
+    }));
+    Ok(())
 }
 
 /// The kinematic correction of one robot, built once and reused for every frame: it holds the
@@ -216,6 +243,10 @@ struct Buffers {
     system: DMatrix<f64>,
     /// Right-hand side, then the step.
     step: DVector<f64>,
+    /// Forward kinematics at the configuration last evaluated.
+    fwd: Forward,
+    /// One estimate's Jacobian in all actuated joints (3 x actuated).
+    point_jac: Matrix3xX<f64>,
 }
 
 /// What an evaluation of the cost found.
@@ -287,6 +318,8 @@ impl Corrector {
                 grad: DVector::zeros(n),
                 system: DMatrix::zeros(n, n),
                 step: DVector::zeros(n),
+                fwd: Forward::for_robot(robot),
+                point_jac: Matrix3xX::zeros(robot.actuated.len()),
             },
             theta: JointConfig(vec![0.0; robot.actuated.len()]),
             trial: JointConfig(vec![0.0; robot.actuated.len()]),
@@ -317,6 +350,24 @@ impl Corrector {
         estimates: &[Option<JointObservation>],
         camera_pose: Option<&Isometry3<f64>>,
     ) -> Result<Correction, RobotError> {
+        let mut out = Correction {
+            config: JointConfig(Vec::with_capacity(self.n_actuated)),
+            ..Correction::default()
+        };
+        self.correct_into(robot, theta0, estimates, camera_pose, &mut out)?;
+        Ok(out)
+    }
+
+    /// [`Corrector::correct`] into `out`, reusing `out.config`'s vector: after the first call
+    /// (which sizes it) a correction does not allocate. On error `out` is left unchanged.
+    pub fn correct_into(
+        &mut self,
+        robot: &Robot,
+        theta0: &JointConfig,
+        estimates: &[Option<JointObservation>],
+        camera_pose: Option<&Isometry3<f64>>,
+        out: &mut Correction,
+    ) -> Result<(), RobotError> {
         let setup = &mut self.setup;
         if robot.name != self.robot_name
             || robot.actuated.len() != self.n_actuated
@@ -389,14 +440,14 @@ impl Corrector {
 
         let initial = setup.evaluate(buf, robot, theta0, theta0, &camera, false)?;
         if used < setup.params.min_estimates {
-            return Ok(Correction {
-                config: theta0.clone(),
-                iterations: 0,
-                residual_m: rms(&initial),
-                initial_residual_m: rms(&initial),
-                used,
-                status: CorrectStatus::NotEnoughEstimates,
-            });
+            out.config.0.clear();
+            out.config.0.extend_from_slice(&theta0.0);
+            out.iterations = 0;
+            out.residual_m = rms(&initial);
+            out.initial_residual_m = rms(&initial);
+            out.used = used;
+            out.status = CorrectStatus::NotEnoughEstimates;
+            return Ok(());
         }
 
         // Start from the encoders, the adjusted joints clamped into their limits.
@@ -455,14 +506,14 @@ impl Corrector {
                 }
             }
         }
-        Ok(Correction {
-            config: theta.clone(),
-            iterations,
-            residual_m: rms(&current),
-            initial_residual_m: rms(&initial),
-            used,
-            status,
-        })
+        out.config.0.clear();
+        out.config.0.extend_from_slice(&theta.0);
+        out.iterations = iterations;
+        out.residual_m = rms(&current);
+        out.initial_residual_m = rms(&initial);
+        out.used = used;
+        out.status = status;
+        Ok(())
     }
 }
 
@@ -478,8 +529,9 @@ impl Setup {
         camera: &Camera,
         jacobian: bool,
     ) -> Result<Evaluation, RobotError> {
-        let fwd = robot.forward(q)?;
-        let cam_inv = camera.pose(&fwd).inverse();
+        robot.forward_into(q, &mut buf.fwd)?;
+        let fwd = &buf.fwd;
+        let cam_inv = camera.pose(fwd).inverse();
         let frame = match camera {
             Camera::OnRobot(link) => Some(*link),
             Camera::Fixed(_) => None,
@@ -506,7 +558,8 @@ impl Setup {
             if jacobian {
                 // With the camera link as frame, the point's velocity relative to the camera, in
                 // the camera frame; for a fixed camera, rotated from the root into the camera frame.
-                let full = fwd.joint_jacobian(robot, j, frame);
+                fwd.joint_jacobian_into(robot, j, frame, &mut buf.point_jac);
+                let full = &buf.point_jac;
                 for (u, &a) in self.unknowns.iter().enumerate() {
                     let col = Vector3::new(full[(0, a)], full[(1, a)], full[(2, a)]);
                     let col = if frame.is_some() { col } else { rot_inv * col };

@@ -19,7 +19,7 @@ mod urdf;
 
 pub use correct::{
     CorrectParams, CorrectStatus, Correction, Corrector, JointObservation,
-    joint_positions_in_camera,
+    joint_positions_in_camera, joint_positions_in_camera_into,
 };
 pub use description::{Description, Part, PartTable, label};
 pub use error::RobotError;

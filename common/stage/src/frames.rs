@@ -33,16 +33,32 @@ pub fn check_capacity(robot: &Robot) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// Fails (a configuration error) when a message states another robot than ours.
-pub fn check_robot_hash(what: &str, got: u64, robot: &Robot) -> anyhow::Result<()> {
-    let ours = robot_hash(robot);
-    if got != 0 && got != ours {
-        return Err(ConfigError::new(format!(
-            "{what} is of another robot (hash {got:016x}); this stage runs robot '{}' ({ours:016x})",
-            robot.name
-        )));
+/// A robot's identity as messages carry it, computed once (the table hash is costly).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct RobotId {
+    pub name: String,
+    pub hash: u64,
+}
+
+impl RobotId {
+    /// The identity of `robot`.
+    pub fn of(robot: &Robot) -> RobotId {
+        RobotId {
+            name: robot.name.clone(),
+            hash: robot_hash(robot),
+        }
     }
-    Ok(())
+
+    /// Fails (a configuration error) when a message states another robot than this one.
+    pub fn check(&self, what: &str, got: u64) -> anyhow::Result<()> {
+        if got != 0 && got != self.hash {
+            return Err(ConfigError::new(format!(
+                "{what} is of another robot (hash {got:016x}); this stage runs robot '{}' ({:016x})",
+                self.name, self.hash
+            )));
+        }
+        Ok(())
+    }
 }
 
 /// Actuated joint values by name into an array in the robot's order; a joint missing from `named`
@@ -91,6 +107,7 @@ pub fn set_camera_pose(meta: &mut FrameMeta, pose: Option<&PoseRecord>) {
 /// An encoder reading message from joint values by name.
 pub fn encoder_message(
     robot: &Robot,
+    robot_hash: u64,
     seq: u64,
     time_ns: u64,
     named: &BTreeMap<String, f64>,
@@ -100,7 +117,7 @@ pub fn encoder_message(
         n_joints: robot.actuated.len() as u32,
         seq,
         time_ns,
-        robot_hash: robot_hash(robot),
+        robot_hash,
         angles: joint_array(robot, named)?,
     })
 }

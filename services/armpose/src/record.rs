@@ -36,6 +36,7 @@ pub struct RecordArgs {
 
 pub fn run(args: RecordArgs) -> anyhow::Result<()> {
     let robot = crate::robot_arg::load(args.robot.as_ref())?;
+    let robot_id = frames::RobotId::of(&robot);
     let shutdown = Shutdown::install()?;
     let ports = Ports::new("armpose-record", &args.namespace)?;
     let depth = ports.slice_input::<u16, DepthHeader>(topics::DEPTH, |h| h.meta.seq_key())?;
@@ -77,7 +78,7 @@ pub fn run(args: RecordArgs) -> anyhow::Result<()> {
             })?;
             if let Some(s) = depth.newest()? {
                 let h = *s.user_header();
-                frames::check_robot_hash("the depth frame", h.meta.robot_hash, &robot)?;
+                robot_id.check("the depth frame", h.meta.robot_hash)?;
                 let t0 = *first_ns.get_or_insert(h.meta.capture_time_ns);
                 // The encoder reading nearest the capture time.
                 let enc = last_enc

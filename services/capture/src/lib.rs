@@ -108,7 +108,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             meta.flags |= flags::LOCKSTEP;
         }
         frames::set_camera_pose(&mut meta, p.record.camera_pose.as_ref());
-        let enc = frames::encoder_message(&robot, seq, captured, &p.record.encoders)
+        let enc = frames::encoder_message(&robot, hash, seq, captured, &p.record.encoders)
             .map_err(|e| anyhow::anyhow!("frame {}: {e}", p.name))?;
         encoders.send(&enc)?;
         if let Some(t) = &p.record.truth {

@@ -35,6 +35,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     args.stage.apply_threads()?;
     let shutdown = Shutdown::install()?;
     let robot = args.stage.load_robot()?;
+    let robot_id = frames::RobotId::of(&robot);
     frames::check_capacity(&robot)?;
     let (forest, source) = armpose_models::forest_for(args.forest.as_deref(), &robot)
         .map_err(|e| ConfigError::new(format!("the forest does not fit this pipeline: {e}")))?;
@@ -88,7 +89,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             let received = now_ns();
             let t0 = Instant::now();
             let h = *sample.user_header();
-            frames::check_robot_hash("the depth frame", h.meta.robot_hash, &robot)?;
+            robot_id.check("the depth frame", h.meta.robot_hash)?;
             let px = sample.payload();
             if h.meta.version != FORMAT_VERSION {
                 tracing::error!("frame {}: message format {} (expected {FORMAT_VERSION}); skipped", h.meta.seq, h.meta.version);

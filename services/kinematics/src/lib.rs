@@ -11,7 +11,9 @@ use std::time::{Duration, Instant};
 use armpose_messages::{
     EncoderReading, FORMAT_VERSION, JointEstimates, Pose, PoseStatus, Stage, now_ns, topics,
 };
-use armpose_robot::{CorrectParams, CorrectStatus, Corrector, JointObservation};
+use armpose_robot::{
+    CorrectParams, CorrectStatus, Correction, Corrector, Forward, JointConfig, JointObservation,
+};
 use armpose_stage::{ConfigError, Ports, Shutdown, StageArgs, frames};
 use nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion};
 
@@ -42,6 +44,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     args.stage.apply_threads()?;
     let shutdown = Shutdown::install()?;
     let robot = args.stage.load_robot()?;
+    let robot_id = frames::RobotId::of(&robot);
     frames::check_capacity(&robot)?;
     let params = CorrectParams {
         max_iterations: args.max_iterations,
@@ -62,7 +65,17 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let n_act = robot.actuated.len();
     let n_est = robot.parts.estimated.len();
     let mut history = EncoderHistory::new(512, (args.max_encoder_gap * 1e9) as u64);
-    let mut last_corrected: Option<Vec<f64>> = None;
+    // Buffers kept across frames, so that a frame does not allocate: the encoder pose, the
+    // correction, the forward kinematics and the joint positions of the corrected pose.
+    let mut theta0 = JointConfig(Vec::with_capacity(n_act));
+    let mut correction = Correction {
+        config: JointConfig(Vec::with_capacity(n_act)),
+        ..Correction::default()
+    };
+    let mut fk = Forward::for_robot(&robot);
+    let mut points: Vec<[f64; 3]> = Vec::with_capacity(n_est);
+    // The last corrected angles (empty before the first correction).
+    let mut last_corrected: Vec<f64> = Vec::with_capacity(n_act);
     let mut observations = vec![None; n_est];
     let mut done = 0u64;
     let mut allocs = armpose_stage::AllocMeter::default();
@@ -73,7 +86,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     ports.run(&shutdown, &[joints.listener(), enc_in.listener()], Duration::from_millis(200), |_| {
         let mut foreign = None;
         enc_in.drain(|e| {
-            if let Err(err) = frames::check_robot_hash("an encoder reading", e.robot_hash, &robot) {
+            if let Err(err) = robot_id.check("an encoder reading", e.robot_hash) {
                 foreign = Some(err);
             } else if e.version == FORMAT_VERSION && e.n_joints as usize == n_act {
                 history.push(e.time_ns, &e.angles[..n_act]);
@@ -87,7 +100,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             let t0 = Instant::now();
             let est = *sample.payload();
             drop(sample);
-            frames::check_robot_hash("the joint estimates", est.meta.robot_hash, &robot)?;
+            robot_id.check("the joint estimates", est.meta.robot_hash)?;
             if est.meta.version != FORMAT_VERSION || est.n_joints as usize != n_est {
                 tracing::error!(
                     "frame {}: joint estimates (format {}, {} joints) do not fit robot '{}' ({n_est}); skipped",
@@ -113,12 +126,13 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                     UnitQuaternion::from_quaternion(Quaternion::new(a[6], a[3], a[4], a[5])),
                 )
             });
-            match history.at(est.meta.capture_time_ns) {
-                Some((time, theta0)) => {
+            match history.at_into(est.meta.capture_time_ns, &mut theta0) {
+                Some(time) => {
                     pose.encoder_time_ns = time;
                     pose.encoders[..n_act].copy_from_slice(&theta0.0);
-                    match corrector.correct(&robot, &theta0, &observations, camera.as_ref()) {
-                        Ok(c) => {
+                    match corrector.correct_into(&robot, &theta0, &observations, camera.as_ref(), &mut correction) {
+                        Ok(()) => {
+                            let c = &correction;
                             pose.corrected[..n_act].copy_from_slice(&c.config.0);
                             pose.residual_m = c.residual_m as f32;
                             pose.iterations = c.iterations;
@@ -128,15 +142,18 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                                 CorrectStatus::MaxIterations => PoseStatus::MaxIterations,
                                 CorrectStatus::NotEnoughEstimates => PoseStatus::NotEnoughEstimates,
                             } as u32;
-                            match armpose_robot::joint_positions_in_camera(&robot, &c.config, camera.as_ref()) {
-                                Ok(points) => {
-                                    for (o, p) in pose.points.iter_mut().zip(points) {
+                            match armpose_robot::joint_positions_in_camera_into(
+                                &robot, &c.config, camera.as_ref(), &mut fk, &mut points,
+                            ) {
+                                Ok(()) => {
+                                    for (o, p) in pose.points.iter_mut().zip(&points) {
                                         *o = [p[0] as f32, p[1] as f32, p[2] as f32];
                                     }
                                 }
                                 Err(e) => tracing::warn!("frame {}: joint positions: {e}", est.meta.seq),
                             }
-                            last_corrected = Some(c.config.0);
+                            last_corrected.clear();
+                            last_corrected.extend_from_slice(&c.config.0);
                         }
                         Err(e) => {
                             if errors_logged < 10 {
@@ -156,8 +173,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                         );
                         errors_logged += 1;
                     }
-                    if let Some(q) = &last_corrected {
-                        pose.corrected[..n_act].copy_from_slice(q);
+                    if last_corrected.len() == n_act {
+                        pose.corrected[..n_act].copy_from_slice(&last_corrected);
                     }
                     pose.status = PoseStatus::NoEncoders as u32;
                 }

@@ -4,7 +4,7 @@
 
 use std::time::{Duration, Instant};
 
-use armpose_forest::vote::{self, VoteParams, Votes, estimate_joints};
+use armpose_forest::vote::{self, VoteParams, Votes, estimate_joints_into};
 use armpose_messages::{
     FORMAT_VERSION, JointEstimate, JointEstimates, MAX_ESTIMATED, Stage, Vote, VotesHeader, now_ns,
     topics,
@@ -27,6 +27,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     args.stage.apply_threads()?;
     let shutdown = Shutdown::install()?;
     let robot = args.stage.load_robot()?;
+    let robot_id = frames::RobotId::of(&robot);
     frames::check_capacity(&robot)?;
     if !(args.bandwidth > 0.0 && args.bandwidth.is_finite()) {
         return Err(ConfigError::new(format!(
@@ -43,6 +44,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let output = ports.output::<JointEstimates>(topics::JOINTS)?;
     let n_est = robot.parts.estimated.len();
     let mut votes = Votes::with_joints(n_est);
+    let mut estimates = Vec::with_capacity(n_est);
     let mut done = 0u64;
     let mut allocs = armpose_stage::AllocMeter::default();
     let mut busy = Duration::ZERO;
@@ -53,7 +55,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             let received = now_ns();
             let t0 = Instant::now();
             let h = *sample.user_header();
-            frames::check_robot_hash("the votes message", h.meta.robot_hash, &robot)?;
+            robot_id.check("the votes message", h.meta.robot_hash)?;
             let (nj, k) = (h.n_joints as usize, h.per_joint as usize);
             if h.meta.version != FORMAT_VERSION
                 || nj != n_est
@@ -80,7 +82,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 }));
             }
             drop(sample);
-            let estimates = estimate_joints(&votes, &params);
+            estimate_joints_into(&votes, &params, &mut estimates);
             let mut msg = JointEstimates {
                 meta: h.meta,
                 n_joints: nj as u32,

@@ -36,6 +36,7 @@ fn run(args: Args) -> anyhow::Result<()> {
     args.stage.apply_threads()?;
     let shutdown = Shutdown::install()?;
     let robot = args.stage.load_robot()?;
+    let robot_id = frames::RobotId::of(&robot);
     frames::check_capacity(&robot)?;
     let ports = Ports::new("armpose-vote-centroid", &args.stage.namespace)?;
     let input = ports.slice_input::<Vote, VotesHeader>(topics::VOTES, |h| h.meta.seq_key())?;
@@ -51,7 +52,7 @@ fn run(args: Args) -> anyhow::Result<()> {
             };
             let received = now_ns();
             let h = *sample.user_header();
-            frames::check_robot_hash("the votes message", h.meta.robot_hash, &robot)?;
+            robot_id.check("the votes message", h.meta.robot_hash)?;
             let (nj, k) = (h.n_joints as usize, h.per_joint as usize);
             if h.meta.version != FORMAT_VERSION || nj != n_est || sample.payload().len() != nj * k {
                 tracing::error!(
