@@ -3,8 +3,10 @@
 
 use std::collections::BTreeMap;
 
-use armpose_dataset::{PoseRecord, Truth as TruthRecord};
-use armpose_messages::{EncoderReading, FrameMeta, MAX_ESTIMATED, MAX_JOINTS, Truth, flags};
+use armpose_dataset::{CameraRecord, PoseRecord, Truth as TruthRecord};
+use armpose_messages::{
+    DepthHeader, EncoderReading, FrameMeta, MAX_ESTIMATED, MAX_JOINTS, Truth, flags,
+};
 use armpose_robot::{JointConfig, Robot};
 
 use crate::error::ConfigError;
@@ -172,4 +174,26 @@ pub fn named_joints(robot: &Robot, values: &[f64; MAX_JOINTS]) -> BTreeMap<Strin
         .zip(values)
         .map(|(&j, &v)| (robot.joints[j].name.clone(), v))
         .collect()
+}
+
+/// The camera of a depth frame's header.
+pub fn camera_of(h: &DepthHeader) -> CameraRecord {
+    CameraRecord {
+        width: h.width,
+        height: h.height,
+        fx: h.fx,
+        fy: h.fy,
+        cx: h.cx,
+        cy: h.cy,
+    }
+}
+
+/// The 7 numbers of a camera pose (translation, quaternion xyzw) as an isometry.
+pub fn isometry_of(a: &[f64; 7]) -> nalgebra::Isometry3<f64> {
+    nalgebra::Isometry3::from_parts(
+        nalgebra::Translation3::new(a[0], a[1], a[2]),
+        nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(
+            a[6], a[3], a[4], a[5],
+        )),
+    )
 }

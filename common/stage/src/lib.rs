@@ -13,11 +13,13 @@ mod error;
 pub mod frames;
 mod ports;
 mod run;
+mod status;
 
 pub use alloc::{AllocMeter, CountingAlloc, WARM_UP_FRAMES, allocations};
 pub use args::{StageArgs, pin_to_cpus};
 pub use error::{ConfigError, exit, main_with};
 pub use ports::{Input, Output, Ports, SliceInput, SliceOutput, cleanup_dead_nodes};
 pub use run::{Shutdown, Wake};
+pub use status::StageStatus;
 
 pub use iceoryx2;

@@ -12,7 +12,6 @@ use armpose_metrics::PoseErrors;
 use armpose_robot::{JointConfig, Robot};
 use clap::Args;
 use hdrhistogram::Histogram;
-use nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion};
 
 use crate::pipeline::watch::HOPS;
 use crate::pipeline::{PipelineConfig, ServeOptions, serve};
@@ -107,12 +106,10 @@ pub fn pose_errors(
         if p.status == armpose_messages::PoseStatus::NoEncoders as u32 {
             continue;
         }
-        let camera = p.meta.camera_pose().map(|a| {
-            Isometry3::from_parts(
-                Translation3::new(a[0], a[1], a[2]),
-                UnitQuaternion::from_quaternion(Quaternion::new(a[6], a[3], a[4], a[5])),
-            )
-        });
+        let camera = p
+            .meta
+            .camera_pose()
+            .map(|a| armpose_stage::frames::isometry_of(&a));
         let enc = JointConfig(p.encoders[..n].to_vec());
         let enc_pts = armpose_robot::joint_positions_in_camera(robot, &enc, camera.as_ref())?;
         let f = |a: &[[f32; 3]]| -> Vec<[f64; 3]> {

@@ -356,15 +356,9 @@ fn correction_errors(
         return Ok(None);
     };
     let theta0 = armpose_robot::JointConfig(enc.clone());
-    let camera = record.camera_pose.map(|p| {
-        let (t, r) = (p.translation, p.rotation_xyzw);
-        nalgebra::Isometry3::from_parts(
-            nalgebra::Translation3::new(t[0], t[1], t[2]),
-            nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(
-                r[3], r[0], r[1], r[2],
-            )),
-        )
-    });
+    let camera = record
+        .camera_pose
+        .map(|p| armpose_stage::frames::isometry_of(&armpose_stage::frames::pose_array(&p)));
     let obs: Vec<Option<armpose_robot::JointObservation>> = est
         .iter()
         .map(|e| {

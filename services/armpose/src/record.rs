@@ -6,7 +6,7 @@ use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
 use anyhow::Context;
-use armpose_dataset::{CameraRecord, DatasetWriter, FrameRecord, Manifest, RobotRef, encode_frame};
+use armpose_dataset::{DatasetWriter, FrameRecord, Manifest, RobotRef, encode_frame};
 use armpose_messages::{DepthHeader, EncoderReading, Truth, topics};
 use armpose_stage::{Ports, Shutdown, frames};
 use clap::Args;
@@ -94,14 +94,7 @@ pub fn run(args: RecordArgs) -> anyhow::Result<()> {
                 let w = match writer.as_mut() {
                     Some(w) => w,
                     None => {
-                        let camera = CameraRecord {
-                            width: h.width,
-                            height: h.height,
-                            fx: h.fx,
-                            fy: h.fy,
-                            cx: h.cx,
-                            cy: h.cy,
-                        };
+                        let camera = frames::camera_of(&h);
                         let mut m = Manifest::new(
                             RobotRef {
                                 name: robot.name.clone(),

@@ -4,14 +4,13 @@
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
-use armpose_dataset::CameraRecord;
 use armpose_forest::Classification;
 use armpose_forest::vote::{VoteParams, Votes, cast_votes_into};
 use armpose_forest::{Classifier, Forest};
 use armpose_messages::{
     DepthHeader, FORMAT_VERSION, LabelHeader, LabelPixel, Stage, Vote, VotesHeader, now_ns, topics,
 };
-use armpose_stage::{ConfigError, Ports, Shutdown, StageArgs, frames};
+use armpose_stage::{ConfigError, Ports, Shutdown, StageArgs, StageStatus, frames};
 
 /// Labels depth pixels with robot parts and casts joint votes.
 #[derive(clap::Parser, Debug)]
@@ -79,104 +78,93 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let mut classification = Classification::default();
     let mut cast = Votes::default();
     let forest_for_size = forest;
-    let mut done = 0u64;
-    let mut allocs = armpose_stage::AllocMeter::default();
-    let mut busy = Duration::ZERO;
-    let mut last_status = Instant::now();
-    let status_every = Duration::from_secs_f64(args.stage.status_every.max(0.1));
-    ports.run(&shutdown, &[depth.listener()], Duration::from_millis(200), |_wake| {
-        if let Some(sample) = depth.newest()? {
-            let received = now_ns();
-            let t0 = Instant::now();
-            let h = *sample.user_header();
-            robot_id.check("the depth frame", h.meta.robot_hash)?;
-            let px = sample.payload();
-            if h.meta.version != FORMAT_VERSION {
-                tracing::error!("frame {}: message format {} (expected {FORMAT_VERSION}); skipped", h.meta.seq, h.meta.version);
-                return Ok(true);
-            }
-            if px.len() != (h.width as usize) * (h.height as usize) || h.width == 0 {
-                tracing::error!(
-                    "frame {}: {} depth values for a {}x{} frame; skipped",
-                    h.meta.seq,
-                    px.len(),
-                    h.width,
-                    h.height
-                );
-                return Ok(true);
-            }
-            let c = classifier
-                .get_or_insert_with(|| make_classifier(&forest_for_size, h.width, h.height, args.stride));
-            if c.size() != (h.width, h.height) {
-                *c = make_classifier(&forest_for_size, h.width, h.height, args.stride);
-            }
-            if let Err(e) = c.classify_into(px, &mut classification) {
-                tracing::error!("frame {}: {e}; skipped", h.meta.seq);
-                return Ok(true);
-            }
-            let camera = CameraRecord {
-                width: h.width,
-                height: h.height,
-                fx: h.fx,
-                fy: h.fy,
-                cx: h.cx,
-                cy: h.cy,
-            };
-            cast_votes_into(&c.forest, &classification, px, &camera, &params, &mut cast);
-            let mut meta = h.meta;
-            meta.trace.received_ns[Stage::Classify as usize] = received;
-            meta.skipped[Stage::Classify as usize] = depth.counts().1 as u32;
-            drop(sample);
-            meta.trace.published_ns[Stage::Classify as usize] = now_ns();
-            let grid = &classification;
-            labels.send_from_fn(
-                LabelHeader {
-                    meta,
-                    width: grid.width,
-                    height: grid.height,
-                    stride: grid.stride,
-                    n_trees: grid.n_trees as u32,
-                },
-                grid.labels.len(),
-                |i| LabelPixel {
-                    label: grid.labels[i],
-                    confidence: grid.confidence[i],
-                },
-            )?;
-            let mut header = VotesHeader {
-                meta,
-                n_joints: n_joints as u32,
-                per_joint: k as u32,
-                ..Default::default()
-            };
-            for (j, v) in cast.per_joint.iter().enumerate() {
-                header.counts[j] = v.len().min(k) as u32;
-            }
-            votes.send_from_fn(header, n_joints * k, |i| {
-                let (j, n) = (i / k, i % k);
-                match cast.per_joint[j].get(n) {
-                    Some(v) => Vote {
-                        point: v.point,
-                        weight: v.weight,
-                    },
-                    None => Vote::default(),
+    let mut status = StageStatus::new("classified", args.stage.status_every);
+    ports.run(
+        &shutdown,
+        &[depth.listener()],
+        Duration::from_millis(200),
+        |_wake| {
+            if let Some(sample) = depth.newest()? {
+                let received = now_ns();
+                let t0 = Instant::now();
+                let h = *sample.user_header();
+                robot_id.check("the depth frame", h.meta.robot_hash)?;
+                let px = sample.payload();
+                if h.meta.version != FORMAT_VERSION {
+                    tracing::error!(
+                        "frame {}: message format {} (expected {FORMAT_VERSION}); skipped",
+                        h.meta.seq,
+                        h.meta.version
+                    );
+                    return Ok(true);
                 }
-            })?;
-            done += 1;
-            busy += t0.elapsed();
-            allocs.frame_done(done);
-        }
-        if args.stage.status_every > 0.0 && last_status.elapsed() >= status_every {
-            let (received, skipped) = depth.counts();
-            tracing::info!(
-                "classified {done} frames ({:.1} ms each), received {received}, skipped {skipped}, allocations per frame {}",
-                busy.as_secs_f64() * 1e3 / done.max(1) as f64,
-                allocs.per_frame(done).map_or("(warming up)".to_string(), |a| format!("{a:.1}"))
-            );
-            last_status = Instant::now();
-        }
-        Ok(true)
-    })
+                if px.len() != (h.width as usize) * (h.height as usize) || h.width == 0 {
+                    tracing::error!(
+                        "frame {}: {} depth values for a {}x{} frame; skipped",
+                        h.meta.seq,
+                        px.len(),
+                        h.width,
+                        h.height
+                    );
+                    return Ok(true);
+                }
+                let c = classifier.get_or_insert_with(|| {
+                    make_classifier(&forest_for_size, h.width, h.height, args.stride)
+                });
+                if c.size() != (h.width, h.height) {
+                    *c = make_classifier(&forest_for_size, h.width, h.height, args.stride);
+                }
+                if let Err(e) = c.classify_into(px, &mut classification) {
+                    tracing::error!("frame {}: {e}; skipped", h.meta.seq);
+                    return Ok(true);
+                }
+                let camera = frames::camera_of(&h);
+                cast_votes_into(&c.forest, &classification, px, &camera, &params, &mut cast);
+                let mut meta = h.meta;
+                meta.trace.received_ns[Stage::Classify as usize] = received;
+                meta.skipped[Stage::Classify as usize] = depth.counts().1 as u32;
+                drop(sample);
+                meta.trace.published_ns[Stage::Classify as usize] = now_ns();
+                let grid = &classification;
+                labels.send_from_fn(
+                    LabelHeader {
+                        meta,
+                        width: grid.width,
+                        height: grid.height,
+                        stride: grid.stride,
+                        n_trees: grid.n_trees as u32,
+                    },
+                    grid.labels.len(),
+                    |i| LabelPixel {
+                        label: grid.labels[i],
+                        confidence: grid.confidence[i],
+                    },
+                )?;
+                let mut header = VotesHeader {
+                    meta,
+                    n_joints: n_joints as u32,
+                    per_joint: k as u32,
+                    ..Default::default()
+                };
+                for (j, v) in cast.per_joint.iter().enumerate() {
+                    header.counts[j] = v.len().min(k) as u32;
+                }
+                votes.send_from_fn(header, n_joints * k, |i| {
+                    let (j, n) = (i / k, i % k);
+                    match cast.per_joint[j].get(n) {
+                        Some(v) => Vote {
+                            point: v.point,
+                            weight: v.weight,
+                        },
+                        None => Vote::default(),
+                    }
+                })?;
+                status.frame_done(t0);
+            }
+            status.maybe_log(depth.counts());
+            Ok(true)
+        },
+    )
 }
 
 fn make_classifier(forest: &Forest, width: u32, height: u32, stride: u32) -> Classifier {

@@ -9,7 +9,7 @@ use armpose_messages::{
     FORMAT_VERSION, JointEstimate, JointEstimates, MAX_ESTIMATED, Stage, Vote, VotesHeader, now_ns,
     topics,
 };
-use armpose_stage::{ConfigError, Ports, Shutdown, StageArgs, frames};
+use armpose_stage::{ConfigError, Ports, Shutdown, StageArgs, StageStatus, frames};
 
 /// Turns joint votes into joint estimates.
 #[derive(clap::Parser, Debug)]
@@ -45,11 +45,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let n_est = robot.parts.estimated.len();
     let mut votes = Votes::with_joints(n_est);
     let mut estimates = Vec::with_capacity(n_est);
-    let mut done = 0u64;
-    let mut allocs = armpose_stage::AllocMeter::default();
-    let mut busy = Duration::ZERO;
-    let mut last_status = Instant::now();
-    let status_every = Duration::from_secs_f64(args.stage.status_every.max(0.1));
+    let mut status = StageStatus::new("estimated", args.stage.status_every);
     ports.run(&shutdown, &[input.listener()], Duration::from_millis(200), |_| {
         if let Some(sample) = input.newest()? {
             let received = now_ns();
@@ -102,19 +98,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             msg.meta.skipped[Stage::Vote as usize] = input.counts().1 as u32;
             msg.meta.trace.published_ns[Stage::Vote as usize] = now_ns();
             output.send(&msg)?;
-            done += 1;
-            busy += t0.elapsed();
-            allocs.frame_done(done);
+            status.frame_done(t0);
         }
-        if args.stage.status_every > 0.0 && last_status.elapsed() >= status_every {
-            let (received, skipped) = input.counts();
-            tracing::info!(
-                "estimated {done} frames ({:.2} ms each), received {received}, skipped {skipped}, allocations per frame {}",
-                busy.as_secs_f64() * 1e3 / done.max(1) as f64,
-                allocs.per_frame(done).map_or("(warming up)".to_string(), |a| format!("{a:.1}"))
-            );
-            last_status = Instant::now();
-        }
+        status.maybe_log(input.counts());
         Ok(true)
     })
 }
