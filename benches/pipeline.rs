@@ -211,7 +211,8 @@ fn restart_times(
                     pids.insert(s, p);
                 }
                 let pid = *pids.get(stage).context("no pid for the stage")?;
-                std::thread::sleep(Duration::from_secs(2));
+                // A stage that ran 5 s or more restarts after the shortest backoff.
+                std::thread::sleep(Duration::from_secs(6));
                 let t_kill = now_ns();
                 kill(Pid::from_raw(pid as i32), Signal::SIGKILL)?;
                 let got = wait_pose(&ports, &shutdown, &pose, Duration::from_secs(30), |p| {

@@ -434,16 +434,21 @@ impl<T: Debug + ZeroCopySend + Copy + 'static, H: Debug + ZeroCopySend + Default
     }
 
     /// Publishes `header` with `len` elements made by `element(i)`, written straight into shared
-    /// memory, and wakes the subscribers.
+    /// memory, and wakes the subscribers. `stamp` edits the header after the payload is written,
+    /// just before the send (the place for a publish time).
     pub fn send_from_fn(
         &self,
         header: H,
         len: usize,
         element: impl FnMut(usize) -> T,
+        stamp: impl FnOnce(&mut H),
     ) -> anyhow::Result<()> {
-        let mut sample = self.loan(len)?;
-        *sample.user_header_mut() = header;
-        self.publish(sample.write_from_fn(element))
+        let sample = self.loan(len)?;
+        let mut sample = sample.write_from_fn(element);
+        let h = sample.user_header_mut();
+        *h = header;
+        stamp(h);
+        self.publish(sample)
     }
 
     fn loan(
@@ -478,11 +483,18 @@ impl<T: Debug + ZeroCopySend + Copy + 'static, H: Debug + ZeroCopySend + Default
     }
 
     /// Publishes `header` with a copy of `data` (one copy, into shared memory) and wakes the
-    /// subscribers.
-    pub fn send_copy(&self, header: H, data: &[T]) -> anyhow::Result<()> {
-        let mut sample = self.loan(data.len())?;
-        *sample.user_header_mut() = header;
-        self.publish(sample.write_from_slice(data))
-            .context("publishing a frame")
+    /// subscribers; `stamp` edits the header after the copy, just before the send.
+    pub fn send_copy(
+        &self,
+        header: H,
+        data: &[T],
+        stamp: impl FnOnce(&mut H),
+    ) -> anyhow::Result<()> {
+        let sample = self.loan(data.len())?;
+        let mut sample = sample.write_from_slice(data);
+        let h = sample.user_header_mut();
+        *h = header;
+        stamp(h);
+        self.publish(sample).context("publishing a frame")
     }
 }

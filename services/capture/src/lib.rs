@@ -117,7 +117,6 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 Err(e) => tracing::warn!("frame {}: truth not published: {e}", p.name),
             }
         }
-        meta.trace.published_ns[Stage::Capture as usize] = now_ns();
         let header = DepthHeader {
             meta,
             width,
@@ -127,7 +126,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             cx: camera.cx,
             cy: camera.cy,
         };
-        depth.send_copy(header, &p.depth_mm)
+        depth.send_copy(header, &p.depth_mm, |h| {
+            h.meta.trace.published_ns[Stage::Capture as usize] = now_ns()
+        })
     };
 
     ports.run(&shutdown, &[pose.listener()], tick, |wake| {

@@ -124,22 +124,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 meta.trace.received_ns[Stage::Classify as usize] = received;
                 meta.skipped[Stage::Classify as usize] = depth.counts().1 as u32;
                 drop(sample);
-                meta.trace.published_ns[Stage::Classify as usize] = now_ns();
-                let grid = &classification;
-                labels.send_from_fn(
-                    LabelHeader {
-                        meta,
-                        width: grid.width,
-                        height: grid.height,
-                        stride: grid.stride,
-                        n_trees: grid.n_trees as u32,
-                    },
-                    grid.labels.len(),
-                    |i| LabelPixel {
-                        label: grid.labels[i],
-                        confidence: grid.confidence[i],
-                    },
-                )?;
+                let stamp = |m: &mut armpose_messages::FrameMeta| {
+                    m.trace.published_ns[Stage::Classify as usize] = now_ns()
+                };
+                // The votes first: the next stage waits for them; the labels are for consumers.
                 let mut header = VotesHeader {
                     meta,
                     n_joints: n_joints as u32,
@@ -149,16 +137,44 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 for (j, v) in cast.per_joint.iter().enumerate() {
                     header.counts[j] = v.len().min(k) as u32;
                 }
-                votes.send_from_fn(header, n_joints * k, |i| {
-                    let (j, n) = (i / k, i % k);
-                    match cast.per_joint[j].get(n) {
-                        Some(v) => Vote {
-                            point: v.point,
-                            weight: v.weight,
+                votes.send_from_fn(
+                    header,
+                    n_joints * k,
+                    |i| {
+                        let (j, n) = (i / k, i % k);
+                        match cast.per_joint[j].get(n) {
+                            Some(v) => Vote {
+                                point: v.point,
+                                weight: v.weight,
+                            },
+                            None => Vote::default(),
+                        }
+                    },
+                    |h| stamp(&mut h.meta),
+                )?;
+                let grid = &classification;
+                if grid.labels.len() > labels.max_len() {
+                    tracing::error!(
+                        "frame {}: a {}x{} label grid exceeds the labels topic's capacity ({}); labels not published",
+                        meta.seq, grid.width, grid.height, labels.max_len()
+                    );
+                } else {
+                    labels.send_from_fn(
+                        LabelHeader {
+                            meta,
+                            width: grid.width,
+                            height: grid.height,
+                            stride: grid.stride,
+                            n_trees: grid.n_trees as u32,
                         },
-                        None => Vote::default(),
-                    }
-                })?;
+                        grid.labels.len(),
+                        |i| LabelPixel {
+                            label: grid.labels[i],
+                            confidence: grid.confidence[i],
+                        },
+                        |h| stamp(&mut h.meta),
+                    )?;
+                }
                 status.frame_done(t0);
             }
             status.maybe_log(depth.counts());

@@ -233,7 +233,7 @@ impl Supervised {
             }
             _ => {
                 // Backoff grows while a stage keeps crashing soon after its start.
-                if self.started.elapsed() > Duration::from_secs(10) {
+                if self.started.elapsed() > Duration::from_secs(5) {
                     self.backoff = Duration::from_millis(200);
                 }
                 let wait = self.backoff;
