@@ -210,7 +210,8 @@ impl Forward {
     ) {
         let n = robot.actuated.len();
         if out.ncols() == n {
-            out.fill(0.0);
+            // On the slice: a plain memset (the matrix's own `fill` walks it element by element).
+            out.as_mut_slice().fill(0.0);
         } else {
             *out = Matrix3xX::zeros(n);
         }
@@ -221,9 +222,9 @@ impl Forward {
             // order, as `rt * jac` (nalgebra multiplies a 3-row product column by column too).
             let rt = self.links[f].rotation.inverse().to_rotation_matrix();
             let rt: &Matrix3<f64> = rt.matrix();
-            for mut c in out.column_iter_mut() {
+            for c in out.as_mut_slice().chunks_exact_mut(3) {
                 let v: Vector3<f64> = rt * Vector3::new(c[0], c[1], c[2]);
-                c.copy_from(&v);
+                c.copy_from_slice(v.as_slice());
             }
         }
     }

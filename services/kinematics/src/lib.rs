@@ -83,11 +83,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let mut last_status = Instant::now();
     let mut errors_logged = 0u32;
     let status_every = Duration::from_secs_f64(args.stage.status_every.max(0.1));
-    let mut dbg = [0u64; 6];
-    let mut wakes = 0u64;
-    let mut last_a = armpose_stage::allocations();
     ports.run(&shutdown, &[joints.listener(), enc_in.listener()], Duration::from_millis(200), |_| {
-        let a = armpose_stage::allocations(); if done >= 10 { dbg[0] += a - last_a; wakes += 1; }
         let mut foreign = None;
         enc_in.drain(|e| {
             if let Err(err) = robot_id.check("an encoder reading", e.robot_hash) {
@@ -99,10 +95,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         if let Some(e) = foreign {
             return Err(e);
         }
-        let a1 = armpose_stage::allocations(); if done >= 10 { dbg[1] += a1 - a; }
-        let ns = joints.newest()?;
-        let a2 = armpose_stage::allocations(); if done >= 10 { dbg[2] += a2 - a1; }
-        if let Some(sample) = ns {
+        if let Some(sample) = joints.newest()? {
             let received = now_ns();
             let t0 = Instant::now();
             let est = *sample.payload();
@@ -133,7 +126,6 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                     UnitQuaternion::from_quaternion(Quaternion::new(a[6], a[3], a[4], a[5])),
                 )
             });
-            let a3 = armpose_stage::allocations();
             match history.at_into(est.meta.capture_time_ns, &mut theta0) {
                 Some(time) => {
                     pose.encoder_time_ns = time;
@@ -187,12 +179,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                     pose.status = PoseStatus::NoEncoders as u32;
                 }
             }
-            let a4 = armpose_stage::allocations(); if done >= 10 { dbg[3] += a4 - a3; }
             pose.meta.trace.received_ns[Stage::Kinematics as usize] = received;
             pose.meta.skipped[Stage::Kinematics as usize] = joints.counts().1 as u32;
             pose.meta.trace.published_ns[Stage::Kinematics as usize] = now_ns();
             output.send(&pose)?;
-            let a5 = armpose_stage::allocations(); if done >= 10 { dbg[4] += a5 - a4; }
             done += 1;
             busy += t0.elapsed();
             allocs.frame_done(done);
@@ -205,9 +195,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 allocs.per_frame(done).map_or("(warming up)".to_string(), |a| format!("{a:.1}"))
             );
             last_status = Instant::now();
-            tracing::info!("DBG wakes {wakes} wait {} drain {} newest {} correct {} send {} ", dbg[0], dbg[1], dbg[2], dbg[3], dbg[4]);
         }
-        last_a = armpose_stage::allocations();
         Ok(true)
     })
 }
