@@ -20,11 +20,18 @@
 //! Receiver modes: `poll` spins on `subscriber.receive()` / on a nonblocking socket (the cost of
 //! moving the data); the sleeping modes pay the wake-up: `listener` (`Listener::blocking_wait`),
 //! `waitset` (a `WaitSet` with the listener attached), `spin+block` (sleeps in `ppoll` on the
-//! listener's file descriptor until shortly before the frame expected from the last two send
-//! times, so that an early frame still wakes it, spins on `receive()` through the expected
-//! arrival, then blocks on the listener), and for the socket a blocking read. The sender is paced (not back-to-back) so that sleeping receivers really sleep
-//! between messages. Finally each sleeping strategy's CPU use (getrusage RUSAGE_SELF in the
-//! receiver, user + system) is measured idle (no messages) and while receiving at 30 Hz.
+//! listener's file descriptor until `--spin-lead-us` before the frame expected from the recent
+//! send times and the median of their intervals, so that an early frame still wakes it, spins
+//! on `receive()` until `--spin-after-us` past the expected time, then blocks on the listener),
+//! and for the socket a blocking read.
+//!
+//! The sender is paced, not back-to-back, so that sleeping receivers really sleep between
+//! messages: it writes the frame, then sends it on a steady clock (sleeping, then spinning the
+//! last millisecond), as a camera delivers frames at its frame rate. Every size and mode runs
+//! unpinned (the scheduler places both processes, as services run by default); the frame size
+//! runs again with the sender pinned to CPU 0 and the receiver to CPU 1. Finally each receiver's
+//! CPU use (getrusage RUSAGE_SELF in the receiver, user + system) is measured idle (no messages)
+//! and while receiving 614 KB frames at 30 Hz.
 //!
 //! Usage: `cargo run --release -p armpose-benches --bin transport [-- --quick]`; writes
 //! `benches/results/transport.json`, `transport_p50.png` and `transport_p99.png` (not with
@@ -48,9 +55,11 @@ use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
 use iceoryx2::sample_mut::SampleMut;
 use nix::poll::{PollFd, PollFlags, ppoll};
+use nix::sched::{CpuSet, sched_setaffinity};
 use nix::sys::resource::{UsageWho, getrusage};
 use nix::sys::time::TimeSpec;
 use nix::time::{ClockId, clock_gettime};
+use nix::unistd::Pid;
 use serde::{Deserialize, Serialize};
 use serde_json::json;
 
@@ -74,6 +83,13 @@ const PAGE_ELEMENTS: usize = 4096 / 2;
 /// Subscriber buffer (the newest samples are kept: safe overflow).
 const BUFFER: usize = 2;
 
+/// The sender spins (rather than sleeps) this long before each scheduled send, at most half the
+/// period, so that frames leave on a steady clock, as a camera delivers them.
+const SENDER_SPIN_NS: u64 = 1_000_000;
+
+/// spin+block: the send-time prediction uses this many recent send times and intervals.
+const PREDICTION_HISTORY: usize = 8;
+
 /// Receivers that pass this CPU share of a core while idle count as not burning a core.
 const IDLE_CPU_LIMIT_PCT: f64 = 2.0;
 
@@ -94,14 +110,18 @@ struct Args {
     #[arg(long, value_delimiter = ',')]
     sizes: Option<Vec<usize>>,
     /// spin+block: how long before the expected frame the receiver stops sleeping and spins.
-    #[arg(long, default_value_t = 150)]
+    #[arg(long, default_value_t = 300)]
     spin_lead_us: u64,
     /// spin+block: how long after the expected frame it keeps spinning before it blocks.
-    #[arg(long, default_value_t = 50)]
+    #[arg(long, default_value_t = 150)]
     spin_after_us: u64,
     /// Skip the idle-CPU measurement.
     #[arg(long)]
     skip_idle: bool,
+    /// Skip the second set of 614 KB runs with the sender pinned to CPU 0 and the receiver to
+    /// CPU 1.
+    #[arg(long)]
+    skip_pinned: bool,
     /// Internal: `receiver` runs this process as the receiving side.
     #[arg(long, hide = true)]
     role: Option<String>,
@@ -165,6 +185,15 @@ const CASES: [(Transport, Mode); 6] = [
     (Transport::Uds, Mode::Blocking),
 ];
 
+/// The (transport, receiver mode) pairs measured again at the frame size with the sender pinned
+/// to CPU 0 and the receiver to CPU 1.
+const PINNED_CASES: [(Transport, Mode); 4] = [
+    (Transport::Iox, Mode::Poll),
+    (Transport::Iox, Mode::Listener),
+    (Transport::Iox, Mode::WaitSet),
+    (Transport::Iox, Mode::Hybrid),
+];
+
 /// The (transport, receiver mode) pairs of the idle-CPU measurement.
 const IDLE_CASES: [(Transport, Mode); 5] = [
     (Transport::Iox, Mode::Listener),
@@ -206,6 +235,8 @@ struct ReceiverSpec {
     spin_after_ns: u64,
     /// Idle test: message 0 ends the idle period, the rest are the active period.
     idle_test: bool,
+    /// Pin the receiver to this CPU.
+    cpu: Option<usize>,
 }
 
 /// What the receiving process reports.
@@ -345,10 +376,10 @@ struct Recorder {
     idle_test: bool,
     report: ReceiverReport,
     last: Option<(u64, u64)>,
-    /// Smoothed interval between consecutive send times, ns.
-    interval_ns: Option<f64>,
-    /// Smoothed send time of the last message (phase-locked to the source), ns.
-    phase_ns: Option<f64>,
+    /// The last intervals between consecutive send times, ns (newest last).
+    intervals_ns: Vec<u64>,
+    /// The last (sequence number, send time) pairs, newest last.
+    sends: Vec<(u64, u64)>,
     /// |send time - predicted send time| of the messages that had a prediction, ns.
     pred_err_ns: Vec<u64>,
     /// How late the timed sleeps ended, ns.
@@ -369,8 +400,8 @@ impl Recorder {
                 ..ReceiverReport::default()
             },
             last: None,
-            interval_ns: None,
-            phase_ns: None,
+            intervals_ns: Vec::new(),
+            sends: Vec::new(),
             pred_err_ns: Vec::new(),
             overshoot_ns: Vec::new(),
             t_ready: 0,
@@ -394,29 +425,33 @@ impl Recorder {
             .samples
             .push((seq, t_recv.saturating_sub(t_send)));
         self.report.checksum = self.report.checksum.wrapping_add(checksum);
-        let predicted = self.predicted_ns();
-        let mut phase = t_send as f64;
+        if let Some(p) = self.predicted_ns() {
+            self.pred_err_ns.push(t_send.abs_diff(p));
+        }
         if let Some((last_seq, last_t)) = self.last {
             if seq > last_seq + 1 {
                 self.report.lost += seq - last_seq - 1;
             }
             if seq == last_seq + 1 && t_send > last_t {
-                let iv = (t_send - last_t) as f64;
-                self.interval_ns = match self.interval_ns {
-                    // The same rhythm: follow it slowly.
-                    Some(est) if iv > 0.5 * est && iv < 1.5 * est => {
-                        if let Some(p) = predicted {
-                            self.pred_err_ns.push(t_send.abs_diff(p));
-                            phase = p as f64 + (t_send as f64 - p as f64) / 4.0;
-                        }
-                        Some(est + (iv - est) / 8.0)
-                    }
-                    // A new rhythm (or the first interval after a pause).
-                    _ => (iv < 1e9).then_some(iv),
-                };
+                let iv = t_send - last_t;
+                // A pause (or a new rhythm) starts the history again.
+                if self
+                    .median_interval_ns()
+                    .is_some_and(|m| iv > 4 * m || 4 * iv < m)
+                {
+                    self.intervals_ns.clear();
+                    self.sends.clear();
+                }
+                if self.intervals_ns.len() == PREDICTION_HISTORY {
+                    self.intervals_ns.remove(0);
+                }
+                self.intervals_ns.push(iv);
             }
         }
-        self.phase_ns = Some(phase);
+        if self.sends.len() == PREDICTION_HISTORY {
+            self.sends.remove(0);
+        }
+        self.sends.push((seq, t_send));
         self.last = Some((seq, t_send));
         if self.idle_test && seq == 0 {
             self.t_first = now_ns();
@@ -432,13 +467,26 @@ impl Recorder {
         done
     }
 
-    /// When the next message is expected to be sent: the smoothed send time of the last message
-    /// plus the smoothed interval (a periodic source, such as a camera, is assumed).
-    fn predicted_ns(&self) -> Option<u64> {
-        match (self.phase_ns, self.interval_ns) {
-            (Some(t), Some(iv)) => Some((t + iv) as u64),
-            _ => None,
+    /// The median of the last intervals, once there are a few.
+    fn median_interval_ns(&self) -> Option<u64> {
+        if self.intervals_ns.len() < 3 {
+            return None;
         }
+        let mut v = self.intervals_ns.clone();
+        v.sort_unstable();
+        Some(v[v.len() / 2])
+    }
+
+    /// When the next message is expected to be sent, assuming a source on a steady clock (such
+    /// as a camera): each of the last send times projected forward by the median interval; the
+    /// earliest wins, as a frame can leave late but not before its tick.
+    fn predicted_ns(&self) -> Option<u64> {
+        let iv = self.median_interval_ns().filter(|&iv| iv < 1_000_000_000)?;
+        let (last_seq, _) = self.last?;
+        self.sends
+            .iter()
+            .map(|&(seq, t)| t + (last_seq + 1 - seq) * iv)
+            .min()
     }
 
     /// The report, with the prediction errors summarised.
@@ -453,7 +501,24 @@ impl Recorder {
     }
 }
 
+/// Pins the calling thread (and the threads and processes it starts later) to one CPU, or with
+/// None lets it run on the first `nproc` CPUs.
+fn pin_to(cpu: Option<usize>, nproc: usize) -> anyhow::Result<()> {
+    let mut set = CpuSet::new();
+    let cpus: Vec<usize> = match cpu {
+        Some(c) => vec![c],
+        None => (0..nproc).collect(),
+    };
+    for c in cpus {
+        set.set(c).map_err(|e| anyhow!("CPU {c}: {e}"))?;
+    }
+    sched_setaffinity(Pid::from_raw(0), &set).map_err(|e| anyhow!("setting the CPU affinity: {e}"))
+}
+
 fn receiver_main(spec: &ReceiverSpec) -> anyhow::Result<()> {
+    if let Some(cpu) = spec.cpu {
+        pin_to(Some(cpu), 1)?;
+    }
     if spec.mode == Mode::Hybrid {
         // Timed sleeps end when asked, not up to 50 us later (the default timer slack).
         let _ = nix::sys::prctl::set_timerslack(1_000);
@@ -709,26 +774,29 @@ struct Job {
     period_ns: u64,
     /// Idle test: this long without messages before message 0.
     idle_ns: Option<u64>,
+    /// Sender on CPU 0, receiver on CPU 1 (else both free to run anywhere).
+    pinned: bool,
 }
 
-/// Waits until `t` (CLOCK_MONOTONIC ns): sleeps, then spins the last 300 us so that the frames
-/// leave on time.
-fn wait_until(t: u64) {
+/// Waits until `t` (CLOCK_MONOTONIC ns): sleeps, then spins the last `spin_ns` so that the
+/// frames leave on time (timed sleeps on this kind of machine, a VM, often end 100-300 us late).
+fn wait_until(t: u64, spin_ns: u64) {
     loop {
         let now = now_ns();
         if now >= t {
             return;
         }
         let left = t - now;
-        if left > 400_000 {
-            std::thread::sleep(Duration::from_nanos(left - 300_000));
+        if left > spin_ns + 100_000 {
+            std::thread::sleep(Duration::from_nanos(left - spin_ns));
         } else {
             std::hint::spin_loop();
         }
     }
 }
 
-/// Sends on a fixed schedule; a late frame leaves at once and the schedule moves with it.
+/// Sends on a steady clock; a late frame leaves at once and the clock keeps its phase, unless the
+/// sender fell a whole period behind (then the clock starts again from now).
 struct Pacer {
     next: u64,
     period: u64,
@@ -744,14 +812,19 @@ impl Pacer {
 
     /// Waits for the next tick; returns it.
     fn wait(&mut self) -> u64 {
-        let tick = self.next.max(now_ns());
-        wait_until(tick);
+        let now = now_ns();
+        if now > self.next + self.period {
+            self.next = now;
+        }
+        let tick = self.next;
+        wait_until(tick, SENDER_SPIN_NS.min(self.period / 2));
         self.next = tick + self.period;
         tick
     }
 }
 
-/// The sending side of one job.
+/// The sending side of one job (one at a time: the size of its variants does not matter).
+#[allow(clippy::large_enum_variant)]
 enum Sender {
     Iox {
         publisher: Publisher<ipc::Service, [u16], HopHeader>,
@@ -866,11 +939,13 @@ struct Runner {
     jobs_run: u64,
     spin_lead_ns: u64,
     spin_after_ns: u64,
+    nproc: usize,
 }
 
 impl Runner {
     /// Runs one job: sets up the sending side, spawns the receiver, sends, collects its report.
     fn run(&mut self, job: &Job) -> anyhow::Result<ReceiverReport> {
+        pin_to(job.pinned.then_some(0), self.nproc)?;
         let pid = std::process::id();
         self.jobs_run += 1;
         let k = self.jobs_run;
@@ -928,6 +1003,7 @@ impl Runner {
             spin_lead_ns: self.spin_lead_ns,
             spin_after_ns: self.spin_after_ns,
             idle_test: job.idle_ns.is_some(),
+            cpu: job.pinned.then_some(1),
         };
         let mut child = Command::new(std::env::current_exe()?)
             .args([
@@ -1056,6 +1132,8 @@ struct Row {
     /// Scheduled send -> send timestamp (sender wake-up, loan, writing the frame), us.
     sender_lag_p50_us: f64,
     sender_lag_p99_us: f64,
+    /// Sender pinned to CPU 0 and receiver to CPU 1.
+    pinned: bool,
     #[serde(skip)]
     key: (Transport, Mode),
 }
@@ -1113,6 +1191,7 @@ fn row(job: &Job, size: &'static str, report: &ReceiverReport) -> Row {
         timer_late_p99_us: (job.mode == Mode::Hybrid).then(|| us(report.overshoot_p99_ns)),
         sender_lag_p50_us: us(report.sender_lag_p50_ns),
         sender_lag_p99_us: us(report.sender_lag_p99_ns),
+        pinned: job.pinned,
         key: (job.transport, job.mode),
     }
 }
@@ -1215,6 +1294,7 @@ fn sender_main(args: &Args) -> anyhow::Result<()> {
         jobs_run: 0,
         spin_lead_ns: args.spin_lead_us * 1000,
         spin_after_ns: args.spin_after_us * 1000,
+        nproc,
     };
 
     // Pacing: the polling receivers get 1 kHz, the sleeping ones 500 Hz (they sleep ~2 ms
@@ -1233,44 +1313,55 @@ fn sender_main(args: &Args) -> anyhow::Result<()> {
         "{:>8} {:>12} {:>14} {:>9} {:>9} {:>9} {:>6} {:>5}",
         "size", "transport", "receiver", "p50 us", "p99 us", "max us", "n", "lost"
     );
-    let mut rows = Vec::new();
+    // Every size and case unpinned (where the scheduler puts them, as a service runs by
+    // default), then the frame size once more with the sender on CPU 0, the receiver on CPU 1.
+    let mut plan: Vec<(usize, &'static str, Transport, Mode, bool)> = Vec::new();
     for &(bytes, size) in &sizes {
         for &(transport, mode) in &CASES {
-            let job = Job {
-                bytes,
-                transport,
-                mode,
-                warmup,
-                count: if bytes > 2_000_000 { count / 2 } else { count },
-                period_ns: period_for(bytes, transport, mode),
-                idle_ns: None,
-            };
-            let report = runner
-                .run(&job)
-                .with_context(|| format!("{size} {transport:?} {mode:?}"))?;
-            let r = row(&job, size, &report);
-            let hits = r
-                .spin_hit_pct
-                .map(|p| {
-                    format!(
-                        "  ({p:.0} % caught spinning; prediction error p50/p99 {:.0}/{:.0} us; \
-                         timed sleep late by p50/p99 {:.0}/{:.0} us; sender lag p50/p99 {:.0}/{:.0} us)",
-                        r.pred_err_p50_us.unwrap_or(0.0),
-                        r.pred_err_p99_us.unwrap_or(0.0),
-                        r.timer_late_p50_us.unwrap_or(0.0),
-                        r.timer_late_p99_us.unwrap_or(0.0),
-                        r.sender_lag_p50_us,
-                        r.sender_lag_p99_us
-                    )
-                })
-                .unwrap_or_default();
-            println!(
-                "{:>8} {:>12} {:>14} {:>9.1} {:>9.1} {:>9.1} {:>6} {:>5}{hits}",
-                r.size, r.transport, r.mode, r.p50_us, r.p99_us, r.max_us, r.n, r.lost
-            );
-            black_box(report.checksum);
-            rows.push(r);
+            plan.push((bytes, size, transport, mode, false));
         }
+    }
+    if !args.skip_pinned && nproc >= 2 && sizes.iter().any(|(b, _)| *b == FRAME_BYTES) {
+        for &(transport, mode) in &PINNED_CASES {
+            plan.push((FRAME_BYTES, "614 KB", transport, mode, true));
+        }
+    }
+    let mut rows = Vec::new();
+    for (i, &(bytes, size, transport, mode, pinned)) in plan.iter().enumerate() {
+        if pinned && (i == 0 || !plan[i - 1].4) {
+            println!("  pinned: sender on CPU 0, receiver on CPU 1");
+        }
+        let job = Job {
+            bytes,
+            transport,
+            mode,
+            warmup,
+            count: if bytes > 2_000_000 { count / 2 } else { count },
+            period_ns: period_for(bytes, transport, mode),
+            idle_ns: None,
+            pinned,
+        };
+        let report = runner
+            .run(&job)
+            .with_context(|| format!("{size} {transport:?} {mode:?}"))?;
+        black_box(report.checksum);
+        let r = row(&job, size, &report);
+        let notes = match r.spin_hit_pct {
+            Some(p) => format!(
+                "  ({p:.0} % caught spinning; prediction error p50/p99 {:.0}/{:.0} us; timed \
+                 sleep late by p50/p99 {:.0}/{:.0} us)",
+                r.pred_err_p50_us.unwrap_or(0.0),
+                r.pred_err_p99_us.unwrap_or(0.0),
+                r.timer_late_p50_us.unwrap_or(0.0),
+                r.timer_late_p99_us.unwrap_or(0.0),
+            ),
+            None => String::new(),
+        };
+        println!(
+            "{:>8} {:>12} {:>14} {:>9.1} {:>9.1} {:>9.1} {:>6} {:>5}{notes}",
+            r.size, r.transport, r.mode, r.p50_us, r.p99_us, r.max_us, r.n, r.lost
+        );
+        rows.push(r);
     }
 
     // Idle CPU of the receivers: no messages for a while, then 30 Hz of 614 KB frames.
@@ -1301,6 +1392,7 @@ fn sender_main(args: &Args) -> anyhow::Result<()> {
                 count: active_msgs,
                 period_ns,
                 idle_ns: Some((idle * 1e9) as u64),
+                pinned: false,
             };
             let report = runner
                 .run(&job)
@@ -1329,14 +1421,14 @@ fn sender_main(args: &Args) -> anyhow::Result<()> {
     }
 
     // The frame-size verdicts.
-    let find = |t: Transport, m: Mode| {
+    let find = |t: Transport, m: Mode, pinned: bool| {
         rows.iter()
-            .find(|r| r.bytes == FRAME_BYTES && r.key == (t, m))
+            .find(|r| r.bytes == FRAME_BYTES && r.key == (t, m) && r.pinned == pinned)
     };
     let mut verdict = serde_json::Map::new();
     if let (Some(iox), Some(uds)) = (
-        find(Transport::Iox, Mode::Poll),
-        find(Transport::Uds, Mode::Poll),
+        find(Transport::Iox, Mode::Poll, false),
+        find(Transport::Uds, Mode::Poll, false),
     ) {
         let r50 = uds.p50_us / iox.p50_us.max(1e-3);
         let r99 = uds.p99_us / iox.p99_us.max(1e-3);
@@ -1360,22 +1452,27 @@ fn sender_main(args: &Args) -> anyhow::Result<()> {
                    "bar_iceoryx2_p99_le_10us": ok_p99, "bar_ratio_ge_20x": ok_ratio}),
         );
     }
-    // The best wake-up strategy that does not burn a core (idle < 2 % of a core).
+    // The best wake-up strategy that does not burn a core (idle < 2 % of a core), unpinned and
+    // pinned.
     let sleeping = [Mode::Listener, Mode::WaitSet, Mode::Hybrid];
-    let mut best: Option<(&Row, Option<&IdleRow>)> = None;
-    for mode in sleeping {
-        let Some(r) = find(Transport::Iox, mode) else {
+    for pinned in [false, true] {
+        let mut best: Option<(&Row, Option<&IdleRow>)> = None;
+        for mode in sleeping {
+            let Some(r) = find(Transport::Iox, mode, pinned) else {
+                continue;
+            };
+            let idle = idle_rows.iter().find(|i| i.key == (Transport::Iox, mode));
+            if idle.is_some_and(|i| i.idle_cpu_pct >= IDLE_CPU_LIMIT_PCT) {
+                continue;
+            }
+            if best.is_none_or(|(b, _)| r.p99_us < b.p99_us) {
+                best = Some((r, idle));
+            }
+        }
+        let Some((b, idle)) = best else {
             continue;
         };
-        let idle = idle_rows.iter().find(|i| i.key == (Transport::Iox, mode));
-        if idle.is_some_and(|i| i.idle_cpu_pct >= IDLE_CPU_LIMIT_PCT) {
-            continue;
-        }
-        if best.is_none_or(|(b, _)| r.p99_us < b.p99_us) {
-            best = Some((r, idle));
-        }
-    }
-    if let Some((b, idle)) = best {
+        let where_ = if pinned { "pinned" } else { "unpinned" };
         let ok = b.p99_us <= 50.0;
         let idle_txt = idle
             .map(|i| {
@@ -1386,15 +1483,15 @@ fn sender_main(args: &Args) -> anyhow::Result<()> {
             })
             .unwrap_or_else(|| "idle CPU not measured".into());
         println!(
-            "614 KB frame with wake-up: best strategy that does not burn a core: {} (p50 {:.1} us, \
-             p99 {:.1} us; {idle_txt}); bar p99 <= 50 us: {}",
+            "614 KB frame with wake-up, {where_}: best strategy that does not burn a core: {} \
+             (p50 {:.1} us, p99 {:.1} us; {idle_txt}); bar p99 <= 50 us: {}",
             b.mode,
             b.p50_us,
             b.p99_us,
             pass(ok)
         );
         verdict.insert(
-            "wakeup_614k".into(),
+            format!("wakeup_614k_{where_}"),
             json!({"best_mode": b.mode, "p50_us": b.p50_us, "p99_us": b.p99_us,
                    "idle_cpu_pct": idle.map(|i| i.idle_cpu_pct),
                    "active_30hz_cpu_pct": idle.map(|i| i.active_cpu_pct),
@@ -1440,6 +1537,11 @@ fn sender_main(args: &Args) -> anyhow::Result<()> {
                 "uds_latency": "before bincode encoding -> receiver has read and decoded the \
                     whole frame into a Vec<u16>",
                 "clock": "CLOCK_MONOTONIC in both processes",
+                "pinning": "none, except the rows with pinned = true (sender CPU 0, receiver \
+                    CPU 1)",
+                "sender": "frame written first, then sent on a steady clock (sleep, then spin \
+                    the last 1 ms, at most half the period)",
+                "period_us": "1000 polling, 2000 sleeping receivers; UDS at least 3 ns per byte",
             },
             "results": rows,
             "idle_cpu": idle_rows,
@@ -1454,7 +1556,7 @@ fn sender_main(args: &Args) -> anyhow::Result<()> {
                 .map(|&(t, m)| {
                     let pts = rows
                         .iter()
-                        .filter(|r| r.key == (t, m))
+                        .filter(|r| r.key == (t, m) && !r.pinned)
                         .map(|r| {
                             let y = if pct == 50 { r.p50_us } else { r.p99_us };
                             ((r.bytes as f64 / 1024.0).log2(), y.max(0.01).log10())

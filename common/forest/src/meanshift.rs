@@ -52,14 +52,22 @@ fn cell_of(p: &[f32; 3], size: f32) -> Cell {
 pub struct MeanShiftScratch {
     /// (voxel, point index), sorted: points grouped by voxel, in input order within a voxel.
     keyed: Vec<(Cell, u32)>,
-    /// Each occupied voxel of the neighbour grid and its range in `keyed`.
-    cells: Vec<(Cell, u32, u32)>,
-    /// Seeding: (voxel, point index, point, weight), sorted.
-    binned: Vec<(Cell, u32, [f32; 3], f32)>,
+    /// Each occupied voxel of the neighbour grid and its range in `keyed` (cleared, not freed,
+    /// between calls).
+    cells: rustc_hash::FxHashMap<Cell, (u32, u32)>,
+    /// Voxel binning: per voxel the weighted sum and weight (cleared, not freed, between calls).
+    binned: Bins,
     seeds: Vec<([f32; 3], f64)>,
     peaks: Vec<([f32; 3], f64)>,
     modes: Vec<[f32; 3]>,
     out: Vec<Mode>,
+}
+
+/// Voxel sums and their voxel-ordered list, reused between binnings.
+#[derive(Debug, Default, Clone)]
+pub struct Bins {
+    sums: rustc_hash::FxHashMap<Cell, ([f64; 3], f64)>,
+    sorted: Vec<(Cell, [f64; 3], f64)>,
 }
 
 /// The weighted centroid and total weight of the points in each voxel of side `cell`, ordered by
@@ -68,9 +76,9 @@ pub fn voxel_centroids(
     points: impl IntoIterator<Item = ([f32; 3], f32)>,
     cell: f32,
 ) -> Vec<([f32; 3], f64)> {
-    let mut binned = Vec::new();
+    let mut bins = Bins::default();
     let mut out = Vec::new();
-    voxel_centroids_into(points, cell, &mut binned, &mut out);
+    voxel_centroids_into(points, cell, &mut bins, &mut out);
     out
 }
 
@@ -84,41 +92,38 @@ pub fn voxel_centroids_reusing(
     voxel_centroids_into(points, cell, &mut scratch.binned, out);
 }
 
-/// [`voxel_centroids`] into `out`, with `binned` as sorting space (both reused).
+/// [`voxel_centroids`] into `out`, with `bins` as working space (both reused).
 fn voxel_centroids_into(
     points: impl IntoIterator<Item = ([f32; 3], f32)>,
     cell: f32,
-    binned: &mut Vec<(Cell, u32, [f32; 3], f32)>,
+    bins: &mut Bins,
     out: &mut Vec<([f32; 3], f64)>,
 ) {
-    binned.clear();
+    bins.sums.clear();
+    bins.sorted.clear();
     out.clear();
-    for (i, (p, w)) in points.into_iter().enumerate() {
+    for (p, w) in points {
         if !(w.is_finite() && w > 0.0) || !p.iter().all(|c| c.is_finite()) {
             continue;
         }
-        binned.push((cell_of(&p, cell), i as u32, p, w));
-    }
-    // (voxel, index) keys are unique: an unstable sort is deterministic and keeps input order
-    // within a voxel.
-    binned.sort_unstable_by_key(|&(c, i, _, _)| (c, i));
-    let mut k = 0;
-    while k < binned.len() {
-        let c = binned[k].0;
-        let (mut s, mut sw) = ([0f64; 3], 0f64);
-        while k < binned.len() && binned[k].0 == c {
-            let (_, _, p, w) = binned[k];
-            for d in 0..3 {
-                s[d] += p[d] as f64 * w as f64;
-            }
-            sw += w as f64;
-            k += 1;
+        let e = bins
+            .sums
+            .entry(cell_of(&p, cell))
+            .or_insert(([0.0; 3], 0.0));
+        for k in 0..3 {
+            e.0[k] += p[k] as f64 * w as f64;
         }
-        out.push((
-            [(s[0] / sw) as f32, (s[1] / sw) as f32, (s[2] / sw) as f32],
-            sw,
-        ));
+        e.1 += w as f64;
     }
+    bins.sorted
+        .extend(bins.sums.iter().map(|(c, (s, w))| (*c, *s, *w)));
+    bins.sorted.sort_unstable_by_key(|&(c, _, _)| c);
+    out.extend(bins.sorted.iter().map(|(_, s, w)| {
+        (
+            [(s[0] / w) as f32, (s[1] / w) as f32, (s[2] / w) as f32],
+            *w,
+        )
+    }));
 }
 
 fn dist2(a: &[f32; 3], b: &[f32; 3]) -> f32 {
@@ -178,7 +183,7 @@ pub fn mean_shift_with<'s>(
         while k < keyed.len() && keyed[k].0 == c {
             k += 1;
         }
-        cells.push((c, start as u32, k as u32));
+        cells.insert(c, (start as u32, k as u32));
     }
     let keyed = &*keyed;
     let cells = &*cells;
@@ -191,8 +196,7 @@ pub fn mean_shift_with<'s>(
             for dy in -1..=1 {
                 for dz in -1..=1 {
                     let key = (c.0 + dx, c.1 + dy, c.2 + dz);
-                    if let Ok(at) = cells.binary_search_by_key(&key, |&(k, _, _)| k) {
-                        let (_, s, e) = cells[at];
+                    if let Some(&(s, e)) = cells.get(&key) {
                         found[n] = &keyed[s as usize..e as usize];
                         n += 1;
                     }
