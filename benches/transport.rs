@@ -247,8 +247,10 @@ struct ReceiverReport {
     samples: Vec<(u64, u64)>,
     /// Sequence numbers skipped (dropped by the safe overflow).
     lost: u64,
-    /// spin+block: messages found while spinning (the rest needed a wake-up).
+    /// spin+block: messages found while spinning, messages that woke the timed sleep before
+    /// the spin (the rest came after the spin, to the blocked listener).
     spin_hits: u64,
+    sleep_hits: u64,
     /// |send time - predicted send time|, median and 99th percentile, ns (spin+block).
     pred_err_p50_ns: u64,
     pred_err_p99_ns: u64,
@@ -671,6 +673,7 @@ fn hybrid_loop(
                     return Ok(());
                 }
                 if got > 0 {
+                    rec.report.sleep_hits += got;
                     continue 'frames;
                 }
             }
@@ -1116,9 +1119,12 @@ struct Row {
     n: usize,
     lost: u64,
     period_us: f64,
-    /// spin+block only: share of messages caught by the spin, %.
+    /// spin+block only: share of messages caught by the spin, and of those that came before
+    /// it (waking the timed sleep), %; the rest came after it.
     #[serde(skip_serializing_if = "Option::is_none")]
     spin_hit_pct: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    early_pct: Option<f64>,
     /// spin+block only: |send time - predicted send time|, median and p99, us.
     #[serde(skip_serializing_if = "Option::is_none")]
     pred_err_p50_us: Option<f64>,
@@ -1185,6 +1191,8 @@ fn row(job: &Job, size: &'static str, report: &ReceiverReport) -> Row {
         lost: report.lost,
         period_us: us(job.period_ns),
         spin_hit_pct,
+        early_pct: (job.mode == Mode::Hybrid)
+            .then(|| 100.0 * report.sleep_hits as f64 / report.samples.len().max(1) as f64),
         pred_err_p50_us: (job.mode == Mode::Hybrid).then(|| us(report.pred_err_p50_ns)),
         pred_err_p99_us: (job.mode == Mode::Hybrid).then(|| us(report.pred_err_p99_ns)),
         timer_late_p50_us: (job.mode == Mode::Hybrid).then(|| us(report.overshoot_p50_ns)),
@@ -1348,12 +1356,15 @@ fn sender_main(args: &Args) -> anyhow::Result<()> {
         let r = row(&job, size, &report);
         let notes = match r.spin_hit_pct {
             Some(p) => format!(
-                "  ({p:.0} % caught spinning; prediction error p50/p99 {:.0}/{:.0} us; timed \
-                 sleep late by p50/p99 {:.0}/{:.0} us)",
+                "  ({p:.1} % caught spinning, {:.1} % before the spin; prediction error p50/p99 {:.0}/{:.0} us; timed \
+                 sleep late by p50/p99 {:.0}/{:.0} us; sender late p50/p99 {:.0}/{:.0} us)",
+                r.early_pct.unwrap_or(0.0),
                 r.pred_err_p50_us.unwrap_or(0.0),
                 r.pred_err_p99_us.unwrap_or(0.0),
                 r.timer_late_p50_us.unwrap_or(0.0),
                 r.timer_late_p99_us.unwrap_or(0.0),
+                r.sender_lag_p50_us,
+                r.sender_lag_p99_us,
             ),
             None => String::new(),
         };

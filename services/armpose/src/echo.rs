@@ -51,8 +51,8 @@ pub fn run(args: EchoArgs) -> anyhow::Result<()> {
     };
     eprintln!("listening on {}", topic.service_name(&args.namespace));
     macro_rules! fixed {
-        ($t:ty, $line:expr) => {{
-            let input = ports.input::<$t>(topic, |_| (0, 0))?;
+        ($t:ty, $key:expr, $line:expr) => {{
+            let input = ports.input::<$t>(topic, $key)?;
             ports.run(
                 &shutdown,
                 &[input.listener()],
@@ -71,7 +71,7 @@ pub fn run(args: EchoArgs) -> anyhow::Result<()> {
     }
     macro_rules! slice {
         ($t:ty, $h:ty, $line:expr) => {{
-            let input = ports.slice_input::<$t, $h>(topic, |_| (0, 0))?;
+            let input = ports.slice_input::<$t, $h>(topic, |h| h.meta.seq_key())?;
             ports.run(
                 &shutdown,
                 &[input.listener()],
@@ -116,7 +116,7 @@ pub fn run(args: EchoArgs) -> anyhow::Result<()> {
                 h.meta.seq, h.n_joints, h.per_joint
             )
         }),
-        TopicKind::Encoders => fixed!(EncoderReading, |e: &EncoderReading| {
+        TopicKind::Encoders => fixed!(EncoderReading, |e| (e.seq, 0), |e: &EncoderReading| {
             format!(
                 "encoders seq {} joints {} first {:?}",
                 e.seq,
@@ -124,19 +124,23 @@ pub fn run(args: EchoArgs) -> anyhow::Result<()> {
                 &e.angles[..(e.n_joints as usize).min(4)]
             )
         }),
-        TopicKind::Joints => fixed!(JointEstimates, |m: &JointEstimates| {
-            let valid = m.joints[..m.n_joints as usize]
-                .iter()
-                .filter(|j| j.valid != 0)
-                .count();
-            format!(
-                "joints seq {} estimated {valid}/{} age {:.1} ms",
-                m.meta.seq,
-                m.n_joints,
-                age_ms(&m.meta)
-            )
-        }),
-        TopicKind::Pose => fixed!(Pose, |p: &Pose| {
+        TopicKind::Joints => fixed!(
+            JointEstimates,
+            |m| m.meta.seq_key(),
+            |m: &JointEstimates| {
+                let valid = m.joints[..m.n_joints as usize]
+                    .iter()
+                    .filter(|j| j.valid != 0)
+                    .count();
+                format!(
+                    "joints seq {} estimated {valid}/{} age {:.1} ms",
+                    m.meta.seq,
+                    m.n_joints,
+                    age_ms(&m.meta)
+                )
+            }
+        ),
+        TopicKind::Pose => fixed!(Pose, |p| p.meta.seq_key(), |p: &Pose| {
             format!(
                 "pose seq {} status {} used {} iterations {} residual {:.3} m latency {:.1} ms",
                 p.meta.seq,
@@ -147,7 +151,7 @@ pub fn run(args: EchoArgs) -> anyhow::Result<()> {
                 age_ms(&p.meta)
             )
         }),
-        TopicKind::Truth => fixed!(Truth, |t: &Truth| {
+        TopicKind::Truth => fixed!(Truth, |t| t.meta.seq_key(), |t: &Truth| {
             format!(
                 "truth seq {} joints {} points {}",
                 t.meta.seq, t.n_joints, t.n_points
