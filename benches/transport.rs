@@ -937,7 +937,28 @@ fn next_line(rx: &Receiver<std::io::Result<String>>, timeout: Duration) -> anyho
     }
 }
 
+/// A private copy of this executable for the receivers, so that a rebuild of the original
+/// during the run (cargo replaces it) does not break the spawns; removed on drop.
+struct ExeCopy(PathBuf);
+
+impl ExeCopy {
+    fn new() -> anyhow::Result<ExeCopy> {
+        let exe = std::env::current_exe().context("locating this executable")?;
+        let copy = std::env::temp_dir().join(format!("armpose-transport-{}", std::process::id()));
+        std::fs::copy(&exe, &copy)
+            .with_context(|| format!("copying {} to {}", exe.display(), copy.display()))?;
+        Ok(ExeCopy(copy))
+    }
+}
+
+impl Drop for ExeCopy {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_file(&self.0);
+    }
+}
+
 struct Runner {
+    exe: ExeCopy,
     node: Node<ipc::Service>,
     jobs_run: u64,
     spin_lead_ns: u64,
@@ -1008,7 +1029,7 @@ impl Runner {
             idle_test: job.idle_ns.is_some(),
             cpu: job.pinned.then_some(1),
         };
-        let mut child = Command::new(std::env::current_exe()?)
+        let mut child = Command::new(&self.exe.0)
             .args([
                 "--role",
                 "receiver",
@@ -1298,6 +1319,7 @@ fn sender_main(args: &Args) -> anyhow::Result<()> {
         bail!("payload size {b} is not an even number of bytes");
     }
     let mut runner = Runner {
+        exe: ExeCopy::new()?,
         node: new_node()?,
         jobs_run: 0,
         spin_lead_ns: args.spin_lead_us * 1000,
@@ -1521,7 +1543,15 @@ fn sender_main(args: &Args) -> anyhow::Result<()> {
     };
     if let Some(dir) = out_dir {
         std::fs::create_dir_all(&dir)?;
-        let command = std::env::args().collect::<Vec<_>>().join(" ");
+        let args_given: Vec<String> = std::env::args().skip(1).collect();
+        let command = if args_given.is_empty() {
+            "cargo run --release -p armpose-benches --bin transport".to_string()
+        } else {
+            format!(
+                "cargo run --release -p armpose-benches --bin transport -- {}",
+                args_given.join(" ")
+            )
+        };
         let doc = json!({
             "benchmark": "transport",
             "date_utc": utc_now(),
