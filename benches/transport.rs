@@ -21,7 +21,7 @@
 //! moving the data); the sleeping modes pay the wake-up: `listener` (`Listener::blocking_wait`),
 //! `waitset` (a `WaitSet` with the listener attached), `spin+block` (sleeps in `ppoll` on the
 //! listener's file descriptor until `--spin-lead-us` before the frame expected from the recent
-//! send times and the median of their intervals, so that an early frame still wakes it, spins
+//! send times and their mean interval, so that an early frame still wakes it, spins
 //! on `receive()` until `--spin-after-us` past the expected time, then blocks on the listener),
 //! and for the socket a blocking read.
 //!
@@ -378,8 +378,6 @@ struct Recorder {
     idle_test: bool,
     report: ReceiverReport,
     last: Option<(u64, u64)>,
-    /// The last intervals between consecutive send times, ns (newest last).
-    intervals_ns: Vec<u64>,
     /// The last (sequence number, send time) pairs, newest last.
     sends: Vec<(u64, u64)>,
     /// |send time - predicted send time| of the messages that had a prediction, ns.
@@ -402,7 +400,6 @@ impl Recorder {
                 ..ReceiverReport::default()
             },
             last: None,
-            intervals_ns: Vec::new(),
             sends: Vec::new(),
             pred_err_ns: Vec::new(),
             overshoot_ns: Vec::new(),
@@ -434,20 +431,13 @@ impl Recorder {
             if seq > last_seq + 1 {
                 self.report.lost += seq - last_seq - 1;
             }
-            if seq == last_seq + 1 && t_send > last_t {
-                let iv = t_send - last_t;
-                // A pause (or a new rhythm) starts the history again.
-                if self
-                    .median_interval_ns()
-                    .is_some_and(|m| iv > 4 * m || 4 * iv < m)
-                {
-                    self.intervals_ns.clear();
-                    self.sends.clear();
-                }
-                if self.intervals_ns.len() == PREDICTION_HISTORY {
-                    self.intervals_ns.remove(0);
-                }
-                self.intervals_ns.push(iv);
+            // A pause (or a new rhythm) starts the history again.
+            let gap = t_send.saturating_sub(last_t) / (seq.saturating_sub(last_seq)).max(1);
+            if self
+                .interval_ns()
+                .is_some_and(|iv| gap > 4 * iv || 4 * gap < iv)
+            {
+                self.sends.clear();
             }
         }
         if self.sends.len() == PREDICTION_HISTORY {
@@ -469,21 +459,19 @@ impl Recorder {
         done
     }
 
-    /// The median of the last intervals, once there are a few.
-    fn median_interval_ns(&self) -> Option<u64> {
-        if self.intervals_ns.len() < 3 {
-            return None;
-        }
-        let mut v = self.intervals_ns.clone();
-        v.sort_unstable();
-        Some(v[v.len() / 2])
+    /// The mean interval over the recent send times, once there are a few (a mean over the
+    /// span rather than a median: a sender that is late every other frame alternates short and
+    /// long intervals).
+    fn interval_ns(&self) -> Option<u64> {
+        let (&(seq0, t0), &(seq1, t1)) = (self.sends.first()?, self.sends.last()?);
+        (self.sends.len() >= 4 && seq1 > seq0).then(|| (t1 - t0) / (seq1 - seq0))
     }
 
     /// When the next message is expected to be sent, assuming a source on a steady clock (such
-    /// as a camera): each of the last send times projected forward by the median interval; the
+    /// as a camera): each of the last send times projected forward by the mean interval; the
     /// earliest wins, as a frame can leave late but not before its tick.
     fn predicted_ns(&self) -> Option<u64> {
-        let iv = self.median_interval_ns().filter(|&iv| iv < 1_000_000_000)?;
+        let iv = self.interval_ns().filter(|&iv| iv < 1_000_000_000)?;
         let (last_seq, _) = self.last?;
         self.sends
             .iter()
