@@ -6,6 +6,7 @@ use rayon::prelude::*;
 use crate::depth::PaddedDepth;
 use crate::error::ForestError;
 use crate::model::{Forest, LEAF_BIT};
+use crate::sides::SideConsistency;
 
 /// Pixels walked through a tree together.
 const LANES: usize = 16;
@@ -42,6 +43,36 @@ pub struct Classification {
     pub n_trees: usize,
 }
 
+impl Classification {
+    /// Whether grid pixel `g`'s label could differ from the one full-precision leaf histograms
+    /// would give (`None`: not classified). Each stored probability is within half a step (of
+    /// 255) of the exact one, so the label is certain when the chosen class's summed lead over
+    /// every other class exceeds one step per tree. What the u8 histograms cost, bounded.
+    pub fn label_within_rounding(&self, forest: &Forest, g: usize) -> Option<bool> {
+        let nt = self.n_trees;
+        let nc = forest.header.classes.n_classes();
+        let first = if forest.header.with_background { 0 } else { 1 };
+        let (mut top, mut second) = (0u32, 0u32);
+        for c in first..nc {
+            let mut sum = 0u32;
+            for t in 0..nt {
+                let leaf = *self.leaves.get(g * nt + t)?;
+                if leaf == u32::MAX {
+                    return None;
+                }
+                sum += forest.trees[t].leaf_hist[leaf as usize * nc + c] as u32;
+            }
+            if sum > top {
+                second = top;
+                top = sum;
+            } else if sum > second {
+                second = sum;
+            }
+        }
+        Some(top - second <= nt as u32)
+    }
+}
+
 /// A forest compiled for one image size and stride.
 #[derive(Debug, Clone)]
 pub struct Classifier {
@@ -51,6 +82,8 @@ pub struct Classifier {
     stride: u32,
     trees: Vec<Vec<CNode>>,
     padded: PaddedDepth,
+    /// Left/right consistency of the labels (two-armed robots), on unless switched off.
+    sides: Option<SideConsistency>,
 }
 
 impl Classifier {
@@ -91,14 +124,26 @@ impl Classifier {
                     .collect()
             })
             .collect();
+        let sides = SideConsistency::for_classes(&forest.header.classes);
         Classifier {
             forest,
             width,
             height,
             stride: stride.max(1),
+            sides,
             trees,
             padded,
         }
+    }
+
+    /// Switches the left/right consistency of the labels off (or back on, where the robot has
+    /// left and right parts).
+    pub fn set_side_consistency(&mut self, on: bool) {
+        self.sides = if on {
+            SideConsistency::for_classes(&self.forest.header.classes)
+        } else {
+            None
+        };
     }
 
     /// The frame size this classifier is set up for.
@@ -225,6 +270,9 @@ impl Classifier {
                     }
                 });
             });
+        if let Some(sides) = &mut self.sides {
+            sides.apply(out, depth_mm, self.width);
+        }
         Ok(())
     }
 }

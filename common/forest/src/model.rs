@@ -26,6 +26,43 @@ impl ClassTable {
     pub fn n_joints(&self) -> usize {
         self.joint_names.len()
     }
+
+    /// Per class, its mirror-image class (`left_x` for `right_x` and back), if the table has one.
+    pub fn mirror_classes(&self) -> Vec<Option<usize>> {
+        mirrors(&self.class_names)
+    }
+
+    /// Per joint, its mirror-image joint, if the table has one.
+    pub fn mirror_joints(&self) -> Vec<Option<usize>> {
+        mirrors(&self.joint_names)
+    }
+}
+
+/// The side a name's prefix puts it on, and the name on the other side.
+pub fn mirror_name(name: &str) -> Option<(Side, String)> {
+    if let Some(rest) = name.strip_prefix("left_") {
+        Some((Side::Left, format!("right_{rest}")))
+    } else {
+        name.strip_prefix("right_")
+            .map(|rest| (Side::Right, format!("left_{rest}")))
+    }
+}
+
+/// Which side of a two-armed robot a part is on.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Side {
+    Left,
+    Right,
+}
+
+fn mirrors(names: &[String]) -> Vec<Option<usize>> {
+    names
+        .iter()
+        .map(|n| {
+            let (_, other) = mirror_name(n)?;
+            names.iter().position(|m| *m == other)
+        })
+        .collect()
 }
 
 /// Everything about a forest but its trees: who it is for and how it was made.

@@ -20,6 +20,10 @@ pub struct VoteParams {
     pub bandwidth: f32,
     /// Weight votes by the pixel's depth squared (Girshick et al.) so far parts are not outvoted.
     pub depth_squared: bool,
+    /// A pixel casts only its leaves' votes for the joints its own class votes for, not those the
+    /// leaf learned from other parts' samples (the mirror arm's, most often): on the held-out set
+    /// of the default robot, mAP at 0.05 m 0.29 against 0.22 with every leaf vote.
+    pub own_joints_only: bool,
 }
 
 impl Default for VoteParams {
@@ -28,6 +32,7 @@ impl Default for VoteParams {
             max_votes_per_joint: 1024,
             bandwidth: 0.07,
             depth_squared: true,
+            own_joints_only: true,
         }
     }
 }
@@ -45,6 +50,8 @@ pub struct Votes {
     pub per_joint: Vec<Vec<Vote>>,
     /// Per-class counts reused between frames.
     class_scratch: Vec<usize>,
+    /// Per class and joint, whether the class's pixels cast the joint's leaf votes.
+    votes_for: Vec<bool>,
 }
 
 impl Votes {
@@ -53,6 +60,7 @@ impl Votes {
         Votes {
             per_joint: vec![Vec::new(); n],
             class_scratch: Vec::new(),
+            votes_for: Vec::new(),
         }
     }
 }
@@ -110,6 +118,18 @@ pub fn cast_votes_into(
     }
     out.per_joint.resize_with(nj, || Vec::with_capacity(2 * k));
     out.per_joint.truncate(nj);
+    let table = &forest.header.classes;
+    // Which joints each class's pixels vote for (rebuilt each frame: a few hundred entries).
+    out.votes_for.clear();
+    out.votes_for.resize((nc + 3) * nj, !params.own_joints_only);
+    if params.own_joints_only {
+        for (c, js) in table.votes_for.iter().enumerate() {
+            for &j in js {
+                out.votes_for[c * nj + j as usize] = true;
+            }
+        }
+    }
+    let votes_for = &out.votes_for;
     let per_joint = &mut out.per_joint;
     for v in per_joint.iter_mut() {
         v.clear();
@@ -139,6 +159,9 @@ pub fn cast_votes_into(
                     continue;
                 }
                 for v in forest.trees[t].leaf_votes(leaf) {
+                    if !votes_for[class * nj + v.joint as usize] {
+                        continue;
+                    }
                     let o = v.offset_mm;
                     per_joint[v.joint as usize].push(Vote {
                         point: [
@@ -223,4 +246,73 @@ pub fn estimate_joints_into(
                     });
             });
         });
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::{ClassTable, ForestHeader, LeafVote, Node, Tree};
+
+    #[test]
+    fn a_pixel_casts_only_the_votes_for_its_own_parts_joints_unless_asked_for_all() {
+        // One leaf that learned votes for both joints; the part votes for joint 0 only.
+        let forest = Forest {
+            header: ForestHeader {
+                robot_name: "toy".into(),
+                robot_hash: "00".into(),
+                classes: ClassTable {
+                    class_names: vec!["background".into(), "left_arm".into()],
+                    joint_names: vec!["left_j1".into(), "right_j1".into()],
+                    votes_for: vec![vec![], vec![0]],
+                },
+                features: Default::default(),
+                with_background: true,
+                training: String::new(),
+            },
+            trees: vec![Tree {
+                nodes: vec![Node::leaf(0)],
+                leaf_hist: vec![0, 255],
+                vote_start: vec![0, 2],
+                votes: vec![
+                    LeafVote {
+                        joint: 0,
+                        offset_mm: [0, 0, 100],
+                        weight: 10,
+                    },
+                    LeafVote {
+                        joint: 1,
+                        offset_mm: [300, 0, 0],
+                        weight: 10,
+                    },
+                ],
+            }],
+        };
+        let c = Classification {
+            width: 1,
+            height: 1,
+            stride: 1,
+            labels: vec![crate::label_of_class(1)],
+            confidence: vec![255],
+            leaves: vec![0],
+            n_trees: 1,
+        };
+        let camera = Camera {
+            width: 1,
+            height: 1,
+            fx: 500.0,
+            fy: 500.0,
+            cx: 0.0,
+            cy: 0.0,
+        };
+        let own = cast_votes(&forest, &c, &[1000], &camera, &VoteParams::default());
+        assert_eq!(own.per_joint[0].len(), 1);
+        assert!((own.per_joint[0][0].point[2] - 1.1).abs() < 1e-6);
+        assert!(own.per_joint[1].is_empty(), "{:?}", own.per_joint[1]);
+        let all = VoteParams {
+            own_joints_only: false,
+            ..VoteParams::default()
+        };
+        let all = cast_votes(&forest, &c, &[1000], &camera, &all);
+        assert_eq!((all.per_joint[0].len(), all.per_joint[1].len()), (1, 1));
+    }
 }

@@ -44,6 +44,13 @@ pub struct EvalArgs {
     /// Kinematic correction: robust (Cauchy) scale of the estimate residuals, metres.
     #[arg(long, default_value_t = armpose_robot::CorrectParams::default().robust_scale_m)]
     robust_scale: f64,
+    /// Let every pixel cast all its leaves' votes, also those for other parts' joints (the
+    /// default casts only the votes for the joints of the pixel's own part).
+    #[arg(long)]
+    all_leaf_votes: bool,
+    /// Keep the forest's labels as they are: no left/right consistency of connected pieces.
+    #[arg(long)]
+    no_side_consistency: bool,
     /// Label overlays written for the first frames.
     #[arg(long, default_value_t = 4)]
     overlays: usize,
@@ -82,14 +89,20 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
         .with_context(|| format!("creating {}", args.out.display()))?;
     let camera = m.camera;
     let mut classifier = Classifier::new(forest, camera.width, camera.height, args.stride);
+    if args.no_side_consistency {
+        classifier.set_side_consistency(false);
+    }
     let vote_params = VoteParams {
         max_votes_per_joint: args.max_votes,
+        own_joints_only: !args.all_leaf_votes,
         ..VoteParams::default()
     };
     let n = args.frames.unwrap_or(ds.len()).min(ds.len());
     let nj = classes.n_joints();
     let mut conf = Confusion::new(classes.n_classes());
     let mut per_joint: Vec<Vec<JointFrame>> = vec![Vec::with_capacity(n); nj];
+    // Per joint, the signed errors (estimate - truth, camera frame) where the joint is visible.
+    let mut signed: Vec<[Vec<f64>; 3]> = vec![Default::default(); nj];
     let (mut t_class, mut t_votes, mut t_ms) = (Vec::new(), Vec::new(), Vec::new());
     let mut skipped = Vec::new();
     let mut corrector = armpose_robot::Corrector::new(
@@ -110,6 +123,8 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
         classes.joint_names.clone(),
     );
     let mut t_kin = Vec::new();
+    // Classified pixels, and those whose label the u8 leaf histograms could have changed.
+    let (mut n_classified, mut n_uncertain) = (0u64, 0u64);
     let bar = ProgressBar::new(n as u64);
     bar.set_style(
         ProgressStyle::with_template(
@@ -161,10 +176,12 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
                 if !with_bg && truth_class == armpose_forest::BACKGROUND {
                     continue;
                 }
-                conf.add(
-                    truth_class,
-                    class_of_label(c.labels[(gy * c.width + gx) as usize]),
-                );
+                let g = (gy * c.width + gx) as usize;
+                conf.add(truth_class, class_of_label(c.labels[g]));
+                if let Some(uncertain) = c.label_within_rounding(&classifier.forest, g) {
+                    n_classified += 1;
+                    n_uncertain += uncertain as u64;
+                }
             }
         }
         for (j, name) in classes.joint_names.iter().enumerate() {
@@ -175,6 +192,11 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
                         + (e.position[1] as f64 - t[1]).powi(2)
                         + (e.position[2] as f64 - t[2]).powi(2))
                     .sqrt();
+                    if visible {
+                        for (a, v) in signed[j].iter_mut().enumerate() {
+                            v.push(e.position[a] as f64 - t[a]);
+                        }
+                    }
                     Some((e.confidence as f64, d))
                 }
                 _ => None,
@@ -247,20 +269,30 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
         "frames": n - skipped.len(),
         "skipped_frames": skipped,
         "stride": args.stride,
+        "side_consistency": !args.no_side_consistency,
+        "own_joint_votes_only": !args.all_leaf_votes,
         "with_background": with_bg,
         "mean_f1": fg_f1,
         "parts": scores,
-        "joints": classes.joint_names.iter().zip(&joint_ap).zip(&per_joint).map(|((n, ap), fr)| {
+        "joints": classes.joint_names.iter().zip(&joint_ap).zip(&per_joint).zip(signed.iter_mut()).map(|(((n, ap), fr), sg)| {
             // Median distance of the strongest proposal where the joint is visible.
             let mut d: Vec<f64> = fr.iter().filter(|f| f.visible).filter_map(|f| f.proposal.map(|p| p.1)).collect();
             let visible = fr.iter().filter(|f| f.visible).count();
-            serde_json::json!({"name": n, "ap": ap, "median_error_m": (!d.is_empty()).then(|| median(&mut d)), "visible_frames": visible, "proposals": d.len()})
+            // Median signed error per camera axis: a systematic offset shows here.
+            let bias: Vec<f64> = sg.iter_mut().map(|v| median(v)).collect();
+            serde_json::json!({"name": n, "ap": ap, "median_error_m": (!d.is_empty()).then(|| median(&mut d)), "median_offset_m": bias, "visible_frames": visible, "proposals": d.len()})
         }).collect::<Vec<_>>(),
         "roles": roles,
         "map_0.05": map05,
         "map_curve": curve.iter().map(|(t, m)| serde_json::json!({"threshold": t, "map": m})).collect::<Vec<_>>(),
         "confusion": {"classes": classes.class_names, "rows_truth_cols_predicted": conf.to_rows()},
         "pose_correction": correction,
+        "compaction": {
+            "classified_pixels": n_classified,
+            "labels_the_u8_histograms_could_change": n_uncertain,
+            "share": n_uncertain as f64 / n_classified.max(1) as f64,
+            "vote_offset_rounding_max_mm": 0.5 * 3f64.sqrt(),
+        },
         "timings_ms": {
             "classify_median": med_class,
             "votes_median": med_votes,
@@ -312,6 +344,11 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
             a / b.max(1e-12)
         );
     }
+    println!(
+        "compaction: {:.3} % of the pixel labels could change with full-precision leaf histograms; vote offsets within {:.2} mm",
+        100.0 * n_uncertain as f64 / n_classified.max(1) as f64,
+        0.5 * 3f64.sqrt()
+    );
     println!(
         "{} frames: mean part F1 {}, mAP@0.05 {}; classify {:.1} ms, votes {:.1} ms, mean-shift {:.1} ms (median); report in {}",
         n - skipped.len(),
