@@ -52,6 +52,31 @@ fn bench_classify(c: &mut Criterion) {
             });
         }
     }
+    // The left/right consistency pass alone (part of every classification above), and the
+    // classification without it, side by side.
+    let mut classifier = Classifier::new(forest.clone(), intr.width, intr.height, 1);
+    let mut fixed: Vec<_> = frames
+        .iter()
+        .map(|f| classifier.classify(f).expect("classify"))
+        .collect();
+    let mut sides = armpose_forest::sides::SideConsistency::for_classes(&forest.header.classes)
+        .expect("the default robot has left and right parts");
+    let mut i = 0;
+    g.bench_function("side_consistency_stride1", |b| {
+        b.iter(|| {
+            i = (i + 1) % frames.len();
+            sides.apply(&mut fixed[i], &frames[i], intr.width)
+        })
+    });
+    classifier.set_side_consistency(false);
+    g.bench_function("full_frame_stride1_2t_without_side_consistency", |b| {
+        with_threads(2, || {
+            b.iter(|| {
+                i = (i + 1) % frames.len();
+                classifier.classify(&frames[i]).expect("classify")
+            })
+        })
+    });
     // Votes and mean-shift for all joints on 2 threads.
     let params = VoteParams::default();
     let mut classifier = Classifier::new(forest.clone(), intr.width, intr.height, 1);

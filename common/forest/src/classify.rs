@@ -45,7 +45,8 @@ pub struct Classification {
 
 impl Classification {
     /// Whether grid pixel `g`'s label could differ from the one full-precision leaf histograms
-    /// would give (`None`: not classified). Each stored probability is within half a step (of
+    /// would give (`None`: not every tree was walked, for a pixel not classified or one decided
+    /// as background early, whose lead no rounding can overturn). Each stored probability is within half a step (of
     /// 255) of the exact one, so the label is certain when the chosen class's summed lead over
     /// every other class exceeds one step per tree. What the u8 histograms cost, bounded.
     pub fn label_within_rounding(&self, forest: &Forest, g: usize) -> Option<bool> {
@@ -252,6 +253,31 @@ impl Classifier {
                                     active -= 1;
                                 }
                             }
+                        }
+                        // Pixels that are background whatever the remaining trees say leave
+                        // early: the label is the full forest's, the confidence the mean over
+                        // the trees walked, and their remaining leaves stay unset (background
+                        // casts no votes).
+                        if with_bg && t + 1 < nt {
+                            let rest = ((nt - t - 1) * 255) as u32;
+                            let mut w = 0;
+                            for k in 0..xs.len() {
+                                let a = &acc[k * nc..(k + 1) * nc];
+                                let other = a[1..].iter().copied().max().unwrap_or(0);
+                                if a[0] > other + rest {
+                                    let gx = xs[k] as usize;
+                                    lrow[gx] = crate::label_of_class(crate::BACKGROUND);
+                                    crow[gx] = (a[0] / (t as u32 + 1)).min(255) as u8;
+                                } else {
+                                    if w != k {
+                                        xs[w] = xs[k];
+                                        acc.copy_within(k * nc..(k + 1) * nc, w * nc);
+                                    }
+                                    w += 1;
+                                }
+                            }
+                            xs.truncate(w);
+                            acc.truncate(w * nc);
                         }
                     }
                     // Argmax; with no background class every valid pixel is a part.

@@ -2,7 +2,7 @@
 //! confuse a left part with its right twin. An arm seen in the depth image is one connected surface
 //! (the torso between the arms is background), so every part pixel of a connected piece should be
 //! on one side: the side holding most of the piece's confidence. Pixels on the other side are
-//! relabelled to their mirror part, unless the piece is split about evenly (two arms touching).
+//! relabelled to their mirror part, unless the piece is not clearly one side's (two arms touching).
 
 use crate::classify::Classification;
 use crate::model::{ClassTable, Side, mirror_name};

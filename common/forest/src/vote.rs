@@ -24,6 +24,11 @@ pub struct VoteParams {
     /// leaf learned from other parts' samples (the mirror arm's, most often): on the held-out set
     /// of the default robot, mAP at 0.05 m 0.29 against 0.22 with every leaf vote.
     pub own_joints_only: bool,
+    /// Leaf votes longer than this are not cast, metres: a pixel far from a joint (the shoulder end
+    /// of a long upper arm, for the elbow) cannot tell how far along its link it is. Held-out set
+    /// of the default robot: elbow AP at 0.05 m 0.02-0.15 with the trained 0.3 m, 0.55-0.72 at
+    /// 0.15 m.
+    pub max_offset_m: f32,
 }
 
 impl Default for VoteParams {
@@ -33,6 +38,7 @@ impl Default for VoteParams {
             bandwidth: 0.07,
             depth_squared: true,
             own_joints_only: true,
+            max_offset_m: 0.12,
         }
     }
 }
@@ -130,6 +136,9 @@ pub fn cast_votes_into(
         }
     }
     let votes_for = &out.votes_for;
+    let cap_mm2 = (params.max_offset_m as f64 * 1e3)
+        .powi(2)
+        .min(i32::MAX as f64) as i32;
     let per_joint = &mut out.per_joint;
     for v in per_joint.iter_mut() {
         v.clear();
@@ -163,6 +172,10 @@ pub fn cast_votes_into(
                         continue;
                     }
                     let o = v.offset_mm;
+                    if (o[0] as i32).pow(2) + (o[1] as i32).pow(2) + (o[2] as i32).pow(2) > cap_mm2
+                    {
+                        continue;
+                    }
                     per_joint[v.joint as usize].push(Vote {
                         point: [
                             p[0] + o[0] as f32 * 1e-3,

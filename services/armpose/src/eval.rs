@@ -48,6 +48,9 @@ pub struct EvalArgs {
     /// default casts only the votes for the joints of the pixel's own part).
     #[arg(long)]
     all_leaf_votes: bool,
+    /// Leaf votes longer than this are not cast, metres.
+    #[arg(long, default_value_t = VoteParams::default().max_offset_m)]
+    max_vote_offset: f32,
     /// Keep the forest's labels as they are: no left/right consistency of connected pieces.
     #[arg(long)]
     no_side_consistency: bool,
@@ -95,6 +98,7 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
     let vote_params = VoteParams {
         max_votes_per_joint: args.max_votes,
         own_joints_only: !args.all_leaf_votes,
+        max_offset_m: args.max_vote_offset,
         ..VoteParams::default()
     };
     let n = args.frames.unwrap_or(ds.len()).min(ds.len());
@@ -178,10 +182,10 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
                 }
                 let g = (gy * c.width + gx) as usize;
                 conf.add(truth_class, class_of_label(c.labels[g]));
-                if let Some(uncertain) = c.label_within_rounding(&classifier.forest, g) {
-                    n_classified += 1;
-                    n_uncertain += uncertain as u64;
-                }
+                // `None`: decided as background before the last tree, beyond any rounding.
+                n_classified += 1;
+                n_uncertain +=
+                    (c.label_within_rounding(&classifier.forest, g) == Some(true)) as u64;
             }
         }
         for (j, name) in classes.joint_names.iter().enumerate() {
@@ -271,6 +275,7 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
         "stride": args.stride,
         "side_consistency": !args.no_side_consistency,
         "own_joint_votes_only": !args.all_leaf_votes,
+        "max_vote_offset_m": args.max_vote_offset,
         "with_background": with_bg,
         "mean_f1": fg_f1,
         "parts": scores,
