@@ -267,8 +267,9 @@ mod tests {
     use crate::model::{ClassTable, ForestHeader, LeafVote, Node, Tree};
 
     #[test]
-    fn a_pixel_casts_only_the_votes_for_its_own_parts_joints_unless_asked_for_all() {
-        // One leaf that learned votes for both joints; the part votes for joint 0 only.
+    fn a_pixel_casts_only_short_votes_for_its_own_parts_joints_unless_asked_for_all() {
+        // One leaf that learned votes for both joints, one of them longer than the default cap;
+        // the part votes for joint 0 only.
         let forest = Forest {
             header: ForestHeader {
                 robot_name: "toy".into(),
@@ -285,7 +286,7 @@ mod tests {
             trees: vec![Tree {
                 nodes: vec![Node::leaf(0)],
                 leaf_hist: vec![0, 255],
-                vote_start: vec![0, 2],
+                vote_start: vec![0, 3],
                 votes: vec![
                     LeafVote {
                         joint: 0,
@@ -293,8 +294,13 @@ mod tests {
                         weight: 10,
                     },
                     LeafVote {
+                        joint: 0,
+                        offset_mm: [0, 200, 0],
+                        weight: 10,
+                    },
+                    LeafVote {
                         joint: 1,
-                        offset_mm: [300, 0, 0],
+                        offset_mm: [100, 0, 0],
                         weight: 10,
                     },
                 ],
@@ -323,9 +329,10 @@ mod tests {
         assert!(own.per_joint[1].is_empty(), "{:?}", own.per_joint[1]);
         let all = VoteParams {
             own_joints_only: false,
+            max_offset_m: 0.3,
             ..VoteParams::default()
         };
         let all = cast_votes(&forest, &c, &[1000], &camera, &all);
-        assert_eq!((all.per_joint[0].len(), all.per_joint[1].len()), (1, 1));
+        assert_eq!((all.per_joint[0].len(), all.per_joint[1].len()), (2, 1));
     }
 }
