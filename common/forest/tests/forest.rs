@@ -418,3 +418,72 @@ fn bad_training_parameters_are_refused_with_their_name() {
         ForestError::Params(_)
     ));
 }
+
+#[test]
+fn the_fast_classifier_gives_the_labels_of_a_plain_walk_through_every_tree() {
+    use armpose_forest::classify::Classifier;
+    use armpose_forest::depth::DepthView;
+    use armpose_forest::{Probe, label_of_class};
+    let set = toy_set();
+    let f = FeatureParams {
+        window_px: 30,
+        normalize: false,
+        d_max_mm: 3000,
+    };
+    let forest = train_forest(
+        &set,
+        &toy_params(5, 8),
+        &f,
+        true,
+        ("toy", "00"),
+        &|_, _, _| {},
+    )
+    .unwrap();
+    let nc = forest.header.classes.n_classes();
+    let mut c = Classifier::new(forest.clone(), 64, 48, 1);
+    for img in &set.images {
+        // Holes of no return, which the classifier skips.
+        let mut depth = img.depth_mm.clone();
+        for i in (0..depth.len()).step_by(7) {
+            depth[i] = 0;
+        }
+        let out = c.classify(&depth).unwrap();
+        let view = DepthView {
+            width: 64,
+            height: 48,
+            depth_mm: &depth,
+        };
+        let mut early = 0;
+        for (i, &label) in out.labels.iter().enumerate() {
+            let (x, y) = ((i % 64) as i32, (i / 64) as i32);
+            if depth[i] == 0 {
+                assert_eq!(label, 0, "pixel {i} has no depth");
+                continue;
+            }
+            let mut sum = vec![0u32; nc];
+            for tree in &forest.trees {
+                let mut n = 0usize;
+                let leaf = loop {
+                    let node = tree.nodes[n];
+                    if let Some(l) = node.leaf_index() {
+                        break l as usize;
+                    }
+                    let p = Probe {
+                        du: node.du,
+                        dv: node.dv,
+                    };
+                    let go_right = p.eval(&view, x, y, &f) >= node.threshold as i32;
+                    n = node.child as usize + go_right as usize;
+                };
+                for (s, &h) in sum.iter_mut().zip(&tree.leaf_hist[leaf * nc..(leaf + 1) * nc]) {
+                    *s += h as u32;
+                }
+            }
+            let best = (0..nc).fold(0, |b, k| if sum[k] > sum[b] { k } else { b });
+            assert_eq!(label, label_of_class(best), "pixel {i}: sums {sum:?}");
+            early += (out.leaves[i * 5 + 4] == u32::MAX && out.leaves[i * 5] != u32::MAX) as usize;
+        }
+        // Background this clear-cut leaves before the last tree.
+        assert!(early > 0, "no pixel left the forest early");
+    }
+}
