@@ -52,24 +52,24 @@ fn bench_classify(c: &mut Criterion) {
             });
         }
     }
-    // The left/right consistency pass alone (part of every classification above), and the
+    // The clean-up by connected pieces alone (part of every classification above), and the
     // classification without it, side by side.
     let mut classifier = Classifier::new(forest.clone(), intr.width, intr.height, 1);
     let mut fixed: Vec<_> = frames
         .iter()
         .map(|f| classifier.classify(f).expect("classify"))
         .collect();
-    let mut sides = armpose_forest::sides::SideConsistency::for_classes(&forest.header.classes)
-        .expect("the default robot has left and right parts");
+    let mut pieces =
+        armpose_forest::pieces::Pieces::new(&forest.header.classes, Default::default());
     let mut i = 0;
-    g.bench_function("side_consistency_stride1", |b| {
+    g.bench_function("piece_cleanup_stride1", |b| {
         b.iter(|| {
             i = (i + 1) % frames.len();
-            sides.apply(&mut fixed[i], &frames[i], intr.width)
+            pieces.apply(&mut fixed[i], &frames[i], intr.width)
         })
     });
-    classifier.set_side_consistency(false);
-    g.bench_function("full_frame_stride1_2t_without_side_consistency", |b| {
+    classifier.set_cleanup(None);
+    g.bench_function("full_frame_stride1_2t_without_cleanup", |b| {
         with_threads(2, || {
             b.iter(|| {
                 i = (i + 1) % frames.len();

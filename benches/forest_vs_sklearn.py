@@ -416,11 +416,19 @@ def main():
 
     # 4. Both on the same test pixels.
     eval_dir = os.path.join(args.work, "eval-ours")
-    eval_cmd = [args.armpose, "eval", "--data", test_dir, "--forest", forest, "--out", eval_dir, "--stride", str(STRIDE), "--frames", str(args.test_frames)]
+    # The forests are compared as classifiers: ours without the clean-up by connected pieces that
+    # `armpose eval` applies by default (reported beside, as what our inference gives).
+    eval_cmd = [args.armpose, "eval", "--data", test_dir, "--forest", forest, "--out", eval_dir, "--stride", str(STRIDE), "--frames", str(args.test_frames),
+                "--no-cleanup"]
     eval_out, _, eval_wall = run(eval_cmd, "armpose eval", log=os.path.join(args.work, "eval.log"))
     print(eval_out.strip())
     with open(os.path.join(eval_dir, "report.json")) as f:
         report = json.load(f)
+    sides_dir = os.path.join(args.work, "eval-ours-sides")
+    sides_cmd = [sides_dir if a == eval_dir else a for a in eval_cmd if a != "--no-cleanup"]
+    run(sides_cmd, "armpose eval (clean-up)", log=os.path.join(args.work, "eval-sides.log"))
+    with open(os.path.join(sides_dir, "report.json")) as f:
+        ours_sides_f1 = json.load(f)["mean_f1"]
     if report.get("frames") != args.test_frames or report.get("skipped_frames") or report.get("stride") != STRIDE:
         fail(f"`armpose eval` scored {report.get('frames')} frames (skipped {report.get('skipped_frames')}) at stride {report.get('stride')},"
              f" expected {args.test_frames} frames at stride {STRIDE}")
@@ -449,6 +457,7 @@ def main():
     print(f"{'mean F1 (parts)':{w}s} {fmt(ours_mean):>9s} {fmt(sk_mean):>11s}")
     diff = ours_mean - sk_mean if ours_mean is not None and sk_mean is not None else None
     print(f"mean F1 difference, ours - scikit-learn: {fmt(diff, '+.3f')}")
+    print(f"ours with the clean-up by connected pieces (armpose eval's default): mean F1 {fmt(ours_sides_f1)}")
     print()
     print(f"training ({len(samples)} samples of {n_images} images, {os.cpu_count()} CPUs)")
     print(f"  {'ours (train time printed)':38s} {ours['train_s']:8.1f} s   (wall clock {ours['wall_s']:.1f} s incl. reading + export)")
@@ -476,6 +485,7 @@ def main():
             "trees": ours["trees"], "nodes": ours["nodes"], "leaves": ours["leaves"], "max_depth": ours["max_depth"],
             "classify_median_ms_per_frame": report.get("timings_ms", {}).get("classify_median"),
             "mean_f1": ours_mean, "parts": report["parts"],
+            "mean_f1_with_cleanup": ours_sides_f1,
         },
         "sklearn": {
             "params": SKLEARN_PARAMS,

@@ -6,7 +6,7 @@ use rayon::prelude::*;
 use crate::depth::PaddedDepth;
 use crate::error::ForestError;
 use crate::model::{Forest, LEAF_BIT};
-use crate::sides::SideConsistency;
+use crate::pieces::{PieceParams, Pieces};
 
 /// Pixels walked through a tree together.
 const LANES: usize = 16;
@@ -83,8 +83,8 @@ pub struct Classifier {
     stride: u32,
     trees: Vec<Vec<CNode>>,
     padded: PaddedDepth,
-    /// Left/right consistency of the labels (two-armed robots), on unless switched off.
-    sides: Option<SideConsistency>,
+    /// Clean-up of the labels by connected pieces (specks, left/right consistency).
+    pieces: Option<Pieces>,
 }
 
 impl Classifier {
@@ -125,26 +125,22 @@ impl Classifier {
                     .collect()
             })
             .collect();
-        let sides = SideConsistency::for_classes(&forest.header.classes);
+        let pieces = Some(Pieces::new(&forest.header.classes, PieceParams::default()));
         Classifier {
             forest,
             width,
             height,
             stride: stride.max(1),
-            sides,
+            pieces,
             trees,
             padded,
         }
     }
 
-    /// Switches the left/right consistency of the labels off (or back on, where the robot has
-    /// left and right parts).
-    pub fn set_side_consistency(&mut self, on: bool) {
-        self.sides = if on {
-            SideConsistency::for_classes(&self.forest.header.classes)
-        } else {
-            None
-        };
+    /// Sets how the labels are cleaned up by connected pieces (`None`: the forest's labels as
+    /// they are, the paper's).
+    pub fn set_cleanup(&mut self, params: Option<PieceParams>) {
+        self.pieces = params.map(|p| Pieces::new(&self.forest.header.classes, p));
     }
 
     /// The frame size this classifier is set up for.
@@ -296,8 +292,8 @@ impl Classifier {
                     }
                 });
             });
-        if let Some(sides) = &mut self.sides {
-            sides.apply(out, depth_mm, self.width);
+        if let Some(pieces) = &mut self.pieces {
+            pieces.apply(out, depth_mm, self.width);
         }
         Ok(())
     }

@@ -12,7 +12,7 @@ pub mod feature;
 pub mod meanshift;
 pub mod model;
 pub mod model_file;
-pub mod sides;
+pub mod pieces;
 pub mod train;
 pub mod training_set;
 pub mod vote;

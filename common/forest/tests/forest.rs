@@ -441,6 +441,8 @@ fn the_fast_classifier_gives_the_labels_of_a_plain_walk_through_every_tree() {
     .unwrap();
     let nc = forest.header.classes.n_classes();
     let mut c = Classifier::new(forest.clone(), 64, 48, 1);
+    // The forest's own labels, without the clean-up by pieces.
+    c.set_cleanup(None);
     for img in &set.images {
         // Holes of no return, which the classifier skips.
         let mut depth = img.depth_mm.clone();
@@ -475,7 +477,10 @@ fn the_fast_classifier_gives_the_labels_of_a_plain_walk_through_every_tree() {
                     let go_right = p.eval(&view, x, y, &f) >= node.threshold as i32;
                     n = node.child as usize + go_right as usize;
                 };
-                for (s, &h) in sum.iter_mut().zip(&tree.leaf_hist[leaf * nc..(leaf + 1) * nc]) {
+                for (s, &h) in sum
+                    .iter_mut()
+                    .zip(&tree.leaf_hist[leaf * nc..(leaf + 1) * nc])
+                {
                     *s += h as u32;
                 }
             }

@@ -7,6 +7,7 @@ use anyhow::{Context, bail};
 use armpose_dataset::Dataset;
 use armpose_forest::class_of_label;
 use armpose_forest::classify::Classifier;
+use armpose_forest::pieces::PieceParams;
 use armpose_forest::vote::{VoteParams, cast_votes, estimate_joints};
 use armpose_metrics::ap::{JointFrame, average_precision, default_thresholds, map_curve};
 use armpose_metrics::confusion::Confusion;
@@ -51,9 +52,15 @@ pub struct EvalArgs {
     /// Leaf votes longer than this are not cast, metres.
     #[arg(long, default_value_t = VoteParams::default().max_offset_m)]
     max_vote_offset: f32,
-    /// Keep the forest's labels as they are: no left/right consistency of connected pieces.
+    /// Keep the forest's labels as they are (the paper's): no clean-up by connected pieces.
+    #[arg(long)]
+    no_cleanup: bool,
+    /// Clean-up: no left/right consistency of connected pieces.
     #[arg(long)]
     no_side_consistency: bool,
+    /// Clean-up: pieces of fewer pixels become background (0: keep all).
+    #[arg(long, default_value_t = PieceParams::default().min_piece_px)]
+    min_piece_px: u32,
     /// Label overlays written for the first frames.
     #[arg(long, default_value_t = 4)]
     overlays: usize,
@@ -92,9 +99,12 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
         .with_context(|| format!("creating {}", args.out.display()))?;
     let camera = m.camera;
     let mut classifier = Classifier::new(forest, camera.width, camera.height, args.stride);
-    if args.no_side_consistency {
-        classifier.set_side_consistency(false);
-    }
+    let cleanup = (!args.no_cleanup).then(|| PieceParams {
+        sides: !args.no_side_consistency,
+        min_piece_px: args.min_piece_px,
+        ..PieceParams::default()
+    });
+    classifier.set_cleanup(cleanup);
     let vote_params = VoteParams {
         max_votes_per_joint: args.max_votes,
         own_joints_only: !args.all_leaf_votes,
@@ -105,6 +115,8 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
     let nj = classes.n_joints();
     let mut conf = Confusion::new(classes.n_classes());
     let mut per_joint: Vec<Vec<JointFrame>> = vec![Vec::with_capacity(n); nj];
+    // Every frame's strongest proposal per joint, for a look beyond the averages.
+    let mut proposals_csv = String::from("frame,joint,visible,confidence,error_m\n");
     // Per joint, the signed errors (estimate - truth, camera frame) where the joint is visible.
     let mut signed: Vec<[Vec<f64>; 3]> = vec![Default::default(); nj];
     let (mut t_class, mut t_votes, mut t_ms) = (Vec::new(), Vec::new(), Vec::new());
@@ -205,6 +217,10 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
                 }
                 _ => None,
             };
+            if let Some((conf, d)) = proposal {
+                use std::fmt::Write;
+                let _ = writeln!(proposals_csv, "{i},{name},{},{conf},{d:.4}", visible as u8);
+            }
             per_joint[j].push(JointFrame { visible, proposal });
         }
         if i < args.overlays {
@@ -273,7 +289,7 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
         "frames": n - skipped.len(),
         "skipped_frames": skipped,
         "stride": args.stride,
-        "side_consistency": !args.no_side_consistency,
+        "cleanup": cleanup.map(|p| serde_json::json!({"side_consistency": p.sides, "min_piece_px": p.min_piece_px})),
         "own_joint_votes_only": !args.all_leaf_votes,
         "max_vote_offset_m": args.max_vote_offset,
         "with_background": with_bg,
@@ -305,6 +321,9 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
             "threads": rayon::current_num_threads(),
         },
     });
+    let proposals_path = args.out.join("proposals.csv");
+    std::fs::write(&proposals_path, &proposals_csv)
+        .with_context(|| format!("writing {}", proposals_path.display()))?;
     let report_path = args.out.join("report.json");
     std::fs::write(&report_path, serde_json::to_string_pretty(&report)?)
         .with_context(|| format!("writing {}", report_path.display()))?;

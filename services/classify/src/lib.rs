@@ -27,6 +27,13 @@ pub struct Args {
     /// Votes per joint at most (K): the votes message's capacity.
     #[arg(long, default_value_t = armpose_messages::DEFAULT_VOTES_PER_JOINT)]
     votes_per_joint: usize,
+    /// Leaf votes longer than this are not cast, metres.
+    #[arg(long, default_value_t = VoteParams::default().max_offset_m)]
+    max_vote_offset: f32,
+    /// Publish the forest's labels as they are: no clean-up by connected pieces (specks to
+    /// background, left/right consistency).
+    #[arg(long)]
+    no_cleanup: bool,
 }
 
 /// Runs the stage until Ctrl-C, SIGTERM or (for a finite source) its end.
@@ -60,6 +67,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     );
     let params = VoteParams {
         max_votes_per_joint: args.votes_per_joint,
+        max_offset_m: args.max_vote_offset,
         ..VoteParams::default()
     };
     let k = args.votes_per_joint;
@@ -109,10 +117,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                     return Ok(true);
                 }
                 let c = classifier.get_or_insert_with(|| {
-                    make_classifier(&forest_for_size, h.width, h.height, args.stride)
+                    make_classifier(&forest_for_size, h.width, h.height, args.stride, !args.no_cleanup)
                 });
                 if c.size() != (h.width, h.height) {
-                    *c = make_classifier(&forest_for_size, h.width, h.height, args.stride);
+                    *c = make_classifier(&forest_for_size, h.width, h.height, args.stride, !args.no_cleanup);
                 }
                 if let Err(e) = c.classify_into(px, &mut classification) {
                     tracing::error!("frame {}: {e}; skipped", h.meta.seq);
@@ -183,7 +191,17 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     )
 }
 
-fn make_classifier(forest: &Forest, width: u32, height: u32, stride: u32) -> Classifier {
+fn make_classifier(
+    forest: &Forest,
+    width: u32,
+    height: u32,
+    stride: u32,
+    cleanup: bool,
+) -> Classifier {
     tracing::info!("compiling the forest for {width}x{height} frames");
-    Classifier::new(forest.clone(), width, height, stride)
+    let mut c = Classifier::new(forest.clone(), width, height, stride);
+    if !cleanup {
+        c.set_cleanup(None);
+    }
+    c
 }
