@@ -11,6 +11,8 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 cargo build --release --workspace --bins --benches
+# Fresh criterion results only: kernels.json below collects every estimate under target/criterion.
+rm -rf target/criterion
 cargo bench -p armpose-benches --bench render
 cargo bench -p armpose-benches --bench classify
 python3 - <<'PY'
