@@ -6,7 +6,8 @@ What it measures
   two random decision forests trained on exactly the same sampled pixels of the same synthetic
   depth images and evaluated on exactly the same test pixels:
   - ours: `armpose train` (5 trees, 100 candidate features per node, >= 15 samples per leaf, Gini,
-    depth-difference features drawn afresh at every node), evaluated with `armpose eval --stride 2`;
+    depth-difference features drawn afresh at every node, every image for every tree), evaluated
+    with `armpose eval --stride 2 --no-cleanup` (the forest alone; the default clean-up beside);
   - scikit-learn's RandomForestClassifier, the implementation Bohg et al. (ICRA 2014) used:
     n_estimators=5, max_features=100, min_samples_leaf=15, criterion="gini", n_jobs=2, on a fixed
     pool of 500 features of our kind, precomputed with numpy for every sample.
@@ -263,7 +264,10 @@ READ_LINE = re.compile(r"(\d+) images \((\d+) skipped\), (\d+) sampled pixels, (
 def train_ours(args, train_dir, forest, samples):
     """`armpose train` with --export-samples; its printed times, tree sizes and wall-clock time."""
     cmd = [args.armpose, "train", "--data", train_dir, "--out", forest, "--export-samples", samples,
-           "--window", str(args.window), "--seed", "1"] + shlex.split(args.train_args)
+           "--window", str(args.window), "--seed", "1",
+           # Every tree sees every image, as each of scikit-learn's trees draws its bootstrap from
+           # all the pixels (ours defaults to an overlapping half of the images per tree).
+           "--image-fraction", "1.0"] + shlex.split(args.train_args)
     out, err, wall = run(cmd, "armpose train", log=os.path.join(args.work, "train.log"))
     m, r = TRAIN_LINE.search(out), READ_LINE.search(err)
     if not m or not r:

@@ -1084,3 +1084,76 @@ fn a_forest_of_another_robot_stops_classify_only_and_for_good() {
         up.tail()
     );
 }
+
+/// `armpose record` turns what a pipeline's capture publishes into a dataset the replay reads:
+/// each recorded frame is a source frame, bit for bit, in order, with its truth and timing.
+#[test]
+fn record_writes_what_capture_publishes_as_a_dataset() {
+    use armpose_dataset::Dataset;
+    let ns = Namespace::new("record");
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("recorded");
+    let mut rec = Proc::armpose(
+        "armpose record",
+        &[
+            "record",
+            "--namespace",
+            ns.as_str(),
+            "--out",
+            out.to_str().unwrap(),
+            "--frames",
+            "20",
+            "--seconds",
+            "120",
+        ],
+    );
+    assert!(
+        rec.wait_for(Duration::from_secs(20), |p| p.err_has("recording")),
+        "record did not start\n{}",
+        rec.tail()
+    );
+    std::thread::sleep(Duration::from_millis(300));
+    let mut cap = stage(
+        ns.as_str(),
+        "capture",
+        &["--source", "replay", "--data", dataset().to_str().unwrap()],
+    );
+    let status = rec.wait_exit(Duration::from_secs(120));
+    cap.stop(Duration::from_secs(5));
+    let context = format!("{}{}", rec.tail(), cap.tail());
+    assert!(
+        status.is_some_and(|s| s.success()),
+        "record: {status:?}\n{context}"
+    );
+    assert!(rec.err_has("recorded 20 frames"), "{context}");
+
+    let src = Dataset::open(dataset()).unwrap();
+    let got = Dataset::open(&out).unwrap_or_else(|e| panic!("{e}\n{context}"));
+    assert_eq!(got.len(), 20, "{context}");
+    let sources: Vec<_> = (0..src.len()).map(|i| src.frame(i).unwrap()).collect();
+    let mut previous: Option<(usize, f64)> = None;
+    for i in 0..got.len() {
+        let f = got.frame(i).unwrap();
+        let k = sources
+            .iter()
+            .position(|s| s.depth_mm == f.depth_mm)
+            .unwrap_or_else(|| panic!("recorded frame {i} is no source frame\n{context}"));
+        let truth = f.record.truth.as_ref().expect("recorded with truth");
+        let src_truth = sources[k].record.truth.as_ref().unwrap();
+        for (name, p) in &src_truth.joint_positions {
+            let q = truth.joint_positions[name];
+            let d = (0..3).map(|a| (p[a] - q[a]).powi(2)).sum::<f64>().sqrt();
+            assert!(d < 1e-4, "frame {i} (source {k}): {name} moved {d} m");
+        }
+        if let Some((pk, pt)) = previous {
+            assert_eq!(k, pk + 1, "recorded frame {i} is source {k} after {pk}");
+            let dt = f.record.timestamp_s - pt;
+            let src_dt = sources[k].record.timestamp_s - sources[pk].record.timestamp_s;
+            assert!(
+                (dt - src_dt).abs() < 0.03,
+                "frame {i}: {dt} s after the last, source {src_dt} s"
+            );
+        }
+        previous = Some((k, f.record.timestamp_s));
+    }
+}

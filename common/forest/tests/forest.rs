@@ -5,7 +5,8 @@ use armpose_forest::model_file;
 use armpose_forest::train::gini;
 use armpose_forest::training_set::{Camera, PixelSample};
 use armpose_forest::{
-    ClassTable, FeatureParams, ForestError, TrainParams, TrainingImage, TrainingSet, train_forest,
+    ClassTable, FeatureParams, Forest, ForestError, TrainParams, TrainingImage, TrainingSet,
+    train_forest,
 };
 
 #[test]
@@ -96,6 +97,26 @@ fn toy_set() -> TrainingSet {
         images,
         skipped: vec![],
     }
+}
+
+/// A forest of `trees` trees at most `depth` deep trained on the toy set with probes up to
+/// `window` pixels, for robot hash `hash`; and its feature parameters.
+fn toy_forest(window: i16, trees: u32, depth: u32, hash: &str) -> (Forest, FeatureParams) {
+    let f = FeatureParams {
+        window_px: window,
+        normalize: false,
+        d_max_mm: 3000,
+    };
+    let forest = train_forest(
+        &toy_set(),
+        &toy_params(trees, depth),
+        &f,
+        true,
+        ("toy", hash),
+        &|_, _, _| {},
+    )
+    .unwrap();
+    (forest, f)
 }
 
 fn toy_params(trees: u32, depth: u32) -> TrainParams {
@@ -216,21 +237,7 @@ fn training_is_deterministic_for_a_seed() {
 
 #[test]
 fn model_file_round_trip_and_every_bad_file() {
-    let set = toy_set();
-    let f = FeatureParams {
-        window_px: 8,
-        normalize: false,
-        d_max_mm: 3000,
-    };
-    let forest = train_forest(
-        &set,
-        &toy_params(2, 4),
-        &f,
-        true,
-        ("toy", "abcd"),
-        &|_, _, _| {},
-    )
-    .unwrap();
+    let (forest, _) = toy_forest(8, 2, 4, "abcd");
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("toy.forest");
     model_file::save(&forest, &path).unwrap();
@@ -317,20 +324,7 @@ fn the_classifier_labels_the_toy_part_and_its_votes_find_the_joint() {
     use armpose_forest::vote::{VoteParams, cast_votes, estimate_joints};
     let set = toy_set();
     // Probes must reach beyond the part (16 x 24 px) to tell its inside from the background's.
-    let f = FeatureParams {
-        window_px: 30,
-        normalize: false,
-        d_max_mm: 3000,
-    };
-    let forest = train_forest(
-        &set,
-        &toy_params(3, 8),
-        &f,
-        true,
-        ("toy", "00"),
-        &|_, _, _| {},
-    )
-    .unwrap();
+    let (forest, _) = toy_forest(30, 3, 8, "00");
     let img = &set.images[2];
     let mut c = Classifier::new(forest, 64, 48, 1);
     let out = c.classify(&img.depth_mm).unwrap();
@@ -425,20 +419,7 @@ fn the_fast_classifier_gives_the_labels_of_a_plain_walk_through_every_tree() {
     use armpose_forest::depth::DepthView;
     use armpose_forest::{Probe, label_of_class};
     let set = toy_set();
-    let f = FeatureParams {
-        window_px: 30,
-        normalize: false,
-        d_max_mm: 3000,
-    };
-    let forest = train_forest(
-        &set,
-        &toy_params(5, 8),
-        &f,
-        true,
-        ("toy", "00"),
-        &|_, _, _| {},
-    )
-    .unwrap();
+    let (forest, f) = toy_forest(30, 5, 8, "00");
     let nc = forest.header.classes.n_classes();
     let mut c = Classifier::new(forest.clone(), 64, 48, 1);
     // The forest's own labels, without the clean-up by pieces.
