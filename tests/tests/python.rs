@@ -250,6 +250,39 @@ fn check_poses(stdout: &str, count: usize, logs: &str) -> Vec<PoseLine> {
     poses
 }
 
+/// Runs `armpose up` on `config` and the Python pose consumer until it has `count` poses, and
+/// checks them; returns the processes (still running) for more checks.
+fn up_and_consume(dir: &Path, config: &Path, ns: &str, count: usize) -> Procs {
+    let mut procs = Procs::new(dir);
+    procs.spawn(
+        "up",
+        Command::new(bin("armpose")).args([
+            "up",
+            "--config",
+            config.to_str().unwrap(),
+            "--seconds",
+            "600",
+        ]),
+    );
+    let n = count.to_string();
+    procs.python(
+        "consumer",
+        "pose_consumer.py",
+        &[
+            "--namespace",
+            ns,
+            "--count",
+            &n,
+            "--timeout",
+            POSE_TIMEOUT_S,
+        ],
+    );
+    let (ok, stdout) = procs.wait("consumer", Duration::from_secs(300));
+    assert!(ok, "pose_consumer.py failed:\n{}", procs.logs());
+    check_poses(&stdout, count, &procs.logs());
+    procs
+}
+
 #[test]
 fn message_layouts_match_the_rust_structs() {
     if !python_with_iceoryx2() {
@@ -290,32 +323,7 @@ fn python_consumer_reads_the_poses_of_armpose_up() {
     let config = tmp.path().join("pipeline.toml");
     write_config(&config, &ns, &data, "");
 
-    let mut procs = Procs::new(tmp.path());
-    procs.spawn(
-        "up",
-        Command::new(bin("armpose")).args([
-            "up",
-            "--config",
-            config.to_str().unwrap(),
-            "--seconds",
-            "600",
-        ]),
-    );
-    procs.python(
-        "consumer",
-        "pose_consumer.py",
-        &[
-            "--namespace",
-            &ns,
-            "--count",
-            "5",
-            "--timeout",
-            POSE_TIMEOUT_S,
-        ],
-    );
-    let (ok, stdout) = procs.wait("consumer", Duration::from_secs(300));
-    assert!(ok, "pose_consumer.py failed:\n{}", procs.logs());
-    check_poses(&stdout, 5, &procs.logs());
+    let _procs = up_and_consume(tmp.path(), &config, &ns, 5);
 }
 
 #[test]
@@ -468,32 +476,7 @@ fn python_publisher_as_the_capture_stage_of_armpose_up() {
         ),
     );
 
-    let mut procs = Procs::new(tmp.path());
-    procs.spawn(
-        "up",
-        Command::new(bin("armpose")).args([
-            "up",
-            "--config",
-            config.to_str().unwrap(),
-            "--seconds",
-            "600",
-        ]),
-    );
-    procs.python(
-        "consumer",
-        "pose_consumer.py",
-        &[
-            "--namespace",
-            &ns,
-            "--count",
-            "3",
-            "--timeout",
-            POSE_TIMEOUT_S,
-        ],
-    );
-    let (ok, stdout) = procs.wait("consumer", Duration::from_secs(300));
-    assert!(ok, "pose_consumer.py failed:\n{}", procs.logs());
-    check_poses(&stdout, 3, &procs.logs());
+    let procs = up_and_consume(tmp.path(), &config, &ns, 3);
     let up_log = std::fs::read_to_string(tmp.path().join("up.err")).unwrap();
     assert!(
         up_log.contains("PNG decoder"),

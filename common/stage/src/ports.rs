@@ -102,6 +102,30 @@ impl Ports {
             .map_err(|e| anyhow!("opening the event service {}: {e:?}", name.as_str()))
     }
 
+    /// The listener that wakes a subscriber of `topic`.
+    fn listener_for(&self, topic: &Topic) -> anyhow::Result<Listener<ipc::Service>> {
+        self.event(topic)?.listener_builder().create().map_err(|e| {
+            anyhow!(
+                "listening on {}: {e:?}",
+                self.service_name(topic)
+                    .map(|n| n.as_str().to_string())
+                    .unwrap_or_default()
+            )
+        })
+    }
+
+    /// The notifier with which a publisher of `topic` wakes its subscribers.
+    fn notifier_for(&self, topic: &Topic) -> anyhow::Result<Notifier<ipc::Service>> {
+        self.event(topic)?.notifier_builder().create().map_err(|e| {
+            anyhow!(
+                "notifying on {}: {e:?}",
+                self.service_name(topic)
+                    .map(|n| n.as_str().to_string())
+                    .unwrap_or_default()
+            )
+        })
+    }
+
     /// Subscribes to a fixed-size topic.
     pub fn input<T: Debug + ZeroCopySend + Copy + 'static>(
         &self,
@@ -119,11 +143,7 @@ impl Ports {
             .buffer_size(topic.buffer)
             .create()
             .map_err(|e| anyhow!("subscribing to {}: {e:?}", name.as_str()))?;
-        let listener = self
-            .event(&topic)?
-            .listener_builder()
-            .create()
-            .map_err(|e| anyhow!("listening on {}: {e:?}", name.as_str()))?;
+        let listener = self.listener_for(&topic)?;
         Ok(Input {
             topic,
             subscriber,
@@ -156,11 +176,7 @@ impl Ports {
             .buffer_size(topic.buffer)
             .create()
             .map_err(|e| anyhow!("subscribing to {}: {e:?}", name.as_str()))?;
-        let listener = self
-            .event(&topic)?
-            .listener_builder()
-            .create()
-            .map_err(|e| anyhow!("listening on {}: {e:?}", name.as_str()))?;
+        let listener = self.listener_for(&topic)?;
         Ok(SliceInput {
             topic,
             subscriber,
@@ -186,11 +202,7 @@ impl Ports {
             .max_loaned_samples(2)
             .create()
             .map_err(|e| anyhow!("publishing on {}: {e:?}", name.as_str()))?;
-        let notifier = self
-            .event(&topic)?
-            .notifier_builder()
-            .create()
-            .map_err(|e| anyhow!("notifying on {}: {e:?}", name.as_str()))?;
+        let notifier = self.notifier_for(&topic)?;
         Ok(Output {
             topic,
             publisher,
@@ -222,11 +234,7 @@ impl Ports {
             .max_loaned_samples(2)
             .create()
             .map_err(|e| anyhow!("publishing on {}: {e:?}", name.as_str()))?;
-        let notifier = self
-            .event(&topic)?
-            .notifier_builder()
-            .create()
-            .map_err(|e| anyhow!("notifying on {}: {e:?}", name.as_str()))?;
+        let notifier = self.notifier_for(&topic)?;
         Ok(SliceOutput {
             topic,
             publisher,
