@@ -96,6 +96,31 @@ fn a_forest_for_a_simple_robot_labels_its_parts_and_finds_its_joints() {
         assert!(err <= 0.05, "median error of {} is {err} m", j["name"]);
     }
     assert!(report["map_curve"].as_array().unwrap().len() == 20);
+    // The u8 histograms' bound: a share of the labels, small for a forest this clear-cut.
+    let share = report["compaction"]["share"]
+        .as_f64()
+        .expect("compaction share");
+    assert!((0.0..0.05).contains(&share), "compaction share {share}");
+    // One row per frame and joint with a proposal, errors matching the report's medians' scale.
+    let csv = std::fs::read_to_string(dir.path().join("eval/proposals.csv")).unwrap();
+    let mut lines = csv.lines();
+    assert_eq!(lines.next(), Some("frame,joint,visible,confidence,error_m"));
+    let rows: Vec<Vec<&str>> = lines.map(|l| l.split(',').collect()).collect();
+    let proposals: u64 = report["joints"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|j| j["proposals"].as_u64().unwrap())
+        .sum();
+    assert!(
+        rows.len() as u64 >= proposals && proposals > 0,
+        "{} rows",
+        rows.len()
+    );
+    for r in &rows {
+        let err: f64 = r[4].parse().unwrap();
+        assert!(r.len() == 5 && err >= 0.0 && err < 5.0, "{r:?}");
+    }
     for f in [
         "part_f1.png",
         "joint_ap.png",

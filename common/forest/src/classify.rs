@@ -45,10 +45,10 @@ pub struct Classification {
 
 impl Classification {
     /// Whether grid pixel `g`'s label could differ from the one full-precision leaf histograms
-    /// would give (`None`: not every tree was walked, for a pixel not classified or one decided
-    /// as background early, whose lead no rounding can overturn). Each stored probability is within half a step (of
-    /// 255) of the exact one, so the label is certain when the chosen class's summed lead over
-    /// every other class exceeds one step per tree. What the u8 histograms cost, bounded.
+    /// would give: what the u8 histograms cost, bounded. Each stored probability is within half a
+    /// step (of 255) of the exact one, so the label is certain when the chosen class's summed
+    /// lead over every other class exceeds one step per tree. `None`: not every tree was walked
+    /// (a pixel not classified, or one decided as background early, beyond any rounding).
     pub fn label_within_rounding(&self, forest: &Forest, g: usize) -> Option<bool> {
         let nt = self.n_trees;
         let nc = forest.header.classes.n_classes();

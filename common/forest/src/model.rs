@@ -31,11 +31,6 @@ impl ClassTable {
     pub fn mirror_classes(&self) -> Vec<Option<usize>> {
         mirrors(&self.class_names)
     }
-
-    /// Per joint, its mirror-image joint, if the table has one.
-    pub fn mirror_joints(&self) -> Vec<Option<usize>> {
-        mirrors(&self.joint_names)
-    }
 }
 
 /// The side a name's prefix puts it on, and the name on the other side.

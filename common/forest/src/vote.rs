@@ -21,13 +21,11 @@ pub struct VoteParams {
     /// Weight votes by the pixel's depth squared (Girshick et al.) so far parts are not outvoted.
     pub depth_squared: bool,
     /// A pixel casts only its leaves' votes for the joints its own class votes for, not those the
-    /// leaf learned from other parts' samples (the mirror arm's, most often): on the held-out set
-    /// of the default robot, mAP at 0.05 m 0.29 against 0.22 with every leaf vote.
+    /// leaf learned from other parts' samples (the mirror arm's, most often). The figures behind
+    /// this and the next default are in models/README.md.
     pub own_joints_only: bool,
     /// Leaf votes longer than this are not cast, metres: a pixel far from a joint (the shoulder end
-    /// of a long upper arm, for the elbow) cannot tell how far along its link it is. Held-out set
-    /// of the default robot: elbow AP at 0.05 m 0.02-0.15 with the trained 0.3 m, 0.55-0.72 at
-    /// 0.15 m.
+    /// of a long upper arm, for the elbow) cannot tell how far along its link it is.
     pub max_offset_m: f32,
 }
 

@@ -99,6 +99,9 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
         .with_context(|| format!("creating {}", args.out.display()))?;
     let camera = m.camera;
     let mut classifier = Classifier::new(forest, camera.width, camera.height, args.stride);
+    if !(args.max_vote_offset > 0.0) {
+        bail!("--max-vote-offset must be a positive length in metres");
+    }
     let cleanup = (!args.no_cleanup).then(|| PieceParams {
         sides: !args.no_side_consistency,
         min_piece_px: args.min_piece_px,

@@ -50,6 +50,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             "--stride and --votes-per-joint must be at least 1",
         ));
     }
+    if !(args.max_vote_offset > 0.0) {
+        return Err(ConfigError::new(
+            "--max-vote-offset must be a positive length in metres",
+        ));
+    }
     let n_joints = forest.header.classes.n_joints();
     if n_joints != robot.parts.estimated.len() {
         return Err(ConfigError::new(format!(
