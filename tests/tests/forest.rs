@@ -121,6 +121,48 @@ fn a_forest_for_a_simple_robot_labels_its_parts_and_finds_its_joints() {
         let err: f64 = r[4].parse().unwrap();
         assert!(r.len() == 5 && err >= 0.0 && err < 5.0, "{r:?}");
     }
+    // Per-joint vote lengths chosen on held-out frames end up in the forest and in eval's use.
+    let tune = armpose(&[
+        "tune-votes",
+        "--data",
+        &p("test"),
+        "--robot",
+        urdf.to_str().unwrap(),
+        "--forest",
+        &p("simple.forest"),
+        "--out",
+        &p("tuned.forest"),
+        "--lengths",
+        "0.05,0.1,0.2",
+    ]);
+    assert_success(&tune, "armpose tune-votes");
+    let eval_tuned = armpose(&[
+        "eval",
+        "--data",
+        &p("test"),
+        "--robot",
+        urdf.to_str().unwrap(),
+        "--forest",
+        &p("tuned.forest"),
+        "--out",
+        &p("eval-tuned"),
+    ]);
+    assert_success(&eval_tuned, "armpose eval (tuned)");
+    let tuned: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(dir.path().join("eval-tuned/report.json")).unwrap(),
+    )
+    .unwrap();
+    let lengths = tuned["vote_lengths_m"]
+        .as_array()
+        .expect("vote lengths used");
+    assert_eq!(lengths.len(), report["joints"].as_array().unwrap().len());
+    for l in lengths {
+        let l = l.as_f64().unwrap();
+        assert!(
+            [0.05, 0.1, 0.2].iter().any(|c| (c - l).abs() < 1e-6),
+            "length {l} is no candidate"
+        );
+    }
     for f in [
         "part_f1.png",
         "joint_ap.png",

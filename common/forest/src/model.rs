@@ -72,6 +72,9 @@ pub struct ForestHeader {
     pub with_background: bool,
     /// The training parameters and data, as JSON text (for reports).
     pub training: String,
+    /// Per joint, the longest leaf vote cast at run time, metres, chosen on validation data by
+    /// `armpose tune-votes` (empty: not chosen; the run-time default applies to every joint).
+    pub vote_lengths_m: Vec<f32>,
 }
 
 /// Marks a node's `child` as a leaf index.
@@ -176,6 +179,15 @@ impl Forest {
         }
         if self.trees.is_empty() {
             return Err("no trees".into());
+        }
+        let lengths = &self.header.vote_lengths_m;
+        if !lengths.is_empty()
+            && (lengths.len() != nj || lengths.iter().any(|l| !(l.is_finite() && *l > 0.0)))
+        {
+            return Err(format!(
+                "{} vote lengths for {nj} joints, or one not a positive length",
+                lengths.len()
+            ));
         }
         for (t, tree) in self.trees.iter().enumerate() {
             let nl = tree.n_leaves();

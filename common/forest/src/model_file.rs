@@ -14,8 +14,19 @@ use crate::model::{Forest, ForestHeader, Tree};
 
 /// The first bytes of every forest file.
 pub const MAGIC: &[u8; 8] = b"ARMPFRST";
-/// The version this build writes and reads.
-pub const FORMAT_VERSION: u32 = 1;
+/// The version this build writes (it also reads version 1, whose header has no vote lengths).
+pub const FORMAT_VERSION: u32 = 2;
+
+/// The header of a version-1 file.
+#[derive(serde::Deserialize)]
+struct HeaderV1 {
+    robot_name: String,
+    robot_hash: String,
+    classes: crate::model::ClassTable,
+    features: crate::feature::FeatureParams,
+    with_background: bool,
+    training: String,
+}
 /// Largest body this build will decode (bytes).
 const MAX_BODY: u64 = 1 << 31;
 
@@ -85,7 +96,7 @@ fn parse<'a>(
             .map(|b| u32::from_le_bytes(b.try_into().expect("4 bytes")))
     };
     let version = u32_at(8).ok_or_else(|| trunc("no version"))?;
-    if version != FORMAT_VERSION {
+    if version != FORMAT_VERSION && version != 1 {
         return Err(ForestError::Version {
             path: path.to_path_buf(),
             found: version,
@@ -96,8 +107,23 @@ fn parse<'a>(
     let hbytes = bytes
         .get(16..16 + hlen)
         .ok_or_else(|| trunc("header cut short"))?;
-    let (header, used): (ForestHeader, usize) = bincode::serde::decode_from_slice(hbytes, config())
-        .map_err(|e| corrupt(format!("header: {e}")))?;
+    let (header, used): (ForestHeader, usize) = if version == 1 {
+        let (h, used): (HeaderV1, usize) = bincode::serde::decode_from_slice(hbytes, config())
+            .map_err(|e| corrupt(format!("header: {e}")))?;
+        let header = ForestHeader {
+            robot_name: h.robot_name,
+            robot_hash: h.robot_hash,
+            classes: h.classes,
+            features: h.features,
+            with_background: h.with_background,
+            training: h.training,
+            vote_lengths_m: Vec::new(),
+        };
+        (header, used)
+    } else {
+        bincode::serde::decode_from_slice(hbytes, config())
+            .map_err(|e| corrupt(format!("header: {e}")))?
+    };
     if used != hlen {
         return Err(corrupt("header length does not match its content".into()));
     }

@@ -166,6 +166,7 @@ pub fn train_forest(
             features: features.clone(),
             with_background,
             training: training.to_string(),
+            vote_lengths_m: Vec::new(),
         },
         trees,
     };

@@ -27,6 +27,9 @@ pub struct VoteParams {
     /// Leaf votes longer than this are not cast, metres: a pixel far from a joint (the shoulder end
     /// of a long upper arm, for the elbow) cannot tell how far along its link it is.
     pub max_offset_m: f32,
+    /// Per joint, the same limit (as `armpose tune-votes` chooses them); empty: `max_offset_m`
+    /// for every joint.
+    pub per_joint_max_offset_m: Vec<f32>,
 }
 
 impl Default for VoteParams {
@@ -37,6 +40,7 @@ impl Default for VoteParams {
             depth_squared: true,
             own_joints_only: true,
             max_offset_m: 0.12,
+            per_joint_max_offset_m: Vec::new(),
         }
     }
 }
@@ -56,6 +60,8 @@ pub struct Votes {
     class_scratch: Vec<usize>,
     /// Per class and joint, whether the class's pixels cast the joint's leaf votes.
     votes_for: Vec<bool>,
+    /// Per joint, the longest vote cast, squared millimetres.
+    caps_mm2: Vec<i32>,
 }
 
 impl Votes {
@@ -65,6 +71,7 @@ impl Votes {
             per_joint: vec![Vec::new(); n],
             class_scratch: Vec::new(),
             votes_for: Vec::new(),
+            caps_mm2: Vec::new(),
         }
     }
 }
@@ -134,9 +141,16 @@ pub fn cast_votes_into(
         }
     }
     let votes_for = &out.votes_for;
-    let cap_mm2 = (params.max_offset_m as f64 * 1e3)
-        .powi(2)
-        .min(i32::MAX as f64) as i32;
+    let mm2 = |m: f32| (m as f64 * 1e3).powi(2).min(i32::MAX as f64) as i32;
+    out.caps_mm2.clear();
+    out.caps_mm2.extend((0..nj).map(|j| {
+        mm2(params
+            .per_joint_max_offset_m
+            .get(j)
+            .copied()
+            .unwrap_or(params.max_offset_m))
+    }));
+    let caps_mm2 = &out.caps_mm2;
     let per_joint = &mut out.per_joint;
     for v in per_joint.iter_mut() {
         v.clear();
@@ -170,7 +184,8 @@ pub fn cast_votes_into(
                         continue;
                     }
                     let o = v.offset_mm;
-                    if (o[0] as i32).pow(2) + (o[1] as i32).pow(2) + (o[2] as i32).pow(2) > cap_mm2
+                    if (o[0] as i32).pow(2) + (o[1] as i32).pow(2) + (o[2] as i32).pow(2)
+                        > caps_mm2[v.joint as usize]
                     {
                         continue;
                     }
@@ -280,6 +295,7 @@ mod tests {
                 features: Default::default(),
                 with_background: true,
                 training: String::new(),
+                vote_lengths_m: Vec::new(),
             },
             trees: vec![Tree {
                 nodes: vec![Node::leaf(0)],

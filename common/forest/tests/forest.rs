@@ -254,6 +254,31 @@ fn model_file_round_trip_and_every_bad_file() {
         assert!(e.to_string().contains(&p.display().to_string()), "{e}")
     };
 
+    // A version-1 file (its header ends before the vote lengths: one byte, the empty list's
+    // length, here) still loads, without vote lengths.
+    let hlen = u32::from_le_bytes(bytes[12..16].try_into().unwrap()) as usize;
+    assert_eq!(bytes[16 + hlen - 1], 0, "empty vote lengths end the header");
+    let mut v1 = bytes[..8].to_vec();
+    v1.extend_from_slice(&1u32.to_le_bytes());
+    v1.extend_from_slice(&((hlen - 1) as u32).to_le_bytes());
+    v1.extend_from_slice(&bytes[16..16 + hlen - 1]);
+    v1.extend_from_slice(&bytes[16 + hlen..]);
+    assert_eq!(model_file::load(&write("v1.forest", &v1)).unwrap(), forest);
+    // Vote lengths round-trip, and a wrong number of them is refused.
+    let mut tuned = forest.clone();
+    tuned.header.vote_lengths_m = vec![0.1; forest.header.classes.n_joints()];
+    model_file::save(&tuned, &dir.path().join("tuned.forest")).unwrap();
+    assert_eq!(
+        model_file::load(&dir.path().join("tuned.forest")).unwrap(),
+        tuned
+    );
+    tuned.header.vote_lengths_m.push(0.1);
+    assert!(model_file::save(&tuned, &dir.path().join("bad.forest")).is_ok());
+    assert!(matches!(
+        model_file::load(&dir.path().join("bad.forest")).unwrap_err(),
+        ForestError::Corrupt { .. }
+    ));
+
     let p = write("cut.forest", &bytes[..bytes.len() - 10]);
     let e = model_file::load(&p).unwrap_err();
     assert!(matches!(e, ForestError::Truncated { .. }), "{e}");
@@ -281,16 +306,16 @@ fn model_file_round_trip_and_every_bad_file() {
         ForestError::NotAForest { .. }
     ));
 
-    let mut v2 = bytes.clone();
-    v2[8..12].copy_from_slice(&2u32.to_le_bytes());
-    let p = write("v2.forest", &v2);
+    let mut v3 = bytes.clone();
+    v3[8..12].copy_from_slice(&3u32.to_le_bytes());
+    let p = write("v3.forest", &v3);
     let e = model_file::load(&p).unwrap_err();
     assert!(
         matches!(
             e,
             ForestError::Version {
-                found: 2,
-                expected: 1,
+                found: 3,
+                expected: 2,
                 ..
             }
         ),

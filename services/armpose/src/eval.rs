@@ -49,9 +49,10 @@ pub struct EvalArgs {
     /// default casts only the votes for the joints of the pixel's own part).
     #[arg(long)]
     all_leaf_votes: bool,
-    /// Leaf votes longer than this are not cast, metres.
-    #[arg(long, default_value_t = VoteParams::default().max_offset_m)]
-    max_vote_offset: f32,
+    /// Leaf votes longer than this are not cast, metres, for every joint (default: the forest's
+    /// per-joint lengths from `armpose tune-votes`, else 0.12 m).
+    #[arg(long)]
+    max_vote_offset: Option<f32>,
     /// Keep the forest's labels as they are (the paper's): no clean-up by connected pieces.
     #[arg(long)]
     no_cleanup: bool,
@@ -99,9 +100,13 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
         .with_context(|| format!("creating {}", args.out.display()))?;
     let camera = m.camera;
     let mut classifier = Classifier::new(forest, camera.width, camera.height, args.stride);
-    if !(args.max_vote_offset > 0.0) {
+    if args.max_vote_offset.is_some_and(|m| !(m > 0.0)) {
         bail!("--max-vote-offset must be a positive length in metres");
     }
+    let tuned_lengths = match args.max_vote_offset {
+        Some(_) => Vec::new(),
+        None => classifier.forest.header.vote_lengths_m.clone(),
+    };
     let cleanup = (!args.no_cleanup).then(|| PieceParams {
         sides: !args.no_side_consistency,
         min_piece_px: args.min_piece_px,
@@ -111,7 +116,10 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
     let vote_params = VoteParams {
         max_votes_per_joint: args.max_votes,
         own_joints_only: !args.all_leaf_votes,
-        max_offset_m: args.max_vote_offset,
+        max_offset_m: args
+            .max_vote_offset
+            .unwrap_or(VoteParams::default().max_offset_m),
+        per_joint_max_offset_m: tuned_lengths.clone(),
         ..VoteParams::default()
     };
     let n = args.frames.unwrap_or(ds.len()).min(ds.len());
@@ -294,7 +302,8 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
         "stride": args.stride,
         "cleanup": cleanup.map(|p| serde_json::json!({"side_consistency": p.sides, "min_piece_px": p.min_piece_px})),
         "own_joint_votes_only": !args.all_leaf_votes,
-        "max_vote_offset_m": args.max_vote_offset,
+        "max_vote_offset_m": vote_params.max_offset_m,
+        "vote_lengths_m": (!tuned_lengths.is_empty()).then_some(&tuned_lengths),
         "with_background": with_bg,
         "mean_f1": fg_f1,
         "parts": scores,

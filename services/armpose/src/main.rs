@@ -8,6 +8,7 @@ mod record;
 mod robot_arg;
 mod synth;
 mod train;
+mod tune;
 mod up;
 
 use clap::{Parser, Subcommand};
@@ -35,6 +36,8 @@ enum Command {
     Train(train::TrainArgs),
     /// Evaluate a forest on a dataset as the paper does: per-part F1, per-joint AP, mAP curve.
     Eval(eval::EvalArgs),
+    /// Choose per joint the longest vote cast at run time, on a validation set; writes the forest.
+    TuneVotes(tune::TuneArgs),
     /// Start the whole service set (capture, classify, vote, kinematics) from one config file.
     Up(up::UpArgs),
     /// The main job: run the default service set for a while and print latency and pose errors.
@@ -97,6 +100,7 @@ fn main() -> std::process::ExitCode {
         Command::Synth(args) => synth::run(args),
         Command::Train(args) => train::run(args),
         Command::Eval(args) => eval::run(args),
+        Command::TuneVotes(args) => tune::run(args),
         Command::Up(args) => up::run(args),
         Command::Demo(args) => demo::run(args),
         Command::Echo(args) => echo::run(args),

@@ -27,9 +27,10 @@ pub struct Args {
     /// Votes per joint at most (K): the votes message's capacity.
     #[arg(long, default_value_t = armpose_messages::DEFAULT_VOTES_PER_JOINT)]
     votes_per_joint: usize,
-    /// Leaf votes longer than this are not cast, metres.
-    #[arg(long, default_value_t = VoteParams::default().max_offset_m)]
-    max_vote_offset: f32,
+    /// Leaf votes longer than this are not cast, metres, for every joint (default: the forest's
+    /// per-joint lengths from `armpose tune-votes`, else 0.12 m).
+    #[arg(long)]
+    max_vote_offset: Option<f32>,
     /// Publish the forest's labels as they are: no clean-up by connected pieces (specks to
     /// background, left/right consistency).
     #[arg(long)]
@@ -50,7 +51,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             "--stride and --votes-per-joint must be at least 1",
         ));
     }
-    if !(args.max_vote_offset > 0.0) {
+    if args.max_vote_offset.is_some_and(|m| !(m > 0.0)) {
         return Err(ConfigError::new(
             "--max-vote-offset must be a positive length in metres",
         ));
@@ -72,7 +73,13 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     );
     let params = VoteParams {
         max_votes_per_joint: args.votes_per_joint,
-        max_offset_m: args.max_vote_offset,
+        max_offset_m: args
+            .max_vote_offset
+            .unwrap_or(VoteParams::default().max_offset_m),
+        per_joint_max_offset_m: match args.max_vote_offset {
+            Some(_) => Vec::new(),
+            None => forest.header.vote_lengths_m.clone(),
+        },
         ..VoteParams::default()
     };
     let k = args.votes_per_joint;

@@ -1,0 +1,175 @@
+//! `armpose tune-votes`: per joint, the longest vote to cast at run time, chosen for the best AP at
+//! 0.05 m on a validation set (Shotton et al. learn their per-joint offsets the same way), and
+//! stored in the forest's header.
+
+use std::path::PathBuf;
+
+use anyhow::{Context, bail};
+use armpose_dataset::Dataset;
+use armpose_forest::classify::Classifier;
+use armpose_forest::model_file;
+use armpose_forest::vote::{VoteParams, cast_votes_into, estimate_joints_into};
+use armpose_metrics::ap::{JointFrame, average_precision};
+use clap::Args;
+use indicatif::{ProgressBar, ProgressStyle};
+
+/// Arguments of `armpose tune-votes`.
+#[derive(Args)]
+pub struct TuneArgs {
+    /// The validation dataset (made with another seed than the test set).
+    #[arg(long)]
+    data: PathBuf,
+    /// The forest to tune (default: the shipped forest of the default robot).
+    #[arg(long)]
+    forest: Option<PathBuf>,
+    /// Where to write the tuned forest (the input file may be named).
+    #[arg(long)]
+    out: PathBuf,
+    /// The robot (default: the one the dataset shows).
+    #[arg(long)]
+    robot: Option<PathBuf>,
+    /// Candidate vote lengths, metres.
+    #[arg(
+        long,
+        value_delimiter = ',',
+        default_value = "0.04,0.06,0.08,0.1,0.12,0.15,0.2,0.3"
+    )]
+    lengths: Vec<f32>,
+    /// Classify every n-th pixel in x and y.
+    #[arg(long, default_value_t = 1)]
+    stride: u32,
+    /// Use at most this many frames.
+    #[arg(long)]
+    frames: Option<usize>,
+}
+
+/// Runs `armpose tune-votes`.
+pub fn run(args: TuneArgs) -> anyhow::Result<()> {
+    if args.lengths.is_empty() || args.lengths.iter().any(|l| !(*l > 0.0)) {
+        bail!("--lengths must be positive lengths in metres");
+    }
+    let ds =
+        Dataset::open(&args.data).with_context(|| format!("opening {}", args.data.display()))?;
+    let m = ds.manifest().clone();
+    if !m.has_truth {
+        bail!("{}: tuning needs ground truth", args.data.display());
+    }
+    let robot = crate::robot_arg::for_dataset(args.robot.as_ref(), &m, &args.data)?;
+    let (forest, forest_name) = crate::robot_arg::forest_for(args.forest.as_ref(), &robot)?;
+    if forest.header.classes != crate::robot_arg::class_table(&robot) {
+        bail!("{forest_name}: the forest's class table differs from the robot's");
+    }
+    let names = forest.header.classes.joint_names.clone();
+    let nj = names.len();
+    let camera = m.camera;
+    let mut classifier = Classifier::new(forest, camera.width, camera.height, args.stride);
+    let n = args.frames.unwrap_or(ds.len()).min(ds.len());
+    // Per candidate length and joint, every frame's strongest proposal.
+    let mut per: Vec<Vec<Vec<JointFrame>>> =
+        vec![vec![Vec::with_capacity(n); nj]; args.lengths.len()];
+    let (mut c, mut votes, mut est) = Default::default();
+    let bar = ProgressBar::new(n as u64);
+    bar.set_style(
+        ProgressStyle::with_template("{spinner} tuning [{bar:40}] {pos}/{len} frames, eta {eta}")
+            .unwrap_or_else(|_| ProgressStyle::default_bar())
+            .progress_chars("=> "),
+    );
+    let mut used = 0;
+    for i in 0..n {
+        bar.set_position(i as u64);
+        let f = match ds.frame(i) {
+            Ok(f) => f,
+            Err(e) => {
+                eprintln!("skipping frame {i}: {e}");
+                continue;
+            }
+        };
+        let Some(truth) = f.record.truth.as_ref() else {
+            eprintln!("skipping frame {i}: no truth");
+            continue;
+        };
+        classifier.classify_into(&f.depth_mm, &mut c)?;
+        used += 1;
+        for (k, &len) in args.lengths.iter().enumerate() {
+            let params = VoteParams {
+                max_offset_m: len,
+                ..VoteParams::default()
+            };
+            cast_votes_into(
+                &classifier.forest,
+                &c,
+                &f.depth_mm,
+                &camera,
+                &params,
+                &mut votes,
+            );
+            estimate_joints_into(&votes, &params, &mut est);
+            for (j, name) in names.iter().enumerate() {
+                let visible = truth.visible_pixels.get(name).copied().unwrap_or(0) > 10;
+                let proposal = est[j].zip(truth.joint_positions.get(name)).map(|(e, t)| {
+                    let d = (0..3)
+                        .map(|a| (e.position[a] as f64 - t[a]).powi(2))
+                        .sum::<f64>()
+                        .sqrt();
+                    (e.confidence as f64, d)
+                });
+                per[k][j].push(JointFrame { visible, proposal });
+            }
+        }
+    }
+    bar.finish_and_clear();
+    if used == 0 {
+        bail!("{}: no frame could be used", args.data.display());
+    }
+    let default = VoteParams::default().max_offset_m;
+    let default_k = args.lengths.iter().position(|&l| l == default);
+    let mut chosen = Vec::with_capacity(nj);
+    let (mut sum_tuned, mut sum_default, mut counted) = (0.0, 0.0, 0);
+    println!(
+        "{:<20} {:>10} {:>9} {:>14}",
+        "joint", "length m", "AP@0.05", "AP at default"
+    );
+    for (j, name) in names.iter().enumerate() {
+        let aps: Vec<Option<f64>> = (0..args.lengths.len())
+            .map(|k| average_precision(&per[k][j], 0.05))
+            .collect();
+        // The first of the best (lengths in the order given); a joint never visible keeps the
+        // default.
+        let best = (0..aps.len()).fold(None, |b: Option<usize>, k| match (b, aps[k]) {
+            (_, None) => b,
+            (None, Some(_)) => Some(k),
+            (Some(bk), Some(a)) if a > aps[bk].unwrap_or(-1.0) => Some(k),
+            _ => b,
+        });
+        let len = best.map_or(default, |k| args.lengths[k]);
+        chosen.push(len);
+        let at_default = default_k.and_then(|k| aps[k]);
+        if let (Some(k), Some(d)) = (best, at_default) {
+            sum_tuned += aps[k].unwrap_or(0.0);
+            sum_default += d;
+            counted += 1;
+        }
+        let fmt = |v: Option<f64>| v.map_or("n/a".to_string(), |v| format!("{v:.3}"));
+        println!(
+            "{name:<20} {len:>10.2} {:>9} {:>14}",
+            fmt(best.and_then(|k| aps[k])),
+            fmt(at_default)
+        );
+    }
+    let mut forest = classifier.forest;
+    forest.header.vote_lengths_m = chosen;
+    let bytes = model_file::save(&forest, &args.out)?;
+    if counted > 0 {
+        println!(
+            "{used} validation frames: mAP@0.05 {:.3} with the chosen lengths, {:.3} with {default} m for every joint ({counted} joints)",
+            sum_tuned / counted as f64,
+            sum_default / counted as f64
+        );
+    }
+    println!(
+        "wrote {} ({:.1} MB) with per-joint vote lengths",
+        args.out.display(),
+        bytes as f64 / 1e6
+    );
+    Ok(())
+}
