@@ -70,23 +70,26 @@ fn a_forest_for_a_simple_robot_labels_its_parts_and_finds_its_joints() {
     ]);
     assert_success(&train, "armpose train");
     assert!(String::from_utf8_lossy(&train.stdout).contains("trained 3 trees"));
-    let eval = armpose(&[
-        "eval",
-        "--data",
-        &p("test"),
-        "--robot",
-        urdf.to_str().unwrap(),
-        "--forest",
-        &p("simple.forest"),
-        "--out",
-        &p("eval"),
-    ]);
-    assert_success(&eval, "armpose eval");
-
-    let report: serde_json::Value = serde_json::from_str(
-        &std::fs::read_to_string(dir.path().join("eval/report.json")).unwrap(),
-    )
-    .unwrap();
+    // `armpose eval` of a forest on the test frames into `out`; its report.
+    let eval = |forest: &str, out: &str| -> serde_json::Value {
+        let eval = armpose(&[
+            "eval",
+            "--data",
+            &p("test"),
+            "--robot",
+            urdf.to_str().unwrap(),
+            "--forest",
+            &p(forest),
+            "--out",
+            &p(out),
+        ]);
+        assert_success(&eval, "armpose eval");
+        serde_json::from_str(
+            &std::fs::read_to_string(dir.path().join(out).join("report.json")).unwrap(),
+        )
+        .unwrap()
+    };
+    let report = eval("simple.forest", "eval");
     let f1 = report["mean_f1"].as_f64().expect("mean_f1");
     assert!(f1 >= 0.9, "foreground F1 {f1}");
     for j in report["joints"].as_array().unwrap() {
@@ -136,22 +139,7 @@ fn a_forest_for_a_simple_robot_labels_its_parts_and_finds_its_joints() {
         "0.05,0.1,0.2",
     ]);
     assert_success(&tune, "armpose tune-votes");
-    let eval_tuned = armpose(&[
-        "eval",
-        "--data",
-        &p("test"),
-        "--robot",
-        urdf.to_str().unwrap(),
-        "--forest",
-        &p("tuned.forest"),
-        "--out",
-        &p("eval-tuned"),
-    ]);
-    assert_success(&eval_tuned, "armpose eval (tuned)");
-    let tuned: serde_json::Value = serde_json::from_str(
-        &std::fs::read_to_string(dir.path().join("eval-tuned/report.json")).unwrap(),
-    )
-    .unwrap();
+    let tuned = eval("tuned.forest", "eval-tuned");
     let lengths = tuned["vote_lengths_m"]
         .as_array()
         .expect("vote lengths used");

@@ -4,7 +4,6 @@ use std::path::PathBuf;
 use std::time::Instant;
 
 use anyhow::{Context, bail};
-use armpose_dataset::Dataset;
 use armpose_forest::class_of_label;
 use armpose_forest::classify::Classifier;
 use armpose_forest::pieces::PieceParams;
@@ -13,23 +12,15 @@ use armpose_metrics::ap::{JointFrame, average_precision, default_thresholds, map
 use armpose_metrics::confusion::Confusion;
 use armpose_metrics::parts::{mean_f1, part_scores};
 use clap::Args;
-use indicatif::{ProgressBar, ProgressStyle};
 
 /// Arguments of `armpose eval`.
 #[derive(Args)]
 pub struct EvalArgs {
-    /// The test dataset.
-    #[arg(long)]
-    data: PathBuf,
-    /// The forest file (default: the shipped forest of the default robot).
-    #[arg(long)]
-    forest: Option<PathBuf>,
+    #[command(flatten)]
+    scoring: crate::robot_arg::ScoringArgs,
     /// Output directory for report.json and the pictures.
     #[arg(long)]
     out: PathBuf,
-    /// The robot (default: the one the dataset shows).
-    #[arg(long)]
-    robot: Option<PathBuf>,
     /// Classify every n-th pixel in x and y.
     #[arg(long, default_value_t = 1)]
     stride: u32,
@@ -80,21 +71,14 @@ fn median(v: &mut [f64]) -> f64 {
 
 /// Runs `armpose eval`.
 pub fn run(args: EvalArgs) -> anyhow::Result<()> {
-    let ds =
-        Dataset::open(&args.data).with_context(|| format!("opening {}", args.data.display()))?;
-    let m = ds.manifest().clone();
-    if !m.has_labels || !m.has_truth {
-        bail!(
-            "{}: evaluation needs labels and ground truth",
-            args.data.display()
-        );
-    }
-    let robot = crate::robot_arg::for_dataset(args.robot.as_ref(), &m, &args.data)?;
-    let (forest, forest_name) = crate::robot_arg::forest_for(args.forest.as_ref(), &robot)?;
+    let crate::robot_arg::Scoring {
+        dataset: ds,
+        manifest: m,
+        robot,
+        forest,
+        forest_name,
+    } = crate::robot_arg::open_scoring(&args.scoring, true, "evaluation")?;
     let classes = forest.header.classes.clone();
-    if classes != crate::robot_arg::class_table(&robot) {
-        bail!("{forest_name}: the forest's class table differs from the robot's");
-    }
     let with_bg = forest.header.with_background;
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("creating {}", args.out.display()))?;
@@ -152,14 +136,7 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
     let mut t_kin = Vec::new();
     // Classified pixels, and those whose label the u8 leaf histograms could have changed.
     let (mut n_classified, mut n_uncertain) = (0u64, 0u64);
-    let bar = ProgressBar::new(n as u64);
-    bar.set_style(
-        ProgressStyle::with_template(
-            "{spinner} evaluating [{bar:40}] {pos}/{len} frames, eta {eta}",
-        )
-        .unwrap_or_else(|_| ProgressStyle::default_bar())
-        .progress_chars("=> "),
-    );
+    let bar = crate::progress::frames_bar(n as u64, "evaluating");
     for i in 0..n {
         bar.set_position(i as u64);
         let f = match ds.frame(i) {
@@ -294,7 +271,7 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
     );
     let correction = correction_report(&robot, &pose_errors, median(&mut t_kin));
     let report = serde_json::json!({
-        "dataset": args.data.display().to_string(),
+        "dataset": args.scoring.data.display().to_string(),
         "forest": forest_name,
         "robot": robot.name,
         "frames": n - skipped.len(),

@@ -4,6 +4,7 @@ mod demo;
 mod echo;
 mod eval;
 mod pipeline;
+mod progress;
 mod record;
 mod robot_arg;
 mod synth;

@@ -91,3 +91,59 @@ pub fn forest_for(
         robot,
     )?)
 }
+
+/// A dataset with ground truth, its robot and a forest of that robot: what `eval` and
+/// `tune-votes` score.
+pub struct Scoring {
+    pub dataset: armpose_dataset::Dataset,
+    pub manifest: Manifest,
+    pub robot: Robot,
+    pub forest: armpose_forest::Forest,
+    /// The forest's file, or "the shipped forest".
+    pub forest_name: String,
+}
+
+/// What to score: the dataset, the forest and the robot (options shared by `eval` and
+/// `tune-votes`).
+#[derive(clap::Args)]
+pub struct ScoringArgs {
+    /// The dataset to score on, with ground truth (a held-out test set for `eval`, a validation
+    /// set made with another seed for `tune-votes`).
+    #[arg(long)]
+    pub data: PathBuf,
+    /// The forest file (default: the shipped forest of the default robot).
+    #[arg(long)]
+    pub forest: Option<PathBuf>,
+    /// The robot (default: the one the dataset shows).
+    #[arg(long)]
+    pub robot: Option<PathBuf>,
+}
+
+/// Opens a dataset to score a forest on; `labels`: the scoring needs label images too. `what`
+/// names the use in errors.
+pub fn open_scoring(args: &ScoringArgs, labels: bool, what: &str) -> anyhow::Result<Scoring> {
+    let (data, robot, forest) = (&args.data, args.robot.as_ref(), args.forest.as_ref());
+    let dataset = armpose_dataset::Dataset::open(data)
+        .with_context(|| format!("opening {}", data.display()))?;
+    let manifest = dataset.manifest().clone();
+    if !manifest.has_truth || (labels && !manifest.has_labels) {
+        let needs = if labels {
+            "labels and ground truth"
+        } else {
+            "ground truth"
+        };
+        bail!("{}: {what} needs {needs}", data.display());
+    }
+    let robot = for_dataset(robot, &manifest, data)?;
+    let (forest, forest_name) = forest_for(forest, &robot)?;
+    if forest.header.classes != class_table(&robot) {
+        bail!("{forest_name}: the forest's class table differs from the robot's");
+    }
+    Ok(Scoring {
+        dataset,
+        manifest,
+        robot,
+        forest,
+        forest_name,
+    })
+}

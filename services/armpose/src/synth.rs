@@ -7,7 +7,6 @@ use anyhow::{Context, bail};
 use armpose_render::{Intrinsics, SensorModel};
 use armpose_synth::{Background, CameraSpec, SynthConfig};
 use clap::{Args, ValueEnum};
-use indicatif::{ProgressBar, ProgressStyle};
 
 #[derive(Clone, Copy, ValueEnum)]
 enum BackgroundArg {
@@ -175,14 +174,7 @@ pub fn run(args: SynthArgs) -> anyhow::Result<()> {
         robot.mesh_triangles(),
         &robot.table_hash()[..12]
     );
-    let bar = ProgressBar::new(cfg.frames);
-    bar.set_style(
-        ProgressStyle::with_template(
-            "{spinner} rendering [{bar:40}] {pos}/{len} frames, {per_sec}, eta {eta}",
-        )
-        .unwrap_or_else(|_| ProgressStyle::default_bar())
-        .progress_chars("=> "),
-    );
+    let bar = crate::progress::frames_bar(cfg.frames, "rendering");
     let start = Instant::now();
     let summary = armpose_synth::write_dataset(&robot, &cfg, &args.out, args.overwrite, &|n| {
         bar.set_position(n)

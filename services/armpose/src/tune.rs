@@ -4,30 +4,21 @@
 
 use std::path::PathBuf;
 
-use anyhow::{Context, bail};
-use armpose_dataset::Dataset;
+use anyhow::bail;
 use armpose_forest::classify::Classifier;
 use armpose_forest::model_file;
 use armpose_forest::vote::{VoteParams, cast_votes_into, estimate_joints_into};
 use armpose_metrics::ap::{JointFrame, average_precision};
 use clap::Args;
-use indicatif::{ProgressBar, ProgressStyle};
 
 /// Arguments of `armpose tune-votes`.
 #[derive(Args)]
 pub struct TuneArgs {
-    /// The validation dataset (made with another seed than the test set).
-    #[arg(long)]
-    data: PathBuf,
-    /// The forest to tune (default: the shipped forest of the default robot).
-    #[arg(long)]
-    forest: Option<PathBuf>,
+    #[command(flatten)]
+    scoring: crate::robot_arg::ScoringArgs,
     /// Where to write the tuned forest (the input file may be named).
     #[arg(long)]
     out: PathBuf,
-    /// The robot (default: the one the dataset shows).
-    #[arg(long)]
-    robot: Option<PathBuf>,
     /// Candidate vote lengths, metres.
     #[arg(
         long,
@@ -48,17 +39,12 @@ pub fn run(args: TuneArgs) -> anyhow::Result<()> {
     if args.lengths.is_empty() || args.lengths.iter().any(|l| !(*l > 0.0)) {
         bail!("--lengths must be positive lengths in metres");
     }
-    let ds =
-        Dataset::open(&args.data).with_context(|| format!("opening {}", args.data.display()))?;
-    let m = ds.manifest().clone();
-    if !m.has_truth {
-        bail!("{}: tuning needs ground truth", args.data.display());
-    }
-    let robot = crate::robot_arg::for_dataset(args.robot.as_ref(), &m, &args.data)?;
-    let (forest, forest_name) = crate::robot_arg::forest_for(args.forest.as_ref(), &robot)?;
-    if forest.header.classes != crate::robot_arg::class_table(&robot) {
-        bail!("{forest_name}: the forest's class table differs from the robot's");
-    }
+    let crate::robot_arg::Scoring {
+        dataset: ds,
+        manifest: m,
+        forest,
+        ..
+    } = crate::robot_arg::open_scoring(&args.scoring, false, "tuning")?;
     let names = forest.header.classes.joint_names.clone();
     let nj = names.len();
     let camera = m.camera;
@@ -68,12 +54,7 @@ pub fn run(args: TuneArgs) -> anyhow::Result<()> {
     let mut per: Vec<Vec<Vec<JointFrame>>> =
         vec![vec![Vec::with_capacity(n); nj]; args.lengths.len()];
     let (mut c, mut votes, mut est) = Default::default();
-    let bar = ProgressBar::new(n as u64);
-    bar.set_style(
-        ProgressStyle::with_template("{spinner} tuning [{bar:40}] {pos}/{len} frames, eta {eta}")
-            .unwrap_or_else(|_| ProgressStyle::default_bar())
-            .progress_chars("=> "),
-    );
+    let bar = crate::progress::frames_bar(n as u64, "tuning");
     let mut used = 0;
     for i in 0..n {
         bar.set_position(i as u64);
@@ -119,7 +100,7 @@ pub fn run(args: TuneArgs) -> anyhow::Result<()> {
     }
     bar.finish_and_clear();
     if used == 0 {
-        bail!("{}: no frame could be used", args.data.display());
+        bail!("{}: no frame could be used", args.scoring.data.display());
     }
     let default = VoteParams::default().max_offset_m;
     let default_k = args.lengths.iter().position(|&l| l == default);
