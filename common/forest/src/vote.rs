@@ -45,6 +45,23 @@ impl Default for VoteParams {
     }
 }
 
+impl VoteParams {
+    /// These parameters with the vote lengths for `forest`: `every_joint` for all joints when
+    /// given, else the forest's per-joint lengths from `armpose tune-votes` (the default length
+    /// for a forest without them).
+    pub fn with_lengths_for(self, forest: &Forest, every_joint: Option<f32>) -> Self {
+        let per_joint_max_offset_m = match every_joint {
+            Some(_) => Vec::new(),
+            None => forest.header.vote_lengths_m.clone(),
+        };
+        VoteParams {
+            max_offset_m: every_joint.unwrap_or(self.max_offset_m),
+            per_joint_max_offset_m,
+            ..self
+        }
+    }
+}
+
 /// One vote: a 3D point in the camera frame and its weight.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Vote {

@@ -71,6 +71,9 @@ fn median(v: &mut [f64]) -> f64 {
 
 /// Runs `armpose eval`.
 pub fn run(args: EvalArgs) -> anyhow::Result<()> {
+    if args.max_vote_offset.is_some_and(|m| !(m > 0.0)) {
+        bail!("--max-vote-offset must be a positive length in metres");
+    }
     let crate::robot_arg::Scoring {
         dataset: ds,
         manifest: m,
@@ -84,13 +87,6 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
         .with_context(|| format!("creating {}", args.out.display()))?;
     let camera = m.camera;
     let mut classifier = Classifier::new(forest, camera.width, camera.height, args.stride);
-    if args.max_vote_offset.is_some_and(|m| !(m > 0.0)) {
-        bail!("--max-vote-offset must be a positive length in metres");
-    }
-    let tuned_lengths = match args.max_vote_offset {
-        Some(_) => Vec::new(),
-        None => classifier.forest.header.vote_lengths_m.clone(),
-    };
     let cleanup = (!args.no_cleanup).then(|| PieceParams {
         sides: !args.no_side_consistency,
         min_piece_px: args.min_piece_px,
@@ -100,12 +96,9 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
     let vote_params = VoteParams {
         max_votes_per_joint: args.max_votes,
         own_joints_only: !args.all_leaf_votes,
-        max_offset_m: args
-            .max_vote_offset
-            .unwrap_or(VoteParams::default().max_offset_m),
-        per_joint_max_offset_m: tuned_lengths.clone(),
         ..VoteParams::default()
-    };
+    }
+    .with_lengths_for(&classifier.forest, args.max_vote_offset);
     let n = args.frames.unwrap_or(ds.len()).min(ds.len());
     let nj = classes.n_joints();
     let mut conf = Confusion::new(classes.n_classes());
@@ -280,7 +273,7 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
         "cleanup": cleanup.map(|p| serde_json::json!({"side_consistency": p.sides, "min_piece_px": p.min_piece_px})),
         "own_joint_votes_only": !args.all_leaf_votes,
         "max_vote_offset_m": vote_params.max_offset_m,
-        "vote_lengths_m": (!tuned_lengths.is_empty()).then_some(&tuned_lengths),
+        "vote_lengths_m": (!vote_params.per_joint_max_offset_m.is_empty()).then_some(&vote_params.per_joint_max_offset_m),
         "with_background": with_bg,
         "mean_f1": fg_f1,
         "parts": scores,

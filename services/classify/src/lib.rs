@@ -73,15 +73,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     );
     let params = VoteParams {
         max_votes_per_joint: args.votes_per_joint,
-        max_offset_m: args
-            .max_vote_offset
-            .unwrap_or(VoteParams::default().max_offset_m),
-        per_joint_max_offset_m: match args.max_vote_offset {
-            Some(_) => Vec::new(),
-            None => forest.header.vote_lengths_m.clone(),
-        },
         ..VoteParams::default()
-    };
+    }
+    .with_lengths_for(&forest, args.max_vote_offset);
     let k = args.votes_per_joint;
 
     let ports = Ports::new("armpose-classify", &args.stage.namespace)?;
