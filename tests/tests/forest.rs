@@ -151,6 +151,41 @@ fn a_forest_for_a_simple_robot_labels_its_parts_and_finds_its_joints() {
             "length {l} is no candidate"
         );
     }
+    // Lengths that are no lengths are refused, naming the option.
+    let data = p("test");
+    let forest = p("simple.forest");
+    let common = [
+        "--data",
+        data.as_str(),
+        "--robot",
+        urdf.to_str().unwrap(),
+        "--forest",
+        forest.as_str(),
+    ];
+    let bad_eval = armpose(
+        &[
+            &["eval"],
+            &common[..],
+            &["--out", &p("bad"), "--max-vote-offset", "0"],
+        ]
+        .concat(),
+    );
+    let bad_tune = armpose(
+        &[
+            &["tune-votes"],
+            &common[..],
+            &["--out", &p("bad.forest"), "--lengths", "0.1,-1"],
+        ]
+        .concat(),
+    );
+    for (out, option) in [(bad_eval, "--max-vote-offset"), (bad_tune, "--lengths")] {
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(
+            !out.status.success() && err.contains(option),
+            "{option}: {err}"
+        );
+    }
+    assert!(!dir.path().join("bad.forest").exists());
     for f in [
         "part_f1.png",
         "joint_ap.png",

@@ -1157,3 +1157,14 @@ fn record_writes_what_capture_publishes_as_a_dataset() {
         previous = Some((k, f.record.timestamp_s));
     }
 }
+
+/// A classify stage given a vote length that is no length stops with a configuration error (exit
+/// 2, which the launcher does not restart) naming the option.
+#[test]
+fn classify_refuses_a_vote_length_that_is_no_length() {
+    let ns = Namespace::new("badlength");
+    let mut c = stage(ns.as_str(), "classify", &["--max-vote-offset=0"]);
+    let status = c.wait_exit(Duration::from_secs(60));
+    assert_eq!(status.and_then(|s| s.code()), Some(2), "{}", c.tail());
+    assert!(c.err_has("--max-vote-offset"), "{}", c.tail());
+}
