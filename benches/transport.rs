@@ -58,6 +58,8 @@ use nix::poll::{PollFd, PollFlags, ppoll};
 use nix::sched::{CpuSet, sched_setaffinity};
 use nix::sys::resource::{UsageWho, getrusage};
 use nix::sys::time::TimeSpec;
+
+use armpose_stage::WakeupHold;
 use nix::time::{ClockId, clock_gettime};
 use nix::unistd::Pid;
 use serde::{Deserialize, Serialize};
@@ -122,6 +124,10 @@ struct Args {
     /// CPU 1.
     #[arg(long)]
     skip_pinned: bool,
+    /// Skip the 614 KB runs with the idle CPUs held awake (PM QoS through /dev/cpu_dma_latency,
+    /// as the launcher's `cpu_wakeup_latency_us = 0`; needs write access to it).
+    #[arg(long)]
+    skip_awake: bool,
     /// Internal: `receiver` runs this process as the receiving side.
     #[arg(long, hide = true)]
     role: Option<String>,
@@ -192,6 +198,12 @@ const PINNED_CASES: [(Transport, Mode); 4] = [
     (Transport::Iox, Mode::Listener),
     (Transport::Iox, Mode::WaitSet),
     (Transport::Iox, Mode::Hybrid),
+];
+
+/// The sleeping receivers measured again at the frame size with the idle CPUs held awake.
+const AWAKE_CASES: [(Transport, Mode); 2] = [
+    (Transport::Iox, Mode::Listener),
+    (Transport::Iox, Mode::WaitSet),
 ];
 
 /// The (transport, receiver mode) pairs of the idle-CPU measurement.
@@ -767,6 +779,9 @@ struct Job {
     idle_ns: Option<u64>,
     /// Sender on CPU 0, receiver on CPU 1 (else both free to run anywhere).
     pinned: bool,
+    /// Idle CPUs held awake (PM QoS, wake-up latency 0) while the job runs, as the launcher
+    /// does with `cpu_wakeup_latency_us = 0`.
+    awake: bool,
 }
 
 /// Waits until `t` (CLOCK_MONOTONIC ns): sleeps, then spins the last `spin_ns` so that the
@@ -958,6 +973,11 @@ impl Runner {
     /// Runs one job: sets up the sending side, spawns the receiver, sends, collects its report.
     fn run(&mut self, job: &Job) -> anyhow::Result<ReceiverReport> {
         pin_to(job.pinned.then_some(0), self.nproc)?;
+        let _awake = job
+            .awake
+            .then(|| WakeupHold::request(0))
+            .transpose()
+            .context("holding the CPUs awake")?;
         let pid = std::process::id();
         self.jobs_run += 1;
         let k = self.jobs_run;
@@ -1149,6 +1169,8 @@ struct Row {
     sender_lag_p99_us: f64,
     /// Sender pinned to CPU 0 and receiver to CPU 1.
     pinned: bool,
+    /// Idle CPUs held awake (PM QoS wake-up latency 0 us) during the run.
+    cpus_awake: bool,
     #[serde(skip)]
     key: (Transport, Mode),
 }
@@ -1209,6 +1231,7 @@ fn row(job: &Job, size: &'static str, report: &ReceiverReport) -> Row {
         sender_lag_p50_us: us(report.sender_lag_p50_ns),
         sender_lag_p99_us: us(report.sender_lag_p99_ns),
         pinned: job.pinned,
+        cpus_awake: job.awake,
         key: (job.transport, job.mode),
     }
 }
@@ -1227,6 +1250,8 @@ struct IdleRow {
     p50_us_30hz: f64,
     p99_us_30hz: f64,
     max_us_30hz: f64,
+    /// Idle CPUs held awake (PM QoS wake-up latency 0 us) during the run.
+    cpus_awake: bool,
     #[serde(skip)]
     key: (Transport, Mode),
 }
@@ -1333,21 +1358,40 @@ fn sender_main(args: &Args) -> anyhow::Result<()> {
     );
     // Every size and case unpinned (where the scheduler puts them, as a service runs by
     // default), then the frame size once more with the sender on CPU 0, the receiver on CPU 1.
-    let mut plan: Vec<(usize, &'static str, Transport, Mode, bool)> = Vec::new();
+    // Then, where the machine allows it, the sleeping receivers once more with the idle CPUs
+    // held awake (PM QoS), unpinned, as the launcher runs the stages.
+    let awake_ok = !args.skip_awake && sizes.iter().any(|(b, _)| *b == FRAME_BYTES) && {
+        match WakeupHold::request(0) {
+            Ok(_) => true,
+            Err(e) => {
+                println!("  not measured with the CPUs held awake: {e}");
+                false
+            }
+        }
+    };
+    let mut plan: Vec<(usize, &'static str, Transport, Mode, bool, bool)> = Vec::new();
     for &(bytes, size) in &sizes {
         for &(transport, mode) in &CASES {
-            plan.push((bytes, size, transport, mode, false));
+            plan.push((bytes, size, transport, mode, false, false));
         }
     }
     if !args.skip_pinned && nproc >= 2 && sizes.iter().any(|(b, _)| *b == FRAME_BYTES) {
         for &(transport, mode) in &PINNED_CASES {
-            plan.push((FRAME_BYTES, "614 KB", transport, mode, true));
+            plan.push((FRAME_BYTES, "614 KB", transport, mode, true, false));
+        }
+    }
+    if awake_ok {
+        for &(transport, mode) in &AWAKE_CASES {
+            plan.push((FRAME_BYTES, "614 KB", transport, mode, false, true));
         }
     }
     let mut rows = Vec::new();
-    for (i, &(bytes, size, transport, mode, pinned)) in plan.iter().enumerate() {
+    for (i, &(bytes, size, transport, mode, pinned, awake)) in plan.iter().enumerate() {
         if pinned && (i == 0 || !plan[i - 1].4) {
             println!("  pinned: sender on CPU 0, receiver on CPU 1");
+        }
+        if awake && (i == 0 || !plan[i - 1].5) {
+            println!("  idle CPUs held awake (PM QoS, wake-up latency 0 us), unpinned");
         }
         let job = Job {
             bytes,
@@ -1358,6 +1402,7 @@ fn sender_main(args: &Args) -> anyhow::Result<()> {
             period_ns: period_for(bytes, transport, mode),
             idle_ns: None,
             pinned,
+            awake,
         };
         let report = runner
             .run(&job)
@@ -1397,7 +1442,15 @@ fn sender_main(args: &Args) -> anyhow::Result<()> {
             "{:>12} {:>14} {:>9} {:>10} {:>12} {:>12}",
             "transport", "receiver", "idle %", "30 Hz %", "30Hz p50 us", "30Hz p99 us"
         );
-        for &(transport, mode) in &IDLE_CASES {
+        let awake_idle = AWAKE_CASES
+            .iter()
+            .filter(|_| awake_ok)
+            .map(|&(t, m)| (t, m, true));
+        for (transport, mode, awake) in IDLE_CASES
+            .iter()
+            .map(|&(t, m)| (t, m, false))
+            .chain(awake_idle)
+        {
             let (idle, active) = if mode == Mode::Poll {
                 (idle_s / 2.0, active_s / 2.0)
             } else {
@@ -1414,6 +1467,7 @@ fn sender_main(args: &Args) -> anyhow::Result<()> {
                 period_ns,
                 idle_ns: Some((idle * 1e9) as u64),
                 pinned: false,
+                awake,
             };
             let report = runner
                 .run(&job)
@@ -1431,25 +1485,33 @@ fn sender_main(args: &Args) -> anyhow::Result<()> {
                 p50_us_30hz: us(percentile(&lat, 50.0)),
                 p99_us_30hz: us(percentile(&lat, 99.0)),
                 max_us_30hz: us(lat.last().copied().unwrap_or(0)),
+                cpus_awake: awake,
                 key: (transport, mode),
             };
             println!(
-                "{:>12} {:>14} {:>9.2} {:>10.2} {:>12.1} {:>12.1}",
-                r.transport, r.mode, r.idle_cpu_pct, r.active_cpu_pct, r.p50_us_30hz, r.p99_us_30hz
+                "{:>12} {:>14} {:>9.2} {:>10.2} {:>12.1} {:>12.1}{}",
+                r.transport,
+                r.mode,
+                r.idle_cpu_pct,
+                r.active_cpu_pct,
+                r.p50_us_30hz,
+                r.p99_us_30hz,
+                if awake { "  (CPUs held awake)" } else { "" }
             );
             idle_rows.push(r);
         }
     }
 
     // The frame-size verdicts.
-    let find = |t: Transport, m: Mode, pinned: bool| {
-        rows.iter()
-            .find(|r| r.bytes == FRAME_BYTES && r.key == (t, m) && r.pinned == pinned)
+    let find = |t: Transport, m: Mode, pinned: bool, awake: bool| {
+        rows.iter().find(|r| {
+            r.bytes == FRAME_BYTES && r.key == (t, m) && r.pinned == pinned && r.cpus_awake == awake
+        })
     };
     let mut verdict = serde_json::Map::new();
     if let (Some(iox), Some(uds)) = (
-        find(Transport::Iox, Mode::Poll, false),
-        find(Transport::Uds, Mode::Poll, false),
+        find(Transport::Iox, Mode::Poll, false, false),
+        find(Transport::Uds, Mode::Poll, false, false),
     ) {
         let r50 = uds.p50_us / iox.p50_us.max(1e-3);
         let r99 = uds.p99_us / iox.p99_us.max(1e-3);
@@ -1473,16 +1535,18 @@ fn sender_main(args: &Args) -> anyhow::Result<()> {
                    "bar_iceoryx2_p99_le_10us": ok_p99, "bar_ratio_ge_20x": ok_ratio}),
         );
     }
-    // The best wake-up strategy that does not burn a core (idle < 2 % of a core), unpinned and
-    // pinned.
+    // The best wake-up strategy that does not burn a core (idle < 2 % of a core), unpinned,
+    // pinned, and unpinned with the idle CPUs held awake.
     let sleeping = [Mode::Listener, Mode::WaitSet, Mode::Hybrid];
-    for pinned in [false, true] {
+    for (pinned, awake) in [(false, false), (true, false), (false, true)] {
         let mut best: Option<(&Row, Option<&IdleRow>)> = None;
         for mode in sleeping {
-            let Some(r) = find(Transport::Iox, mode, pinned) else {
+            let Some(r) = find(Transport::Iox, mode, pinned, awake) else {
                 continue;
             };
-            let idle = idle_rows.iter().find(|i| i.key == (Transport::Iox, mode));
+            let idle = idle_rows
+                .iter()
+                .find(|i| i.key == (Transport::Iox, mode) && i.cpus_awake == awake);
             if idle.is_some_and(|i| i.idle_cpu_pct >= IDLE_CPU_LIMIT_PCT) {
                 continue;
             }
@@ -1493,7 +1557,11 @@ fn sender_main(args: &Args) -> anyhow::Result<()> {
         let Some((b, idle)) = best else {
             continue;
         };
-        let where_ = if pinned { "pinned" } else { "unpinned" };
+        let where_ = match (pinned, awake) {
+            (true, _) => "pinned",
+            (false, true) => "cpus_awake",
+            (false, false) => "unpinned",
+        };
         let ok = b.p99_us <= 50.0;
         let idle_txt = idle
             .map(|i| {
@@ -1568,6 +1636,8 @@ fn sender_main(args: &Args) -> anyhow::Result<()> {
                 "clock": "CLOCK_MONOTONIC in both processes",
                 "pinning": "none, except the rows with pinned = true (sender CPU 0, receiver \
                     CPU 1)",
+                "cpus_awake": "rows with cpus_awake = true ran while the sender held \
+                    /dev/cpu_dma_latency at 0 us (idle CPUs poll instead of halting)",
                 "sender": "frame written first, then sent on a steady clock (sleep, then spin \
                     the last 1 ms, at most half the period)",
                 "period_us": "1000 polling, 2000 sleeping receivers; UDS at least 3 ns per byte",
@@ -1585,7 +1655,7 @@ fn sender_main(args: &Args) -> anyhow::Result<()> {
                 .map(|&(t, m)| {
                     let pts = rows
                         .iter()
-                        .filter(|r| r.key == (t, m) && !r.pinned)
+                        .filter(|r| r.key == (t, m) && !r.pinned && !r.cpus_awake)
                         .map(|r| {
                             let y = if pct == 50 { r.p50_us } else { r.p99_us };
                             ((r.bytes as f64 / 1024.0).log2(), y.max(0.01).log10())

@@ -97,6 +97,11 @@ fn a_forest_for_a_simple_robot_labels_its_parts_and_finds_its_joints() {
             .as_f64()
             .unwrap_or_else(|| panic!("no estimate for {}", j["name"]));
         assert!(err <= 0.05, "median error of {} is {err} m", j["name"]);
+        // Each joint is in the image in some frames, never in more than where its part is seen.
+        let (visible, in_view) = (j["visible_frames"].as_u64(), j["in_view_frames"].as_u64());
+        assert!(visible.is_some() && in_view.is_some_and(|v| v >= 1), "{j}");
+        assert!(in_view <= visible, "{j}");
+        assert!(j["ap_in_view"].as_f64().is_some(), "{j}");
     }
     assert!(report["map_curve"].as_array().unwrap().len() == 20);
     // The u8 histograms' bound: a share of the labels, small for a forest this clear-cut.
@@ -107,7 +112,10 @@ fn a_forest_for_a_simple_robot_labels_its_parts_and_finds_its_joints() {
     // One row per frame and joint with a proposal, errors matching the report's medians' scale.
     let csv = std::fs::read_to_string(dir.path().join("eval/proposals.csv")).unwrap();
     let mut lines = csv.lines();
-    assert_eq!(lines.next(), Some("frame,joint,visible,confidence,error_m"));
+    assert_eq!(
+        lines.next(),
+        Some("frame,joint,visible,confidence,error_m,x_m,y_m,z_m,true_x_m,true_y_m,true_z_m")
+    );
     let rows: Vec<Vec<&str>> = lines.map(|l| l.split(',').collect()).collect();
     let proposals: u64 = report["joints"]
         .as_array()
@@ -121,8 +129,12 @@ fn a_forest_for_a_simple_robot_labels_its_parts_and_finds_its_joints() {
         rows.len()
     );
     for r in &rows {
-        let err: f64 = r[4].parse().unwrap();
-        assert!(r.len() == 5 && err >= 0.0 && err < 5.0, "{r:?}");
+        let v: Vec<f64> = r[4..].iter().map(|x| x.parse().unwrap()).collect();
+        let err = v[0];
+        assert!(r.len() == 11 && err >= 0.0 && err < 5.0, "{r:?}");
+        // The error is the distance between the estimate and the truth written beside it.
+        let d = ((v[1] - v[4]).powi(2) + (v[2] - v[5]).powi(2) + (v[3] - v[6]).powi(2)).sqrt();
+        assert!((d - err).abs() < 2e-3, "{r:?}: distance {d}");
     }
     // Per-joint vote lengths chosen on held-out frames end up in the forest and in eval's use.
     let tune = armpose(&[

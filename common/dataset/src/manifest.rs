@@ -89,6 +89,17 @@ impl CameraRecord {
         ]
     }
 
+    /// Whether the point (camera frame, metres) lies in front of the camera and projects inside
+    /// the image.
+    pub fn in_view(&self, p: [f64; 3]) -> bool {
+        if !(p[2] > 0.0) {
+            return false;
+        }
+        let u = self.fx * p[0] / p[2] + self.cx;
+        let v = self.fy * p[1] / p[2] + self.cy;
+        (0.0..self.width as f64).contains(&u) && (0.0..self.height as f64).contains(&v)
+    }
+
     /// Pixels per image (`width * height`).
     pub fn pixel_count(&self) -> u64 {
         u64::from(self.width) * u64::from(self.height)
@@ -179,4 +190,28 @@ fn check_unique(what: &str, names: &[String]) -> Result<(), String> {
         }
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::CameraRecord;
+
+    #[test]
+    fn in_view_is_in_front_and_inside_the_image() {
+        let c = CameraRecord {
+            width: 640,
+            height: 480,
+            fx: 580.0,
+            fy: 580.0,
+            cx: 320.0,
+            cy: 240.0,
+        };
+        assert!(c.in_view([0.0, 0.0, 1.0]));
+        // 0.5 m to the side at 1 m projects to u = 610: inside; 0.6 m to u = 668: outside.
+        assert!(c.in_view([0.5, 0.0, 1.0]));
+        assert!(!c.in_view([0.6, 0.0, 1.0]));
+        assert!(!c.in_view([0.0, -0.5, 1.0]));
+        assert!(!c.in_view([0.0, 0.0, -1.0]));
+        assert!(!c.in_view([0.0, 0.0, f64::NAN]));
+    }
 }

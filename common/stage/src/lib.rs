@@ -14,6 +14,7 @@ pub mod frames;
 mod ports;
 mod run;
 mod status;
+mod wakeup;
 
 pub use alloc::{AllocMeter, CountingAlloc, WARM_UP_FRAMES, allocations};
 pub use args::{StageArgs, pin_to_cpus};
@@ -21,5 +22,6 @@ pub use error::{ConfigError, exit, main_with};
 pub use ports::{Input, Output, Ports, SliceInput, SliceOutput, cleanup_dead_nodes};
 pub use run::{Shutdown, Wake};
 pub use status::StageStatus;
+pub use wakeup::{CPU_DMA_LATENCY, WakeupError, WakeupHold};
 
 pub use iceoryx2;

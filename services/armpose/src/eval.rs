@@ -103,8 +103,13 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
     let nj = classes.n_joints();
     let mut conf = Confusion::new(classes.n_classes());
     let mut per_joint: Vec<Vec<JointFrame>> = vec![Vec::with_capacity(n); nj];
+    // The same, counting a joint only where it also projects inside the image (beyond the paper:
+    // a part can be in view while its joint lies outside the frame).
+    let mut per_joint_in_view: Vec<Vec<JointFrame>> = vec![Vec::with_capacity(n); nj];
     // Every frame's strongest proposal per joint, for a look beyond the averages.
-    let mut proposals_csv = String::from("frame,joint,visible,confidence,error_m\n");
+    let mut proposals_csv = String::from(
+        "frame,joint,visible,confidence,error_m,x_m,y_m,z_m,true_x_m,true_y_m,true_z_m\n",
+    );
     // Per joint, the signed errors (estimate - truth, camera frame) where the joint is visible.
     let mut signed: Vec<[Vec<f64>; 3]> = vec![Default::default(); nj];
     let (mut t_class, mut t_votes, mut t_ms) = (Vec::new(), Vec::new(), Vec::new());
@@ -194,15 +199,29 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
                             v.push(e.position[a] as f64 - t[a]);
                         }
                     }
-                    Some((e.confidence as f64, d))
+                    Some((e.confidence as f64, d, e.position, *t))
                 }
                 _ => None,
             };
-            if let Some((conf, d)) = proposal {
+            if let Some((conf, d, e, t)) = proposal {
                 use std::fmt::Write;
-                let _ = writeln!(proposals_csv, "{i},{name},{},{conf},{d:.4}", visible as u8);
+                let _ = writeln!(
+                    proposals_csv,
+                    "{i},{name},{},{conf},{d:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4}",
+                    visible as u8, e[0], e[1], e[2], t[0], t[1], t[2]
+                );
             }
+            let proposal = proposal.map(|(conf, d, _, _)| (conf, d));
             per_joint[j].push(JointFrame { visible, proposal });
+            let in_view = visible
+                && truth
+                    .joint_positions
+                    .get(name)
+                    .is_some_and(|t| camera.in_view(*t));
+            per_joint_in_view[j].push(JointFrame {
+                visible: in_view,
+                proposal,
+            });
         }
         if i < args.overlays {
             // Predicted labels at full resolution (nearest grid pixel).
@@ -237,6 +256,10 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
         .iter()
         .map(|fr| average_precision(fr, 0.05))
         .collect();
+    let joint_ap_in_view: Vec<Option<f64>> = per_joint_in_view
+        .iter()
+        .map(|fr| average_precision(fr, 0.05))
+        .collect();
     let thresholds = default_thresholds();
     let curve = map_curve(&per_joint, &thresholds);
     let map05 = curve
@@ -251,7 +274,7 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
             let aps: Vec<serde_json::Value> = js
                 .iter()
                 .filter_map(|j| robot.parts.estimated.iter().position(|e| e == j))
-                .map(|k| serde_json::json!({"joint": classes.joint_names[k], "ap": joint_ap[k]}))
+                .map(|k| serde_json::json!({"joint": classes.joint_names[k], "ap": joint_ap[k], "ap_in_view": joint_ap_in_view[k]}))
                 .collect();
             (role.clone(), serde_json::Value::Array(aps))
         })
@@ -277,13 +300,14 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
         "with_background": with_bg,
         "mean_f1": fg_f1,
         "parts": scores,
-        "joints": classes.joint_names.iter().zip(&joint_ap).zip(&per_joint).zip(signed.iter_mut()).map(|(((n, ap), fr), sg)| {
+        "joints": classes.joint_names.iter().zip(&joint_ap).zip(&per_joint).zip(signed.iter_mut()).zip(joint_ap_in_view.iter().zip(&per_joint_in_view)).map(|((((n, ap), fr), sg), (ap_iv, fr_iv))| {
             // Median distance of the strongest proposal where the joint is visible.
             let mut d: Vec<f64> = fr.iter().filter(|f| f.visible).filter_map(|f| f.proposal.map(|p| p.1)).collect();
             let visible = fr.iter().filter(|f| f.visible).count();
             // Median signed error per camera axis: a systematic offset shows here.
             let bias: Vec<f64> = sg.iter_mut().map(|v| median(v)).collect();
-            serde_json::json!({"name": n, "ap": ap, "median_error_m": (!d.is_empty()).then(|| median(&mut d)), "median_offset_m": bias, "visible_frames": visible, "proposals": d.len()})
+            let in_view = fr_iv.iter().filter(|f| f.visible).count();
+            serde_json::json!({"name": n, "ap": ap, "median_error_m": (!d.is_empty()).then(|| median(&mut d)), "median_offset_m": bias, "visible_frames": visible, "proposals": d.len(), "ap_in_view": ap_iv, "in_view_frames": in_view})
         }).collect::<Vec<_>>(),
         "roles": roles,
         "map_0.05": map05,
@@ -349,6 +373,23 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
             a * 100.0,
             a / b.max(1e-12)
         );
+    }
+    // AP of the role joints (shoulder, elbow, wrist), and where the joint is in the image.
+    for (role, js) in &robot.parts.roles {
+        let cells: Vec<String> = js
+            .iter()
+            .filter_map(|j| robot.parts.estimated.iter().position(|e| e == j))
+            .map(|k| {
+                let f = |v: Option<f64>| v.map_or("n/a".into(), |v| format!("{v:.2}"));
+                format!(
+                    "{} {} (in view {})",
+                    classes.joint_names[k],
+                    f(joint_ap[k]),
+                    f(joint_ap_in_view[k])
+                )
+            })
+            .collect();
+        println!("AP@0.05 {role}: {}", cells.join(", "));
     }
     println!(
         "compaction: {:.3} % of the pixel labels could change with full-precision leaf histograms; vote offsets within {:.2} mm",

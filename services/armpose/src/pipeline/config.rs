@@ -26,6 +26,10 @@ pub struct PipelineConfig {
     /// Seconds between the launcher's status lines (0: none).
     #[serde(default = "default_status")]
     pub status_every: f64,
+    /// While the set runs, keep idle CPUs able to wake within this many microseconds (Linux PM
+    /// QoS through /dev/cpu_dma_latency; 0: idle CPUs poll). Empty: leave power management alone.
+    #[serde(default)]
+    pub cpu_wakeup_latency_us: Option<u32>,
     pub source: SourceConfig,
     /// Per stage (capture, classify, vote, kinematics): how to run it.
     #[serde(default)]
@@ -222,6 +226,18 @@ mod tests {
     fn default_config_parses_and_names_every_stage() {
         let mut cfg = PipelineConfig::load(None).unwrap();
         assert_eq!(cfg.source.kind, "synthetic");
+        // The default set keeps idle CPUs polling; a config without the key leaves them alone.
+        assert_eq!(cfg.cpu_wakeup_latency_us, Some(0));
+        let bare: PipelineConfig = toml::from_str("[source]\nkind = \"synthetic\"\n").unwrap();
+        assert_eq!(bare.cpu_wakeup_latency_us, None);
+        let neg = toml::from_str::<PipelineConfig>(
+            "cpu_wakeup_latency_us = -1\n[source]\nkind = \"synthetic\"\n",
+        );
+        assert!(
+            neg.unwrap_err()
+                .to_string()
+                .contains("cpu_wakeup_latency_us")
+        );
         let (exe, args) = cfg.command("classify", Path::new("/bin/armpose"));
         assert_eq!(exe, Path::new("/bin/armpose"));
         assert_eq!(&args[..2], ["stage", "classify"]);

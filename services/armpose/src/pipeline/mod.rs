@@ -11,7 +11,7 @@ pub use supervisor::Supervisor;
 use std::time::{Duration, Instant};
 
 use armpose_messages::{Pose, Truth, now_ns, topics};
-use armpose_stage::{Ports, Shutdown};
+use armpose_stage::{Ports, Shutdown, WakeupHold};
 
 use supervisor::{StageEvent, StageState, log_event};
 use watch::PoseStats;
@@ -47,6 +47,22 @@ pub fn serve(
     mut on_truth: impl FnMut(&Truth),
 ) -> anyhow::Result<ServeSummary> {
     let shutdown = Shutdown::install()?;
+    // Held until the set ends; a machine that does not allow it runs the set as it is.
+    let _wakeup = cfg
+        .cpu_wakeup_latency_us
+        .and_then(|us| match WakeupHold::request(us) {
+            Ok(h) => {
+                tracing::info!("idle CPUs held to a wake-up latency of {us} us while the set runs");
+                Some(h)
+            }
+            Err(e) => {
+                tracing::warn!(
+                    "{e:#}; the stages run with the machine's own idle states (each hop pays their \
+                 wake-up); set cpu_wakeup_latency_us to nothing in the config to skip this"
+                );
+                None
+            }
+        });
     let ports = Ports::new("armpose-launcher", &cfg.namespace)?;
     let pose = ports.input::<Pose>(topics::POSE, |p| p.meta.seq_key())?;
     let truth = ports.input::<Truth>(topics::TRUTH, |t| t.meta.seq_key())?;
