@@ -3,8 +3,9 @@
 
 use rayon::prelude::*;
 
-use crate::depth::PaddedDepth;
+use crate::depth::{DepthView, PaddedDepth};
 use crate::error::ForestError;
+use crate::feature::Probe;
 use crate::model::{Forest, LEAF_BIT};
 use crate::pieces::{PieceParams, Pieces};
 
@@ -92,7 +93,7 @@ impl Classifier {
     pub fn new(forest: Forest, width: u32, height: u32, stride: u32) -> Self {
         let f = &forest.header.features;
         // Probes never reach farther than the window (scaled by at most 1000/min depth when normalised).
-        let mut reach = forest
+        let reach = forest
             .trees
             .iter()
             .flat_map(|t| &t.nodes)
@@ -105,9 +106,6 @@ impl Classifier {
             })
             .max()
             .unwrap_or(0) as u32;
-        if f.normalize {
-            reach = reach * 1000 / 300 + 1;
-        }
         let padded = PaddedDepth::new(width, height, reach + 1, f.d_max_mm);
         let s = padded.stride as i32;
         let trees = forest
@@ -190,6 +188,14 @@ impl Classifier {
         let trees = &self.trees;
         let forest = &self.forest;
         let width = self.width;
+        // Depth-normalised probes scale with each pixel's depth: read them as training does,
+        // with bounds checks, since a near pixel can reach beyond any fixed border.
+        let features = &forest.header.features;
+        let view = DepthView {
+            width: self.width,
+            height: self.height,
+            depth_mm,
+        };
         out.labels
             .par_chunks_mut(gw as usize)
             .zip(out.confidence.par_chunks_mut(gw as usize))
@@ -204,51 +210,28 @@ impl Classifier {
                     xs.extend((0..gw).filter(|&gx| depth_mm[(y * width + gx * st) as usize] != 0));
                     acc.clear();
                     acc.resize(xs.len() * nc, 0);
-                    let data = &padded.data;
                     for (t, nodes) in trees.iter().enumerate() {
                         let hist = &forest.trees[t].leaf_hist;
-                        // LANES pixels in flight; a lane whose pixel reached its leaf takes the next
-                        // pixel at once, so that no lane idles while others walk deeper paths.
-                        let mut lane_px = [usize::MAX; LANES];
-                        let mut base = [0i64; LANES];
-                        let mut node = [0u32; LANES];
-                        let mut next = 0usize;
-                        let mut active = 0usize;
-                        for i in 0..LANES.min(xs.len()) {
-                            lane_px[i] = next;
-                            base[i] = padded.index(xs[next] * st, y) as i64;
-                            next += 1;
-                            active += 1;
-                        }
-                        while active > 0 {
-                            for i in 0..LANES {
-                                let k = lane_px[i];
-                                if k == usize::MAX {
-                                    continue;
-                                }
-                                let nd = nodes[node[i] as usize];
-                                if nd.child & LEAF_BIT == 0 {
-                                    let v = data[(base[i] + nd.off_u as i64) as usize] as i32
-                                        - data[(base[i] + nd.off_v as i64) as usize] as i32;
-                                    node[i] = nd.child + (v >= nd.threshold) as u32;
-                                    continue;
-                                }
-                                let leaf = nd.child & !LEAF_BIT;
-                                leafrow[xs[k] as usize * nt + t] = leaf;
-                                let h = &hist[leaf as usize * nc..(leaf as usize + 1) * nc];
-                                for (a, &p) in acc[k * nc..(k + 1) * nc].iter_mut().zip(h) {
-                                    *a += p as u32;
-                                }
-                                if next < xs.len() {
-                                    lane_px[i] = next;
-                                    base[i] = padded.index(xs[next] * st, y) as i64;
-                                    node[i] = 0;
-                                    next += 1;
-                                } else {
-                                    lane_px[i] = usize::MAX;
-                                    active -= 1;
-                                }
+                        let raw = &forest.trees[t].nodes;
+                        let mut on_leaf = |k: usize, leaf: u32| {
+                            leafrow[xs[k] as usize * nt + t] = leaf;
+                            let h = &hist[leaf as usize * nc..(leaf as usize + 1) * nc];
+                            for (a, &p) in acc[k * nc..(k + 1) * nc].iter_mut().zip(h) {
+                                *a += p as u32;
                             }
+                        };
+                        let row = Row {
+                            xs,
+                            st,
+                            y,
+                            padded,
+                            view: &view,
+                            features,
+                        };
+                        if features.normalize {
+                            walk_lanes::<true>(&row, nodes, raw, &mut on_leaf);
+                        } else {
+                            walk_lanes::<false>(&row, nodes, raw, &mut on_leaf);
                         }
                         // Pixels that are background whatever the remaining trees say leave
                         // early: the label is the full forest's, the confidence the mean over
@@ -296,5 +279,73 @@ impl Classifier {
             pieces.apply(out, depth_mm, self.width);
         }
         Ok(())
+    }
+}
+
+/// One row's pixels to walk: their grid columns, the grid step, the image row, the image.
+struct Row<'a> {
+    xs: &'a [u32],
+    st: u32,
+    y: u32,
+    padded: &'a PaddedDepth,
+    view: &'a DepthView<'a>,
+    features: &'a crate::feature::FeatureParams,
+}
+
+/// Walks the row's pixels through one tree, LANES in flight so that their node loads overlap
+/// instead of waiting on each other, and calls `on_leaf(k, leaf)` for pixel `xs[k]`. A lane whose
+/// pixel reached its leaf takes the next pixel at once, so that no lane idles while others walk
+/// deeper paths. `NORMALIZE`: probes scaled by the pixel's depth, read with bounds checks as in
+/// training (a near pixel can reach beyond any fixed border); else the compiled flat offsets.
+#[inline(always)]
+fn walk_lanes<const NORMALIZE: bool>(
+    row: &Row,
+    nodes: &[CNode],
+    raw: &[crate::model::Node],
+    on_leaf: &mut impl FnMut(usize, u32),
+) {
+    let (xs, st, y) = (row.xs, row.st, row.y);
+    let data = &row.padded.data;
+    let mut lane_px = [usize::MAX; LANES];
+    let mut base = [0i64; LANES];
+    let mut node = [0u32; LANES];
+    let mut next = 0usize;
+    let mut active = 0usize;
+    for i in 0..LANES.min(xs.len()) {
+        lane_px[i] = next;
+        base[i] = row.padded.index(xs[next] * st, y) as i64;
+        next += 1;
+        active += 1;
+    }
+    while active > 0 {
+        for i in 0..LANES {
+            let k = lane_px[i];
+            if k == usize::MAX {
+                continue;
+            }
+            let nd = nodes[node[i] as usize];
+            if nd.child & LEAF_BIT == 0 {
+                let v = if NORMALIZE {
+                    let r = &raw[node[i] as usize];
+                    let probe = Probe { du: r.du, dv: r.dv };
+                    probe.eval(row.view, (xs[k] * st) as i32, y as i32, row.features)
+                } else {
+                    data[(base[i] + nd.off_u as i64) as usize] as i32
+                        - data[(base[i] + nd.off_v as i64) as usize] as i32
+                };
+                node[i] = nd.child + (v >= nd.threshold) as u32;
+                continue;
+            }
+            on_leaf(k, nd.child & !LEAF_BIT);
+            if next < xs.len() {
+                lane_px[i] = next;
+                base[i] = row.padded.index(xs[next] * st, y) as i64;
+                node[i] = 0;
+                next += 1;
+            } else {
+                lane_px[i] = usize::MAX;
+                active -= 1;
+            }
+        }
     }
 }

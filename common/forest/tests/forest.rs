@@ -102,9 +102,20 @@ fn toy_set() -> TrainingSet {
 /// A forest of `trees` trees at most `depth` deep trained on the toy set with probes up to
 /// `window` pixels, for robot hash `hash`; and its feature parameters.
 fn toy_forest(window: i16, trees: u32, depth: u32, hash: &str) -> (Forest, FeatureParams) {
+    toy_forest_normalized(window, trees, depth, hash, false)
+}
+
+/// [`toy_forest`], with depth-normalised probes or not.
+fn toy_forest_normalized(
+    window: i16,
+    trees: u32,
+    depth: u32,
+    hash: &str,
+    normalize: bool,
+) -> (Forest, FeatureParams) {
     let f = FeatureParams {
         window_px: window,
-        normalize: false,
+        normalize,
         d_max_mm: 3000,
     };
     let forest = train_forest(
@@ -444,57 +455,75 @@ fn the_fast_classifier_gives_the_labels_of_a_plain_walk_through_every_tree() {
     use armpose_forest::depth::DepthView;
     use armpose_forest::{Probe, label_of_class};
     let set = toy_set();
-    let (forest, f) = toy_forest(30, 5, 8, "00");
-    let nc = forest.header.classes.n_classes();
-    let mut c = Classifier::new(forest.clone(), 64, 48, 1);
-    // The forest's own labels, without the clean-up by pieces.
-    c.set_cleanup(None);
-    for img in &set.images {
-        // Holes of no return, which the classifier skips.
-        let mut depth = img.depth_mm.clone();
-        for i in (0..depth.len()).step_by(7) {
-            depth[i] = 0;
-        }
-        let out = c.classify(&depth).unwrap();
-        let view = DepthView {
-            width: 64,
-            height: 48,
-            depth_mm: &depth,
-        };
-        let mut early = 0;
-        for (i, &label) in out.labels.iter().enumerate() {
-            let (x, y) = ((i % 64) as i32, (i / 64) as i32);
-            if depth[i] == 0 {
-                assert_eq!(label, 0, "pixel {i} has no depth");
-                continue;
+    // Fixed probes, and probes scaled by the pixel's depth (Shotton's), read alike in training.
+    for normalize in [false, true] {
+        let (forest, f) = toy_forest_normalized(30, 5, 8, "00", normalize);
+        let nc = forest.header.classes.n_classes();
+        let mut c = Classifier::new(forest.clone(), 64, 48, 1);
+        // The forest's own labels, without the clean-up by pieces.
+        c.set_cleanup(None);
+        for img in &set.images {
+            // Holes of no return, which the classifier skips.
+            let mut depth = img.depth_mm.clone();
+            // Nearer than in training (0.6 m and 1.2 m), so that normalised probes reach farther.
+            for d in depth.iter_mut() {
+                *d = *d * 3 / 5;
             }
-            let mut sum = vec![0u32; nc];
-            for tree in &forest.trees {
-                let mut n = 0usize;
-                let leaf = loop {
-                    let node = tree.nodes[n];
-                    if let Some(l) = node.leaf_index() {
-                        break l as usize;
-                    }
-                    let p = Probe {
-                        du: node.du,
-                        dv: node.dv,
-                    };
-                    let go_right = p.eval(&view, x, y, &f) >= node.threshold as i32;
-                    n = node.child as usize + go_right as usize;
-                };
-                for (s, &h) in sum
-                    .iter_mut()
-                    .zip(&tree.leaf_hist[leaf * nc..(leaf + 1) * nc])
-                {
-                    *s += h as u32;
+            for i in (0..depth.len()).step_by(7) {
+                depth[i] = 0;
+            }
+            let out = c.classify(&depth).unwrap();
+            let view = DepthView {
+                width: 64,
+                height: 48,
+                depth_mm: &depth,
+            };
+            let mut early = 0;
+            for (i, &label) in out.labels.iter().enumerate() {
+                let (x, y) = ((i % 64) as i32, (i / 64) as i32);
+                if depth[i] == 0 {
+                    assert_eq!(label, 0, "pixel {i} has no depth");
+                    continue;
                 }
+                let mut sum = vec![0u32; nc];
+                for (t, tree) in forest.trees.iter().enumerate() {
+                    let mut n = 0usize;
+                    let leaf = loop {
+                        let node = tree.nodes[n];
+                        if let Some(l) = node.leaf_index() {
+                            break l as usize;
+                        }
+                        let p = Probe {
+                            du: node.du,
+                            dv: node.dv,
+                        };
+                        let go_right = p.eval(&view, x, y, &f) >= node.threshold as i32;
+                        n = node.child as usize + go_right as usize;
+                    };
+                    // The same leaf, unless the pixel left the forest as background before tree t.
+                    let fast = out.leaves[i * 5 + t];
+                    assert!(
+                        fast == u32::MAX || fast as usize == leaf,
+                        "pixel {i}, tree {t} (normalised probes: {normalize}): leaf {fast}, plain walk {leaf}"
+                    );
+                    for (s, &h) in sum
+                        .iter_mut()
+                        .zip(&tree.leaf_hist[leaf * nc..(leaf + 1) * nc])
+                    {
+                        *s += h as u32;
+                    }
+                }
+                let best = (0..nc).fold(0, |b, k| if sum[k] > sum[b] { k } else { b });
+                assert_eq!(
+                    label,
+                    label_of_class(best),
+                    "pixel {i} (normalised probes: {normalize}): sums {sum:?}"
+                );
+                early +=
+                    (out.leaves[i * 5 + 4] == u32::MAX && out.leaves[i * 5] != u32::MAX) as usize;
             }
-            let best = (0..nc).fold(0, |b, k| if sum[k] > sum[b] { k } else { b });
-            assert_eq!(label, label_of_class(best), "pixel {i}: sums {sum:?}");
-            early += (out.leaves[i * 5 + 4] == u32::MAX && out.leaves[i * 5] != u32::MAX) as usize;
+            // Background this clear-cut leaves before the last tree.
+            assert!(early > 0, "no pixel left the forest early");
         }
-        // Background this clear-cut leaves before the last tree.
-        assert!(early > 0, "no pixel left the forest early");
     }
 }
