@@ -53,6 +53,11 @@ pub struct Args {
     /// Frames decoded or rendered ahead of time.
     #[arg(long, default_value_t = 8)]
     ahead: usize,
+    /// Replay: decode the whole dataset at start-up when its depth fits in this many MiB, and
+    /// publish from memory (no decoding and no allocation per frame); larger ones stream (0: always
+    /// stream).
+    #[arg(long, default_value_t = 1024)]
+    preload_mb: u64,
 }
 
 /// Runs the stage until Ctrl-C, SIGTERM or (for a finite source) its end.
@@ -70,7 +75,13 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     }
     let (width, height, camera) = source.camera();
     let frames_limit = source.frame_limit(args.frames, args.looping);
-    let rx = producer::start(source, robot.clone(), args.ahead.max(1), args.looping);
+    let rx = producer::start(
+        source,
+        robot.clone(),
+        args.ahead.max(1),
+        args.looping,
+        args.preload_mb << 20,
+    )?;
 
     let ports = Ports::new("armpose-capture", &args.stage.namespace)?;
     let depth = ports.slice_output::<u16, DepthHeader>(topics::DEPTH, (width * height) as usize)?;
@@ -99,6 +110,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let mut last_status = Instant::now();
     let status_every = Duration::from_secs_f64(args.stage.status_every.max(0.1));
     let mut ended = false;
+    let mut allocs = armpose_stage::AllocMeter::default();
 
     let publish = |p: &Produced, seq: u64| -> anyhow::Result<()> {
         let captured = now_ns();
@@ -126,7 +138,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             cx: camera.cx,
             cy: camera.cy,
         };
-        depth.send_copy(header, &p.depth_mm, |h| {
+        depth.send_copy(header, &p.depth_mm[..], |h| {
             h.meta.trace.published_ns[Stage::Capture as usize] = now_ns()
         })
     };
@@ -188,13 +200,24 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                         last_sent = Some(p);
                     }
                     seq += 1;
+                    allocs.frame_done(seq);
                 }
                 None if rx_done(&rx) => ended = true,
                 None => late += 1,
             }
         }
         if last_status.elapsed() >= status_every && args.stage.status_every > 0.0 {
-            tracing::info!("published {seq} frames; {late} ticks without a frame ready");
+            tracing::info!(
+                "published {seq} frames; {late} ticks without a frame ready; allocations per frame {}{}",
+                allocs
+                    .per_frame(seq)
+                    .map_or("(warming up)".to_string(), |a| format!("{a:.1}")),
+                if rx.preloaded() {
+                    ""
+                } else {
+                    " (frames decoded or rendered as they go)"
+                }
+            );
             last_status = Instant::now();
         }
         Ok(true)

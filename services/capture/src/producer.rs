@@ -1,6 +1,8 @@
 //! Frames made ahead of time on a thread of their own (decoded from a dataset or rendered live),
 //! so that decoding and rendering are not on the publishing clock.
 
+use std::cell::Cell;
+use std::sync::Arc;
 use std::sync::mpsc::{Receiver, RecvError, SyncSender, TryRecvError, sync_channel};
 
 use anyhow::anyhow;
@@ -11,12 +13,14 @@ use armpose_synth::{Background, Generator, SynthConfig};
 
 use crate::Args;
 
-/// A frame ready to publish.
+/// A frame ready to publish (shared, so that a preloaded frame is handed out again without a copy
+/// or an allocation).
+#[derive(Clone)]
 pub struct Produced {
     /// Names the frame in logs (its file, or its synthetic index).
-    pub name: String,
-    pub record: FrameRecord,
-    pub depth_mm: Vec<u16>,
+    pub name: Arc<str>,
+    pub record: Arc<FrameRecord>,
+    pub depth_mm: Arc<[u16]>,
 }
 
 /// Where frames come from.
@@ -109,41 +113,97 @@ impl Source {
     }
 }
 
-/// The receiving end of the producer thread.
-pub struct Frames {
-    rx: Receiver<anyhow::Result<Produced>>,
-    finished: std::cell::Cell<bool>,
+/// Where the publisher takes its frames from: the producer thread, or frames decoded at start-up.
+pub enum Frames {
+    /// Made on the producer thread.
+    Streamed {
+        rx: Receiver<anyhow::Result<Produced>>,
+        finished: Cell<bool>,
+    },
+    /// The whole dataset, decoded once; handed out in order (again and again when looping).
+    Preloaded {
+        frames: Vec<Produced>,
+        next: Cell<usize>,
+        looping: bool,
+    },
 }
 
 impl Frames {
     /// The next frame: waits for it when `block`, else only if it is ready. `None` when none is
-    /// ready or the producer has finished ([`Frames::finished`]).
+    /// ready or the source has finished ([`Frames::finished`]).
     pub fn next(&self, block: bool) -> anyhow::Result<Option<Produced>> {
+        let (rx, finished) = match self {
+            Frames::Streamed { rx, finished } => (rx, finished),
+            Frames::Preloaded {
+                frames,
+                next,
+                looping,
+            } => {
+                let mut i = next.get();
+                if i >= frames.len() && *looping {
+                    i = 0;
+                }
+                return Ok(frames.get(i).map(|f| {
+                    next.set(i + 1);
+                    f.clone()
+                }));
+            }
+        };
         let r = if block {
-            self.rx
-                .recv()
-                .map_err(|RecvError| TryRecvError::Disconnected)
+            rx.recv().map_err(|RecvError| TryRecvError::Disconnected)
         } else {
-            self.rx.try_recv()
+            rx.try_recv()
         };
         match r {
             Ok(p) => p.map(Some),
             Err(TryRecvError::Empty) => Ok(None),
             Err(TryRecvError::Disconnected) => {
-                self.finished.set(true);
+                finished.set(true);
                 Ok(None)
             }
         }
     }
 
-    /// True once the producer has made its last frame and it was taken.
+    /// True once the source has made its last frame and it was taken.
     pub fn finished(&self) -> bool {
-        self.finished.get()
+        match self {
+            Frames::Streamed { finished, .. } => finished.get(),
+            Frames::Preloaded {
+                frames,
+                next,
+                looping,
+            } => !looping && next.get() >= frames.len(),
+        }
+    }
+
+    /// True when the frames were decoded at start-up.
+    pub fn preloaded(&self) -> bool {
+        matches!(self, Frames::Preloaded { .. })
     }
 }
 
-/// Starts the producer thread, `ahead` frames ahead.
-pub fn start(source: Source, robot: Robot, ahead: usize, looping: bool) -> Frames {
+/// Starts the source: a replay whose depth fits in `preload_bytes` is decoded here and now (frames
+/// that cannot be read are logged and left out; none readable is an error); any other source runs
+/// on a producer thread, `ahead` frames ahead.
+pub fn start(
+    source: Source,
+    robot: Robot,
+    ahead: usize,
+    looping: bool,
+    preload_bytes: u64,
+) -> anyhow::Result<Frames> {
+    if let Source::Replay { dataset } = &source {
+        let bytes = dataset.manifest().camera.pixel_count() * 2 * dataset.len() as u64;
+        if bytes <= preload_bytes {
+            return preload(dataset, looping);
+        }
+        tracing::info!(
+            "{} frames of depth are {} MiB, more than --preload-mb: decoding them as they are \
+             published (one buffer per frame)",
+            dataset.len(),
+            bytes >> 20
+        );
+    }
     let (tx, rx) = sync_channel(ahead);
     std::thread::Builder::new()
         .name("producer".into())
@@ -151,11 +211,53 @@ pub fn start(source: Source, robot: Robot, ahead: usize, looping: bool) -> Frame
             Source::Replay { dataset } => replay(&dataset, looping, &tx),
             Source::Synthetic { cfg } => synthetic(&robot, cfg, &tx),
         })
-        .expect("spawning the producer thread");
-    Frames {
+        .map_err(|e| anyhow!("spawning the producer thread: {e}"))?;
+    Ok(Frames::Streamed {
         rx,
-        finished: std::cell::Cell::new(false),
+        finished: Cell::new(false),
+    })
+}
+
+/// Decodes every frame of the dataset.
+fn preload(dataset: &Dataset, looping: bool) -> anyhow::Result<Frames> {
+    let t0 = std::time::Instant::now();
+    let mut frames = Vec::with_capacity(dataset.len());
+    for i in 0..dataset.len() {
+        match read_frame(dataset, i) {
+            Ok(p) => frames.push(p),
+            Err(e) => tracing::error!("skipping a frame that cannot be read: {e}"),
+        }
     }
+    if frames.is_empty() {
+        return Err(anyhow!(
+            "no frame of {} can be read",
+            dataset.dir().display()
+        ));
+    }
+    tracing::info!(
+        "decoded {} frames of {} in {:.1} s; publishing from memory",
+        frames.len(),
+        dataset.dir().display(),
+        t0.elapsed().as_secs_f64()
+    );
+    Ok(Frames::Preloaded {
+        frames,
+        next: Cell::new(0),
+        looping,
+    })
+}
+
+/// Frame `i` of the dataset, ready to publish.
+fn read_frame(dataset: &Dataset, i: usize) -> Result<Produced, armpose_dataset::DatasetError> {
+    let name = dataset
+        .depth_path(i)
+        .map(|p| p.display().to_string())
+        .unwrap_or_else(|| format!("frame {i}"));
+    dataset.frame(i).map(|f| Produced {
+        name: name.into(),
+        record: Arc::new(f.record),
+        depth_mm: f.depth_mm.into(),
+    })
 }
 
 /// Decodes the dataset's frames in order (again and again when looping). A frame that cannot be
@@ -164,18 +266,9 @@ fn replay(dataset: &Dataset, looping: bool, tx: &SyncSender<anyhow::Result<Produ
     let mut good_in_pass = 0;
     loop {
         for i in 0..dataset.len() {
-            let name = dataset
-                .depth_path(i)
-                .map(|p| p.display().to_string())
-                .unwrap_or_else(|| format!("frame {i}"));
-            match dataset.frame(i) {
-                Ok(f) => {
+            match read_frame(dataset, i) {
+                Ok(p) => {
                     good_in_pass += 1;
-                    let p = Produced {
-                        name,
-                        record: f.record,
-                        depth_mm: f.depth_mm,
-                    };
                     if tx.send(Ok(p)).is_err() {
                         return;
                     }
@@ -209,9 +302,9 @@ fn synthetic(robot: &Robot, cfg: SynthConfig, tx: &SyncSender<anyhow::Result<Pro
     };
     for i in 0..frames {
         let r = generator.frame(i).map(|f| Produced {
-            name: format!("synthetic frame {i}"),
-            record: armpose_synth::write::frame_record(robot, &f),
-            depth_mm: f.image.depth_mm(),
+            name: format!("synthetic frame {i}").into(),
+            record: Arc::new(armpose_synth::write::frame_record(robot, &f)),
+            depth_mm: f.image.depth_mm().into(),
         });
         if tx
             .send(r.map_err(|e| anyhow!("rendering frame {i}: {e}")))
@@ -219,5 +312,55 @@ fn synthetic(robot: &Robot, cfg: SynthConfig, tx: &SyncSender<anyhow::Result<Pro
         {
             return;
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn frame(seq: u64) -> Produced {
+        Produced {
+            name: format!("frame {seq}").into(),
+            record: Arc::new(FrameRecord {
+                seq,
+                timestamp_s: seq as f64,
+                encoders: Default::default(),
+                camera_pose: None,
+                truth: None,
+            }),
+            depth_mm: vec![seq as u16; 4].into(),
+        }
+    }
+
+    fn preloaded(looping: bool) -> Frames {
+        Frames::Preloaded {
+            frames: vec![frame(0), frame(1)],
+            next: Cell::new(0),
+            looping,
+        }
+    }
+
+    #[test]
+    fn preloaded_frames_come_in_order_once_or_again_and_again() {
+        let once = preloaded(false);
+        let seqs: Vec<u64> = std::iter::from_fn(|| once.next(false).unwrap())
+            .map(|p| p.record.seq)
+            .collect();
+        assert_eq!(seqs, [0, 1]);
+        assert!(once.finished() && once.preloaded());
+        let looping = preloaded(true);
+        let seqs: Vec<u64> = (0..5)
+            .map(|_| looping.next(true).unwrap().unwrap().record.seq)
+            .collect();
+        assert_eq!(seqs, [0, 1, 0, 1, 0]);
+        assert!(!looping.finished());
+        // A frame handed out again is the same memory, not a copy.
+        let (a, b) = (
+            looping.next(false).unwrap().unwrap(),
+            looping.next(false).unwrap().unwrap(),
+        );
+        let c = looping.next(false).unwrap().unwrap();
+        assert!(Arc::ptr_eq(&a.depth_mm, &c.depth_mm) && !Arc::ptr_eq(&a.depth_mm, &b.depth_mm));
     }
 }

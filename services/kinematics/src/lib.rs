@@ -77,12 +77,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     // The last corrected angles (empty before the first correction).
     let mut last_corrected: Vec<f64> = Vec::with_capacity(n_act);
     let mut observations = vec![None; n_est];
-    let mut done = 0u64;
-    let mut allocs = armpose_stage::AllocMeter::default();
-    let mut busy = Duration::ZERO;
-    let mut last_status = Instant::now();
+    let mut status = armpose_stage::StageStatus::new("corrected", args.stage.status_every);
     let mut errors_logged = 0u32;
-    let status_every = Duration::from_secs_f64(args.stage.status_every.max(0.1));
     ports.run(&shutdown, &[joints.listener(), enc_in.listener()], Duration::from_millis(200), |_| {
         let mut foreign = None;
         enc_in.drain(|e| {
@@ -183,19 +179,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             pose.meta.skipped[Stage::Kinematics as usize] = joints.counts().1 as u32;
             pose.meta.trace.published_ns[Stage::Kinematics as usize] = now_ns();
             output.send(&pose)?;
-            done += 1;
-            busy += t0.elapsed();
-            allocs.frame_done(done);
+            status.frame_done(t0);
         }
-        if args.stage.status_every > 0.0 && last_status.elapsed() >= status_every {
-            let (received, skipped) = joints.counts();
-            tracing::info!(
-                "corrected {done} frames ({:.2} ms each), received {received}, skipped {skipped}, allocations per frame {}",
-                busy.as_secs_f64() * 1e3 / done.max(1) as f64,
-                allocs.per_frame(done).map_or("(warming up)".to_string(), |a| format!("{a:.1}"))
-            );
-            last_status = Instant::now();
-        }
+        status.maybe_log(joints.counts());
         Ok(true)
     })
 }
