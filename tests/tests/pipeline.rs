@@ -990,11 +990,10 @@ const OTHER_ROBOT: &str = r#"<?xml version="1.0"?>
     <origin xyz="0 0 0.1"/><axis xyz="0 1 0"/><limit lower="-1.0" upper="1.0" effort="1" velocity="1"/></joint>
 </robot>"#;
 
-#[test]
-fn a_forest_of_another_robot_stops_classify_only_and_for_good() {
-    let ns = Namespace::new("forest");
-    let dir = tempfile::tempdir().unwrap();
-    let p = |name: &str| dir.path().join(name).to_str().unwrap().to_string();
+/// Writes the other robot's URDF (`simple_arm.urdf`) and a 4-frame dataset of it (`simple/`,
+/// 160 x 120) into `dir`.
+fn other_robot_dataset(dir: &Path) {
+    let p = |name: &str| dir.join(name).to_str().unwrap().to_string();
     std::fs::write(p("simple_arm.urdf"), OTHER_ROBOT).unwrap();
     assert_success(
         &armpose(&[
@@ -1013,6 +1012,113 @@ fn a_forest_of_another_robot_stops_classify_only_and_for_good() {
         ]),
         "synth of the other robot",
     );
+}
+
+/// A stray source publishing another robot's frames into the set's namespace: the stages log
+/// it, naming both robots, skip those frames and go on, so the right source's frames still
+/// become poses, with no stage restarted.
+#[test]
+fn another_robots_frames_are_skipped_and_the_stages_go_on() {
+    let ns = Namespace::new("stray");
+    let ns = ns.as_str();
+    let dir = tempfile::tempdir().unwrap();
+    other_robot_dataset(dir.path());
+    let p = |name: &str| dir.path().join(name).to_str().unwrap().to_string();
+    let mut poses = echo(ns, "pose", &["--seconds", "240"]);
+    let mut classify = stage(ns, "classify", &["--threads", "2"]);
+    let mut vote = stage(ns, "vote", &[]);
+    let mut kinematics = stage(ns, "kinematics", &[]);
+    std::thread::sleep(Duration::from_millis(1500));
+    let mut stray = stage(
+        ns,
+        "capture",
+        &[
+            "--robot",
+            &p("simple_arm.urdf"),
+            "--source",
+            "replay",
+            "--data",
+            &p("simple"),
+            "--rate",
+            "10",
+            "--frames",
+            "30",
+            "--loop",
+        ],
+    );
+    let context = |ps: &[&Proc]| ps.iter().map(|p| p.tail()).collect::<String>();
+    let seen = classify.wait_for(Duration::from_secs(30), |c| c.err_has("another robot"));
+    let stray_done = stray.wait_for(Duration::from_secs(30), |s| s.err_has("source ended"));
+    assert!(
+        seen && stray_done,
+        "{}",
+        context(&[&classify, &stray, &kinematics])
+    );
+    std::thread::sleep(Duration::from_millis(500));
+    // Named: the frame, the robot this stage runs; one line, then repeats held back.
+    let lines: Vec<String> = classify
+        .err()
+        .into_iter()
+        .filter(|l| l.contains("another robot"))
+        .collect();
+    assert!(
+        lines[0].contains("ERROR")
+            && lines[0].contains("depth frame")
+            && lines[0].contains("dual_wam"),
+        "{lines:?}"
+    );
+    assert!(
+        lines.len() < 10,
+        "30 stray frames, {} lines: {lines:?}",
+        lines.len()
+    );
+    // The stray encoder readings reach kinematics directly: skipped there too.
+    assert!(
+        kinematics.err_has("an encoder reading is of another robot"),
+        "{}",
+        kinematics.tail()
+    );
+    assert!(
+        pose_seqs(&poses.out()).is_empty(),
+        "a pose from another robot's frames"
+    );
+    // The right source now: its frames become poses through the same stage processes.
+    let capture = stage(
+        ns,
+        "capture",
+        &[
+            "--source",
+            "replay",
+            "--data",
+            dataset().to_str().unwrap(),
+            "--rate",
+            "10",
+            "--frames",
+            "20",
+        ],
+    );
+    let ok = poses.wait_for(Duration::from_secs(60), |p| {
+        pose_seqs(&p.out()).contains(&19)
+    });
+    assert!(
+        ok,
+        "no pose of the right source's last frame\n{}",
+        context(&[&poses, &capture, &classify, &vote, &kinematics])
+    );
+    for s in [&mut classify, &mut vote, &mut kinematics] {
+        assert!(s.running(), "{} ended\n{}", s.what, s.tail());
+    }
+    for mut s in [capture, stray, classify, vote, kinematics, poses] {
+        s.stop(Duration::from_secs(10));
+    }
+}
+
+#[test]
+fn a_forest_of_another_robot_stops_classify_only_and_for_good() {
+    let ns = Namespace::new("forest");
+    let dir = tempfile::tempdir().unwrap();
+    let p = |name: &str| dir.path().join(name).to_str().unwrap().to_string();
+    other_robot_dataset(dir.path());
     assert_success(
         &armpose(&[
             "train",

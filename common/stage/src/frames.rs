@@ -51,7 +51,8 @@ impl RobotId {
         }
     }
 
-    /// Fails (a configuration error) when a message states another robot than this one.
+    /// Fails when a message states another robot than this one (a stage logs it and skips the
+    /// message: a stray publisher must not stop the pipeline).
     pub fn check(&self, what: &str, got: u64) -> anyhow::Result<()> {
         if got != 0 && got != self.hash {
             return Err(ConfigError::new(format!(

@@ -13,6 +13,7 @@ mod error;
 pub mod frames;
 mod ports;
 mod run;
+mod skips;
 mod status;
 mod wakeup;
 
@@ -21,6 +22,7 @@ pub use args::{StageArgs, pin_to_cpus};
 pub use error::{ConfigError, exit, main_with};
 pub use ports::{Input, Output, Ports, SliceInput, SliceOutput, cleanup_dead_nodes};
 pub use run::{Shutdown, Wake};
+pub use skips::SkipLog;
 pub use status::StageStatus;
 pub use wakeup::{CPU_DMA_LATENCY, WakeupError, WakeupHold};
 

@@ -59,6 +59,7 @@ pub fn run(args: RecordArgs) -> anyhow::Result<()> {
         args.namespace,
         args.out.display()
     );
+    let mut foreign = armpose_stage::SkipLog::default();
     ports.run(
         &shutdown,
         &[depth.listener(), encoders.listener(), truth.listener()],
@@ -78,7 +79,10 @@ pub fn run(args: RecordArgs) -> anyhow::Result<()> {
             })?;
             if let Some(s) = depth.newest()? {
                 let h = *s.user_header();
-                robot_id.check("the depth frame", h.meta.robot_hash)?;
+                if let Err(e) = robot_id.check("the depth frame", h.meta.robot_hash) {
+                    foreign.skip(format_args!("frame {}: {e}; not recorded", h.meta.seq));
+                    return Ok(true);
+                }
                 let t0 = *first_ns.get_or_insert(h.meta.capture_time_ns);
                 // The encoder reading nearest the capture time.
                 let enc = last_enc

@@ -93,6 +93,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let mut cast = Votes::default();
     let forest_for_size = forest;
     let mut status = StageStatus::new("classified", args.stage.status_every);
+    let mut foreign = armpose_stage::SkipLog::default();
     ports.run(
         &shutdown,
         &[depth.listener()],
@@ -102,7 +103,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 let received = now_ns();
                 let t0 = Instant::now();
                 let h = *sample.user_header();
-                robot_id.check("the depth frame", h.meta.robot_hash)?;
+                if let Err(e) = robot_id.check("the depth frame", h.meta.robot_hash) {
+                    foreign.skip(format_args!("frame {}: {e}", h.meta.seq));
+                    return Ok(true);
+                }
                 let px = sample.payload();
                 if h.meta.version != FORMAT_VERSION {
                     tracing::error!(

@@ -79,24 +79,27 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let mut observations = vec![None; n_est];
     let mut status = armpose_stage::StageStatus::new("corrected", args.stage.status_every);
     let mut errors_logged = 0u32;
+    let (mut foreign, mut foreign_encoders) = (
+        armpose_stage::SkipLog::default(),
+        armpose_stage::SkipLog::default(),
+    );
     ports.run(&shutdown, &[joints.listener(), enc_in.listener()], Duration::from_millis(200), |_| {
-        let mut foreign = None;
         enc_in.drain(|e| {
             if let Err(err) = robot_id.check("an encoder reading", e.robot_hash) {
-                foreign = Some(err);
+                foreign_encoders.skip(err);
             } else if e.version == FORMAT_VERSION && e.n_joints as usize == n_act {
                 history.push(e.time_ns, &e.angles[..n_act]);
             }
         })?;
-        if let Some(e) = foreign {
-            return Err(e);
-        }
         if let Some(sample) = joints.newest()? {
             let received = now_ns();
             let t0 = Instant::now();
             let est = *sample.payload();
             drop(sample);
-            robot_id.check("the joint estimates", est.meta.robot_hash)?;
+            if let Err(e) = robot_id.check("the joint estimates", est.meta.robot_hash) {
+                foreign.skip(format_args!("frame {}: {e}", est.meta.seq));
+                return Ok(true);
+            }
             if est.meta.version != FORMAT_VERSION || est.n_joints as usize != n_est {
                 tracing::error!(
                     "frame {}: joint estimates (format {}, {} joints) do not fit robot '{}' ({n_est}); skipped",

@@ -46,12 +46,16 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let mut votes = Votes::with_joints(n_est);
     let mut estimates = Vec::with_capacity(n_est);
     let mut status = StageStatus::new("estimated", args.stage.status_every);
+    let mut foreign = armpose_stage::SkipLog::default();
     ports.run(&shutdown, &[input.listener()], Duration::from_millis(200), |_| {
         if let Some(sample) = input.newest()? {
             let received = now_ns();
             let t0 = Instant::now();
             let h = *sample.user_header();
-            robot_id.check("the votes message", h.meta.robot_hash)?;
+            if let Err(e) = robot_id.check("the votes message", h.meta.robot_hash) {
+                foreign.skip(format_args!("frame {}: {e}", h.meta.seq));
+                return Ok(true);
+            }
             let (nj, k) = (h.n_joints as usize, h.per_joint as usize);
             if h.meta.version != FORMAT_VERSION
                 || nj != n_est

@@ -42,6 +42,7 @@ fn run(args: Args) -> anyhow::Result<()> {
     let input = ports.slice_input::<Vote, VotesHeader>(topics::VOTES, |h| h.meta.seq_key())?;
     let output = ports.output::<JointEstimates>(topics::JOINTS)?;
     let n_est = robot.parts.estimated.len();
+    let mut foreign = armpose_stage::SkipLog::default();
     ports.run(
         &shutdown,
         &[input.listener()],
@@ -52,7 +53,10 @@ fn run(args: Args) -> anyhow::Result<()> {
             };
             let received = now_ns();
             let h = *sample.user_header();
-            robot_id.check("the votes message", h.meta.robot_hash)?;
+            if let Err(e) = robot_id.check("the votes message", h.meta.robot_hash) {
+                foreign.skip(format_args!("frame {}: {e}", h.meta.seq));
+                return Ok(true);
+            }
             let (nj, k) = (h.n_joints as usize, h.per_joint as usize);
             if h.meta.version != FORMAT_VERSION || nj != n_est || sample.payload().len() != nj * k {
                 tracing::error!(

@@ -1,0 +1,58 @@
+//! Frames a stage leaves out for a reason it logs (another robot's message, a wrong size): the
+//! first at once, then one line every few seconds with how many there were, so that a source
+//! that keeps sending them is seen without flooding the log.
+
+use std::time::{Duration, Instant};
+
+/// How often a repeated skip is logged again.
+const EVERY: Duration = Duration::from_secs(5);
+
+/// The log of one kind of skipped frame.
+#[derive(Debug, Default)]
+pub struct SkipLog {
+    last: Option<Instant>,
+    unlogged: u64,
+    total: u64,
+}
+
+impl SkipLog {
+    /// Counts a skipped frame and logs `why` as an error when it is due.
+    pub fn skip(&mut self, why: impl std::fmt::Display) {
+        self.total += 1;
+        if self.last.is_some_and(|t| t.elapsed() < EVERY) {
+            self.unlogged += 1;
+            return;
+        }
+        if self.unlogged > 0 {
+            tracing::error!(
+                "{why}; skipped ({} more like it since the last line)",
+                self.unlogged
+            );
+        } else {
+            tracing::error!("{why}; skipped");
+        }
+        self.unlogged = 0;
+        self.last = Some(Instant::now());
+    }
+
+    /// Frames skipped so far.
+    pub fn total(&self) -> u64 {
+        self.total
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::SkipLog;
+
+    #[test]
+    fn counts_every_skip_and_holds_back_repeats() {
+        let mut log = SkipLog::default();
+        for i in 0..5 {
+            log.skip(format!("frame {i}: of another robot"));
+        }
+        assert_eq!(log.total(), 5);
+        // The first was logged; the four after it within the interval wait for the next line.
+        assert_eq!(log.unlogged, 4);
+    }
+}
