@@ -317,6 +317,13 @@ fn stage(ns: &str, name: &str, extra: &[&str]) -> Proc {
     Proc::start(name, &bin(&format!("armpose-{name}")), &args)
 }
 
+/// The capture stage started by hand in `ns`, replaying the default robot's test dataset.
+fn replay_capture(ns: &str, extra: &[&str]) -> Proc {
+    let mut args = vec!["--source", "replay", "--data", dataset().to_str().unwrap()];
+    args.extend_from_slice(extra);
+    stage(ns, "capture", &args)
+}
+
 // ---------------------------------------------------------------------------------------------
 // Files
 
@@ -719,19 +726,7 @@ fn stages_started_by_hand_in_any_order_deliver_poses() {
     let ns = ns.as_str();
     let mut poses = echo(ns, "pose", &["--seconds", "240"]);
     // Upstream first: the worst order for a source that never waits.
-    let mut capture = stage(
-        ns,
-        "capture",
-        &[
-            "--source",
-            "replay",
-            "--data",
-            dataset().to_str().unwrap(),
-            "--rate",
-            "10",
-            "--loop",
-        ],
-    );
+    let mut capture = replay_capture(ns, &["--rate", "10", "--loop"]);
     std::thread::sleep(Duration::from_millis(700));
     let mut vote = stage(ns, "vote", &[]);
     std::thread::sleep(Duration::from_millis(700));
@@ -794,18 +789,7 @@ fn a_subscriber_that_stops_reading_does_not_hold_capture_back() {
     }
     let mut poses = echo(ns, "pose", &["--seconds", "240"]);
     let t0 = Instant::now();
-    let mut capture = stage(
-        ns,
-        "capture",
-        &[
-            "--source",
-            "replay",
-            "--data",
-            dataset().to_str().unwrap(),
-            "--rate",
-            "10",
-        ],
-    );
+    let mut capture = replay_capture(ns, &["--rate", "10"]);
     let status = capture.wait_exit(Duration::from_secs(90));
     let took = t0.elapsed();
     let last = poses.wait_for(Duration::from_secs(20), |p| {
@@ -1083,20 +1067,7 @@ fn another_robots_frames_are_skipped_and_the_stages_go_on() {
         "a pose from another robot's frames"
     );
     // The right source now: its frames become poses through the same stage processes.
-    let capture = stage(
-        ns,
-        "capture",
-        &[
-            "--source",
-            "replay",
-            "--data",
-            dataset().to_str().unwrap(),
-            "--rate",
-            "10",
-            "--frames",
-            "20",
-        ],
-    );
+    let capture = replay_capture(ns, &["--rate", "10", "--frames", "20"]);
     let ok = poses.wait_for(Duration::from_secs(60), |p| {
         pose_seqs(&p.out()).contains(&19)
     });
@@ -1219,11 +1190,7 @@ fn record_writes_what_capture_publishes_as_a_dataset() {
         rec.tail()
     );
     std::thread::sleep(Duration::from_millis(300));
-    let mut cap = stage(
-        ns.as_str(),
-        "capture",
-        &["--source", "replay", "--data", dataset().to_str().unwrap()],
-    );
+    let mut cap = replay_capture(ns.as_str(), &[]);
     let status = rec.wait_exit(Duration::from_secs(120));
     cap.stop(Duration::from_secs(5));
     let context = format!("{}{}", rec.tail(), cap.tail());
