@@ -6,7 +6,7 @@ use rayon::prelude::*;
 use crate::depth::{DepthView, PaddedDepth};
 use crate::error::ForestError;
 use crate::feature::Probe;
-use crate::model::{Forest, LEAF_BIT};
+use crate::model::{Forest, LEAF_BIT, Node};
 use crate::pieces::{PieceParams, Pieces};
 
 /// Pixels walked through a tree together.
@@ -83,6 +83,8 @@ pub struct Classifier {
     height: u32,
     stride: u32,
     trees: Vec<Vec<CNode>>,
+    /// The trees' nodes in the compiled order, for depth-normalised probes (else empty).
+    raw: Vec<Vec<Node>>,
     padded: PaddedDepth,
     /// Clean-up of the labels by connected pieces (specks, left/right consistency).
     pieces: Option<Pieces>,
@@ -108,21 +110,33 @@ impl Classifier {
             .unwrap_or(0) as u32;
         let padded = PaddedDepth::new(width, height, reach + 1, f.d_max_mm);
         let s = padded.stride as i32;
-        let trees = forest
+        let (trees, raw): (Vec<Vec<CNode>>, Vec<Vec<Node>>) = forest
             .trees
             .iter()
             .map(|t| {
-                t.nodes
+                let (order, child) = depth_first(&t.nodes);
+                let compiled = order
                     .iter()
-                    .map(|n| CNode {
-                        off_u: n.du[1] as i32 * s + n.du[0] as i32,
-                        off_v: n.dv[1] as i32 * s + n.dv[0] as i32,
-                        threshold: n.threshold as i32,
-                        child: n.child,
+                    .zip(&child)
+                    .map(|(&o, &c)| {
+                        let n = &t.nodes[o];
+                        CNode {
+                            off_u: n.du[1] as i32 * s + n.du[0] as i32,
+                            off_v: n.dv[1] as i32 * s + n.dv[0] as i32,
+                            threshold: n.threshold as i32,
+                            child: c,
+                        }
                     })
-                    .collect()
+                    .collect();
+                // The raw probes, in the same order, only where normalised probes need them.
+                let raw = if f.normalize {
+                    order.iter().map(|&o| t.nodes[o]).collect()
+                } else {
+                    Vec::new()
+                };
+                (compiled, raw)
             })
-            .collect();
+            .unzip();
         let pieces = Some(Pieces::new(&forest.header.classes, PieceParams::default()));
         Classifier {
             forest,
@@ -131,6 +145,7 @@ impl Classifier {
             stride: stride.max(1),
             pieces,
             trees,
+            raw,
             padded,
         }
     }
@@ -186,6 +201,7 @@ impl Classifier {
         out.leaves.resize(n * nt, u32::MAX);
         let padded = &self.padded;
         let trees = &self.trees;
+        let raw_trees = &self.raw;
         let forest = &self.forest;
         let width = self.width;
         // Depth-normalised probes scale with each pixel's depth: read them as training does,
@@ -212,7 +228,7 @@ impl Classifier {
                     acc.resize(xs.len() * nc, 0);
                     for (t, nodes) in trees.iter().enumerate() {
                         let hist = &forest.trees[t].leaf_hist;
-                        let raw = &forest.trees[t].nodes;
+                        let raw = &raw_trees[t];
                         let mut on_leaf = |k: usize, leaf: u32| {
                             leafrow[xs[k] as usize * nt + t] = leaf;
                             let h = &hist[leaf as usize * nc..(leaf as usize + 1) * nc];
@@ -348,4 +364,35 @@ fn walk_lanes<const NORMALIZE: bool>(
             }
         }
     }
+}
+
+/// A tree's nodes in depth-first order: each split's two children side by side, and the left
+/// child's own pair right after them, so that half the steps of a walk land next to the node just
+/// read (the training's level order puts every deep step far away). Returns, per new position, the
+/// node's old index and its `child` field remapped (leaves keep theirs).
+fn depth_first(nodes: &[Node]) -> (Vec<usize>, Vec<u32>) {
+    let mut order = Vec::with_capacity(nodes.len());
+    let mut child = Vec::with_capacity(nodes.len());
+    if nodes.is_empty() {
+        return (order, child);
+    }
+    order.push(0);
+    child.push(0);
+    // (old index, new position) of nodes placed whose children are not yet.
+    let mut stack = vec![(0usize, 0usize)];
+    while let Some((old, new)) = stack.pop() {
+        let n = &nodes[old];
+        if n.child & LEAF_BIT != 0 {
+            child[new] = n.child;
+            continue;
+        }
+        let (c, at) = (n.child as usize, order.len());
+        order.extend([c, c + 1]);
+        child.extend([0, 0]);
+        child[new] = at as u32;
+        // The left child next, so that its pair follows this one.
+        stack.push((c + 1, at + 1));
+        stack.push((c, at));
+    }
+    (order, child)
 }
