@@ -35,6 +35,17 @@ macro_rules! open_topic {
     };
 }
 
+/// A subscriber on an opened topic, with the topic's buffer (the sized and the slice services are
+/// different types with the same builder calls).
+macro_rules! subscribe {
+    ($svc:expr, $topic:expr, $name:expr) => {
+        $svc.subscriber_builder()
+            .buffer_size($topic.buffer)
+            .create()
+            .map_err(|e| anyhow!("subscribing to {}: {e:?}", $name.as_str()))
+    };
+}
+
 /// A process's iceoryx2 node and the pipeline namespace it works in.
 pub struct Ports {
     pub(crate) node: Node<ipc::Service>,
@@ -138,11 +149,7 @@ impl Ports {
             topic,
             name
         )?;
-        let subscriber = svc
-            .subscriber_builder()
-            .buffer_size(topic.buffer)
-            .create()
-            .map_err(|e| anyhow!("subscribing to {}: {e:?}", name.as_str()))?;
+        let subscriber = subscribe!(svc, topic, name)?;
         let listener = self.listener_for(&topic)?;
         Ok(Input {
             topic,
@@ -171,11 +178,7 @@ impl Ports {
             topic,
             name
         )?;
-        let subscriber = svc
-            .subscriber_builder()
-            .buffer_size(topic.buffer)
-            .create()
-            .map_err(|e| anyhow!("subscribing to {}: {e:?}", name.as_str()))?;
+        let subscriber = subscribe!(svc, topic, name)?;
         let listener = self.listener_for(&topic)?;
         Ok(SliceInput {
             topic,
