@@ -193,11 +193,11 @@ impl Classifier {
         out.stride = st;
         out.n_trees = nt;
         let n = (gw * gh) as usize;
-        for (v, fill, len) in [(&mut out.labels, 0u8, n), (&mut out.confidence, 0u8, n)] {
-            v.clear();
-            v.resize(len, fill);
+        // Sized here, cleared row by row in the parallel loop (a 640 x 480 frame's leaves are
+        // 6 MB: one thread clearing them was a millisecond on the frame's critical path).
+        for v in [&mut out.labels, &mut out.confidence] {
+            v.resize(n, 0);
         }
-        out.leaves.clear();
         out.leaves.resize(n * nt, u32::MAX);
         let padded = &self.padded;
         let trees = &self.trees;
@@ -219,6 +219,9 @@ impl Classifier {
             .enumerate()
             .for_each(|(gy, ((lrow, crow), leafrow))| {
                 let y = gy as u32 * st;
+                lrow.fill(0);
+                crow.fill(0);
+                leafrow.fill(u32::MAX);
                 // The row's valid pixels, walked through each tree 16 at a time in lockstep so that
                 // their node loads overlap instead of waiting on each other.
                 ROW_SCRATCH.with_borrow_mut(|(xs, acc)| {
