@@ -7,6 +7,8 @@ use anyhow::Context;
 use armpose_robot::Robot;
 
 use crate::error::ConfigError;
+use crate::frames::RobotId;
+use crate::run::Shutdown;
 
 /// Options common to every stage.
 #[derive(Debug, Clone, clap::Args)]
@@ -28,7 +30,30 @@ pub struct StageArgs {
     pub status_every: f64,
 }
 
+/// What a stage has once it has started: its end signal, its robot and the robot's identity as
+/// messages carry it.
+pub struct StageStart {
+    pub shutdown: Shutdown,
+    pub robot: Robot,
+    pub robot_id: RobotId,
+}
+
 impl StageArgs {
+    /// What every stage does first: pins itself and sets up its worker threads, installs the
+    /// Ctrl-C / SIGTERM handler, loads its robot and checks that the messages hold it.
+    pub fn start(&self) -> anyhow::Result<StageStart> {
+        self.apply_threads()?;
+        let shutdown = Shutdown::install()?;
+        let robot = self.load_robot()?;
+        crate::frames::check_capacity(&robot)?;
+        let robot_id = RobotId::of(&robot);
+        Ok(StageStart {
+            shutdown,
+            robot,
+            robot_id,
+        })
+    }
+
     /// Loads the robot named by `--robot`, or the default robot; failures are configuration errors.
     pub fn load_robot(&self) -> anyhow::Result<Robot> {
         let robot = match &self.robot {

@@ -3,8 +3,8 @@
 //! they skipped, outputs that wake their subscribers, a wait loop that sleeps until data arrives,
 //! clean shutdown on Ctrl-C and SIGTERM, robot identity checks, exit codes and logs.
 //!
-//! A stage (or a user's replacement for one) is a binary that parses [`StageArgs`], opens a
-//! [`Ports`] node, creates its inputs and outputs, and runs [`Ports::run`] with a closure that
+//! A stage (or a user's replacement for one) is a binary that parses [`StageArgs`], calls
+//! [`StageArgs::start`] (threads, Ctrl-C, its robot), opens a [`Ports`] node, creates its inputs and outputs, and runs [`Ports::run`] with a closure that
 //! handles new data; [`main_with`] maps its errors to the [`exit`] codes the launcher reads.
 
 mod alloc;
@@ -18,7 +18,7 @@ mod status;
 mod wakeup;
 
 pub use alloc::{AllocMeter, CountingAlloc, WARM_UP_FRAMES, allocations};
-pub use args::{StageArgs, pin_to_cpus};
+pub use args::{StageArgs, StageStart, pin_to_cpus};
 pub use error::{ConfigError, exit, main_with};
 pub use ports::{Input, Output, Ports, SliceInput, SliceOutput, cleanup_dead_nodes};
 pub use run::{Shutdown, Wake};

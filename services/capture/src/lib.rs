@@ -13,7 +13,7 @@ use anyhow::Context;
 use armpose_messages::{
     DepthHeader, EncoderReading, FrameMeta, Pose, Stage, Truth, flags, now_ns, topics,
 };
-use armpose_stage::{ConfigError, Ports, Shutdown, StageArgs, frames};
+use armpose_stage::{ConfigError, Ports, StageArgs, frames};
 
 use producer::{Produced, Source};
 
@@ -62,10 +62,11 @@ pub struct Args {
 
 /// Runs the stage until Ctrl-C, SIGTERM or (for a finite source) its end.
 pub fn run(args: Args) -> anyhow::Result<()> {
-    args.stage.apply_threads()?;
-    let shutdown = Shutdown::install()?;
-    let robot = args.stage.load_robot()?;
-    frames::check_capacity(&robot)?;
+    let armpose_stage::StageStart {
+        shutdown,
+        robot,
+        robot_id,
+    } = args.stage.start()?;
     let source = Source::from_args(&args, &robot)?;
     let rate = args.rate.unwrap_or(source.default_rate());
     if !(rate.is_finite() && rate > 0.0) {
@@ -88,7 +89,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let encoders = ports.output::<EncoderReading>(topics::ENCODERS)?;
     let truth = ports.output::<Truth>(topics::TRUTH)?;
     let pose = ports.input::<Pose>(topics::POSE, |p| p.meta.seq_key())?;
-    let hash = frames::robot_hash(&robot);
+    let hash = robot_id.hash;
     tracing::info!(
         "publishing {width}x{height} depth at {rate} Hz{} on {}/*",
         if args.lockstep { " in lockstep" } else { "" },

@@ -10,7 +10,7 @@ use armpose_forest::{Classifier, Forest};
 use armpose_messages::{
     DepthHeader, FORMAT_VERSION, LabelHeader, LabelPixel, Stage, Vote, VotesHeader, now_ns, topics,
 };
-use armpose_stage::{ConfigError, Ports, Shutdown, StageArgs, StageStatus, frames};
+use armpose_stage::{ConfigError, Ports, StageArgs, StageStatus, frames};
 
 /// Labels depth pixels with robot parts and casts joint votes.
 #[derive(clap::Parser, Debug)]
@@ -39,11 +39,11 @@ pub struct Args {
 
 /// Runs the stage until Ctrl-C, SIGTERM or (for a finite source) its end.
 pub fn run(args: Args) -> anyhow::Result<()> {
-    args.stage.apply_threads()?;
-    let shutdown = Shutdown::install()?;
-    let robot = args.stage.load_robot()?;
-    let robot_id = frames::RobotId::of(&robot);
-    frames::check_capacity(&robot)?;
+    let armpose_stage::StageStart {
+        shutdown,
+        robot,
+        robot_id,
+    } = args.stage.start()?;
     let (forest, source) = armpose_models::forest_for(args.forest.as_deref(), &robot)
         .map_err(|e| ConfigError::new(format!("the forest does not fit this pipeline: {e}")))?;
     if args.stride == 0 || args.votes_per_joint == 0 {

@@ -14,7 +14,7 @@ use armpose_messages::{
 use armpose_robot::{
     CorrectParams, CorrectStatus, Correction, Corrector, Forward, JointConfig, JointObservation,
 };
-use armpose_stage::{ConfigError, Ports, Shutdown, StageArgs, frames};
+use armpose_stage::{ConfigError, Ports, StageArgs};
 use nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion};
 
 use encoders::EncoderHistory;
@@ -41,11 +41,11 @@ pub struct Args {
 
 /// Runs the stage until Ctrl-C, SIGTERM or (for a finite source) its end.
 pub fn run(args: Args) -> anyhow::Result<()> {
-    args.stage.apply_threads()?;
-    let shutdown = Shutdown::install()?;
-    let robot = args.stage.load_robot()?;
-    let robot_id = frames::RobotId::of(&robot);
-    frames::check_capacity(&robot)?;
+    let armpose_stage::StageStart {
+        shutdown,
+        robot,
+        robot_id,
+    } = args.stage.start()?;
     let params = CorrectParams {
         max_iterations: args.max_iterations,
         prior_sigma_rad: args.encoder_sigma_deg.to_radians(),

@@ -9,7 +9,7 @@ use armpose_messages::{
     FORMAT_VERSION, JointEstimate, JointEstimates, MAX_ESTIMATED, Stage, Vote, VotesHeader, now_ns,
     topics,
 };
-use armpose_stage::{ConfigError, Ports, Shutdown, StageArgs, StageStatus, frames};
+use armpose_stage::{ConfigError, Ports, StageArgs, StageStatus};
 
 /// Turns joint votes into joint estimates.
 #[derive(clap::Parser, Debug)]
@@ -24,11 +24,11 @@ pub struct Args {
 
 /// Runs the stage until Ctrl-C, SIGTERM or (for a finite source) its end.
 pub fn run(args: Args) -> anyhow::Result<()> {
-    args.stage.apply_threads()?;
-    let shutdown = Shutdown::install()?;
-    let robot = args.stage.load_robot()?;
-    let robot_id = frames::RobotId::of(&robot);
-    frames::check_capacity(&robot)?;
+    let armpose_stage::StageStart {
+        shutdown,
+        robot,
+        robot_id,
+    } = args.stage.start()?;
     if !(args.bandwidth > 0.0 && args.bandwidth.is_finite()) {
         return Err(ConfigError::new(format!(
             "--bandwidth must be positive, got {}",

@@ -14,7 +14,7 @@ use armpose_forest::meanshift::voxel_centroids;
 use armpose_messages::{
     FORMAT_VERSION, JointEstimate, JointEstimates, Stage, Vote, VotesHeader, now_ns, topics,
 };
-use armpose_stage::{Ports, Shutdown, StageArgs, frames, main_with};
+use armpose_stage::{Ports, StageArgs, main_with};
 use clap::Parser;
 
 /// Joint estimates as vote centroids.
@@ -33,11 +33,11 @@ fn main() -> std::process::ExitCode {
 }
 
 fn run(args: Args) -> anyhow::Result<()> {
-    args.stage.apply_threads()?;
-    let shutdown = Shutdown::install()?;
-    let robot = args.stage.load_robot()?;
-    let robot_id = frames::RobotId::of(&robot);
-    frames::check_capacity(&robot)?;
+    let armpose_stage::StageStart {
+        shutdown,
+        robot,
+        robot_id,
+    } = args.stage.start()?;
     let ports = Ports::new("armpose-vote-centroid", &args.stage.namespace)?;
     let input = ports.slice_input::<Vote, VotesHeader>(topics::VOTES, |h| h.meta.seq_key())?;
     let output = ports.output::<JointEstimates>(topics::JOINTS)?;
