@@ -104,6 +104,30 @@ fn a_forest_for_a_simple_robot_labels_its_parts_and_finds_its_joints() {
         assert!(j["ap_in_view"].as_f64().is_some(), "{j}");
     }
     assert!(report["map_curve"].as_array().unwrap().len() == 20);
+    assert_eq!(report["input_presegmented_by_truth"], false);
+    // The paper's second model: no background class, evaluated on pre-segmented input.
+    let noback = armpose(&[
+        "train",
+        "--data",
+        &p("train"),
+        "--robot",
+        urdf.to_str().unwrap(),
+        "--out",
+        &p("noback.forest"),
+        "--no-background",
+        "--trees",
+        "2",
+        "--max-depth",
+        "14",
+        "--window",
+        "40",
+    ]);
+    assert_success(&noback, "armpose train --no-background");
+    let r = eval("noback.forest", "eval_noback");
+    assert_eq!(r["with_background"], false);
+    assert_eq!(r["input_presegmented_by_truth"], true);
+    let f1 = r["mean_f1"].as_f64().expect("mean_f1");
+    assert!(f1 >= 0.8, "pre-segmented part F1 {f1}");
     // The u8 histograms' bound: a share of the labels, small for a forest this clear-cut.
     let share = report["compaction"]["share"]
         .as_f64()
@@ -190,7 +214,35 @@ fn a_forest_for_a_simple_robot_labels_its_parts_and_finds_its_joints() {
         ]
         .concat(),
     );
-    for (out, option) in [(bad_eval, "--max-vote-offset"), (bad_tune, "--lengths")] {
+    // A training set of the first frames only; none is refused.
+    let train_on = |frames: &str, out: &str| {
+        armpose(&[
+            "train",
+            "--data",
+            data.as_str(),
+            "--robot",
+            urdf.to_str().unwrap(),
+            "--frames",
+            frames,
+            "--trees",
+            "1",
+            "--max-depth",
+            "4",
+            "--out",
+            &p(out),
+        ])
+    };
+    let few = train_on("3", "few.forest");
+    assert_success(&few, "armpose train --frames 3");
+    let err = String::from_utf8_lossy(&few.stderr);
+    assert!(err.contains("3 images (0 skipped)"), "{err}");
+    let bad_train = train_on("0", "none.forest");
+    assert!(!dir.path().join("none.forest").exists());
+    for (out, option) in [
+        (bad_eval, "--max-vote-offset"),
+        (bad_tune, "--lengths"),
+        (bad_train, "--frames"),
+    ] {
         let err = String::from_utf8_lossy(&out.stderr);
         assert!(
             !out.status.success() && err.contains(option),

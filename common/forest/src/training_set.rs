@@ -30,12 +30,36 @@ pub struct TrainingImage {
 /// Pinhole intrinsics of the images: the dataset's camera record.
 pub type Camera = armpose_dataset::CameraRecord;
 
-/// How many pixels to sample per image.
+/// Which images, and how many pixels of each, to sample.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Sampling {
     pub foreground: u32,
     pub background: u32,
     pub seed: u64,
+    /// Only the first this many frames of each dataset (`None`: all of them).
+    #[serde(default)]
+    pub frames_per_dataset: Option<usize>,
+    /// Pre-segmented data (the paper's second model): the depth of every pixel whose true label is
+    /// background is cleared, so that the features see the robot only.
+    #[serde(default)]
+    pub presegment: bool,
+}
+
+impl Sampling {
+    /// How many frames of a dataset of `len` frames are used.
+    pub fn frames_of(&self, len: usize) -> usize {
+        self.frames_per_dataset.map_or(len, |n| n.min(len))
+    }
+}
+
+/// Clears the depth of every pixel whose true label is background: the robot alone, as pre-segmented
+/// data shows it.
+pub fn presegment(depth_mm: &mut [u16], labels: &[u8]) {
+    for (d, &l) in depth_mm.iter_mut().zip(labels) {
+        if crate::class_of_label(l) == crate::BACKGROUND {
+            *d = 0;
+        }
+    }
 }
 
 /// The images a forest is trained on.
@@ -97,7 +121,7 @@ impl TrainingSet {
         let mut images = Vec::new();
         let mut skipped = Vec::new();
         let datasets: Vec<Dataset> = dirs.iter().map(Dataset::open).collect::<Result<_, _>>()?;
-        let total: usize = datasets.iter().map(|d| d.len()).sum();
+        let total: usize = datasets.iter().map(|d| sampling.frames_of(d.len())).sum();
         let done = std::sync::atomic::AtomicUsize::new(0);
         for (di, ds) in datasets.iter().enumerate() {
             ds.check_robot(robot.0, robot.1)?;
@@ -119,13 +143,16 @@ impl TrainingSet {
                 }
                 _ => {}
             }
-            let results: Vec<Result<TrainingImage, String>> = (0..ds.len())
+            let results: Vec<Result<TrainingImage, String>> = (0..sampling.frames_of(ds.len()))
                 .into_par_iter()
                 .map(|i| {
-                    let f = ds.frame(i).map_err(|e| e.to_string())?;
+                    let mut f = ds.frame(i).map_err(|e| e.to_string())?;
                     let labels = f.labels.ok_or_else(|| {
                         format!("{}: frame {i} has no labels", ds.dir().display())
                     })?;
+                    if sampling.presegment {
+                        presegment(&mut f.depth_mm, &labels);
+                    }
                     let truth = f
                         .record
                         .truth

@@ -137,7 +137,7 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
     let bar = crate::progress::frames_bar(n as u64, "evaluating");
     for i in 0..n {
         bar.set_position(i as u64);
-        let f = match ds.frame(i) {
+        let mut f = match ds.frame(i) {
             Ok(f) => f,
             Err(e) => {
                 eprintln!("skipping frame {i}: {e}");
@@ -149,6 +149,11 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
             skipped.push(format!("frame {i}: no labels or truth"));
             continue;
         };
+        // A forest without a background class is the paper's model of pre-segmented data: it sees
+        // the robot's pixels only (the true labels segment the frame).
+        if !with_bg {
+            armpose_forest::training_set::presegment(&mut f.depth_mm, labels);
+        }
         let t0 = Instant::now();
         let c = classifier.classify(&f.depth_mm)?;
         let t1 = Instant::now();
@@ -298,6 +303,7 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
         "max_vote_offset_m": vote_params.max_offset_m,
         "vote_lengths_m": (!vote_params.per_joint_max_offset_m.is_empty()).then_some(&vote_params.per_joint_max_offset_m),
         "with_background": with_bg,
+        "input_presegmented_by_truth": !with_bg,
         "mean_f1": fg_f1,
         "parts": scores,
         "joints": classes.joint_names.iter().zip(&joint_ap).zip(&per_joint).zip(signed.iter_mut()).zip(joint_ap_in_view.iter().zip(&per_joint_in_view)).map(|((((n, ap), fr), sg), (ap_iv, fr_iv))| {

@@ -16,6 +16,10 @@ pub struct TrainArgs {
     /// Training dataset directories (from `armpose synth`), one or more.
     #[arg(long = "data", required = true)]
     data: Vec<PathBuf>,
+    /// Use only the first this many frames of each dataset (default: all), e.g. to measure
+    /// accuracy against the training set's size.
+    #[arg(long)]
+    frames: Option<usize>,
     /// Where to write the forest.
     #[arg(long)]
     out: PathBuf,
@@ -87,6 +91,9 @@ pub struct TrainArgs {
 
 /// Runs `armpose train`.
 pub fn run(args: TrainArgs) -> anyhow::Result<()> {
+    if args.frames == Some(0) {
+        anyhow::bail!("--frames must be at least 1 (leave it out to use every frame)");
+    }
     let first = Dataset::open(&args.data[0])
         .with_context(|| format!("opening {}", args.data[0].display()))?;
     let robot =
@@ -125,6 +132,8 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
             args.bg_pixels
         },
         seed: args.seed,
+        frames_per_dataset: args.frames,
+        presegment: args.no_background,
     };
     let set = TrainingSet::load(
         &args.data,
