@@ -49,25 +49,35 @@ fn a_forest_for_a_simple_robot_labels_its_parts_and_finds_its_joints() {
     };
     synth("train", "150", "3");
     synth("test", "20", "4");
-    let train = armpose(&[
-        "train",
-        "--data",
-        &p("train"),
-        "--robot",
-        urdf.to_str().unwrap(),
-        "--out",
-        &p("simple.forest"),
-        "--trees",
-        "3",
-        "--max-depth",
-        "18",
-        "--fg-pixels",
-        "1000",
-        "--bg-pixels",
-        "500",
-        "--window",
-        "40",
-    ]);
+    // `armpose train` on the training frames into `out`, probe window 40 px.
+    let train_into = |out: &str, options: &[&str]| {
+        let out = p(out);
+        let head = [
+            "train",
+            "--data",
+            &p("train"),
+            "--robot",
+            urdf.to_str().unwrap(),
+            "--out",
+            &out,
+            "--window",
+            "40",
+        ];
+        armpose(&[&head[..], options].concat())
+    };
+    let train = train_into(
+        "simple.forest",
+        &[
+            "--trees",
+            "3",
+            "--max-depth",
+            "18",
+            "--fg-pixels",
+            "1000",
+            "--bg-pixels",
+            "500",
+        ],
+    );
     assert_success(&train, "armpose train");
     assert!(String::from_utf8_lossy(&train.stdout).contains("trained 3 trees"));
     // `armpose eval` of a forest on the test frames into `out`; its report.
@@ -105,23 +115,11 @@ fn a_forest_for_a_simple_robot_labels_its_parts_and_finds_its_joints() {
     }
     assert!(report["map_curve"].as_array().unwrap().len() == 20);
     assert_eq!(report["input_presegmented_by_truth"], false);
-    // The paper's second model: no background class, evaluated on pre-segmented input.
-    let noback = armpose(&[
-        "train",
-        "--data",
-        &p("train"),
-        "--robot",
-        urdf.to_str().unwrap(),
-        "--out",
-        &p("noback.forest"),
-        "--no-background",
-        "--trees",
-        "2",
-        "--max-depth",
-        "14",
-        "--window",
-        "40",
-    ]);
+    // The paper's second model: no background class, trained and evaluated on pre-segmented depth.
+    let noback = train_into(
+        "noback.forest",
+        &["--no-background", "--trees", "2", "--max-depth", "14"],
+    );
     assert_success(&noback, "armpose train --no-background");
     let r = eval("noback.forest", "eval_noback");
     assert_eq!(r["with_background"], false);
