@@ -94,7 +94,8 @@ impl Classifier {
     /// Compiles the forest for `width x height` frames, classifying every `stride`-th pixel.
     pub fn new(forest: Forest, width: u32, height: u32, stride: u32) -> Self {
         let f = &forest.header.features;
-        // Probes never reach farther than the window (scaled by at most 1000/min depth when normalised).
+        // Fixed probes reach no farther than the largest offset in the trees (depth-normalised ones
+        // are read with bounds checks, not through the border).
         let reach = forest
             .trees
             .iter()

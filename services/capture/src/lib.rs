@@ -81,7 +81,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         robot.clone(),
         args.ahead.max(1),
         args.looping,
-        args.preload_mb << 20,
+        args.preload_mb.saturating_mul(1 << 20),
     )?;
 
     let ports = Ports::new("armpose-capture", &args.stage.namespace)?;

@@ -58,7 +58,7 @@ pub fn serve(
             Err(e) => {
                 tracing::warn!(
                     "{e:#}; the stages run with the machine's own idle states (each hop pays their \
-                 wake-up); set cpu_wakeup_latency_us to nothing in the config to skip this"
+                 wake-up); remove cpu_wakeup_latency_us from the config to skip this"
                 );
                 None
             }
