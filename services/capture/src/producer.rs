@@ -87,7 +87,7 @@ impl Source {
     /// Frame size and intrinsics.
     pub fn camera(&self) -> (u32, u32, CameraRecord) {
         let cam = match self {
-            Source::Replay { dataset } => dataset.manifest().camera.clone(),
+            Source::Replay { dataset } => dataset.manifest().camera,
             Source::Synthetic { cfg } => {
                 let i = &cfg.intrinsics;
                 CameraRecord {
