@@ -158,20 +158,27 @@ fn a_forest_for_a_simple_robot_labels_its_parts_and_finds_its_joints() {
         let d = ((v[1] - v[4]).powi(2) + (v[2] - v[5]).powi(2) + (v[3] - v[6]).powi(2)).sqrt();
         assert!((d - err).abs() < 2e-3, "{r:?}: distance {d}");
     }
-    // Per-joint vote lengths chosen on held-out frames end up in the forest and in eval's use.
-    let tune = armpose(&[
-        "tune-votes",
+    // The scoring options of eval and tune-votes: the test frames, the robot, the first forest.
+    let data = p("test");
+    let forest = p("simple.forest");
+    let common = [
         "--data",
-        &p("test"),
+        data.as_str(),
         "--robot",
         urdf.to_str().unwrap(),
         "--forest",
-        &p("simple.forest"),
-        "--out",
-        &p("tuned.forest"),
-        "--lengths",
-        "0.05,0.1,0.2",
-    ]);
+        forest.as_str(),
+    ];
+    // Per-joint vote lengths chosen on held-out frames end up in the forest and in eval's use.
+    let tuned_forest = p("tuned.forest");
+    let tune = armpose(
+        &[
+            &["tune-votes"],
+            &common[..],
+            &["--out", &tuned_forest, "--lengths", "0.05,0.1,0.2"],
+        ]
+        .concat(),
+    );
     assert_success(&tune, "armpose tune-votes");
     let tuned = eval("tuned.forest", "eval-tuned");
     let lengths = tuned["vote_lengths_m"]
@@ -186,16 +193,6 @@ fn a_forest_for_a_simple_robot_labels_its_parts_and_finds_its_joints() {
         );
     }
     // Lengths that are no lengths are refused, naming the option.
-    let data = p("test");
-    let forest = p("simple.forest");
-    let common = [
-        "--data",
-        data.as_str(),
-        "--robot",
-        urdf.to_str().unwrap(),
-        "--forest",
-        forest.as_str(),
-    ];
     let bad_eval = armpose(
         &[
             &["eval"],

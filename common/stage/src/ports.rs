@@ -99,42 +99,42 @@ impl Ports {
         ServiceName::new(&name).map_err(|e| anyhow!("service name {name:?}: {e:?}"))
     }
 
+    /// The topic's event service, with its name for error messages.
     fn event(
         &self,
         topic: &Topic,
-    ) -> anyhow::Result<iceoryx2::service::port_factory::event::PortFactory<ipc::Service>> {
+    ) -> anyhow::Result<(
+        ServiceName,
+        iceoryx2::service::port_factory::event::PortFactory<ipc::Service>,
+    )> {
         let name = self.service_name(topic)?;
-        self.node
+        let event = self
+            .node
             .service_builder(&name)
             .event()
             .max_notifiers(topic.max_publishers + 2)
             .max_listeners(topic.max_subscribers + 2)
             .open_or_create()
-            .map_err(|e| anyhow!("opening the event service {}: {e:?}", name.as_str()))
+            .map_err(|e| anyhow!("opening the event service {}: {e:?}", name.as_str()))?;
+        Ok((name, event))
     }
 
     /// The listener that wakes a subscriber of `topic`.
     fn listener_for(&self, topic: &Topic) -> anyhow::Result<Listener<ipc::Service>> {
-        self.event(topic)?.listener_builder().create().map_err(|e| {
-            anyhow!(
-                "listening on {}: {e:?}",
-                self.service_name(topic)
-                    .map(|n| n.as_str().to_string())
-                    .unwrap_or_default()
-            )
-        })
+        let (name, event) = self.event(topic)?;
+        event
+            .listener_builder()
+            .create()
+            .map_err(|e| anyhow!("listening on {}: {e:?}", name.as_str()))
     }
 
     /// The notifier with which a publisher of `topic` wakes its subscribers.
     fn notifier_for(&self, topic: &Topic) -> anyhow::Result<Notifier<ipc::Service>> {
-        self.event(topic)?.notifier_builder().create().map_err(|e| {
-            anyhow!(
-                "notifying on {}: {e:?}",
-                self.service_name(topic)
-                    .map(|n| n.as_str().to_string())
-                    .unwrap_or_default()
-            )
-        })
+        let (name, event) = self.event(topic)?;
+        event
+            .notifier_builder()
+            .create()
+            .map_err(|e| anyhow!("notifying on {}: {e:?}", name.as_str()))
     }
 
     /// Subscribes to a fixed-size topic.

@@ -193,7 +193,8 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
         }
         for (j, name) in classes.joint_names.iter().enumerate() {
             let visible = truth.visible_pixels.get(name).copied().unwrap_or(0) > 10;
-            let proposal = match (est[j], truth.joint_positions.get(name)) {
+            let true_position = truth.joint_positions.get(name);
+            let proposal = match (est[j], true_position) {
                 (Some(e), Some(t)) => {
                     let d = ((e.position[0] as f64 - t[0]).powi(2)
                         + (e.position[1] as f64 - t[1]).powi(2)
@@ -218,11 +219,7 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
             }
             let proposal = proposal.map(|(conf, d, _, _)| (conf, d));
             per_joint[j].push(JointFrame { visible, proposal });
-            let in_view = visible
-                && truth
-                    .joint_positions
-                    .get(name)
-                    .is_some_and(|t| camera.in_view(*t));
+            let in_view = visible && true_position.is_some_and(|t| camera.in_view(*t));
             per_joint_in_view[j].push(JointFrame {
                 visible: in_view,
                 proposal,
