@@ -1,7 +1,8 @@
 //! The end-to-end latency harness: starts the real service set (launcher, real processes, the
 //! committed default config's threads and stride) on a replay source, decoded ahead of time,
-//! (1) at 30 Hz for 60 s, (2) in lockstep as fast as it goes, and (3) kills a stage with SIGKILL
-//! and times the next pose that passed through its successor. Reads the traces in the messages
+//! (1) at 30 Hz for 60 s, (2) in lockstep as fast as it goes, (3) at 30 Hz for 20 s with
+//! ordinary scheduling instead of the config's real-time priority, for comparison, and (4) kills
+//! a stage with SIGKILL and times the next pose that passed through its successor. Reads the traces in the messages
 //! (through `armpose demo --json`) and writes benches/results/pipeline.json plus plots.
 //!
 //! `cargo run --release -p armpose-benches --bin pipeline [-- --seconds 60 --quick]`
@@ -79,7 +80,24 @@ fn main() -> anyhow::Result<()> {
         if quick { 10.0 } else { 30.0 },
         &work.join("rlock.json"),
     )?;
-    // (3) kill -9 of each stage in turn: time to the next pose through its successor.
+    // (3) the same at 30 Hz, without real-time scheduling.
+    let cfgo = write_config(
+        &work,
+        &format!("{ns}o"),
+        &data,
+        false,
+        "cfg30_ordinary.toml",
+    )?;
+    let mut text: toml::Table = toml::from_str(&std::fs::read_to_string(&cfgo)?)?;
+    text.remove("realtime_priority");
+    std::fs::write(&cfgo, toml::to_string(&text)?)?;
+    let rord = run_demo(
+        &bin,
+        &cfgo,
+        if quick { 10.0 } else { 20.0 },
+        &work.join("rord.json"),
+    )?;
+    // (4) kill -9 of each stage in turn: time to the next pose through its successor.
     let restarts = restart_times(&bin, &cfg30, &format!("{ns}"), if quick { 1 } else { 3 })?;
 
     let report = serde_json::json!({
@@ -89,6 +107,7 @@ fn main() -> anyhow::Result<()> {
         "wall_s": started.elapsed().as_secs_f64(),
         "at_30hz": r30,
         "lockstep": rlock,
+        "at_30hz_ordinary_scheduling": rord,
         "kill9_to_next_pose_ms": restarts,
     });
     let out = root.join("benches/results");
@@ -308,7 +327,11 @@ fn plots(out: &Path, r30: &serde_json::Value, rlock: &serde_json::Value) -> anyh
 }
 
 fn print_summary(r: &serde_json::Value) {
-    for (name, k) in [("30 Hz", "at_30hz"), ("lockstep", "lockstep")] {
+    for (name, k) in [
+        ("30 Hz", "at_30hz"),
+        ("lockstep", "lockstep"),
+        ("30 Hz, ordinary scheduling", "at_30hz_ordinary_scheduling"),
+    ] {
         let x = &r[k];
         println!(
             "{name}: {} poses, {:.1} fps, latency p50 {:.1} ms p99 {:.1} ms max {:.1} ms, hops p50 sum {:.3} ms, skipped {}",

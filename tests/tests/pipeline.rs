@@ -247,6 +247,15 @@ fn cmdline(pid: i32) -> Vec<String> {
         .unwrap_or_default()
 }
 
+/// The scheduling policy and real-time priority of a process (/proc/PID/stat fields 41 and 40;
+/// policy 1 is SCHED_FIFO).
+fn scheduling(pid: i32) -> Option<(u32, u32)> {
+    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
+    // Fields after the command name, which may hold spaces: field 3 is the first.
+    let rest: Vec<&str> = stat[stat.rfind(')')? + 2..].split(' ').collect();
+    Some((rest.get(38)?.parse().ok()?, rest.get(37)?.parse().ok()?))
+}
+
 /// Live processes whose command line has `--namespace <ns>`.
 fn namespace_pids(ns: &str) -> Vec<i32> {
     let mut out = Vec::new();
@@ -604,6 +613,10 @@ fn a_classify_killed_with_sigkill_is_restarted_and_nothing_of_it_stays_behind() 
             q(dataset())
         ),
     );
+    // The set runs under real-time scheduling, and so must the restarted stage.
+    let mut text = std::fs::read_to_string(&cfg).unwrap();
+    text.insert_str(0, "realtime_priority = 5\n");
+    std::fs::write(&cfg, text).unwrap();
     let mut poses = echo(ns.as_str(), "pose", &["--seconds", "240"]);
     let mut up = Proc::armpose("armpose up", &["up", "--config", cfg.to_str().unwrap()]);
     let ctx = |up: &Proc, poses: &Proc| format!("{}{}", up.tail(), poses.tail());
@@ -636,6 +649,7 @@ fn a_classify_killed_with_sigkill_is_restarted_and_nothing_of_it_stays_behind() 
         "no iceoryx2 resource of classify (pid {old}) found while it runs: {live:#?}"
     );
 
+    let old_sched = scheduling(old);
     kill(Pid::from_raw(old), Signal::SIGKILL).unwrap();
     let killed_at = Instant::now();
     let seq_at_kill = max_seq(&poses).unwrap();
@@ -651,6 +665,26 @@ fn a_classify_killed_with_sigkill_is_restarted_and_nothing_of_it_stays_behind() 
     );
     let new = started_pids(&up.err(), "classify")[1];
     assert_ne!(new, old);
+    // Real time where the machine permits it (root, CAP_SYS_NICE), else a warning that says so.
+    // (Asked in a thread of its own: scheduling is per thread, so the test keeps its own.)
+    let permitted = std::thread::spawn(|| armpose_stage::set_realtime_priority(1).is_ok())
+        .join()
+        .unwrap();
+    if permitted {
+        assert_eq!(
+            scheduling(new),
+            Some((1, 5)),
+            "restarted classify (pid {new})"
+        );
+        assert_eq!(
+            old_sched,
+            Some((1, 5)),
+            "classify (pid {old}) before the kill"
+        );
+    } else {
+        assert!(up.err_has("is not permitted"), "{}", ctx(&up, &poses));
+        assert_eq!(scheduling(new).map(|s| s.0), Some(0));
+    }
     let seq_at_restart = max_seq(&poses).unwrap();
     assert!(
         poses.wait_for(Duration::from_secs(60), |p| max_seq(p)

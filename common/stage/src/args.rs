@@ -8,6 +8,7 @@ use armpose_robot::Robot;
 
 use crate::error::ConfigError;
 use crate::frames::RobotId;
+use crate::realtime::{RealtimeError, set_realtime_priority};
 use crate::run::Shutdown;
 
 /// Options common to every stage.
@@ -28,6 +29,11 @@ pub struct StageArgs {
     /// Seconds between status lines in the log (0: none).
     #[arg(long, default_value_t = 10.0)]
     pub status_every: f64,
+    /// Run this stage under real-time scheduling (SCHED_FIFO) at this priority, 1-99, so that it
+    /// runs the moment its input arrives (default: the scheduling it was started with). Needs
+    /// root or CAP_SYS_NICE; without, the stage warns and runs on.
+    #[arg(long)]
+    pub rt_priority: Option<i32>,
 }
 
 /// What a stage has once it has started: its end signal, its robot and the robot's identity as
@@ -66,11 +72,21 @@ impl StageArgs {
         Ok(robot)
     }
 
-    /// Pins the process to `--cpus` and sets up the global worker pool of `--threads` threads.
-    /// Call before any other thread is started: threads inherit the pinning.
+    /// Pins the process to `--cpus`, sets its `--rt-priority`, and sets up the global worker
+    /// pool of `--threads` threads. Call before any other thread is started: threads inherit the
+    /// pinning and the scheduling.
     pub fn apply_threads(&self) -> anyhow::Result<()> {
         if !self.cpus.is_empty() {
             pin_to_cpus(&self.cpus)?;
+        }
+        if let Some(p) = self.rt_priority {
+            match set_realtime_priority(p) {
+                Ok(()) => tracing::info!("running under real-time scheduling (SCHED_FIFO {p})"),
+                Err(e @ RealtimeError::Priority { .. }) => {
+                    return Err(ConfigError::new(format!("--rt-priority: {e}")).into());
+                }
+                Err(e) => tracing::warn!("{e}; running with ordinary scheduling"),
+            }
         }
         rayon::ThreadPoolBuilder::new()
             .num_threads(self.threads.max(1))

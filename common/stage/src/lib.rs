@@ -12,6 +12,7 @@ mod args;
 mod error;
 pub mod frames;
 mod ports;
+mod realtime;
 mod run;
 mod skips;
 mod status;
@@ -21,6 +22,10 @@ pub use alloc::{AllocMeter, CountingAlloc, WARM_UP_FRAMES, allocations};
 pub use args::{StageArgs, StageStart, pin_to_cpus};
 pub use error::{ConfigError, exit, main_with};
 pub use ports::{Input, Output, Ports, SliceInput, SliceOutput, cleanup_dead_nodes};
+pub use realtime::{
+    RealtimeError, clear_realtime_priority, max_realtime_priority, realtime_priority,
+    set_realtime_priority,
+};
 pub use run::{Shutdown, Wake};
 pub use skips::SkipLog;
 pub use status::StageStatus;

@@ -30,6 +30,10 @@ pub struct PipelineConfig {
     /// QoS through /dev/cpu_dma_latency; 0: idle CPUs poll). Empty: leave power management alone.
     #[serde(default)]
     pub cpu_wakeup_latency_us: Option<u32>,
+    /// Run the launcher and every stage under real-time scheduling (SCHED_FIFO) at this
+    /// priority (1-99). Empty: ordinary scheduling.
+    #[serde(default)]
+    pub realtime_priority: Option<i32>,
     pub source: SourceConfig,
     /// Per stage (capture, classify, vote, kinematics): how to run it.
     #[serde(default)]
@@ -147,6 +151,12 @@ impl PipelineConfig {
                 bail!("source rate_hz must be positive, got {r}");
             }
         }
+        if let Some(p) = self.realtime_priority {
+            let max = armpose_stage::max_realtime_priority();
+            if !(1..=max).contains(&p) {
+                bail!("realtime_priority must be 1..={max} (SCHED_FIFO), got {p}");
+            }
+        }
         if self.namespace.is_empty() || self.namespace.contains(char::is_whitespace) {
             bail!(
                 "namespace must be a non-empty word, got {:?}",
@@ -178,6 +188,9 @@ impl PipelineConfig {
         ]);
         if let Some(r) = &self.robot {
             args.extend(["--robot".into(), r.display().to_string()]);
+        }
+        if let Some(p) = self.realtime_priority {
+            args.extend(["--rt-priority".into(), p.to_string()]);
         }
         if !sc.cpus.is_empty() {
             let cpus: Vec<String> = sc.cpus.iter().map(|c| c.to_string()).collect();
@@ -245,6 +258,23 @@ mod tests {
             args.windows(2)
                 .any(|w| w[0] == "--namespace" && w[1] == cfg.namespace)
         );
+        // Real-time scheduling reaches the stages as the standard option.
+        cfg.realtime_priority = Some(7);
+        let (_, args) = cfg.command("kinematics", Path::new("/bin/armpose"));
+        assert!(
+            args.windows(2)
+                .any(|w| w[0] == "--rt-priority" && w[1] == "7")
+        );
+        cfg.realtime_priority = Some(0);
+        assert!(
+            cfg.validate()
+                .unwrap_err()
+                .to_string()
+                .contains("realtime_priority")
+        );
+        cfg.realtime_priority = None;
+        let (_, args) = cfg.command("kinematics", Path::new("/bin/armpose"));
+        assert!(!args.iter().any(|a| a == "--rt-priority"));
         cfg.stages.get_mut("vote").unwrap().exec = Some("/opt/my-vote".into());
         let (exe, args) = cfg.command("vote", Path::new("/bin/armpose"));
         assert_eq!(exe, Path::new("/opt/my-vote"));

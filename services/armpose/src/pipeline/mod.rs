@@ -63,6 +63,33 @@ pub fn serve(
                 None
             }
         });
+    // The launcher is the pose consumer of `demo`; the stages set their own (--rt-priority),
+    // unless the launcher found that the machine does not permit it (one warning, not five).
+    let without_rt;
+    let cfg = match cfg
+        .realtime_priority
+        .map(armpose_stage::set_realtime_priority)
+    {
+        Some(Ok(())) => {
+            tracing::info!(
+                "the set runs under real-time scheduling (SCHED_FIFO {})",
+                cfg.realtime_priority.unwrap_or_default()
+            );
+            cfg
+        }
+        Some(Err(e)) => {
+            tracing::warn!(
+                "{e}; the set runs with ordinary scheduling (a woken stage then waits for the \
+                 fair scheduler); remove realtime_priority from the config to skip this"
+            );
+            without_rt = PipelineConfig {
+                realtime_priority: None,
+                ..cfg.clone()
+            };
+            &without_rt
+        }
+        None => cfg,
+    };
     let ports = Ports::new("armpose-launcher", &cfg.namespace)?;
     let pose = ports.input::<Pose>(topics::POSE, |p| p.meta.seq_key())?;
     let truth = ports.input::<Truth>(topics::TRUTH, |t| t.meta.seq_key())?;
