@@ -31,7 +31,9 @@
 //! unpinned (the scheduler places both processes, as services run by default); the frame size
 //! runs again with the sender pinned to CPU 0 and the receiver to CPU 1. Finally each receiver's
 //! CPU use (getrusage RUSAGE_SELF in the receiver, user + system) is measured idle (no messages)
-//! and while receiving 614 KB frames at 30 Hz.
+//! and while receiving 614 KB frames at 30 Hz. Where the machine allows it, the sleeping
+//! receivers run once more with the idle CPUs held awake (PM QoS), and once more with that and
+//! both sides under real-time scheduling (SCHED_FIFO 10): the default service set's set-up.
 //!
 //! Usage: `cargo run --release -p armpose-benches --bin transport [-- --quick]`; writes
 //! `benches/results/transport.json`, `transport_p50.png` and `transport_p99.png` (not with
@@ -128,6 +130,10 @@ struct Args {
     /// as the launcher's `cpu_wakeup_latency_us = 0`; needs write access to it).
     #[arg(long)]
     skip_awake: bool,
+    /// Skip the 614 KB runs with the CPUs held awake and both sides under real-time scheduling
+    /// (SCHED_FIFO, as the launcher's `realtime_priority`; needs root or CAP_SYS_NICE).
+    #[arg(long)]
+    skip_realtime: bool,
     /// Internal: `receiver` runs this process as the receiving side.
     #[arg(long, hide = true)]
     role: Option<String>,
@@ -249,6 +255,9 @@ struct ReceiverSpec {
     idle_test: bool,
     /// Pin the receiver to this CPU.
     cpu: Option<usize>,
+    /// Run the receiver under SCHED_FIFO at this priority.
+    #[serde(default)]
+    realtime: Option<i32>,
 }
 
 /// What the receiving process reports.
@@ -521,6 +530,9 @@ fn receiver_main(spec: &ReceiverSpec) -> anyhow::Result<()> {
     if let Some(cpu) = spec.cpu {
         pin_to(Some(cpu), 1)?;
     }
+    if let Some(p) = spec.realtime {
+        armpose_stage::set_realtime_priority(p).context("the receiver's real-time scheduling")?;
+    }
     if spec.mode == Mode::Hybrid {
         // Timed sleeps end when asked, not up to 50 us later (the default timer slack).
         let _ = nix::sys::prctl::set_timerslack(1_000);
@@ -782,7 +794,13 @@ struct Job {
     /// Idle CPUs held awake (PM QoS, wake-up latency 0) while the job runs, as the launcher
     /// does with `cpu_wakeup_latency_us = 0`.
     awake: bool,
+    /// Both sides under SCHED_FIFO at [`REALTIME_PRIORITY`], as the launcher runs the stages
+    /// with `realtime_priority`.
+    realtime: bool,
 }
+
+/// The real-time priority of the real-time runs: the default config's `realtime_priority`.
+const REALTIME_PRIORITY: i32 = 10;
 
 /// Waits until `t` (CLOCK_MONOTONIC ns): sleeps, then spins the last `spin_ns` so that the
 /// frames leave on time (timed sleeps on this kind of machine, a VM, often end 100-300 us late).
@@ -978,6 +996,21 @@ impl Runner {
             .then(|| WakeupHold::request(0))
             .transpose()
             .context("holding the CPUs awake")?;
+        // The sender's real-time scheduling for this job only (the receiver sets its own).
+        struct Ordinary;
+        impl Drop for Ordinary {
+            fn drop(&mut self) {
+                let _ = armpose_stage::clear_realtime_priority();
+            }
+        }
+        let _ordinary = match job.realtime {
+            true => {
+                armpose_stage::set_realtime_priority(REALTIME_PRIORITY)
+                    .context("the sender's real-time scheduling")?;
+                Some(Ordinary)
+            }
+            false => None,
+        };
         let pid = std::process::id();
         self.jobs_run += 1;
         let k = self.jobs_run;
@@ -1036,6 +1069,7 @@ impl Runner {
             spin_after_ns: self.spin_after_ns,
             idle_test: job.idle_ns.is_some(),
             cpu: job.pinned.then_some(1),
+            realtime: job.realtime.then_some(REALTIME_PRIORITY),
         };
         let mut child = Command::new(&self.exe.0)
             .args([
@@ -1171,6 +1205,8 @@ struct Row {
     pinned: bool,
     /// Idle CPUs held awake (PM QoS wake-up latency 0 us) during the run.
     cpus_awake: bool,
+    /// Both sides under real-time scheduling (SCHED_FIFO 10).
+    realtime: bool,
     #[serde(skip)]
     key: (Transport, Mode),
 }
@@ -1232,6 +1268,7 @@ fn row(job: &Job, size: &'static str, report: &ReceiverReport) -> Row {
         sender_lag_p99_us: us(report.sender_lag_p99_ns),
         pinned: job.pinned,
         cpus_awake: job.awake,
+        realtime: job.realtime,
         key: (job.transport, job.mode),
     }
 }
@@ -1369,29 +1406,52 @@ fn sender_main(args: &Args) -> anyhow::Result<()> {
             }
         }
     };
-    let mut plan: Vec<(usize, &'static str, Transport, Mode, bool, bool)> = Vec::new();
+    // Then, where permitted too, those once more with both sides under real-time scheduling.
+    let realtime_ok = awake_ok && !args.skip_realtime && {
+        let probe = std::thread::spawn(|| armpose_stage::set_realtime_priority(REALTIME_PRIORITY));
+        match probe.join().map_err(|_| anyhow!("the real-time probe panicked"))? {
+            Ok(()) => true,
+            Err(e) => {
+                println!("  not measured under real-time scheduling: {e}");
+                false
+            }
+        }
+    };
+    // (bytes, size, transport, mode, pinned, CPUs awake, real time)
+    let mut plan: Vec<(usize, &'static str, Transport, Mode, bool, bool, bool)> = Vec::new();
     for &(bytes, size) in &sizes {
         for &(transport, mode) in &CASES {
-            plan.push((bytes, size, transport, mode, false, false));
+            plan.push((bytes, size, transport, mode, false, false, false));
         }
     }
     if !args.skip_pinned && nproc >= 2 && sizes.iter().any(|(b, _)| *b == FRAME_BYTES) {
         for &(transport, mode) in &PINNED_CASES {
-            plan.push((FRAME_BYTES, "614 KB", transport, mode, true, false));
+            plan.push((FRAME_BYTES, "614 KB", transport, mode, true, false, false));
         }
     }
     if awake_ok {
         for &(transport, mode) in &AWAKE_CASES {
-            plan.push((FRAME_BYTES, "614 KB", transport, mode, false, true));
+            plan.push((FRAME_BYTES, "614 KB", transport, mode, false, true, false));
+        }
+    }
+    if realtime_ok {
+        for &(transport, mode) in &AWAKE_CASES {
+            plan.push((FRAME_BYTES, "614 KB", transport, mode, false, true, true));
         }
     }
     let mut rows = Vec::new();
-    for (i, &(bytes, size, transport, mode, pinned, awake)) in plan.iter().enumerate() {
+    for (i, &(bytes, size, transport, mode, pinned, awake, realtime)) in plan.iter().enumerate() {
         if pinned && (i == 0 || !plan[i - 1].4) {
             println!("  pinned: sender on CPU 0, receiver on CPU 1");
         }
-        if awake && (i == 0 || !plan[i - 1].5) {
+        if awake && !realtime && (i == 0 || !plan[i - 1].5) {
             println!("  idle CPUs held awake (PM QoS, wake-up latency 0 us), unpinned");
+        }
+        if realtime && (i == 0 || !plan[i - 1].6) {
+            println!(
+                "  idle CPUs held awake and both sides under SCHED_FIFO {REALTIME_PRIORITY}, \
+                 unpinned (the default service set's set-up)"
+            );
         }
         let job = Job {
             bytes,
@@ -1403,6 +1463,7 @@ fn sender_main(args: &Args) -> anyhow::Result<()> {
             idle_ns: None,
             pinned,
             awake,
+            realtime,
         };
         let report = runner
             .run(&job)
@@ -1468,6 +1529,7 @@ fn sender_main(args: &Args) -> anyhow::Result<()> {
                 idle_ns: Some((idle * 1e9) as u64),
                 pinned: false,
                 awake,
+                realtime: false,
             };
             let report = runner
                 .run(&job)
@@ -1503,15 +1565,19 @@ fn sender_main(args: &Args) -> anyhow::Result<()> {
     }
 
     // The frame-size verdicts.
-    let find = |t: Transport, m: Mode, pinned: bool, awake: bool| {
+    let find = |t: Transport, m: Mode, pinned: bool, awake: bool, realtime: bool| {
         rows.iter().find(|r| {
-            r.bytes == FRAME_BYTES && r.key == (t, m) && r.pinned == pinned && r.cpus_awake == awake
+            r.bytes == FRAME_BYTES
+                && r.key == (t, m)
+                && r.pinned == pinned
+                && r.cpus_awake == awake
+                && r.realtime == realtime
         })
     };
     let mut verdict = serde_json::Map::new();
     if let (Some(iox), Some(uds)) = (
-        find(Transport::Iox, Mode::Poll, false, false),
-        find(Transport::Uds, Mode::Poll, false, false),
+        find(Transport::Iox, Mode::Poll, false, false, false),
+        find(Transport::Uds, Mode::Poll, false, false, false),
     ) {
         let r50 = uds.p50_us / iox.p50_us.max(1e-3);
         let r99 = uds.p99_us / iox.p99_us.max(1e-3);
@@ -1536,12 +1602,17 @@ fn sender_main(args: &Args) -> anyhow::Result<()> {
         );
     }
     // The best wake-up strategy that does not burn a core (idle < 2 % of a core), unpinned,
-    // pinned, and unpinned with the idle CPUs held awake.
+    // pinned, unpinned with the idle CPUs held awake, and that under real-time scheduling.
     let sleeping = [Mode::Listener, Mode::WaitSet, Mode::Hybrid];
-    for (pinned, awake) in [(false, false), (true, false), (false, true)] {
+    for (pinned, awake, realtime) in [
+        (false, false, false),
+        (true, false, false),
+        (false, true, false),
+        (false, true, true),
+    ] {
         let mut best: Option<(&Row, Option<&IdleRow>)> = None;
         for mode in sleeping {
-            let Some(r) = find(Transport::Iox, mode, pinned, awake) else {
+            let Some(r) = find(Transport::Iox, mode, pinned, awake, realtime) else {
                 continue;
             };
             let idle = idle_rows
@@ -1557,10 +1628,11 @@ fn sender_main(args: &Args) -> anyhow::Result<()> {
         let Some((b, idle)) = best else {
             continue;
         };
-        let where_ = match (pinned, awake) {
-            (true, _) => "pinned",
-            (false, true) => "cpus_awake",
-            (false, false) => "unpinned",
+        let where_ = match (pinned, awake, realtime) {
+            (true, _, _) => "pinned",
+            (false, true, true) => "cpus_awake_realtime",
+            (false, true, false) => "cpus_awake",
+            (false, false, _) => "unpinned",
         };
         let ok = b.p99_us <= 50.0;
         let idle_txt = idle
@@ -1638,6 +1710,9 @@ fn sender_main(args: &Args) -> anyhow::Result<()> {
                     CPU 1)",
                 "cpus_awake": "rows with cpus_awake = true ran while the sender held \
                     /dev/cpu_dma_latency at 0 us (idle CPUs poll instead of halting)",
+                "realtime": "rows with realtime = true ran with sender and receiver under \
+                    SCHED_FIFO 10, CPUs held awake too; their receivers' idle CPU is that of \
+                    the same receiver with the CPUs held awake",
                 "sender": "frame written first, then sent on a steady clock (sleep, then spin \
                     the last 1 ms, at most half the period)",
                 "period_us": "1000 polling, 2000 sleeping receivers; UDS at least 3 ns per byte",
