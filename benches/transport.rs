@@ -1409,7 +1409,10 @@ fn sender_main(args: &Args) -> anyhow::Result<()> {
     // Then, where permitted too, those once more with both sides under real-time scheduling.
     let realtime_ok = awake_ok && !args.skip_realtime && {
         let probe = std::thread::spawn(|| armpose_stage::set_realtime_priority(REALTIME_PRIORITY));
-        match probe.join().map_err(|_| anyhow!("the real-time probe panicked"))? {
+        match probe
+            .join()
+            .map_err(|_| anyhow!("the real-time probe panicked"))?
+        {
             Ok(()) => true,
             Err(e) => {
                 println!("  not measured under real-time scheduling: {e}");

@@ -363,4 +363,69 @@ mod tests {
         let c = looping.next(false).unwrap().unwrap();
         assert!(Arc::ptr_eq(&a.depth_mm, &c.depth_mm) && !Arc::ptr_eq(&a.depth_mm, &b.depth_mm));
     }
+
+    /// A small dataset of `n` frames on disk; the depth files of the frames in `corrupt` are
+    /// replaced by bytes that are no PNG.
+    fn dataset_on_disk(dir: &std::path::Path, n: u64, corrupt: &[u64]) -> Dataset {
+        use armpose_dataset::{DatasetWriter, Manifest, RobotRef, encode_frame};
+        let camera = CameraRecord {
+            width: 8,
+            height: 6,
+            fx: 6.0,
+            fy: 6.0,
+            cx: 3.5,
+            cy: 2.5,
+        };
+        let robot = RobotRef {
+            name: "test".into(),
+            hash: "ab".repeat(32),
+            source: None,
+        };
+        let mut w = DatasetWriter::create(dir, Manifest::new(robot, camera, 30.0)).unwrap();
+        for seq in 0..n {
+            let frame = encode_frame(8, 6, &[1000 + seq as u16; 48], None).unwrap();
+            w.write_frame(frame_record(seq), &frame).unwrap();
+        }
+        w.finish().unwrap();
+        let ds = Dataset::open(dir).unwrap();
+        for &i in corrupt {
+            std::fs::write(ds.depth_path(i as usize).unwrap(), b"not a PNG").unwrap();
+        }
+        ds
+    }
+
+    fn frame_record(seq: u64) -> FrameRecord {
+        FrameRecord {
+            seq,
+            timestamp_s: seq as f64 / 30.0,
+            encoders: Default::default(),
+            camera_pose: None,
+            truth: None,
+        }
+    }
+
+    #[test]
+    fn preloading_skips_unreadable_frames_and_refuses_a_dataset_without_a_readable_one() {
+        let tmp = tempfile::tempdir().unwrap();
+        let some = tmp.path().join("some");
+        let frames = preload(&dataset_on_disk(&some, 3, &[1]), false).unwrap();
+        let seqs: Vec<u64> = std::iter::from_fn(|| frames.next(false).unwrap())
+            .map(|p| p.record.seq)
+            .collect();
+        assert_eq!(
+            seqs,
+            [0, 2],
+            "the unreadable frame 1 is skipped, the others kept in order"
+        );
+
+        let none = tmp.path().join("none");
+        let e = preload(&dataset_on_disk(&none, 2, &[0, 1]), true)
+            .err()
+            .expect("a dataset without a readable frame is refused");
+        let msg = format!("{e:#}");
+        assert!(
+            msg.contains("no frame of") && msg.contains(none.to_str().unwrap()),
+            "the error names the dataset: {msg}"
+        );
+    }
 }
