@@ -2,7 +2,6 @@
 //! the room with the structured-light model, and one kinematic correction. Run: cargo bench -p armpose-benches --bench classify
 
 use armpose_forest::classify::Classifier;
-use armpose_forest::training_set::Camera;
 use armpose_forest::vote::{VoteParams, cast_votes, estimate_joints};
 use armpose_robot::{CorrectParams, Corrector, JointObservation};
 use armpose_synth::{Generator, SynthConfig};
@@ -28,14 +27,7 @@ fn bench_classify(c: &mut Criterion) {
         .collect();
     let frames: Vec<Vec<u16>> = synth.iter().map(|f| f.image.depth_mm()).collect();
     let intr = cfg.intrinsics;
-    let camera = Camera {
-        width: intr.width,
-        height: intr.height,
-        fx: intr.fx,
-        fy: intr.fy,
-        cx: intr.cx,
-        cy: intr.cy,
-    };
+    let camera = intr;
     let mut g = c.benchmark_group("classify");
     g.sample_size(20);
     for stride in [1u32, 2] {

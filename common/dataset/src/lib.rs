@@ -12,6 +12,7 @@
 //! byte-identical for identical input: maps are `BTreeMap`s, PNG settings are fixed, nothing
 //! records a wall-clock time.
 
+pub mod camera;
 pub mod error;
 pub mod frame;
 pub mod manifest;
@@ -19,13 +20,14 @@ mod png_io;
 pub mod reader;
 pub mod writer;
 
+pub use camera::Intrinsics;
 pub use error::DatasetError;
 pub use frame::{
     Frame, FrameRecord, PoseRecord, Truth, depth_rel_path, frame_file_stem, labels_rel_path,
 };
 pub use manifest::{
-    CameraRecord, FORMAT, FORMAT_VERSION, LABEL_BACKGROUND, LABEL_FIRST_PART, LABEL_NO_RETURN,
-    LABEL_STATIC_BODY, MAX_PARTS, Manifest, RobotRef,
+    FORMAT, FORMAT_VERSION, LABEL_BACKGROUND, LABEL_FIRST_PART, LABEL_NO_RETURN, LABEL_STATIC_BODY,
+    MAX_PARTS, Manifest, RobotRef,
 };
 pub use reader::Dataset;
 pub use writer::{DatasetWriter, EncodedFrame, encode_frame};

@@ -4,6 +4,8 @@ use std::collections::BTreeSet;
 
 use serde::{Deserialize, Serialize};
 
+use crate::camera::Intrinsics;
+
 /// The `format` string every manifest carries.
 pub const FORMAT: &str = "armpose-dataset";
 /// The format version this build writes and the newest it reads.
@@ -29,7 +31,7 @@ pub struct Manifest {
     /// Which robot the data shows.
     pub robot: RobotRef,
     /// The depth camera's intrinsics and image size.
-    pub camera: CameraRecord,
+    pub camera: Intrinsics,
     /// Nominal frame rate of the sequence.
     pub frame_rate_hz: f64,
     /// Number of frames in frames.jsonl (set by `DatasetWriter::finish`).
@@ -60,55 +62,9 @@ pub struct RobotRef {
     pub source: Option<String>,
 }
 
-/// Pinhole intrinsics and image size of the depth camera.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-pub struct CameraRecord {
-    /// Image width in pixels.
-    pub width: u32,
-    /// Image height in pixels.
-    pub height: u32,
-    /// Focal length along x, pixels.
-    pub fx: f64,
-    /// Focal length along y, pixels.
-    pub fy: f64,
-    /// Principal point x, pixels.
-    pub cx: f64,
-    /// Principal point y, pixels.
-    pub cy: f64,
-}
-
-impl CameraRecord {
-    /// The 3D point (camera frame, metres) seen at pixel (x, y) with depth `d_mm` millimetres.
-    #[inline]
-    pub fn back_project(&self, x: f64, y: f64, d_mm: u16) -> [f32; 3] {
-        let z = d_mm as f64 * 1e-3;
-        [
-            ((x - self.cx) / self.fx * z) as f32,
-            ((y - self.cy) / self.fy * z) as f32,
-            z as f32,
-        ]
-    }
-
-    /// Whether the point (camera frame, metres) lies in front of the camera and projects inside
-    /// the image.
-    pub fn in_view(&self, p: [f64; 3]) -> bool {
-        if !(p[2] > 0.0) {
-            return false;
-        }
-        let u = self.fx * p[0] / p[2] + self.cx;
-        let v = self.fy * p[1] / p[2] + self.cy;
-        (0.0..self.width as f64).contains(&u) && (0.0..self.height as f64).contains(&v)
-    }
-
-    /// Pixels per image (`width * height`).
-    pub fn pixel_count(&self) -> u64 {
-        u64::from(self.width) * u64::from(self.height)
-    }
-}
-
 impl Manifest {
     /// A manifest of the current format with no frames, no labels, no truth, no names and a `Null` generator.
-    pub fn new(robot: RobotRef, camera: CameraRecord, frame_rate_hz: f64) -> Manifest {
+    pub fn new(robot: RobotRef, camera: Intrinsics, frame_rate_hz: f64) -> Manifest {
         Manifest {
             format: FORMAT.to_string(),
             format_version: FORMAT_VERSION,
@@ -190,28 +146,4 @@ fn check_unique(what: &str, names: &[String]) -> Result<(), String> {
         }
     }
     Ok(())
-}
-
-#[cfg(test)]
-mod tests {
-    use super::CameraRecord;
-
-    #[test]
-    fn in_view_is_in_front_and_inside_the_image() {
-        let c = CameraRecord {
-            width: 640,
-            height: 480,
-            fx: 580.0,
-            fy: 580.0,
-            cx: 320.0,
-            cy: 240.0,
-        };
-        assert!(c.in_view([0.0, 0.0, 1.0]));
-        // 0.5 m to the side at 1 m projects to u = 610: inside; 0.6 m to u = 668: outside.
-        assert!(c.in_view([0.5, 0.0, 1.0]));
-        assert!(!c.in_view([0.6, 0.0, 1.0]));
-        assert!(!c.in_view([0.0, -0.5, 1.0]));
-        assert!(!c.in_view([0.0, 0.0, -1.0]));
-        assert!(!c.in_view([0.0, 0.0, f64::NAN]));
-    }
 }

@@ -2,7 +2,7 @@
 
 use std::path::PathBuf;
 
-use armpose_dataset::Dataset;
+use armpose_dataset::{Dataset, Intrinsics};
 use rand::SeedableRng;
 use rand::seq::SliceRandom;
 use rand_chacha::ChaCha8Rng;
@@ -26,9 +26,6 @@ pub struct TrainingImage {
     pub samples: Vec<PixelSample>,
     pub joints: Vec<Option<[f32; 3]>>,
 }
-
-/// Pinhole intrinsics of the images: the dataset's camera record.
-pub type Camera = armpose_dataset::CameraRecord;
 
 /// Which images, and how many pixels of each, to sample.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -65,7 +62,7 @@ pub fn presegment(depth_mm: &mut [u16], labels: &[u8]) {
 /// The images a forest is trained on.
 #[derive(Debug, Clone)]
 pub struct TrainingSet {
-    pub camera: Camera,
+    pub camera: Intrinsics,
     pub classes: ClassTable,
     pub images: Vec<TrainingImage>,
     /// Frames that could not be read, with the reason (reported, not silently dropped).
@@ -117,7 +114,7 @@ impl TrainingSet {
         sampling: Sampling,
         progress: &(dyn Fn(usize, usize) + Sync),
     ) -> Result<TrainingSet, ForestError> {
-        let mut camera: Option<Camera> = None;
+        let mut camera: Option<Intrinsics> = None;
         let mut images = Vec::new();
         let mut skipped = Vec::new();
         let datasets: Vec<Dataset> = dirs.iter().map(Dataset::open).collect::<Result<_, _>>()?;

@@ -9,7 +9,7 @@ use crate::meanshift::{
     MeanShiftParams, MeanShiftScratch, mean_shift_with, voxel_centroids_reusing,
 };
 use crate::model::Forest;
-use crate::training_set::Camera;
+use armpose_dataset::Intrinsics;
 
 /// Voting parameters.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -110,7 +110,7 @@ pub fn cast_votes(
     forest: &Forest,
     c: &Classification,
     depth_mm: &[u16],
-    camera: &Camera,
+    camera: &Intrinsics,
     params: &VoteParams,
 ) -> Votes {
     let mut votes = Votes::default();
@@ -123,7 +123,7 @@ pub fn cast_votes_into(
     forest: &Forest,
     c: &Classification,
     depth_mm: &[u16],
-    camera: &Camera,
+    camera: &Intrinsics,
     params: &VoteParams,
     out: &mut Votes,
 ) {
@@ -346,7 +346,7 @@ mod tests {
             leaves: vec![0],
             n_trees: 1,
         };
-        let camera = Camera {
+        let camera = Intrinsics {
             width: 1,
             height: 1,
             fx: 500.0,

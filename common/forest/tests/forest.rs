@@ -1,9 +1,10 @@
 //! Hand-made cases with known answers: Gini, the split search, mean-shift, the model file.
 
+use armpose_dataset::Intrinsics;
 use armpose_forest::meanshift::{MeanShiftParams, mean_shift};
 use armpose_forest::model_file;
 use armpose_forest::train::gini;
-use armpose_forest::training_set::{Camera, PixelSample};
+use armpose_forest::training_set::PixelSample;
 use armpose_forest::{
     ClassTable, FeatureParams, Forest, ForestError, TrainParams, TrainingImage, TrainingSet,
     train_forest,
@@ -81,7 +82,7 @@ fn toy_set() -> TrainingSet {
         });
     }
     TrainingSet {
-        camera: Camera {
+        camera: Intrinsics {
             width: w,
             height: h,
             fx: 50.0,

@@ -2,10 +2,10 @@
 
 use nalgebra::{Isometry3, Translation3};
 
-use crate::camera::Intrinsics;
 use crate::raster::{DepthImage, Rasterizer};
 use crate::scene::RenderScene;
 use crate::sensor::SensorModel;
+use armpose_dataset::Intrinsics;
 
 /// Renders what a structured-light camera would return.
 #[derive(Debug, Clone)]

@@ -10,7 +10,6 @@
 //! Conventions: depth is z along the optical axis (not the ray length); the camera frame is x right,
 //! y down, z forward; pixel (u, v) has its centre at image coordinates (u, v).
 
-pub mod camera;
 pub mod camera_model;
 pub mod noise;
 pub mod raster;
@@ -19,7 +18,7 @@ pub mod scene;
 pub mod sensor;
 pub mod tessellate;
 
-pub use camera::Intrinsics;
+pub use armpose_dataset::Intrinsics;
 pub use camera_model::DepthCamera;
 pub use raster::{DepthImage, Rasterizer};
 pub use scene::{Body, Owner, RenderScene};

@@ -8,8 +8,8 @@ use parry3d::query::{Ray, RayCast};
 use parry3d::shape::{Ball, Capsule, Cuboid, Cylinder, TriMesh};
 use rayon::prelude::*;
 
-use crate::camera::Intrinsics;
 use crate::raster::DepthImage;
+use armpose_dataset::Intrinsics;
 
 /// A shape that parry can cast rays against, with the label it gives.
 pub struct RayBody {

@@ -8,9 +8,9 @@ use armpose_robot::label;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use crate::camera::Intrinsics;
 use crate::noise::{gaussian, hash3, unit};
 use crate::raster::DepthImage;
+use armpose_dataset::Intrinsics;
 
 /// Block-matching validity: a pixel is kept when more than `min_fraction` of the dots of the
 /// projected pattern in its window see a consistent disparity; its disparity becomes their mean.

@@ -148,7 +148,7 @@ fn panda_rasterised_matches_the_parry_reference_ray_caster() {
     let robot_px = reference.depth.iter().filter(|&&z| z > 0.0).count();
     assert!(robot_px > 1500, "the Panda covers only {robot_px} pixels");
     let (mut both, mut close, mut label_same, mut mask_diff) = (0, 0, 0, 0);
-    for i in 0..intr.pixels() {
+    for i in 0..(intr.pixel_count() as usize) {
         let (a, b) = (raster.depth[i], reference.depth[i]);
         if (a > 0.0) != (b > 0.0) {
             mask_diff += 1;
@@ -317,7 +317,10 @@ fn kinect_model_is_deterministic_across_thread_counts_and_seeds_matter() {
     assert_ne!(one.depth, run(2, 43).depth);
     // The model keeps most of the scene and marks what it drops as no return.
     let valid = one.depth.iter().filter(|&&z| z > 0.0).count();
-    assert!(valid > intr.pixels() * 8 / 10, "only {valid} valid pixels");
+    assert!(
+        valid > (intr.pixel_count() as usize) * 8 / 10,
+        "only {valid} valid pixels"
+    );
     assert!(
         one.depth
             .iter()

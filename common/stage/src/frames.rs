@@ -3,7 +3,7 @@
 
 use std::collections::BTreeMap;
 
-use armpose_dataset::{CameraRecord, PoseRecord, Truth as TruthRecord};
+use armpose_dataset::{Intrinsics, PoseRecord, Truth as TruthRecord};
 use armpose_messages::{
     DepthHeader, EncoderReading, FrameMeta, MAX_ESTIMATED, MAX_JOINTS, Truth, flags,
 };
@@ -178,8 +178,8 @@ pub fn named_joints(robot: &Robot, values: &[f64; MAX_JOINTS]) -> BTreeMap<Strin
 }
 
 /// The camera of a depth frame's header.
-pub fn camera_of(h: &DepthHeader) -> CameraRecord {
-    CameraRecord {
+pub fn camera_of(h: &DepthHeader) -> Intrinsics {
+    Intrinsics {
         width: h.width,
         height: h.height,
         fx: h.fx,

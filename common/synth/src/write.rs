@@ -4,7 +4,7 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use armpose_dataset::{
-    CameraRecord, DatasetWriter, FrameRecord, Manifest, PoseRecord, RobotRef, Truth, encode_frame,
+    DatasetWriter, FrameRecord, Intrinsics, Manifest, PoseRecord, RobotRef, Truth, encode_frame,
 };
 use armpose_robot::Robot;
 use nalgebra::Isometry3;
@@ -41,7 +41,7 @@ pub fn manifest(robot: &Robot, cfg: &SynthConfig) -> Manifest {
             hash: robot.table_hash(),
             source: Some(robot.urdf_path.display().to_string()),
         },
-        camera: CameraRecord {
+        camera: Intrinsics {
             width: intr.width,
             height: intr.height,
             fx: intr.fx,

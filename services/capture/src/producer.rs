@@ -6,7 +6,7 @@ use std::sync::Arc;
 use std::sync::mpsc::{Receiver, RecvError, SyncSender, TryRecvError, sync_channel};
 
 use anyhow::anyhow;
-use armpose_dataset::{CameraRecord, Dataset, FrameRecord};
+use armpose_dataset::{Dataset, FrameRecord, Intrinsics};
 use armpose_robot::Robot;
 use armpose_stage::ConfigError;
 use armpose_synth::{Background, Generator, SynthConfig};
@@ -85,12 +85,12 @@ impl Source {
     }
 
     /// Frame size and intrinsics.
-    pub fn camera(&self) -> (u32, u32, CameraRecord) {
+    pub fn camera(&self) -> (u32, u32, Intrinsics) {
         let cam = match self {
             Source::Replay { dataset } => dataset.manifest().camera,
             Source::Synthetic { cfg } => {
                 let i = &cfg.intrinsics;
-                CameraRecord {
+                Intrinsics {
                     width: i.width,
                     height: i.height,
                     fx: i.fx,
@@ -368,7 +368,7 @@ mod tests {
     /// replaced by bytes that are no PNG.
     fn dataset_on_disk(dir: &std::path::Path, n: u64, corrupt: &[u64]) -> Dataset {
         use armpose_dataset::{DatasetWriter, Manifest, RobotRef, encode_frame};
-        let camera = CameraRecord {
+        let camera = Intrinsics {
             width: 8,
             height: 6,
             fx: 6.0,

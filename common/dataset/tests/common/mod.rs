@@ -5,7 +5,7 @@ use std::collections::BTreeMap;
 use std::path::Path;
 
 use armpose_dataset::{
-    CameraRecord, DatasetWriter, FrameRecord, Manifest, PoseRecord, RobotRef, Truth, encode_frame,
+    DatasetWriter, FrameRecord, Intrinsics, Manifest, PoseRecord, RobotRef, Truth, encode_frame,
 };
 
 pub const W: u32 = 64;
@@ -38,7 +38,7 @@ pub fn manifest(has_labels: bool, has_truth: bool) -> Manifest {
             hash: "1234abcd".repeat(8),
             source: Some("models/panda.urdf".into()),
         },
-        CameraRecord {
+        Intrinsics {
             width: W,
             height: H,
             fx: 50.0,
