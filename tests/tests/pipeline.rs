@@ -6,212 +6,17 @@
 //! that kills whatever still runs in it), also when an assertion fails.
 
 use std::collections::BTreeSet;
-use std::io::{BufRead, BufReader, Read};
+
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, ExitStatus, Stdio};
-use std::sync::{Arc, Mutex, OnceLock};
-use std::thread::JoinHandle;
+use std::sync::OnceLock;
 use std::time::{Duration, Instant};
 
-use armpose_e2e::{armpose, assert_success, bin};
+use armpose_e2e::{Proc, armpose, assert_success, bin};
 use nix::sys::signal::{Signal, kill};
 use nix::unistd::Pid;
 
 // ---------------------------------------------------------------------------------------------
 // Processes
-
-type Lines = Arc<Mutex<Vec<String>>>;
-
-/// Removes terminal colour sequences (`ESC [ ... letter`).
-fn strip_ansi(s: &str) -> String {
-    let mut out = String::with_capacity(s.len());
-    let mut chars = s.chars().peekable();
-    while let Some(c) = chars.next() {
-        if c == '\u{1b}' {
-            if chars.peek() == Some(&'[') {
-                chars.next();
-                for d in chars.by_ref() {
-                    if d.is_ascii_alphabetic() {
-                        break;
-                    }
-                }
-            }
-            continue;
-        }
-        out.push(c);
-    }
-    out
-}
-
-/// Reads `stream` line by line into `lines` on a thread of its own.
-fn read_lines(stream: impl Read + Send + 'static, lines: Lines) -> JoinHandle<()> {
-    std::thread::spawn(move || {
-        let mut r = BufReader::new(stream);
-        let mut buf = Vec::new();
-        loop {
-            buf.clear();
-            match r.read_until(b'\n', &mut buf) {
-                Ok(0) | Err(_) => break,
-                Ok(_) => {
-                    let s = strip_ansi(String::from_utf8_lossy(&buf).trim_end());
-                    lines.lock().unwrap().push(s);
-                }
-            }
-        }
-    })
-}
-
-/// A process this test started, its stdout and stderr collected by reader threads. Dropping it
-/// ends the process (SIGCONT, SIGTERM, then SIGKILL after a grace period) and reaps it.
-struct Proc {
-    what: String,
-    child: Child,
-    out: Lines,
-    err: Lines,
-    readers: Vec<JoinHandle<()>>,
-    status: Option<ExitStatus>,
-}
-
-impl Proc {
-    fn start(what: &str, exe: &Path, args: &[&str]) -> Proc {
-        let mut child = Command::new(exe)
-            .args(args)
-            .env("NO_COLOR", "1")
-            .stdin(Stdio::null())
-            .stdout(Stdio::piped())
-            .stderr(Stdio::piped())
-            .spawn()
-            .unwrap_or_else(|e| panic!("starting {what} ({}): {e}", exe.display()));
-        let out = Lines::default();
-        let err = Lines::default();
-        let readers = vec![
-            read_lines(child.stdout.take().unwrap(), out.clone()),
-            read_lines(child.stderr.take().unwrap(), err.clone()),
-        ];
-        Proc {
-            what: what.to_string(),
-            child,
-            out,
-            err,
-            readers,
-            status: None,
-        }
-    }
-
-    /// `armpose ARGS`.
-    fn armpose(what: &str, args: &[&str]) -> Proc {
-        Proc::start(what, &bin("armpose"), args)
-    }
-
-    fn pid(&self) -> i32 {
-        self.child.id() as i32
-    }
-
-    fn out(&self) -> Vec<String> {
-        self.out.lock().unwrap().clone()
-    }
-
-    fn err(&self) -> Vec<String> {
-        self.err.lock().unwrap().clone()
-    }
-
-    /// The end of what the process wrote, for assertion messages.
-    fn tail(&self) -> String {
-        let last = |v: Vec<String>, n: usize| v[v.len().saturating_sub(n)..].join("\n");
-        format!(
-            "--- {} (pid {}, {}) stderr, last lines:\n{}\n--- {} stdout, last lines:\n{}\n",
-            self.what,
-            self.pid(),
-            match self.status {
-                Some(s) => format!("ended: {s}"),
-                None => "running".into(),
-            },
-            last(self.err(), 60),
-            self.what,
-            last(self.out(), 15)
-        )
-    }
-
-    fn signal(&self, s: Signal) {
-        if self.status.is_none() {
-            let _ = kill(Pid::from_raw(self.pid()), s);
-        }
-    }
-
-    /// The exit status, once the process has ended (reaps it).
-    fn exited(&mut self) -> Option<ExitStatus> {
-        if self.status.is_none() {
-            self.status = self.child.try_wait().expect("try_wait");
-        }
-        self.status
-    }
-
-    fn running(&mut self) -> bool {
-        self.exited().is_none()
-    }
-
-    /// Waits up to `timeout` for the process to end; then for its output to be read.
-    fn wait_exit(&mut self, timeout: Duration) -> Option<ExitStatus> {
-        let t0 = Instant::now();
-        while self.exited().is_none() && t0.elapsed() < timeout {
-            std::thread::sleep(Duration::from_millis(20));
-        }
-        if self.status.is_some() {
-            // Grandchildren may hold the pipes a little longer (e.g. a stage's `sleep`).
-            let t1 = Instant::now();
-            while self.readers.iter().any(|r| !r.is_finished())
-                && t1.elapsed() < Duration::from_secs(5)
-            {
-                std::thread::sleep(Duration::from_millis(20));
-            }
-        }
-        self.status
-    }
-
-    /// Ends the process: SIGCONT (in case it is stopped), SIGTERM, SIGKILL after `grace`.
-    fn stop(&mut self, grace: Duration) -> ExitStatus {
-        self.signal(Signal::SIGCONT);
-        self.signal(Signal::SIGTERM);
-        if let Some(s) = self.wait_exit(grace) {
-            return s;
-        }
-        let _ = self.child.kill();
-        let s = self.child.wait().expect("wait");
-        self.status = Some(s);
-        s
-    }
-
-    /// Waits up to `timeout` until `pred` holds; false on time-out.
-    fn wait_for(&mut self, timeout: Duration, mut pred: impl FnMut(&Proc) -> bool) -> bool {
-        let t0 = Instant::now();
-        loop {
-            if pred(self) {
-                return true;
-            }
-            if t0.elapsed() >= timeout {
-                return false;
-            }
-            if self.exited().is_some() && self.readers.iter().all(|r| r.is_finished()) {
-                // Nothing more will come.
-                return pred(self);
-            }
-            std::thread::sleep(Duration::from_millis(50));
-        }
-    }
-
-    fn err_has(&self, needle: &str) -> bool {
-        self.err.lock().unwrap().iter().any(|l| l.contains(needle))
-    }
-}
-
-impl Drop for Proc {
-    fn drop(&mut self) {
-        if self.exited().is_none() {
-            // The launcher needs up to 5 s to end its stages.
-            self.stop(Duration::from_secs(15));
-        }
-    }
-}
 
 /// A test's namespace. Dropping it kills (SIGKILL, by pid) whatever process still runs with
 /// `--namespace <it>`: the stages a launcher started, should the launcher itself have failed.
@@ -781,14 +586,14 @@ fn stages_started_by_hand_in_any_order_deliver_poses() {
         "poses out of order: {seqs:?}"
     );
     for p in [&mut capture, &mut classify, &mut vote, &mut kinematics] {
-        assert!(p.running(), "{} ended\n{}", p.what, p.tail());
+        assert!(p.running(), "{} ended\n{}", p.what(), p.tail());
     }
     for mut p in [capture, classify, vote, kinematics] {
         let s = p.stop(Duration::from_secs(10));
         assert!(
             s.success(),
             "{} ended with {s} on SIGTERM\n{}",
-            p.what,
+            p.what(),
             p.tail()
         );
     }
@@ -817,7 +622,7 @@ fn a_subscriber_that_stops_reading_does_not_hold_capture_back() {
         assert!(
             p.wait_for(Duration::from_secs(30), |p| p.err_has(line)),
             "{} not ready\n{}",
-            p.what,
+            p.what(),
             p.tail()
         );
     }
@@ -1111,7 +916,7 @@ fn another_robots_frames_are_skipped_and_the_stages_go_on() {
         context(&[&poses, &capture, &classify, &vote, &kinematics])
     );
     for s in [&mut classify, &mut vote, &mut kinematics] {
-        assert!(s.running(), "{} ended\n{}", s.what, s.tail());
+        assert!(s.running(), "{} ended\n{}", s.what(), s.tail());
     }
     for mut s in [capture, stray, classify, vote, kinematics, poses] {
         s.stop(Duration::from_secs(10));

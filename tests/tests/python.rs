@@ -3,13 +3,12 @@
 //! in the capture stage's place. Skipped (with a message) when `python3` with the `iceoryx2`
 //! package is not there.
 
-use std::fs::File;
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
-use std::time::{Duration, Instant};
+use std::process::Command;
+use std::time::Duration;
 
 use armpose_dataset::Dataset;
-use armpose_e2e::{armpose, assert_success, bin, repo_root};
+use armpose_e2e::{Proc, armpose, assert_success, bin, repo_root};
 
 /// Seconds the consumer waits for each pose: generous, the tests share two cores.
 const POSE_TIMEOUT_S: &str = "120";
@@ -70,33 +69,21 @@ fn write_config(path: &Path, ns: &str, data: &Path, extra: &str) {
     std::fs::write(path, text).unwrap();
 }
 
-/// The processes of a test. On drop: SIGTERM to each one still running, then waits for them all
-/// (killing what has not ended after 20 s).
+/// The processes of a test, by name; each one is ended when the test ends (SIGTERM, then SIGKILL
+/// after a grace period), also when an assertion fails.
 struct Procs {
-    dir: PathBuf,
-    children: Vec<(String, Child)>,
+    procs: Vec<Proc>,
 }
 
 impl Procs {
-    fn new(dir: &Path) -> Procs {
-        Procs {
-            dir: dir.to_path_buf(),
-            children: Vec::new(),
-        }
+    fn new() -> Procs {
+        Procs { procs: Vec::new() }
     }
 
-    /// Starts `cmd` as `name`, its stdout and stderr to `<name>.out` and `<name>.err`.
+    /// Starts `cmd` as `name`.
     fn spawn(&mut self, name: &str, cmd: &mut Command) {
-        let out = File::create(self.dir.join(format!("{name}.out"))).unwrap();
-        let err = File::create(self.dir.join(format!("{name}.err"))).unwrap();
-        let child = cmd
-            .stdin(Stdio::null())
-            .stdout(out)
-            .stderr(err)
-            .env("PYTHONUNBUFFERED", "1")
-            .spawn()
-            .unwrap_or_else(|e| panic!("starting {name} ({cmd:?}): {e}"));
-        self.children.push((name.to_string(), child));
+        self.procs
+            .push(Proc::spawn(name, cmd.env("PYTHONUNBUFFERED", "1")));
     }
 
     fn python(&mut self, name: &str, script_name: &str, args: &[&str]) {
@@ -108,75 +95,29 @@ impl Procs {
     /// Waits for `name` to end by itself (at most `limit`); returns whether it succeeded and its
     /// stdout.
     fn wait(&mut self, name: &str, limit: Duration) -> (bool, String) {
-        let deadline = Instant::now() + limit;
-        let (_, child) = self
-            .children
+        let p = self
+            .procs
             .iter_mut()
-            .find(|(n, _)| n == name)
+            .find(|p| p.what() == name)
             .unwrap_or_else(|| panic!("no process {name}"));
-        let status = loop {
-            if let Some(s) = child.try_wait().unwrap() {
-                break Some(s);
-            }
-            if Instant::now() >= deadline {
-                break None;
-            }
-            std::thread::sleep(Duration::from_millis(100));
-        };
-        let stdout = std::fs::read_to_string(self.dir.join(format!("{name}.out"))).unwrap();
-        match status {
-            Some(s) => (s.success(), stdout),
-            None => {
-                eprintln!("{name} did not end within {limit:?}");
-                (false, stdout)
-            }
+        let status = p.wait_exit(limit);
+        if status.is_none() {
+            eprintln!("{name} did not end within {limit:?}");
         }
+        (status.is_some_and(|s| s.success()), p.out().join("\n"))
     }
 
-    /// The output of every process so far, for failure messages.
+    /// The process started as `name`.
+    fn get(&self, name: &str) -> &Proc {
+        self.procs
+            .iter()
+            .find(|p| p.what() == name)
+            .unwrap_or_else(|| panic!("no process {name}"))
+    }
+
+    /// The end of every process's output, for failure messages.
     fn logs(&self) -> String {
-        let mut s = String::new();
-        for (name, _) in &self.children {
-            for ext in ["out", "err"] {
-                let text = std::fs::read_to_string(self.dir.join(format!("{name}.{ext}")))
-                    .unwrap_or_default();
-                let lines: Vec<&str> = text.lines().collect();
-                let tail = &lines[lines.len().saturating_sub(25)..];
-                s += &format!(
-                    "--- {name} {ext} (last {} lines)\n{}\n",
-                    tail.len(),
-                    tail.join("\n")
-                );
-            }
-        }
-        s
-    }
-}
-
-impl Drop for Procs {
-    fn drop(&mut self) {
-        for (_, c) in &mut self.children {
-            if let Ok(None) = c.try_wait() {
-                let _ = Command::new("kill")
-                    .args(["-TERM", &c.id().to_string()])
-                    .status();
-            }
-        }
-        let deadline = Instant::now() + Duration::from_secs(20);
-        for (name, c) in &mut self.children {
-            loop {
-                match c.try_wait() {
-                    Ok(Some(_)) | Err(_) => break,
-                    Ok(None) if Instant::now() >= deadline => {
-                        eprintln!("{name} did not end after SIGTERM: killed");
-                        let _ = c.kill();
-                        let _ = c.wait();
-                        break;
-                    }
-                    Ok(None) => std::thread::sleep(Duration::from_millis(50)),
-                }
-            }
-        }
+        self.procs.iter().map(Proc::tail).collect()
     }
 }
 
@@ -252,8 +193,8 @@ fn check_poses(stdout: &str, count: usize, logs: &str) -> Vec<PoseLine> {
 
 /// Runs `armpose up` on `config` and the Python pose consumer until it has `count` poses, and
 /// checks them; returns the processes (still running) for more checks.
-fn up_and_consume(dir: &Path, config: &Path, ns: &str, count: usize) -> Procs {
-    let mut procs = Procs::new(dir);
+fn up_and_consume(config: &Path, ns: &str, count: usize) -> Procs {
+    let mut procs = Procs::new();
     procs.spawn(
         "up",
         Command::new(bin("armpose")).args([
@@ -323,7 +264,7 @@ fn python_consumer_reads_the_poses_of_armpose_up() {
     let config = tmp.path().join("pipeline.toml");
     write_config(&config, &ns, &data, "");
 
-    let _procs = up_and_consume(tmp.path(), &config, &ns, 5);
+    let _procs = up_and_consume(&config, &ns, 5);
 }
 
 #[test]
@@ -337,7 +278,7 @@ fn python_publisher_feeds_the_processing_stages() {
     let robot = armpose_models::default_robot().unwrap();
     let ns = namespace("publisher");
 
-    let mut procs = Procs::new(tmp.path());
+    let mut procs = Procs::new();
     for stage in ["classify", "vote", "kinematics"] {
         procs.spawn(
             stage,
@@ -476,10 +417,9 @@ fn python_publisher_as_the_capture_stage_of_armpose_up() {
         ),
     );
 
-    let procs = up_and_consume(tmp.path(), &config, &ns, 3);
-    let up_log = std::fs::read_to_string(tmp.path().join("up.err")).unwrap();
+    let procs = up_and_consume(&config, &ns, 3);
     assert!(
-        up_log.contains("PNG decoder"),
+        procs.get("up").err_has("PNG decoder"),
         "the capture stage is not the Python publisher:\n{}",
         procs.logs()
     );
