@@ -27,7 +27,6 @@ fn bench_classify(c: &mut Criterion) {
         .collect();
     let frames: Vec<Vec<u16>> = synth.iter().map(|f| f.image.depth_mm()).collect();
     let intr = cfg.intrinsics;
-    let camera = intr;
     let mut g = c.benchmark_group("classify");
     g.sample_size(20);
     for stride in [1u32, 2] {
@@ -81,14 +80,14 @@ fn bench_classify(c: &mut Criterion) {
         with_threads(2, || {
             b.iter(|| {
                 i = (i + 1) % frames.len();
-                cast_votes(&forest, &classified[i], &frames[i], &camera, &params)
+                cast_votes(&forest, &classified[i], &frames[i], &intr, &params)
             })
         })
     });
     let votes: Vec<_> = frames
         .iter()
         .zip(&classified)
-        .map(|(f, c)| cast_votes(&forest, c, f, &camera, &params))
+        .map(|(f, c)| cast_votes(&forest, c, f, &intr, &params))
         .collect();
     g.bench_function("meanshift_all_joints_2t", |b| {
         with_threads(2, || {

@@ -70,10 +70,10 @@ fn main() -> anyhow::Result<()> {
     let ns = format!("bench{}", std::process::id());
 
     // (1) 30 Hz for `seconds`.
-    let cfg30 = write_config(&work, &ns, &data, false, "cfg30.toml")?;
+    let cfg30 = write_config(&work, &ns, &data, false, true, "cfg30.toml")?;
     let r30 = run_demo(&bin, &cfg30, seconds, &work.join("r30.json"))?;
     // (2) lockstep, as fast as it goes.
-    let cfgl = write_config(&work, &format!("{ns}l"), &data, true, "cfglock.toml")?;
+    let cfgl = write_config(&work, &format!("{ns}l"), &data, true, true, "cfglock.toml")?;
     let rlock = run_demo(
         &bin,
         &cfgl,
@@ -86,11 +86,9 @@ fn main() -> anyhow::Result<()> {
         &format!("{ns}o"),
         &data,
         false,
+        false,
         "cfg30_ordinary.toml",
     )?;
-    let mut text: toml::Table = toml::from_str(&std::fs::read_to_string(&cfgo)?)?;
-    text.remove("realtime_priority");
-    std::fs::write(&cfgo, toml::to_string(&text)?)?;
     let rord = run_demo(
         &bin,
         &cfgo,
@@ -136,16 +134,21 @@ fn machine() -> serde_json::Value {
     })
 }
 
-/// A config of the committed default's stages (threads, stride) on a replay source.
+/// A config of the committed default's stages (threads, stride) on a replay source, in lockstep or
+/// at 30 Hz, with the default's real-time scheduling or without.
 fn write_config(
     work: &Path,
     ns: &str,
     data: &Path,
     lockstep: bool,
+    realtime: bool,
     name: &str,
 ) -> anyhow::Result<PathBuf> {
     let mut cfg: toml::Table = toml::from_str(include_str!("../models/pipeline.toml"))?;
     cfg.insert("namespace".into(), ns.into());
+    if !realtime {
+        cfg.remove("realtime_priority");
+    }
     let mut src = toml::Table::new();
     src.insert("kind".into(), "replay".into());
     src.insert("data".into(), data.display().to_string().into());

@@ -408,20 +408,17 @@ fn lockstep_delivers_frame_0_without_a_start_delay() {
 fn a_classify_killed_with_sigkill_is_restarted_and_nothing_of_it_stays_behind() {
     let ns = Namespace::new("sigkill");
     let dir = tempfile::tempdir().unwrap();
+    // The set runs under real-time scheduling, and so must the restarted stage.
     let cfg = write_config(
         dir.path(),
         "loop.toml",
         ns.as_str(),
         &format!(
-            "[source]\nkind = \"replay\"\ndata = {}\nrate_hz = 10.0\nloop = true\n\n\
+            "realtime_priority = 5\n\n[source]\nkind = \"replay\"\ndata = {}\nrate_hz = 10.0\nloop = true\n\n\
              [stages.classify]\nthreads = 2\n",
             q(dataset())
         ),
     );
-    // The set runs under real-time scheduling, and so must the restarted stage.
-    let mut text = std::fs::read_to_string(&cfg).unwrap();
-    text.insert_str(0, "realtime_priority = 5\n");
-    std::fs::write(&cfg, text).unwrap();
     let mut poses = echo(ns.as_str(), "pose", &["--seconds", "240"]);
     let mut up = Proc::armpose("armpose up", &["up", "--config", cfg.to_str().unwrap()]);
     let ctx = |up: &Proc, poses: &Proc| format!("{}{}", up.tail(), poses.tail());

@@ -95,11 +95,8 @@ impl Procs {
     /// Waits for `name` to end by itself (at most `limit`); returns whether it succeeded and its
     /// stdout.
     fn wait(&mut self, name: &str, limit: Duration) -> (bool, String) {
-        let p = self
-            .procs
-            .iter_mut()
-            .find(|p| p.what() == name)
-            .unwrap_or_else(|| panic!("no process {name}"));
+        let i = self.index(name);
+        let p = &mut self.procs[i];
         let status = p.wait_exit(limit);
         if status.is_none() {
             eprintln!("{name} did not end within {limit:?}");
@@ -109,9 +106,13 @@ impl Procs {
 
     /// The process started as `name`.
     fn get(&self, name: &str) -> &Proc {
+        &self.procs[self.index(name)]
+    }
+
+    fn index(&self, name: &str) -> usize {
         self.procs
             .iter()
-            .find(|p| p.what() == name)
+            .position(|p| p.what() == name)
             .unwrap_or_else(|| panic!("no process {name}"))
     }
 

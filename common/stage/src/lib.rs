@@ -23,8 +23,8 @@ pub use args::{StageArgs, StageStart, pin_to_cpus};
 pub use error::{ConfigError, exit, main_with};
 pub use ports::{Input, Output, Ports, SliceInput, SliceOutput, cleanup_dead_nodes};
 pub use realtime::{
-    RealtimeError, clear_realtime_priority, max_realtime_priority, realtime_priority,
-    set_realtime_priority,
+    RealtimeError, check_realtime_priority, clear_realtime_priority, max_realtime_priority,
+    realtime_priority, set_realtime_priority,
 };
 pub use run::{Shutdown, Wake};
 pub use skips::SkipLog;

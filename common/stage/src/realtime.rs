@@ -33,13 +33,20 @@ pub fn max_realtime_priority() -> i32 {
     unsafe { libc::sched_get_priority_max(libc::SCHED_FIFO) }
 }
 
+/// Whether `SCHED_FIFO` takes `priority` (1 to [`max_realtime_priority`]).
+pub fn check_realtime_priority(priority: i32) -> Result<(), RealtimeError> {
+    let max = max_realtime_priority();
+    if (1..=max).contains(&priority) {
+        Ok(())
+    } else {
+        Err(RealtimeError::Priority { priority, max })
+    }
+}
+
 /// Runs the calling thread, and the threads and processes it starts afterwards, under
 /// `SCHED_FIFO` at `priority` (1 = lowest real-time priority).
 pub fn set_realtime_priority(priority: i32) -> Result<(), RealtimeError> {
-    let max = max_realtime_priority();
-    if priority < 1 || priority > max {
-        return Err(RealtimeError::Priority { priority, max });
-    }
+    check_realtime_priority(priority)?;
     set_policy(libc::SCHED_FIFO, priority).map_err(|source| {
         if source.raw_os_error() == Some(libc::EPERM) {
             RealtimeError::NotPermitted { priority }

@@ -152,10 +152,8 @@ impl PipelineConfig {
             }
         }
         if let Some(p) = self.realtime_priority {
-            let max = armpose_stage::max_realtime_priority();
-            if !(1..=max).contains(&p) {
-                bail!("realtime_priority must be 1..={max} (SCHED_FIFO), got {p}");
-            }
+            armpose_stage::check_realtime_priority(p)
+                .map_err(|e| anyhow::anyhow!("realtime_priority: {e}"))?;
         }
         if self.namespace.is_empty() || self.namespace.contains(char::is_whitespace) {
             bail!(

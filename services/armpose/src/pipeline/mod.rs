@@ -68,16 +68,13 @@ pub fn serve(
     let without_rt;
     let cfg = match cfg
         .realtime_priority
-        .map(armpose_stage::set_realtime_priority)
+        .map(|p| (p, armpose_stage::set_realtime_priority(p)))
     {
-        Some(Ok(())) => {
-            tracing::info!(
-                "the set runs under real-time scheduling (SCHED_FIFO {})",
-                cfg.realtime_priority.unwrap_or_default()
-            );
+        Some((p, Ok(()))) => {
+            tracing::info!("the set runs under real-time scheduling (SCHED_FIFO {p})");
             cfg
         }
-        Some(Err(e)) => {
+        Some((_, Err(e))) => {
             tracing::warn!(
                 "{e}; the set runs with ordinary scheduling (a woken stage then waits for the \
                  fair scheduler); remove realtime_priority from the config to skip this"
