@@ -1077,3 +1077,16 @@ fn classify_refuses_a_vote_length_that_is_no_length() {
     assert_eq!(status.and_then(|s| s.code()), Some(2), "{}", c.tail());
     assert!(c.err_has("--max-vote-offset"), "{}", c.tail());
 }
+
+#[test]
+fn a_stage_refuses_a_real_time_priority_out_of_range() {
+    let ns = Namespace::new("badprio");
+    let mut v = stage(ns.as_str(), "vote", &["--rt-priority", "0"]);
+    let status = v.wait_exit(Duration::from_secs(60));
+    assert_eq!(status.and_then(|s| s.code()), Some(2), "{}", v.tail());
+    assert!(
+        v.err_has("--rt-priority") && v.err_has("outside 1..="),
+        "{}",
+        v.tail()
+    );
+}
