@@ -3,6 +3,7 @@
 
 use armpose_forest::classify::Classifier;
 use armpose_forest::vote::{VoteParams, cast_votes, estimate_joints};
+use armpose_forest::{SkeletonEstimator, SkeletonParams};
 use armpose_robot::{CorrectParams, Corrector, JointObservation};
 use armpose_synth::{Generator, SynthConfig};
 use criterion::{Criterion, criterion_group, criterion_main};
@@ -94,6 +95,23 @@ fn bench_classify(c: &mut Criterion) {
             b.iter(|| {
                 i = (i + 1) % votes.len();
                 estimate_joints(&votes[i], &params)
+            })
+        })
+    });
+    // What the vote stage runs: the strongest modes, chosen to fit the bones.
+    let n_joints = forest.header.classes.n_joints();
+    let mut skeleton = SkeletonEstimator::new(
+        n_joints,
+        &robot.estimated_bones(),
+        SkeletonParams::default(),
+    );
+    let mut chosen = Vec::with_capacity(n_joints);
+    g.bench_function("meanshift_skeleton_all_joints_2t", |b| {
+        with_threads(2, || {
+            b.iter(|| {
+                i = (i + 1) % votes.len();
+                skeleton.estimate_into(&votes[i], &params, &mut chosen);
+                chosen.len()
             })
         })
     });

@@ -40,6 +40,11 @@ pub struct Sampling {
     /// background is cleared, so that the features see the robot only.
     #[serde(default)]
     pub presegment: bool,
+    /// Share the foreground pixels equally among the parts in view (a part with fewer pixels
+    /// gives its unused share to the others) instead of drawing them uniformly, where the large
+    /// near parts take most of them.
+    #[serde(default)]
+    pub balanced_parts: bool,
 }
 
 impl Sampling {
@@ -69,13 +74,13 @@ pub struct TrainingSet {
     pub skipped: Vec<String>,
 }
 
-/// Samples up to `fg` part pixels and `bg` background pixels (valid depth only) of one image.
+/// Samples up to `sampling.foreground` part pixels and `sampling.background` background pixels
+/// (valid depth only) of one image, in scan order.
 pub fn sample_pixels(
     width: u32,
     depth: &[u16],
     labels: &[u8],
-    fg: u32,
-    bg: u32,
+    sampling: &Sampling,
     rng: &mut ChaCha8Rng,
 ) -> Vec<PixelSample> {
     let mut fgs = Vec::new();
@@ -97,11 +102,47 @@ pub fn sample_pixels(
     }
     fgs.shuffle(rng);
     bgs.shuffle(rng);
-    fgs.truncate(fg as usize);
-    bgs.truncate(bg as usize);
+    if sampling.balanced_parts {
+        balance_parts(&mut fgs, sampling.foreground as usize);
+    } else {
+        fgs.truncate(sampling.foreground as usize);
+    }
+    bgs.truncate(sampling.background as usize);
     fgs.extend(bgs);
     fgs.sort_by_key(|s| (s.y, s.x));
     fgs
+}
+
+/// Keeps at most `n` of the (shuffled) `samples`, sharing them equally among their classes; a
+/// class with fewer than its share keeps all it has and the rest is shared among the others.
+fn balance_parts(samples: &mut Vec<PixelSample>, n: usize) {
+    if samples.len() <= n {
+        return;
+    }
+    // Stable: each class keeps its shuffled order.
+    samples.sort_by_key(|s| s.class);
+    let mut runs: Vec<(usize, usize)> = Vec::new(); // (start, len) per class
+    for (i, s) in samples.iter().enumerate() {
+        match runs.last_mut() {
+            Some((start, len)) if samples[*start].class == s.class => *len += 1,
+            _ => runs.push((i, 1)),
+        }
+    }
+    // Water-filling, smallest class first.
+    let mut order: Vec<usize> = (0..runs.len()).collect();
+    order.sort_by_key(|&r| runs[r].1);
+    let mut take = vec![0; runs.len()];
+    let mut left = n;
+    for (k, &r) in order.iter().enumerate() {
+        let share = left / (order.len() - k);
+        take[r] = runs[r].1.min(share);
+        left -= take[r];
+    }
+    let mut kept = Vec::with_capacity(n);
+    for (r, &(start, _)) in runs.iter().enumerate() {
+        kept.extend_from_slice(&samples[start..start + take[r]]);
+    }
+    *samples = kept;
 }
 
 impl TrainingSet {
@@ -156,14 +197,7 @@ impl TrainingSet {
                         .ok_or_else(|| format!("{}: frame {i} has no truth", ds.dir().display()))?;
                     let mut rng = ChaCha8Rng::seed_from_u64(sampling.seed);
                     rng.set_stream(((di as u64) << 32) | i as u64);
-                    let samples = sample_pixels(
-                        c.width,
-                        &f.depth_mm,
-                        &labels,
-                        sampling.foreground,
-                        sampling.background,
-                        &mut rng,
-                    );
+                    let samples = sample_pixels(c.width, &f.depth_mm, &labels, &sampling, &mut rng);
                     let joints = classes
                         .joint_names
                         .iter()
@@ -208,5 +242,50 @@ impl TrainingSet {
     /// Total sampled pixels.
     pub fn n_samples(&self) -> usize {
         self.images.iter().map(|i| i.samples.len()).sum()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn balanced_sampling_shares_the_pixels_among_the_parts_and_gives_a_small_parts_rest_away() {
+        // A 100 x 10 image: part 3 covers 900 pixels, part 4 covers 90, part 5 covers 10.
+        let width = 100;
+        let labels: Vec<u8> = (0..1000)
+            .map(|i| {
+                crate::label_of_class(if i < 900 {
+                    3
+                } else if i < 990 {
+                    4
+                } else {
+                    5
+                })
+            })
+            .collect();
+        let depth = vec![1000u16; 1000];
+        let count = |samples: &[PixelSample], class: u8| {
+            samples.iter().filter(|s| s.class == class).count()
+        };
+        let mut sampling = Sampling {
+            foreground: 150,
+            background: 0,
+            seed: 1,
+            frames_per_dataset: None,
+            presegment: false,
+            balanced_parts: true,
+        };
+        let mut rng = ChaCha8Rng::seed_from_u64(1);
+        let s = sample_pixels(width, &depth, &labels, &sampling, &mut rng);
+        // Shares of 50: part 5 keeps its 10, the other two share the remaining 140.
+        assert_eq!((count(&s, 3), count(&s, 4), count(&s, 5)), (70, 70, 10));
+        assert!(s.windows(2).all(|w| (w[0].y, w[0].x) < (w[1].y, w[1].x)));
+        // Uniform sampling gives the large part most of them.
+        sampling.balanced_parts = false;
+        let mut rng = ChaCha8Rng::seed_from_u64(1);
+        let u = sample_pixels(width, &depth, &labels, &sampling, &mut rng);
+        assert_eq!(u.len(), 150);
+        assert!(count(&u, 3) > 110, "{}", count(&u, 3));
     }
 }

@@ -256,39 +256,66 @@ pub fn estimate_joints_into(
     out.par_iter_mut()
         .zip(votes.per_joint.par_iter())
         .for_each(|(slot, vs)| {
-            if vs.is_empty() {
-                return;
-            }
-            ESTIMATE_SCRATCH.with_borrow_mut(|(points, weights, bins, ms_scratch)| {
-                let mean = vs.iter().map(|v| v.weight).sum::<f32>() / vs.len() as f32;
-                // Votes in the same small voxel (half the bandwidth) merge into their weighted
-                // centroid: the density mean-shift sees is the same to well under a centimetre,
-                // with far fewer points.
-                voxel_centroids_reusing(
-                    vs.iter().map(|v| (v.point, v.weight)),
-                    params.bandwidth / 2.0,
-                    ms_scratch,
-                    bins,
-                );
-                points.clear();
-                weights.clear();
-                for &(p, w) in bins.iter() {
-                    points.push(p);
-                    weights.push(w as f32);
-                }
-                let ms = MeanShiftParams {
-                    seed_min_weight: mean,
-                    ..MeanShiftParams::with_bandwidth(params.bandwidth)
-                };
-                *slot = mean_shift_with(points, Some(weights), &ms, ms_scratch)
-                    .first()
-                    .map(|m| JointEstimate {
-                        position: m.position,
-                        confidence: m.weight,
-                        support: m.count,
-                    });
+            with_joint_modes(vs, params, |modes| *slot = modes.first().map(estimate_of));
+        });
+}
+
+/// Per joint, its strongest `keep` modes, strongest first (the first is [`estimate_joints`]'
+/// estimate); buffers reused as in [`estimate_joints_into`].
+pub fn joint_modes_into(
+    votes: &Votes,
+    params: &VoteParams,
+    keep: usize,
+    out: &mut Vec<Vec<JointEstimate>>,
+) {
+    out.resize_with(votes.per_joint.len(), Vec::new);
+    out.par_iter_mut()
+        .zip(votes.per_joint.par_iter())
+        .for_each(|(slot, vs)| {
+            slot.clear();
+            with_joint_modes(vs, params, |modes| {
+                slot.extend(modes.iter().take(keep).map(estimate_of))
             });
         });
+}
+
+fn estimate_of(m: &crate::meanshift::Mode) -> JointEstimate {
+    JointEstimate {
+        position: m.position,
+        confidence: m.weight,
+        support: m.count,
+    }
+}
+
+/// Runs `f` on the modes of one joint's votes, strongest first (none for no votes): weighted
+/// mean-shift, seeds the voxels of 2 b whose weight reaches the mean vote weight.
+fn with_joint_modes(vs: &[Vote], params: &VoteParams, f: impl FnOnce(&[crate::meanshift::Mode])) {
+    if vs.is_empty() {
+        return f(&[]);
+    }
+    ESTIMATE_SCRATCH.with_borrow_mut(|(points, weights, bins, ms_scratch)| {
+        let mean = vs.iter().map(|v| v.weight).sum::<f32>() / vs.len() as f32;
+        // Votes in the same small voxel (half the bandwidth) merge into their weighted centroid:
+        // the density mean-shift sees is the same to well under a centimetre, with far fewer
+        // points.
+        voxel_centroids_reusing(
+            vs.iter().map(|v| (v.point, v.weight)),
+            params.bandwidth / 2.0,
+            ms_scratch,
+            bins,
+        );
+        points.clear();
+        weights.clear();
+        for &(p, w) in bins.iter() {
+            points.push(p);
+            weights.push(w as f32);
+        }
+        let ms = MeanShiftParams {
+            seed_min_weight: mean,
+            ..MeanShiftParams::with_bandwidth(params.bandwidth)
+        };
+        f(mean_shift_with(points, Some(weights), &ms, ms_scratch))
+    })
 }
 
 #[cfg(test)]

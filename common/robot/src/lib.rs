@@ -14,6 +14,7 @@ pub mod geometry;
 pub mod hash;
 pub mod kinematics;
 pub mod model;
+pub mod skeleton;
 pub mod spatial;
 mod urdf;
 
@@ -26,3 +27,4 @@ pub use error::RobotError;
 pub use geometry::{Shape, TriMesh, Visual};
 pub use kinematics::{Forward, JointConfig};
 pub use model::{Joint, JointId, JointKind, Link, LinkId, Mimic, Robot};
+pub use skeleton::Bone;

@@ -754,3 +754,43 @@ fn continuous_and_prismatic_motion() {
     over.clamp_to_limits(&robot);
     assert_eq!(over.0, vec![PI, 0.3]);
 }
+
+#[test]
+fn bones_link_the_estimated_joints_at_lengths_every_pose_keeps() {
+    let robot = dual_wam();
+    let bones = robot.estimated_bones();
+    let name = |i: usize| robot.joints[robot.parts.estimated[i]].name.as_str();
+    let bone = |p: &str, c: &str| {
+        bones
+            .iter()
+            .find(|b| name(b.parent) == p && name(b.child) == c)
+            .copied()
+            .unwrap_or_else(|| panic!("no bone {p} -> {c} in {bones:?}"))
+    };
+    // J3's point (0, 0.3, 0.85) to J4's (0.045, 0.3, 0.6), J5's (0, 0.3, 0.4) to J6's (0, 0.3, 0.3).
+    assert!((bone("left_j3", "left_j4").length_m - 0.045f64.hypot(0.25)).abs() < TOL);
+    assert!((bone("right_j5", "right_j6").length_m - 0.1).abs() < TOL);
+    assert!(bone("left_j6", "left_j7").length_m.abs() < TOL);
+    bone("left_f1_prox", "left_f1_dist");
+    // Above J1 the nearest moving joints are not estimated (none, or the head's).
+    assert!(bones.iter().all(|b| !name(b.child).ends_with("_j1")));
+    assert_eq!(
+        bones
+            .iter()
+            .filter(|b| name(b.child).starts_with("left_"))
+            .count(),
+        14
+    );
+    let mut rng = Lcg(7);
+    for _ in 0..20 {
+        let fk = robot.forward(&random_config(&robot, &mut rng)).unwrap();
+        for b in &bones {
+            let (p, c) = (
+                robot.parts.estimated[b.parent],
+                robot.parts.estimated[b.child],
+            );
+            let d = (fk.joint_point(c) - fk.joint_point(p)).norm();
+            assert!((d - b.length_m).abs() < TOL, "{b:?}: {d}");
+        }
+    }
+}

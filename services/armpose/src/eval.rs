@@ -7,7 +7,8 @@ use anyhow::{Context, bail};
 use armpose_forest::class_of_label;
 use armpose_forest::classify::Classifier;
 use armpose_forest::pieces::PieceParams;
-use armpose_forest::vote::{VoteParams, cast_votes, estimate_joints};
+use armpose_forest::skeleton::{SkeletonEstimator, SkeletonParams};
+use armpose_forest::vote::{VoteParams, cast_votes};
 use armpose_metrics::ap::{JointFrame, average_precision, default_thresholds, map_curve};
 use armpose_metrics::confusion::Confusion;
 use armpose_metrics::parts::{mean_f1, part_scores};
@@ -44,6 +45,10 @@ pub struct EvalArgs {
     /// per-joint lengths from `armpose tune-votes`, else 0.12 m).
     #[arg(long)]
     max_vote_offset: Option<f32>,
+    /// Each joint's strongest vote mode as its estimate (the paper's), instead of the choice among
+    /// the strongest modes that best fits the robot's bones.
+    #[arg(long)]
+    no_skeleton: bool,
     /// Keep the forest's labels as they are (the paper's): no clean-up by connected pieces.
     #[arg(long)]
     no_cleanup: bool,
@@ -134,6 +139,13 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
     let mut t_kin = Vec::new();
     // Classified pixels, and those whose label the u8 leaf histograms could have changed.
     let (mut n_classified, mut n_uncertain) = (0u64, 0u64);
+    let bones = if args.no_skeleton {
+        Vec::new()
+    } else {
+        robot.estimated_bones()
+    };
+    let mut skeleton = SkeletonEstimator::new(nj, &bones, SkeletonParams::default());
+    let mut est = Vec::with_capacity(nj);
     let bar = crate::progress::frames_bar(n as u64, "evaluating");
     for i in 0..n {
         bar.set_position(i as u64);
@@ -159,7 +171,7 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
         let t1 = Instant::now();
         let votes = cast_votes(&classifier.forest, &c, &f.depth_mm, &camera, &vote_params);
         let t2 = Instant::now();
-        let est = estimate_joints(&votes, &vote_params);
+        skeleton.estimate_into(&votes, &vote_params, &mut est);
         let t3 = Instant::now();
         t_class.push((t1 - t0).as_secs_f64() * 1e3);
         t_votes.push((t2 - t1).as_secs_f64() * 1e3);
@@ -297,6 +309,7 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
         "stride": args.stride,
         "cleanup": cleanup.map(|p| serde_json::json!({"side_consistency": p.sides, "min_piece_px": p.min_piece_px})),
         "own_joint_votes_only": !args.all_leaf_votes,
+        "skeleton": (!args.no_skeleton).then(|| serde_json::json!({"bones": bones.len(), "params": SkeletonParams::default()})),
         "max_vote_offset_m": vote_params.max_offset_m,
         "vote_lengths_m": (!vote_params.per_joint_max_offset_m.is_empty()).then_some(&vote_params.per_joint_max_offset_m),
         "with_background": with_bg,

@@ -44,6 +44,10 @@ pub struct TrainArgs {
     /// Background pixels sampled per image.
     #[arg(long, default_value_t = 1000)]
     bg_pixels: u32,
+    /// Share the foreground pixels of an image equally among its parts in view instead of
+    /// drawing them uniformly (where the large near parts take most of them).
+    #[arg(long)]
+    balanced_parts: bool,
     /// Fraction of the images each tree sees.
     #[arg(long, default_value_t = 0.5)]
     image_fraction: f64,
@@ -134,6 +138,7 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
         seed: args.seed,
         frames_per_dataset: args.frames,
         presegment: args.no_background,
+        balanced_parts: args.balanced_parts,
     };
     let set = TrainingSet::load(
         &args.data,

@@ -1,10 +1,12 @@
 //! `armpose-vote`: pools each joint's votes of the newest frame by weighted mean-shift
 //! (bandwidth b, bin seeding 2 b, seed threshold the mean vote weight) and publishes the joint
-//! estimates with their confidences.
+//! estimates with their confidences; among each joint's strongest modes it takes the choice that
+//! best fits the robot's bones (`--no-skeleton`: each joint's strongest mode, the paper's).
 
 use std::time::{Duration, Instant};
 
-use armpose_forest::vote::{self, VoteParams, Votes, estimate_joints_into};
+use armpose_forest::vote::{self, VoteParams, Votes};
+use armpose_forest::{SkeletonEstimator, SkeletonParams};
 use armpose_messages::{
     FORMAT_VERSION, JointEstimate, JointEstimates, MAX_ESTIMATED, Stage, Vote, VotesHeader, now_ns,
     topics,
@@ -20,6 +22,9 @@ pub struct Args {
     /// Mean-shift bandwidth b, metres.
     #[arg(long, default_value_t = 0.07)]
     bandwidth: f32,
+    /// Each joint's strongest mode as its estimate, the bones not considered (the paper's).
+    #[arg(long)]
+    no_skeleton: bool,
 }
 
 /// Runs the stage until Ctrl-C, SIGTERM or (for a finite source) its end.
@@ -45,6 +50,12 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let n_est = robot.parts.estimated.len();
     let mut votes = Votes::with_joints(n_est);
     let mut estimates = Vec::with_capacity(n_est);
+    let bones = if args.no_skeleton {
+        Vec::new()
+    } else {
+        robot.estimated_bones()
+    };
+    let mut skeleton = SkeletonEstimator::new(n_est, &bones, SkeletonParams::default());
     let mut status = StageStatus::new("estimated", args.stage.status_every);
     let mut foreign = armpose_stage::SkipLog::default();
     ports.run(&shutdown, &[input.listener()], Duration::from_millis(200), |_| {
@@ -82,7 +93,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 }));
             }
             drop(sample);
-            estimate_joints_into(&votes, &params, &mut estimates);
+            skeleton.estimate_into(&votes, &params, &mut estimates);
             let mut msg = JointEstimates {
                 meta: h.meta,
                 n_joints: nj as u32,
