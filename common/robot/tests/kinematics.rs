@@ -794,3 +794,36 @@ fn bones_link_the_estimated_joints_at_lengths_every_pose_keeps() {
         }
     }
 }
+
+#[test]
+fn no_bone_spans_a_prismatic_joint() {
+    // spin (continuous) -> slide (prismatic) -> tilt (revolute): the slide's distance to spin's
+    // point stays, tilt's distance to slide's point changes with the slide.
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("slider.urdf");
+    std::fs::write(
+        &path,
+        r#"<robot name="slider">
+  <link name="base"/><link name="turn"/><link name="carriage"/><link name="head"/>
+  <joint name="spin" type="continuous"><parent link="base"/><child link="turn"/>
+    <origin xyz="0 0 1" rpy="0 0 0"/><axis xyz="0 0 1"/></joint>
+  <joint name="slide" type="prismatic"><parent link="turn"/><child link="carriage"/>
+    <origin xyz="0.5 0 0" rpy="0 0 0"/><axis xyz="1 0 0"/><limit lower="0" upper="0.3" effort="1" velocity="1"/></joint>
+  <joint name="tilt" type="revolute"><parent link="carriage"/><child link="head"/>
+    <origin xyz="0.1 0 0" rpy="0 0 0"/><axis xyz="0 1 0"/><limit lower="-1" upper="1" effort="1" velocity="1"/></joint>
+</robot>"#,
+    )
+    .unwrap();
+    let robot = Robot::load(&path).unwrap();
+    let names: Vec<&str> = robot
+        .parts
+        .estimated
+        .iter()
+        .map(|&j| robot.joints[j].name.as_str())
+        .collect();
+    assert_eq!(names, ["spin", "slide", "tilt"]);
+    let bones = robot.estimated_bones();
+    assert_eq!(bones.len(), 1, "{bones:?}");
+    assert_eq!((bones[0].parent, bones[0].child), (0, 1));
+    assert!((bones[0].length_m - 0.5).abs() < TOL);
+}
