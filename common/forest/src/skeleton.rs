@@ -91,8 +91,9 @@ impl SkeletonEstimator {
         }
     }
 
-    /// The joints' estimates from their votes (one entry per joint, `None` for a joint without
-    /// votes).
+    /// The joints' estimates from their votes (one entry per joint of `votes`, `None` for a
+    /// joint without votes). Votes for another number of joints than the estimator was made for
+    /// get every joint's strongest mode.
     pub fn estimate_into(
         &mut self,
         votes: &Votes,
@@ -105,6 +106,11 @@ impl SkeletonEstimator {
             self.params.modes_per_joint,
             &mut self.modes,
         );
+        if self.modes.len() != self.parent.len() {
+            out.clear();
+            out.extend(self.modes.iter().map(|m| m.first().copied()));
+            return;
+        }
         self.choose(out);
     }
 
@@ -113,7 +119,7 @@ impl SkeletonEstimator {
     /// best of that joint's scores less its bone's misfit; then down from the roots, the best
     /// choice given the joint above.
     fn choose(&mut self, out: &mut Vec<Option<JointEstimate>>) {
-        let n = self.modes.len().min(self.parent.len());
+        let n = self.modes.len();
         let k = self.params.modes_per_joint;
         let inv_2s2 = 1.0 / (2.0 * self.params.sigma_m.max(1e-6).powi(2));
         // The confidence's misfit, at its own (wider) scale.
@@ -262,5 +268,14 @@ mod tests {
         let e2 = out[2].unwrap();
         assert!((e2.position[0] - 0.2).abs() < 1e-4 && (e2.confidence - 10.0).abs() < 1e-3);
         assert!((out[0].unwrap().confidence - 10.0).abs() < 1e-3);
+        // Votes for two joints given to an estimator for three: the strongest modes.
+        let two = votes(&[&[(0.0, 10)], &[(0.2, 10), (0.6, 6)]]);
+        SkeletonEstimator::new(3, &bones, SkeletonParams::default()).estimate_into(
+            &two,
+            &VoteParams::default(),
+            &mut out,
+        );
+        assert_eq!(out.len(), 2);
+        assert!((out[1].unwrap().position[0] - 0.2).abs() < 1e-4);
     }
 }

@@ -2,7 +2,7 @@
 //! the pose, so that joint estimates can be checked against each other.
 
 use crate::kinematics::JointConfig;
-use crate::model::{JointKind, Robot};
+use crate::model::Robot;
 
 /// One rigid link between two estimated joints.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -29,10 +29,7 @@ impl Robot {
             let Some(&above) = self.ancestors[self.joints[j].parent].last() else {
                 continue;
             };
-            let rotates = matches!(
-                self.joints[above].kind,
-                JointKind::Revolute | JointKind::Continuous
-            );
+            let rotates = self.joints[above].kind.is_rotational();
             if let (true, Some(parent)) = (rotates, index_of(above)) {
                 let length_m = (fk.joint_point(j) - fk.joint_point(above)).norm();
                 bones.push(Bone {
