@@ -93,7 +93,8 @@ impl Votes {
     }
 }
 
-/// A joint's estimate: the strongest mode of its votes and that mode's weight.
+/// A joint's estimate: a mode of its votes (the strongest, unless the bones chose another) and
+/// its confidence (the mode's weight, unless the bones lowered it).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct JointEstimate {
     pub position: [f32; 3],

@@ -119,7 +119,8 @@ pub struct Vote {
 pub struct JointEstimate {
     /// Camera frame, metres.
     pub position: [f32; 3],
-    /// The strongest mode's weight (0 when there is no estimate).
+    /// The chosen mode's weight, lowered where it misfits the robot's bones (0 when there is no
+    /// estimate); only ratios between a frame's estimates, and between frames, mean anything.
     pub confidence: f32,
     /// Vote bins in the mode.
     pub support: u32,
