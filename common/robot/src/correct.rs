@@ -783,12 +783,7 @@ mod tests {
     #[test]
     fn setup_of_the_test_robots() {
         let robot = head_robot();
-        let names: Vec<&str> = robot
-            .parts
-            .estimated
-            .iter()
-            .map(|&j| robot.joints[j].name.as_str())
-            .collect();
+        let names = robot.estimated_names();
         assert_eq!(names, ["j1", "j2", "j3", "j4"]);
         assert_eq!(robot.camera_link, robot.link("camera_optical"));
         // The camera looks along +x of the base at zero tilt (optical z forward), y down.

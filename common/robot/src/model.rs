@@ -210,6 +210,15 @@ impl Robot {
             .collect()
     }
 
+    /// The names of the joints estimated from the image, in the order of `parts.estimated`.
+    pub fn estimated_names(&self) -> Vec<&str> {
+        self.parts
+            .estimated
+            .iter()
+            .map(|&j| self.joints[j].name.as_str())
+            .collect()
+    }
+
     /// The table hash that identifies this robot to every stage (see [`crate::hash`]).
     pub fn table_hash(&self) -> String {
         crate::hash::table_hash(self)

@@ -702,10 +702,8 @@ fn spread_jacobian_is_mirror_symmetric() {
 #[test]
 fn continuous_and_prismatic_motion() {
     // Not the default robot: a small chain with a continuous and a prismatic joint, by hand.
-    let dir = tempfile::tempdir().unwrap();
-    let path = dir.path().join("slider.urdf");
-    std::fs::write(
-        &path,
+    let robot = Robot::from_text(
+        "slider.urdf",
         r#"<robot name="slider">
   <link name="base"/><link name="turn"/><link name="carriage"/>
   <joint name="spin" type="continuous"><parent link="base"/><child link="turn"/>
@@ -713,9 +711,9 @@ fn continuous_and_prismatic_motion() {
   <joint name="slide" type="prismatic"><parent link="turn"/><child link="carriage"/>
     <origin xyz="0.5 0 0" rpy="0 0 0"/><axis xyz="1 0 0"/><limit lower="0" upper="0.3" effort="1" velocity="1"/></joint>
 </robot>"#,
+        None,
     )
     .unwrap();
-    let robot = Robot::load(&path).unwrap();
     assert_eq!(robot.actuated_names(), ["spin", "slide"]);
     assert_eq!(robot.joints[robot.joint("spin").unwrap()].limits, (-PI, PI));
     // spin = 90 deg, slide = 0.2: carriage at Rz(90)(0.5 + 0.2, 0, 0) + (0, 0, 1) = (0, 0.7, 1).
@@ -799,10 +797,8 @@ fn bones_link_the_estimated_joints_at_lengths_every_pose_keeps() {
 fn no_bone_spans_a_prismatic_joint() {
     // spin (continuous) -> slide (prismatic) -> tilt (revolute): the slide's distance to spin's
     // point stays, tilt's distance to slide's point changes with the slide.
-    let dir = tempfile::tempdir().unwrap();
-    let path = dir.path().join("slider.urdf");
-    std::fs::write(
-        &path,
+    let robot = Robot::from_text(
+        "slider.urdf",
         r#"<robot name="slider">
   <link name="base"/><link name="turn"/><link name="carriage"/><link name="head"/>
   <joint name="spin" type="continuous"><parent link="base"/><child link="turn"/>
@@ -812,15 +808,10 @@ fn no_bone_spans_a_prismatic_joint() {
   <joint name="tilt" type="revolute"><parent link="carriage"/><child link="head"/>
     <origin xyz="0.1 0 0" rpy="0 0 0"/><axis xyz="0 1 0"/><limit lower="-1" upper="1" effort="1" velocity="1"/></joint>
 </robot>"#,
+        None,
     )
     .unwrap();
-    let robot = Robot::load(&path).unwrap();
-    let names: Vec<&str> = robot
-        .parts
-        .estimated
-        .iter()
-        .map(|&j| robot.joints[j].name.as_str())
-        .collect();
+    let names = robot.estimated_names();
     assert_eq!(names, ["spin", "slide", "tilt"]);
     let bones = robot.estimated_bones();
     assert_eq!(bones.len(), 1, "{bones:?}");
