@@ -85,7 +85,7 @@ impl SkeletonEstimator {
             },
             parent,
             leaves_first,
-            modes: vec![Vec::with_capacity(k); n_joints],
+            modes: (0..n_joints).map(|_| Vec::with_capacity(k)).collect(),
             score: vec![0.0; n_joints * k],
             choice: vec![None; n_joints],
         }

@@ -4,7 +4,7 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use armpose_dataset::{
-    DatasetWriter, FrameRecord, Intrinsics, Manifest, PoseRecord, RobotRef, Truth, encode_frame,
+    DatasetWriter, FrameRecord, Manifest, PoseRecord, RobotRef, Truth, encode_frame,
 };
 use armpose_robot::Robot;
 use nalgebra::Isometry3;
@@ -32,7 +32,6 @@ pub fn pose_record(p: &Isometry3<f64>) -> PoseRecord {
 
 /// The manifest of a synthetic dataset of `robot` made with `cfg`.
 pub fn manifest(robot: &Robot, cfg: &SynthConfig) -> Manifest {
-    let intr = cfg.intrinsics;
     Manifest {
         format: armpose_dataset::FORMAT.to_string(),
         format_version: armpose_dataset::FORMAT_VERSION,
@@ -41,14 +40,7 @@ pub fn manifest(robot: &Robot, cfg: &SynthConfig) -> Manifest {
             hash: robot.table_hash(),
             source: Some(robot.urdf_path.display().to_string()),
         },
-        camera: Intrinsics {
-            width: intr.width,
-            height: intr.height,
-            fx: intr.fx,
-            fy: intr.fy,
-            cx: intr.cx,
-            cy: intr.cy,
-        },
+        camera: cfg.intrinsics,
         frame_rate_hz: cfg.fps,
         frame_count: 0,
         has_labels: true,

@@ -74,7 +74,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             "--rate must be positive, got {rate}"
         )));
     }
-    let (width, height, camera) = source.camera();
+    let camera = source.camera();
+    let (width, height) = (camera.width, camera.height);
     let frames_limit = source.frame_limit(args.frames, args.looping);
     let rx = producer::start(
         source,

@@ -84,23 +84,12 @@ impl Source {
         }
     }
 
-    /// Frame size and intrinsics.
-    pub fn camera(&self) -> (u32, u32, Intrinsics) {
-        let cam = match self {
+    /// The frames' camera: image size and intrinsics.
+    pub fn camera(&self) -> Intrinsics {
+        match self {
             Source::Replay { dataset } => dataset.manifest().camera,
-            Source::Synthetic { cfg } => {
-                let i = &cfg.intrinsics;
-                Intrinsics {
-                    width: i.width,
-                    height: i.height,
-                    fx: i.fx,
-                    fy: i.fy,
-                    cx: i.cx,
-                    cy: i.cy,
-                }
-            }
-        };
-        (cam.width, cam.height, cam)
+            Source::Synthetic { cfg } => cfg.intrinsics,
+        }
     }
 
     /// How many frames to publish before ending (`None`: endless).
