@@ -1,9 +1,11 @@
 //! Classification, voting and mean-shift on the shipped forest, on frames of the default robot in
 //! the room with the structured-light model, and one kinematic correction. Run: cargo bench -p armpose-benches --bench classify
+//! (`ARMPOSE_BENCH_FOREST=FILE` measures another forest of the default robot instead, e.g. for an
+//! A/B against the shipped one in the same session without a rebuild).
 
+use armpose_forest::SkeletonEstimator;
 use armpose_forest::classify::Classifier;
 use armpose_forest::vote::{VoteParams, cast_votes, estimate_joints};
-use armpose_forest::{SkeletonEstimator, SkeletonParams};
 use armpose_robot::{CorrectParams, Corrector, JointObservation};
 use armpose_synth::{Generator, SynthConfig};
 use criterion::{Criterion, criterion_group, criterion_main};
@@ -18,7 +20,10 @@ fn with_threads<R: Send>(n: usize, f: impl FnOnce() -> R + Send) -> R {
 
 fn bench_classify(c: &mut Criterion) {
     let robot = armpose_models::default_robot().expect("default robot");
-    let forest = armpose_models::default_forest().expect("the shipped forest");
+    let other = std::env::var_os("ARMPOSE_BENCH_FOREST").map(std::path::PathBuf::from);
+    let (forest, source) =
+        armpose_models::forest_for(other.as_deref(), &robot).expect("the forest to measure");
+    eprintln!("measuring {source}");
     let mut cfg = SynthConfig::defaults_for(&robot);
     cfg.seed = 99;
     cfg.fps = 1.0;
@@ -100,11 +105,7 @@ fn bench_classify(c: &mut Criterion) {
     });
     // What the vote stage runs: the strongest modes, chosen to fit the bones.
     let n_joints = forest.header.classes.n_joints();
-    let mut skeleton = SkeletonEstimator::new(
-        n_joints,
-        &robot.estimated_bones(),
-        SkeletonParams::default(),
-    );
+    let mut skeleton = SkeletonEstimator::for_robot(&robot, true);
     let mut chosen = Vec::with_capacity(n_joints);
     g.bench_function("meanshift_skeleton_all_joints_2t", |b| {
         with_threads(2, || {

@@ -4,7 +4,7 @@
 //! neighbours' loses confidence. Beyond the paper, which takes each joint's strongest mode alone;
 //! the figures are in models/README.md.
 
-use armpose_robot::Bone;
+use armpose_robot::{Bone, Robot};
 
 use crate::vote::{JointEstimate, VoteParams, Votes, joint_modes_into};
 
@@ -89,6 +89,31 @@ impl SkeletonEstimator {
             score: vec![0.0; n_joints * k],
             choice: vec![None; n_joints],
         }
+    }
+
+    /// The estimator for a robot's estimated joints with the default parameters: by its bones,
+    /// or, with `bones` false, every joint's strongest mode (the paper's choice).
+    pub fn for_robot(robot: &Robot, bones: bool) -> SkeletonEstimator {
+        let linked = if bones {
+            robot.estimated_bones()
+        } else {
+            Vec::new()
+        };
+        SkeletonEstimator::new(
+            robot.parts.estimated.len(),
+            &linked,
+            SkeletonParams::default(),
+        )
+    }
+
+    /// The bones it weighs (0: every joint's strongest mode).
+    pub fn n_bones(&self) -> usize {
+        self.parent.iter().flatten().count()
+    }
+
+    /// Its parameters.
+    pub fn params(&self) -> &SkeletonParams {
+        &self.params
     }
 
     /// The joints' estimates from their votes (one entry per joint of `votes`, `None` for a

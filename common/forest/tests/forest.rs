@@ -528,3 +528,14 @@ fn the_fast_classifier_gives_the_labels_of_a_plain_walk_through_every_tree() {
         }
     }
 }
+
+#[test]
+fn the_estimator_for_a_robot_weighs_its_bones_unless_told_not_to() {
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../models/dual_wam");
+    let robot = armpose_robot::Robot::load(&dir).unwrap();
+    let with = armpose_forest::SkeletonEstimator::for_robot(&robot, true);
+    assert_eq!(with.n_bones(), robot.estimated_bones().len());
+    assert_eq!(with.n_bones(), 28, "the default robot's bones");
+    let without = armpose_forest::SkeletonEstimator::for_robot(&robot, false);
+    assert_eq!(without.n_bones(), 0);
+}

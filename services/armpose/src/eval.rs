@@ -7,7 +7,7 @@ use anyhow::{Context, bail};
 use armpose_forest::class_of_label;
 use armpose_forest::classify::Classifier;
 use armpose_forest::pieces::PieceParams;
-use armpose_forest::skeleton::{SkeletonEstimator, SkeletonParams};
+use armpose_forest::skeleton::SkeletonEstimator;
 use armpose_forest::vote::{VoteParams, cast_votes};
 use armpose_metrics::ap::{JointFrame, average_precision, default_thresholds, map_curve};
 use armpose_metrics::confusion::Confusion;
@@ -139,12 +139,7 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
     let mut t_kin = Vec::new();
     // Classified pixels, and those whose label the u8 leaf histograms could have changed.
     let (mut n_classified, mut n_uncertain) = (0u64, 0u64);
-    let bones = if args.no_skeleton {
-        Vec::new()
-    } else {
-        robot.estimated_bones()
-    };
-    let mut skeleton = SkeletonEstimator::new(nj, &bones, SkeletonParams::default());
+    let mut skeleton = SkeletonEstimator::for_robot(&robot, !args.no_skeleton);
     let mut est = Vec::with_capacity(nj);
     let bar = crate::progress::frames_bar(n as u64, "evaluating");
     for i in 0..n {
@@ -309,7 +304,7 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
         "stride": args.stride,
         "cleanup": cleanup.map(|p| serde_json::json!({"side_consistency": p.sides, "min_piece_px": p.min_piece_px})),
         "own_joint_votes_only": !args.all_leaf_votes,
-        "skeleton": (!args.no_skeleton).then(|| serde_json::json!({"bones": bones.len(), "params": SkeletonParams::default()})),
+        "skeleton": (!args.no_skeleton).then(|| serde_json::json!({"bones": skeleton.n_bones(), "params": skeleton.params()})),
         "max_vote_offset_m": vote_params.max_offset_m,
         "vote_lengths_m": (!vote_params.per_joint_max_offset_m.is_empty()).then_some(&vote_params.per_joint_max_offset_m),
         "with_background": with_bg,

@@ -5,8 +5,8 @@
 
 use std::time::{Duration, Instant};
 
+use armpose_forest::SkeletonEstimator;
 use armpose_forest::vote::{self, VoteParams, Votes};
-use armpose_forest::{SkeletonEstimator, SkeletonParams};
 use armpose_messages::{
     FORMAT_VERSION, JointEstimate, JointEstimates, MAX_ESTIMATED, Stage, Vote, VotesHeader, now_ns,
     topics,
@@ -50,12 +50,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let n_est = robot.parts.estimated.len();
     let mut votes = Votes::with_joints(n_est);
     let mut estimates = Vec::with_capacity(n_est);
-    let bones = if args.no_skeleton {
-        Vec::new()
-    } else {
-        robot.estimated_bones()
-    };
-    let mut skeleton = SkeletonEstimator::new(n_est, &bones, SkeletonParams::default());
+    let mut skeleton = SkeletonEstimator::for_robot(&robot, !args.no_skeleton);
     let mut status = StageStatus::new("estimated", args.stage.status_every);
     let mut foreign = armpose_stage::SkipLog::default();
     ports.run(&shutdown, &[input.listener()], Duration::from_millis(200), |_| {
