@@ -63,10 +63,10 @@ impl Default for CorrectParams {
             max_iterations: 30,
             prior_sigma_rad: 0.1,
             robust_scale_m: 0.05,
-            // The shipped forest's joint estimates are off by a few centimetres; 0.03 m gave the
-            // lowest wrist error after correction on the held-out set (0.02: 4.3 cm, 0.03: 4.1 cm,
-            // 0.05: 4.7 cm; encoders 14.8 cm), see models/README.md.
-            position_sigma_m: 0.03,
+            // The shipped forest's joint estimates that are right are off by 1.5-2 cm; chosen on
+            // the validation set (all joints' median error after correction: 0.03 m 2.55 cm,
+            // 0.02 m 2.26 cm, 0.015 m 2.11 cm), see models/README.md.
+            position_sigma_m: 0.015,
             min_estimates: 3,
         }
     }
