@@ -318,6 +318,26 @@ fn eval_refuses_a_forest_of_another_robot() {
         stderr.contains("--d-max-mm 2000") && stderr.contains("far range"),
         "{stderr}"
     );
+    // Bad training parameters are refused before the frames are read.
+    let deep = armpose(&[
+        "train",
+        "--data",
+        &p("a"),
+        "--robot",
+        urdf.to_str().unwrap(),
+        "--out",
+        &p("d.forest"),
+        "--max-depth",
+        "31",
+    ]);
+    assert!(!deep.status.success());
+    let stderr = String::from_utf8_lossy(&deep.stderr);
+    assert!(stderr.contains("max_depth must be at most 30"), "{stderr}");
+    assert!(
+        !stderr.contains("sampled pixels"),
+        "read the frames first: {stderr}"
+    );
+    assert!(!dir.path().join("d.forest").exists());
     // A default-robot dataset evaluated with the simple robot's forest.
     assert_success(
         &armpose(&[

@@ -118,6 +118,34 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
         }
     }
     drop(first);
+    let params = TrainParams {
+        trees: args.trees,
+        max_depth: args.max_depth,
+        min_samples_leaf: args.min_samples_leaf,
+        candidates: args.candidates,
+        thresholds: args.thresholds,
+        image_fraction: args.image_fraction,
+        max_split_samples: args.max_split_samples,
+        class_weighting: args.class_weighting,
+        seed: args.seed,
+        max_vote_offset_m: args.max_vote_offset,
+        split_pure_by_offsets: !args.gini_only,
+        offset_split_purity: args.offset_split_purity,
+        vote_bandwidth: args.vote_bandwidth,
+        vote_weighting: if args.count_weights {
+            armpose_forest::train::VoteWeighting::Count
+        } else {
+            armpose_forest::train::VoteWeighting::Agreement
+        },
+        ..TrainParams::default()
+    };
+    let features = FeatureParams {
+        window_px: args.window,
+        normalize: args.normalize,
+        d_max_mm: args.d_max_mm,
+    };
+    // Refused before minutes of reading, not after.
+    params.validate()?;
     let classes = crate::robot_arg::class_table(&robot);
     let hash = robot.table_hash();
     let start = Instant::now();
@@ -167,32 +195,6 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
     if let Some(path) = &args.export_samples {
         write_samples(path, &set).with_context(|| format!("writing {}", path.display()))?;
     }
-    let params = TrainParams {
-        trees: args.trees,
-        max_depth: args.max_depth,
-        min_samples_leaf: args.min_samples_leaf,
-        candidates: args.candidates,
-        thresholds: args.thresholds,
-        image_fraction: args.image_fraction,
-        max_split_samples: args.max_split_samples,
-        class_weighting: args.class_weighting,
-        seed: args.seed,
-        max_vote_offset_m: args.max_vote_offset,
-        split_pure_by_offsets: !args.gini_only,
-        offset_split_purity: args.offset_split_purity,
-        vote_bandwidth: args.vote_bandwidth,
-        vote_weighting: if args.count_weights {
-            armpose_forest::train::VoteWeighting::Count
-        } else {
-            armpose_forest::train::VoteWeighting::Agreement
-        },
-        ..TrainParams::default()
-    };
-    let features = FeatureParams {
-        window_px: args.window,
-        normalize: args.normalize,
-        d_max_mm: args.d_max_mm,
-    };
     let spinner = ProgressBar::new_spinner();
     let t0 = Instant::now();
     let forest = train_forest(
