@@ -300,44 +300,37 @@ fn eval_refuses_a_forest_of_another_robot() {
         ]),
         "train",
     );
+    // A training that must be refused on the dataset "a": its stderr; no forest written.
+    let refused = |out: &str, option: &[&str]| {
+        let (data, path) = (p("a"), p(out));
+        let mut cmd = vec![
+            "train",
+            "--data",
+            &data,
+            "--robot",
+            urdf.to_str().unwrap(),
+            "--out",
+            &path,
+        ];
+        cmd.extend_from_slice(option);
+        let run = armpose(&cmd);
+        assert!(!run.status.success(), "armpose train {option:?} succeeded");
+        assert!(!dir.path().join(out).exists(), "{out} written");
+        String::from_utf8_lossy(&run.stderr).into_owned()
+    };
     // Invalid pixels must not read nearer than the sensor's far range (3 m here).
-    let near = armpose(&[
-        "train",
-        "--data",
-        &p("a"),
-        "--robot",
-        urdf.to_str().unwrap(),
-        "--out",
-        &p("n.forest"),
-        "--d-max-mm",
-        "2000",
-    ]);
-    assert!(!near.status.success());
-    let stderr = String::from_utf8_lossy(&near.stderr);
+    let stderr = refused("n.forest", &["--d-max-mm", "2000"]);
     assert!(
         stderr.contains("--d-max-mm 2000") && stderr.contains("far range"),
         "{stderr}"
     );
     // Bad training parameters are refused before the frames are read.
-    let deep = armpose(&[
-        "train",
-        "--data",
-        &p("a"),
-        "--robot",
-        urdf.to_str().unwrap(),
-        "--out",
-        &p("d.forest"),
-        "--max-depth",
-        "31",
-    ]);
-    assert!(!deep.status.success());
-    let stderr = String::from_utf8_lossy(&deep.stderr);
+    let stderr = refused("d.forest", &["--max-depth", "31"]);
     assert!(stderr.contains("max_depth must be at most 30"), "{stderr}");
     assert!(
         !stderr.contains("sampled pixels"),
-        "read the frames first: {stderr}"
+        "the frames were read before the refusal: {stderr}"
     );
-    assert!(!dir.path().join("d.forest").exists());
     // A default-robot dataset evaluated with the simple robot's forest.
     assert_success(
         &armpose(&[
