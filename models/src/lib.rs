@@ -31,6 +31,14 @@ pub fn default_forest() -> Result<Forest, ForestError> {
     armpose_forest::model_file::decode(DEFAULT_FOREST_BYTES, Path::new(DEFAULT_FOREST_SOURCE))
 }
 
+/// The shipped forest's header (robot, classes, tuned run-time parameters), without its trees.
+pub fn default_forest_header() -> Result<armpose_forest::ForestHeader, ForestError> {
+    armpose_forest::model_file::decode_header(
+        DEFAULT_FOREST_BYTES,
+        Path::new(DEFAULT_FOREST_SOURCE),
+    )
+}
+
 /// The forest in `path`, or the shipped forest when there is none; either must have been trained
 /// for `robot` (same name and table hash), else [`ForestError::WrongRobot`]. Returns the forest and
 /// where it came from, for messages.

@@ -175,12 +175,34 @@ fn a_forest_for_a_simple_robot_labels_its_parts_and_finds_its_joints() {
         &[
             &["tune-votes"],
             &common[..],
-            &["--out", &tuned_forest, "--lengths", "0.05,0.1,0.2"],
+            &[
+                "--out",
+                &tuned_forest,
+                "--lengths",
+                "0.05,0.1,0.2",
+                "--position-sigmas",
+                "0.01,0.04",
+            ],
         ]
         .concat(),
     );
     assert_success(&tune, "armpose tune-votes");
     let tuned = eval("tuned.forest", "eval-tuned");
+    // The correction's position scale is chosen among the candidates, stored, and used by eval;
+    // the untuned forest's eval used the correction's default.
+    let scale = &tuned["pose_correction"];
+    assert_eq!(scale["position_sigma_from"], "the forest", "{scale}");
+    let sigma = scale["position_sigma_m"].as_f64().unwrap();
+    assert!(
+        [0.01, 0.04].iter().any(|c| (c - sigma).abs() < 1e-6),
+        "scale {sigma} is no candidate"
+    );
+    let out = String::from_utf8_lossy(&tune.stdout);
+    assert!(out.contains(&format!("position scale: {sigma} m")), "{out}");
+    assert_eq!(
+        report["pose_correction"]["position_sigma_from"],
+        "the default"
+    );
     let lengths = tuned["vote_lengths_m"]
         .as_array()
         .expect("vote lengths used");
@@ -206,6 +228,14 @@ fn a_forest_for_a_simple_robot_labels_its_parts_and_finds_its_joints() {
             &["tune-votes"],
             &common[..],
             &["--out", &p("bad.forest"), "--lengths", "0.1,-1"],
+        ]
+        .concat(),
+    );
+    let bad_scale = armpose(
+        &[
+            &["tune-votes"],
+            &common[..],
+            &["--out", &p("bad.forest"), "--position-sigmas", "0.02,0"],
         ]
         .concat(),
     );
@@ -236,6 +266,7 @@ fn a_forest_for_a_simple_robot_labels_its_parts_and_finds_its_joints() {
     for (out, option) in [
         (bad_eval, "--max-vote-offset"),
         (bad_tune, "--lengths"),
+        (bad_scale, "--position-sigmas"),
         (bad_train, "--frames"),
     ] {
         let err = String::from_utf8_lossy(&out.stderr);
@@ -325,8 +356,8 @@ fn eval_refuses_a_forest_of_another_robot() {
         "{stderr}"
     );
     // Bad training parameters are refused before the frames are read.
-    let stderr = refused("d.forest", &["--max-depth", "31"]);
-    assert!(stderr.contains("max_depth must be at most 30"), "{stderr}");
+    let stderr = refused("d.forest", &["--max-depth", "65"]);
+    assert!(stderr.contains("max_depth must be at most 64"), "{stderr}");
     assert!(
         !stderr.contains("sampled pixels"),
         "the frames were read before the refusal: {stderr}"

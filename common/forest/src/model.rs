@@ -75,6 +75,11 @@ pub struct ForestHeader {
     /// Per joint, the longest leaf vote cast at run time, metres, chosen on validation data by
     /// `armpose tune-votes` (empty: not chosen; the run-time default applies to every joint).
     pub vote_lengths_m: Vec<f32>,
+    /// The expected error of this forest's correct joint estimates, metres: the kinematic
+    /// correction's position scale (`CorrectParams::position_sigma_m`) that fits the forest,
+    /// chosen on validation data by `armpose tune-votes` (`None`: not chosen; the correction's
+    /// default applies).
+    pub position_sigma_m: Option<f64>,
 }
 
 /// Marks a node's `child` as a leaf index.
@@ -188,6 +193,11 @@ impl Forest {
                 "{} vote lengths for {nj} joints, or one not a positive length",
                 lengths.len()
             ));
+        }
+        if let Some(s) = self.header.position_sigma_m
+            && !(s.is_finite() && s > 0.0)
+        {
+            return Err(format!("position scale {s} m is not a positive length"));
         }
         for (t, tree) in self.trees.iter().enumerate() {
             let nl = tree.n_leaves();

@@ -14,8 +14,9 @@ use crate::model::{Forest, ForestHeader, Tree};
 
 /// The first bytes of every forest file.
 pub const MAGIC: &[u8; 8] = b"ARMPFRST";
-/// The version this build writes (it also reads version 1, whose header has no vote lengths).
-pub const FORMAT_VERSION: u32 = 2;
+/// The version this build writes (it also reads versions 1, whose header has no vote lengths,
+/// and 2, whose header has no position scale).
+pub const FORMAT_VERSION: u32 = 3;
 
 /// The header of a version-1 file.
 #[derive(serde::Deserialize)]
@@ -27,6 +28,19 @@ struct HeaderV1 {
     with_background: bool,
     training: String,
 }
+
+/// The header of a version-2 file.
+#[derive(serde::Deserialize)]
+struct HeaderV2 {
+    robot_name: String,
+    robot_hash: String,
+    classes: crate::model::ClassTable,
+    features: crate::feature::FeatureParams,
+    with_background: bool,
+    training: String,
+    vote_lengths_m: Vec<f32>,
+}
+
 /// Largest body this build will decode (bytes).
 const MAX_BODY: u64 = 1 << 31;
 
@@ -63,11 +77,9 @@ pub fn save(forest: &Forest, path: &Path) -> Result<u64, ForestError> {
     Ok(out.len() as u64)
 }
 
-/// Splits a file's bytes into the header and the body, checking magic, version and lengths.
-fn parse<'a>(
-    path: &Path,
-    bytes: &'a [u8],
-) -> Result<(ForestHeader, &'a [u8], &'a [u8]), ForestError> {
+/// Reads magic, version and header from the start of a file's bytes (the body may be absent);
+/// returns the header and the header's length in bytes.
+fn parse_header(path: &Path, bytes: &[u8]) -> Result<(ForestHeader, usize), ForestError> {
     let trunc = |what: &str| ForestError::Truncated {
         path: path.to_path_buf(),
         what: what.to_string(),
@@ -96,7 +108,7 @@ fn parse<'a>(
             .map(|b| u32::from_le_bytes(b.try_into().expect("4 bytes")))
     };
     let version = u32_at(8).ok_or_else(|| trunc("no version"))?;
-    if version != FORMAT_VERSION && version != 1 {
+    if !(1..=FORMAT_VERSION).contains(&version) {
         return Err(ForestError::Version {
             path: path.to_path_buf(),
             found: version,
@@ -107,26 +119,60 @@ fn parse<'a>(
     let hbytes = bytes
         .get(16..16 + hlen)
         .ok_or_else(|| trunc("header cut short"))?;
-    let (header, used): (ForestHeader, usize) = if version == 1 {
-        let (h, used): (HeaderV1, usize) = bincode::serde::decode_from_slice(hbytes, config())
-            .map_err(|e| corrupt(format!("header: {e}")))?;
-        let header = ForestHeader {
-            robot_name: h.robot_name,
-            robot_hash: h.robot_hash,
-            classes: h.classes,
-            features: h.features,
-            with_background: h.with_background,
-            training: h.training,
-            vote_lengths_m: Vec::new(),
-        };
-        (header, used)
-    } else {
-        bincode::serde::decode_from_slice(hbytes, config())
-            .map_err(|e| corrupt(format!("header: {e}")))?
+    let decode_err = |e: bincode::error::DecodeError| corrupt(format!("header: {e}"));
+    let (header, used): (ForestHeader, usize) = match version {
+        1 => {
+            let (h, used): (HeaderV1, usize) =
+                bincode::serde::decode_from_slice(hbytes, config()).map_err(decode_err)?;
+            let header = ForestHeader {
+                robot_name: h.robot_name,
+                robot_hash: h.robot_hash,
+                classes: h.classes,
+                features: h.features,
+                with_background: h.with_background,
+                training: h.training,
+                vote_lengths_m: Vec::new(),
+                position_sigma_m: None,
+            };
+            (header, used)
+        }
+        2 => {
+            let (h, used): (HeaderV2, usize) =
+                bincode::serde::decode_from_slice(hbytes, config()).map_err(decode_err)?;
+            let header = ForestHeader {
+                robot_name: h.robot_name,
+                robot_hash: h.robot_hash,
+                classes: h.classes,
+                features: h.features,
+                with_background: h.with_background,
+                training: h.training,
+                vote_lengths_m: h.vote_lengths_m,
+                position_sigma_m: None,
+            };
+            (header, used)
+        }
+        _ => bincode::serde::decode_from_slice(hbytes, config()).map_err(decode_err)?,
     };
     if used != hlen {
         return Err(corrupt("header length does not match its content".into()));
     }
+    Ok((header, hlen))
+}
+
+/// Splits a file's bytes into the header and the body, checking magic, version and lengths.
+fn parse<'a>(
+    path: &Path,
+    bytes: &'a [u8],
+) -> Result<(ForestHeader, &'a [u8], &'a [u8]), ForestError> {
+    let trunc = |what: &str| ForestError::Truncated {
+        path: path.to_path_buf(),
+        what: what.to_string(),
+    };
+    let corrupt = |what: String| ForestError::Corrupt {
+        path: path.to_path_buf(),
+        what,
+    };
+    let (header, hlen) = parse_header(path, bytes)?;
     let o = 16 + hlen;
     let blen = bytes
         .get(o..o + 8)
@@ -154,10 +200,32 @@ fn read(path: &Path) -> Result<Vec<u8>, ForestError> {
     })
 }
 
-/// Reads only the header (robot, classes, parameters).
+/// Reads only the header (robot, classes, parameters), not the trees: the file's first bytes.
 pub fn read_header(path: &Path) -> Result<ForestHeader, ForestError> {
-    let bytes = read(path)?;
-    parse(path, &bytes).map(|(h, _, _)| h)
+    use std::io::Read;
+    let io = |source| ForestError::Io {
+        path: path.to_path_buf(),
+        source,
+    };
+    let mut f = std::fs::File::open(path).map_err(io)?;
+    let mut bytes = Vec::new();
+    Read::by_ref(&mut f)
+        .take(16)
+        .read_to_end(&mut bytes)
+        .map_err(io)?;
+    if bytes.len() == 16 && &bytes[..8] == MAGIC {
+        let hlen = u32::from_le_bytes(bytes[12..16].try_into().expect("4 bytes"));
+        f.take(u64::from(hlen))
+            .read_to_end(&mut bytes)
+            .map_err(io)?;
+    }
+    parse_header(path, &bytes).map(|(h, _)| h)
+}
+
+/// The header of a forest file's bytes (for example one compiled into a binary), without
+/// decoding the trees; `path` names it in errors.
+pub fn decode_header(bytes: &[u8], path: &Path) -> Result<ForestHeader, ForestError> {
+    parse_header(path, bytes).map(|(h, _)| h)
 }
 
 /// Reads and checks a whole forest.

@@ -85,6 +85,10 @@ impl Default for TrainParams {
     }
 }
 
+/// The deepest [`TrainParams::max_depth`] accepted: a guard against a mistyped depth; nothing in
+/// the trainer, the file or the walk depends on it.
+pub const MAX_DEPTH: u32 = 64;
+
 impl TrainParams {
     /// Checks the numbers before any work starts.
     pub fn validate(&self) -> Result<(), ForestError> {
@@ -98,8 +102,8 @@ impl TrainParams {
         if !(self.image_fraction > 0.0 && self.image_fraction <= 1.0) {
             return bad("image_fraction must be in (0, 1]");
         }
-        if self.max_depth > 30 {
-            return bad("max_depth must be at most 30");
+        if self.max_depth > MAX_DEPTH {
+            return bad(&format!("max_depth must be at most {MAX_DEPTH}"));
         }
         if !(self.vote_bandwidth > 0.0) {
             return bad("vote_bandwidth must be positive");
@@ -167,6 +171,7 @@ pub fn train_forest(
             with_background,
             training: training.to_string(),
             vote_lengths_m: Vec::new(),
+            position_sigma_m: None,
         },
         trees,
     };

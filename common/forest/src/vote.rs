@@ -341,6 +341,7 @@ mod tests {
                 with_background: true,
                 training: String::new(),
                 vote_lengths_m: Vec::new(),
+                position_sigma_m: None,
             },
             trees: vec![Tree {
                 nodes: vec![Node::leaf(0)],

@@ -266,16 +266,32 @@ fn model_file_round_trip_and_every_bad_file() {
         assert!(e.to_string().contains(&p.display().to_string()), "{e}")
     };
 
-    // A version-1 file (its header ends before the vote lengths: one byte, the empty list's
-    // length, here) still loads, without vote lengths.
+    // Files of versions 1 (their header ends before the vote lengths) and 2 (before the position
+    // scale) still load, without what they lack: here the header's last two bytes are the empty
+    // vote lengths' length and the absent scale's tag.
     let hlen = u32::from_le_bytes(bytes[12..16].try_into().unwrap()) as usize;
-    assert_eq!(bytes[16 + hlen - 1], 0, "empty vote lengths end the header");
-    let mut v1 = bytes[..8].to_vec();
-    v1.extend_from_slice(&1u32.to_le_bytes());
-    v1.extend_from_slice(&((hlen - 1) as u32).to_le_bytes());
-    v1.extend_from_slice(&bytes[16..16 + hlen - 1]);
-    v1.extend_from_slice(&bytes[16 + hlen..]);
-    assert_eq!(model_file::load(&write("v1.forest", &v1)).unwrap(), forest);
+    assert_eq!(&bytes[16 + hlen - 2..16 + hlen], &[0, 0]);
+    for (version, cut) in [(1u32, 2usize), (2, 1)] {
+        let mut old = bytes[..8].to_vec();
+        old.extend_from_slice(&version.to_le_bytes());
+        old.extend_from_slice(&((hlen - cut) as u32).to_le_bytes());
+        old.extend_from_slice(&bytes[16..16 + hlen - cut]);
+        old.extend_from_slice(&bytes[16 + hlen..]);
+        let name = format!("v{version}.forest");
+        assert_eq!(model_file::load(&write(&name, &old)).unwrap(), forest);
+    }
+    // The position scale round-trips, and one that is not a positive length is refused.
+    let mut scaled = forest.clone();
+    scaled.header.position_sigma_m = Some(0.02);
+    model_file::save(&scaled, &dir.path().join("scaled.forest")).unwrap();
+    assert_eq!(
+        model_file::read_header(&dir.path().join("scaled.forest")).unwrap(),
+        scaled.header
+    );
+    scaled.header.position_sigma_m = Some(f64::NAN);
+    model_file::save(&scaled, &dir.path().join("nan.forest")).unwrap();
+    let e = model_file::load(&dir.path().join("nan.forest")).unwrap_err();
+    assert!(e.to_string().contains("position scale"), "{e}");
     // Vote lengths round-trip, and a wrong number of them is refused.
     let mut tuned = forest.clone();
     tuned.header.vote_lengths_m = vec![0.1; forest.header.classes.n_joints()];
@@ -318,16 +334,16 @@ fn model_file_round_trip_and_every_bad_file() {
         ForestError::NotAForest { .. }
     ));
 
-    let mut v3 = bytes.clone();
-    v3[8..12].copy_from_slice(&3u32.to_le_bytes());
-    let p = write("v3.forest", &v3);
+    let mut v4 = bytes.clone();
+    v4[8..12].copy_from_slice(&4u32.to_le_bytes());
+    let p = write("v4.forest", &v4);
     let e = model_file::load(&p).unwrap_err();
     assert!(
         matches!(
             e,
             ForestError::Version {
-                found: 3,
-                expected: 2,
+                found: 4,
+                expected: 3,
                 ..
             }
         ),

@@ -31,9 +31,10 @@ pub struct EvalArgs {
     /// Kinematic correction: prior on the encoders' error, degrees.
     #[arg(long, default_value_t = armpose_robot::CorrectParams::default().prior_sigma_rad.to_degrees())]
     encoder_sigma_deg: f64,
-    /// Kinematic correction: expected error of a joint estimate, metres.
-    #[arg(long, default_value_t = armpose_robot::CorrectParams::default().position_sigma_m)]
-    position_sigma: f64,
+    /// Kinematic correction: expected error of a joint estimate, metres (default: the forest's
+    /// scale from `armpose tune-votes`, else the correction's default).
+    #[arg(long)]
+    position_sigma: Option<f64>,
     /// Kinematic correction: robust (Cauchy) scale of the estimate residuals, metres.
     #[arg(long, default_value_t = armpose_robot::CorrectParams::default().robust_scale_m)]
     robust_scale: f64,
@@ -119,23 +120,27 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
     let mut signed: Vec<[Vec<f64>; 3]> = vec![Default::default(); nj];
     let (mut t_class, mut t_votes, mut t_ms) = (Vec::new(), Vec::new(), Vec::new());
     let mut skipped = Vec::new();
+    let position_sigma = args
+        .position_sigma
+        .unwrap_or_else(|| forest_position_sigma(&classifier.forest));
+    let position_sigma_from = match (
+        args.position_sigma,
+        classifier.forest.header.position_sigma_m,
+    ) {
+        (Some(_), _) => "--position-sigma",
+        (None, Some(_)) => "the forest",
+        (None, None) => "the default",
+    };
     let mut corrector = armpose_robot::Corrector::new(
         &robot,
         armpose_robot::CorrectParams {
             prior_sigma_rad: args.encoder_sigma_deg.to_radians(),
-            position_sigma_m: args.position_sigma,
+            position_sigma_m: position_sigma,
             robust_scale_m: args.robust_scale,
             ..Default::default()
         },
     )?;
-    let mut pose_errors = armpose_metrics::PoseErrors::new(
-        robot
-            .actuated
-            .iter()
-            .map(|&j| robot.joints[j].name.clone())
-            .collect(),
-        classes.joint_names.clone(),
-    );
+    let mut pose_errors = pose_errors_of(&robot);
     let mut t_kin = Vec::new();
     // Classified pixels, and those whose label the u8 leaf histograms could have changed.
     let (mut n_classified, mut n_uncertain) = (0u64, 0u64);
@@ -171,11 +176,15 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
         t_class.push((t1 - t0).as_secs_f64() * 1e3);
         t_votes.push((t2 - t1).as_secs_f64() * 1e3);
         t_ms.push((t3 - t2).as_secs_f64() * 1e3);
-        match correction_errors(&robot, &mut corrector, &f.record, truth, &est) {
-            Ok(Some((e, ms))) => {
-                pose_errors.add(&e.0, &e.1, &e.2, &e.3, &e.4, &e.5);
-                t_kin.push(ms);
-            }
+        match add_correction_errors(
+            &robot,
+            &mut corrector,
+            &f.record,
+            truth,
+            &est,
+            &mut pose_errors,
+        ) {
+            Ok(Some(ms)) => t_kin.push(ms),
             Ok(None) => {}
             Err(e) => skipped.push(format!("frame {i}: kinematic correction: {e}")),
         }
@@ -294,7 +303,9 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
         median(&mut t_votes),
         median(&mut t_ms),
     );
-    let correction = correction_report(&robot, &pose_errors, median(&mut t_kin));
+    let mut correction = correction_report(&robot, &pose_errors, median(&mut t_kin));
+    correction["position_sigma_m"] = position_sigma.into();
+    correction["position_sigma_from"] = position_sigma_from.into();
     let report = serde_json::json!({
         "dataset": args.scoring.data.display().to_string(),
         "forest": forest_name,
@@ -379,7 +390,7 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
         .zip(correction["wrist_position_m"]["corrected"].as_f64())
     {
         println!(
-            "kinematic correction: median wrist position error {:.1} cm (encoders) -> {:.1} cm (corrected), ratio {:.2}",
+            "kinematic correction (position scale {position_sigma} m, {position_sigma_from}): median wrist position error {:.1} cm (encoders) -> {:.1} cm (corrected), ratio {:.2}",
             b * 100.0,
             a * 100.0,
             a / b.max(1e-12)
@@ -429,6 +440,39 @@ type FrameErrors = (
     Vec<[f64; 3]>,
     Vec<[f64; 3]>,
 );
+
+/// The kinematic correction's position scale for a forest: the one `armpose tune-votes` stored in
+/// its header, else the correction's default.
+pub fn forest_position_sigma(forest: &armpose_forest::Forest) -> f64 {
+    forest
+        .header
+        .position_sigma_m
+        .unwrap_or_else(|| armpose_robot::CorrectParams::default().position_sigma_m)
+}
+
+/// Empty pose errors for `robot`'s actuated (angles) and estimated (positions) joints.
+pub fn pose_errors_of(robot: &armpose_robot::Robot) -> armpose_metrics::PoseErrors {
+    let names = |ids: &[usize]| ids.iter().map(|&j| robot.joints[j].name.clone()).collect();
+    armpose_metrics::PoseErrors::new(names(&robot.actuated), names(&robot.parts.estimated))
+}
+
+/// Runs the kinematic correction of a frame from its encoders and joint estimates and adds its
+/// errors to `errors`; returns the correction's time in ms, `None` when the frame lacks encoders.
+pub fn add_correction_errors(
+    robot: &armpose_robot::Robot,
+    corrector: &mut armpose_robot::Corrector,
+    record: &armpose_dataset::FrameRecord,
+    truth: &armpose_dataset::Truth,
+    est: &[Option<armpose_forest::JointEstimate>],
+    errors: &mut armpose_metrics::PoseErrors,
+) -> anyhow::Result<Option<f64>> {
+    Ok(
+        correction_errors(robot, corrector, record, truth, est)?.map(|(e, ms)| {
+            errors.add(&e.0, &e.1, &e.2, &e.3, &e.4, &e.5);
+            ms
+        }),
+    )
+}
 
 /// Runs the kinematic correction of a frame from its encoders and joint estimates; returns what
 /// the pose errors need and the correction's time in ms. `None` when the frame lacks encoders.

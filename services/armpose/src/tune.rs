@@ -1,12 +1,14 @@
 //! `armpose tune-votes`: per joint, the longest vote to cast at run time, chosen for the best AP at
-//! 0.05 m on a validation set (Shotton et al. learn their per-joint offsets the same way), and
-//! stored in the forest's header.
+//! 0.05 m on a validation set (Shotton et al. learn their per-joint offsets the same way), and the
+//! kinematic correction's position scale that fits the forest's estimates, chosen for the least
+//! median joint position error after correction; both stored in the forest's header.
 
 use std::path::PathBuf;
 
-use anyhow::bail;
+use anyhow::{Context, bail};
 use armpose_forest::classify::Classifier;
 use armpose_forest::model_file;
+use armpose_forest::skeleton::SkeletonEstimator;
 use armpose_forest::vote::{VoteParams, cast_votes_into, estimate_joints_into};
 use armpose_metrics::ap::{JointFrame, average_precision};
 use clap::Args;
@@ -26,6 +28,14 @@ pub struct TuneArgs {
         default_value = "0.04,0.06,0.08,0.1,0.12,0.15,0.2,0.3"
     )]
     lengths: Vec<f32>,
+    /// Candidate position scales of the kinematic correction (the expected error of a correct
+    /// joint estimate), metres.
+    #[arg(
+        long,
+        value_delimiter = ',',
+        default_value = "0.005,0.01,0.015,0.02,0.03,0.05"
+    )]
+    position_sigmas: Vec<f64>,
     /// Classify every n-th pixel in x and y.
     #[arg(long, default_value_t = 1)]
     stride: u32,
@@ -39,10 +49,19 @@ pub fn run(args: TuneArgs) -> anyhow::Result<()> {
     if args.lengths.is_empty() || args.lengths.iter().any(|l| !(*l > 0.0)) {
         bail!("--lengths must be positive lengths in metres");
     }
+    if args.position_sigmas.is_empty()
+        || args
+            .position_sigmas
+            .iter()
+            .any(|s| !(s.is_finite() && *s > 0.0))
+    {
+        bail!("--position-sigmas must be positive lengths in metres");
+    }
     let crate::robot_arg::Scoring {
         dataset: ds,
         manifest: m,
         forest,
+        robot,
         ..
     } = crate::robot_arg::open_scoring(&args.scoring, false, "tuning")?;
     let names = forest.header.classes.joint_names.clone();
@@ -137,9 +156,7 @@ pub fn run(args: TuneArgs) -> anyhow::Result<()> {
             fmt(at_default)
         );
     }
-    let mut forest = classifier.forest;
-    forest.header.vote_lengths_m = chosen;
-    let bytes = model_file::save(&forest, &args.out)?;
+    classifier.forest.header.vote_lengths_m = chosen;
     if counted > 0 {
         println!(
             "{used} validation frames: mAP@0.05 {:.3} with the chosen lengths, {:.3} with {default} m for every joint ({counted} joints)",
@@ -147,10 +164,96 @@ pub fn run(args: TuneArgs) -> anyhow::Result<()> {
             sum_default / counted as f64
         );
     }
+    let sigma = choose_position_sigma(&mut classifier, &robot, &ds, n, &args.position_sigmas)?;
+    let mut forest = classifier.forest;
+    forest.header.position_sigma_m = sigma;
+    let bytes = model_file::save(&forest, &args.out)?;
     println!(
-        "wrote {} ({:.1} MB) with per-joint vote lengths",
+        "wrote {} ({:.1} MB) with per-joint vote lengths and the position scale",
         args.out.display(),
         bytes as f64 / 1e6
     );
     Ok(())
+}
+
+/// The candidate position scale with the least median position error over all estimated joints
+/// after the kinematic correction, on the first `n` frames with encoders, with the run-time
+/// estimates (the forest's vote lengths, the choice of modes by the bones); `None` when no frame
+/// has encoders. Prints each candidate's error.
+fn choose_position_sigma(
+    classifier: &mut Classifier,
+    robot: &armpose_robot::Robot,
+    ds: &armpose_dataset::Dataset,
+    n: usize,
+    candidates: &[f64],
+) -> anyhow::Result<Option<f64>> {
+    let params = VoteParams::default().with_lengths_for(&classifier.forest, None);
+    let mut skeleton = SkeletonEstimator::for_robot(robot, true);
+    let mut correctors = candidates
+        .iter()
+        .map(|&s| {
+            armpose_robot::Corrector::new(
+                robot,
+                armpose_robot::CorrectParams {
+                    position_sigma_m: s,
+                    ..Default::default()
+                },
+            )
+        })
+        .collect::<Result<Vec<_>, _>>()?;
+    let mut errors: Vec<_> = candidates
+        .iter()
+        .map(|_| crate::eval::pose_errors_of(robot))
+        .collect();
+    let camera = ds.manifest().camera;
+    let (mut c, mut votes, mut est) = Default::default();
+    let bar = crate::progress::frames_bar(n as u64, "position scale");
+    for i in 0..n {
+        bar.set_position(i as u64);
+        // Frames that could not be read were named in the first pass.
+        let Ok(f) = ds.frame(i) else { continue };
+        let Some(truth) = f.record.truth.as_ref() else {
+            continue;
+        };
+        classifier.classify_into(&f.depth_mm, &mut c)?;
+        cast_votes_into(
+            &classifier.forest,
+            &c,
+            &f.depth_mm,
+            &camera,
+            &params,
+            &mut votes,
+        );
+        skeleton.estimate_into(&votes, &params, &mut est);
+        for (corrector, e) in correctors.iter_mut().zip(&mut errors) {
+            crate::eval::add_correction_errors(robot, corrector, &f.record, truth, &est, e)
+                .with_context(|| format!("frame {i}: kinematic correction"))?;
+        }
+    }
+    bar.finish_and_clear();
+    let names: Vec<&str> = robot
+        .parts
+        .estimated
+        .iter()
+        .map(|&j| robot.joints[j].name.as_str())
+        .collect();
+    let mut best: Option<(f64, f64)> = None;
+    println!("{:>18} {:>28}", "position scale m", "median joint error cm");
+    for (&s, e) in candidates.iter().zip(&errors) {
+        let Some((before, after)) = e.pooled_points(&names) else {
+            continue;
+        };
+        println!(
+            "{s:>18.3} {:>28}",
+            format!("{:.2} (encoders {:.2})", after * 100.0, before * 100.0)
+        );
+        if best.is_none_or(|(_, b)| after < b) {
+            best = Some((s, after));
+        }
+    }
+    match best {
+        Some((s, _)) => println!("position scale: {s} m"),
+        None => println!("position scale: not chosen (no frame has encoder readings)"),
+    }
+    Ok(best.map(|(s, _)| s))
 }

@@ -31,8 +31,9 @@ pub struct Args {
     /// Prior on the encoders' error, degrees (smaller trusts the encoders more).
     #[arg(long, default_value_t = CorrectParams::default().prior_sigma_rad.to_degrees())]
     encoder_sigma_deg: f64,
-    /// Expected error of a joint estimate, metres (the estimates' weight against the encoders).
-    #[arg(long, default_value_t = CorrectParams::default().position_sigma_m)]
+    /// Expected error of a joint estimate, metres (the estimates' weight against the encoders;
+    /// the launcher passes the one stored in the pipeline's forest; given twice, the last wins).
+    #[arg(long, default_value_t = CorrectParams::default().position_sigma_m, overrides_with = "position_sigma")]
     position_sigma: f64,
     /// Use an encoder reading at most this far (seconds) from the frame's capture time.
     #[arg(long, default_value_t = 0.25)]
@@ -187,4 +188,25 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         status.maybe_log(joints.counts());
         Ok(true)
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use clap::Parser;
+
+    #[test]
+    fn the_last_position_scale_given_wins() {
+        let a = Args::try_parse_from([
+            "armpose-kinematics",
+            "--position-sigma",
+            "0.025",
+            "--position-sigma",
+            "0.04",
+        ])
+        .unwrap();
+        assert_eq!(a.position_sigma, 0.04);
+        let a = Args::try_parse_from(["armpose-kinematics"]).unwrap();
+        assert_eq!(a.position_sigma, CorrectParams::default().position_sigma_m);
+    }
 }

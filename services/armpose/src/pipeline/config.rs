@@ -164,6 +164,16 @@ impl PipelineConfig {
         Ok(())
     }
 
+    /// The position scale stored in the config's forest (or the shipped one), if it has one and
+    /// can be read.
+    pub fn forest_position_sigma(&self) -> Option<f64> {
+        let header = match &self.forest {
+            Some(f) => armpose_forest::model_file::read_header(f),
+            None => armpose_models::default_forest_header(),
+        };
+        header.ok()?.position_sigma_m
+    }
+
     /// The command line of a stage: its executable and arguments. By default a stage runs as
     /// `<armpose> stage <name>` (`armpose` being `launcher`, the running executable, so that the
     /// stages always match it); `exec` names another binary taking the same options.
@@ -222,6 +232,14 @@ impl PipelineConfig {
                     args.extend(["--forest".into(), f.display().to_string()]);
                 }
             }
+            // The correction's position scale that `armpose tune-votes` fitted to the forest (a
+            // forest that cannot be read is classify's error to report; the stage's own `args`
+            // come after and win).
+            "kinematics" => {
+                if let Some(s) = self.forest_position_sigma() {
+                    args.extend(["--position-sigma".into(), s.to_string()]);
+                }
+            }
             _ => {}
         }
         args.extend(sc.args.iter().cloned());
@@ -277,6 +295,42 @@ mod tests {
         let (exe, args) = cfg.command("vote", Path::new("/bin/armpose"));
         assert_eq!(exe, Path::new("/opt/my-vote"));
         assert_eq!(args[0], "--namespace");
+    }
+
+    #[test]
+    fn the_forests_position_scale_reaches_the_kinematics_stage_and_its_args_come_after() {
+        use armpose_forest::model::Node;
+        use armpose_forest::{Forest, Tree, model_file};
+        let dir = std::env::temp_dir().join(format!("armpose-config-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let mut header = armpose_models::default_forest_header().unwrap();
+        header.position_sigma_m = Some(0.025);
+        let nc = header.classes.n_classes();
+        let forest = Forest {
+            header,
+            trees: vec![Tree {
+                nodes: vec![Node::leaf(0)],
+                leaf_hist: vec![0; nc],
+                vote_start: vec![0, 0],
+                votes: Vec::new(),
+            }],
+        };
+        let path = dir.join("scaled.forest");
+        model_file::save(&forest, &path).unwrap();
+        let mut cfg = PipelineConfig::load(None).unwrap();
+        cfg.forest = Some(path);
+        cfg.stages.get_mut("kinematics").unwrap().args =
+            vec!["--position-sigma".into(), "0.04".into()];
+        let (_, args) = cfg.command("kinematics", Path::new("/bin/armpose"));
+        let at = args.iter().position(|a| a == "--position-sigma").unwrap();
+        assert_eq!(args[at + 1], "0.025");
+        // The stage's own options follow, so that they win (the stage takes the last).
+        assert_eq!(&args[args.len() - 2..], ["--position-sigma", "0.04"]);
+        // No scale from a forest that cannot be read: classify names the forest's error.
+        cfg.forest = Some(dir.join("missing.forest"));
+        let (_, args) = cfg.command("kinematics", Path::new("/bin/armpose"));
+        assert_eq!(args.iter().filter(|a| *a == "--position-sigma").count(), 1);
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 
     #[test]
