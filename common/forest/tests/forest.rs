@@ -444,7 +444,7 @@ fn bad_training_parameters_are_refused_with_their_name() {
         ),
         (
             TrainParams {
-                max_depth: 31,
+                max_depth: armpose_forest::train::MAX_DEPTH + 1,
                 ..toy_params(1, 4)
             },
             "max_depth",

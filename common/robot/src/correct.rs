@@ -63,10 +63,9 @@ impl Default for CorrectParams {
             max_iterations: 30,
             prior_sigma_rad: 0.1,
             robust_scale_m: 0.05,
-            // The shipped forest's joint estimates that are right are off by 1.5-2 cm; chosen on
-            // the validation set (all joints' median error after correction: 0.03 m 2.55 cm,
-            // 0.02 m 2.26 cm, 0.015 m 2.11 cm), see models/README.md. A forest with weaker
-            // estimates needs a wider scale (the Panda's in benches/README.md: 0.03 m).
+            // For a forest without a scale of its own (`armpose tune-votes` fits one to each
+            // forest, and the forest's wins): between what fitted forests chose, 0.005 m for the
+            // shipped one and 0.08 m for the Panda's weaker one (models/README.md).
             position_sigma_m: 0.015,
             min_estimates: 3,
         }

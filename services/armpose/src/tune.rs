@@ -33,7 +33,7 @@ pub struct TuneArgs {
     #[arg(
         long,
         value_delimiter = ',',
-        default_value = "0.005,0.01,0.015,0.02,0.03,0.05"
+        default_value = "0.005,0.01,0.015,0.02,0.03,0.05,0.08,0.12"
     )]
     position_sigmas: Vec<f64>,
     /// Classify every n-th pixel in x and y.
