@@ -41,6 +41,35 @@ struct HeaderV2 {
     vote_lengths_m: Vec<f32>,
 }
 
+impl From<HeaderV1> for HeaderV2 {
+    fn from(h: HeaderV1) -> Self {
+        HeaderV2 {
+            robot_name: h.robot_name,
+            robot_hash: h.robot_hash,
+            classes: h.classes,
+            features: h.features,
+            with_background: h.with_background,
+            training: h.training,
+            vote_lengths_m: Vec::new(),
+        }
+    }
+}
+
+impl From<HeaderV2> for ForestHeader {
+    fn from(h: HeaderV2) -> Self {
+        ForestHeader {
+            robot_name: h.robot_name,
+            robot_hash: h.robot_hash,
+            classes: h.classes,
+            features: h.features,
+            with_background: h.with_background,
+            training: h.training,
+            vote_lengths_m: h.vote_lengths_m,
+            position_sigma_m: None,
+        }
+    }
+}
+
 /// Largest body this build will decode (bytes).
 const MAX_BODY: u64 = 1 << 31;
 
@@ -124,32 +153,12 @@ fn parse_header(path: &Path, bytes: &[u8]) -> Result<(ForestHeader, usize), Fore
         1 => {
             let (h, used): (HeaderV1, usize) =
                 bincode::serde::decode_from_slice(hbytes, config()).map_err(decode_err)?;
-            let header = ForestHeader {
-                robot_name: h.robot_name,
-                robot_hash: h.robot_hash,
-                classes: h.classes,
-                features: h.features,
-                with_background: h.with_background,
-                training: h.training,
-                vote_lengths_m: Vec::new(),
-                position_sigma_m: None,
-            };
-            (header, used)
+            (HeaderV2::from(h).into(), used)
         }
         2 => {
             let (h, used): (HeaderV2, usize) =
                 bincode::serde::decode_from_slice(hbytes, config()).map_err(decode_err)?;
-            let header = ForestHeader {
-                robot_name: h.robot_name,
-                robot_hash: h.robot_hash,
-                classes: h.classes,
-                features: h.features,
-                with_background: h.with_background,
-                training: h.training,
-                vote_lengths_m: h.vote_lengths_m,
-                position_sigma_m: None,
-            };
-            (header, used)
+            (h.into(), used)
         }
         _ => bincode::serde::decode_from_slice(hbytes, config()).map_err(decode_err)?,
     };
