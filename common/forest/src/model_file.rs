@@ -106,17 +106,29 @@ pub fn save(forest: &Forest, path: &Path) -> Result<u64, ForestError> {
     Ok(out.len() as u64)
 }
 
+/// The makers of the truncated-file and corrupt-file errors that name `path`.
+fn errors_for(
+    path: &Path,
+) -> (
+    impl Fn(&str) -> ForestError + '_,
+    impl Fn(String) -> ForestError + '_,
+) {
+    (
+        move |what: &str| ForestError::Truncated {
+            path: path.to_path_buf(),
+            what: what.to_string(),
+        },
+        move |what: String| ForestError::Corrupt {
+            path: path.to_path_buf(),
+            what,
+        },
+    )
+}
+
 /// Reads magic, version and header from the start of a file's bytes (the body may be absent);
 /// returns the header and the header's length in bytes.
 fn parse_header(path: &Path, bytes: &[u8]) -> Result<(ForestHeader, usize), ForestError> {
-    let trunc = |what: &str| ForestError::Truncated {
-        path: path.to_path_buf(),
-        what: what.to_string(),
-    };
-    let corrupt = |what: String| ForestError::Corrupt {
-        path: path.to_path_buf(),
-        what,
-    };
+    let (trunc, corrupt) = errors_for(path);
     if bytes.len() < 8 {
         return if MAGIC.starts_with(bytes) {
             Err(trunc("shorter than the magic bytes"))
@@ -173,14 +185,7 @@ fn parse<'a>(
     path: &Path,
     bytes: &'a [u8],
 ) -> Result<(ForestHeader, &'a [u8], &'a [u8]), ForestError> {
-    let trunc = |what: &str| ForestError::Truncated {
-        path: path.to_path_buf(),
-        what: what.to_string(),
-    };
-    let corrupt = |what: String| ForestError::Corrupt {
-        path: path.to_path_buf(),
-        what,
-    };
+    let (trunc, corrupt) = errors_for(path);
     let (header, hlen) = parse_header(path, bytes)?;
     let o = 16 + hlen;
     let blen = bytes
@@ -246,10 +251,7 @@ pub fn load(path: &Path) -> Result<Forest, ForestError> {
 /// binary); `path` names it in errors.
 pub fn decode(bytes: &[u8], path: &Path) -> Result<Forest, ForestError> {
     let (header, sum, body) = parse(path, bytes)?;
-    let corrupt = |what: String| ForestError::Corrupt {
-        path: path.to_path_buf(),
-        what,
-    };
+    let (_, corrupt) = errors_for(path);
     if Sha256::digest(body).as_slice() != sum {
         return Err(corrupt("checksum mismatch: the trees are damaged".into()));
     }
