@@ -1,8 +1,10 @@
 //! The end-to-end latency harness: starts the real service set (launcher, real processes, the
 //! committed default config's threads and stride) on a replay source, decoded ahead of time,
 //! (1) at 30 Hz for 60 s, (2) in lockstep as fast as it goes, (3) at 30 Hz for 20 s with
-//! ordinary scheduling instead of the config's real-time priority, for comparison, and (4) kills
-//! a stage with SIGKILL and times the next pose that passed through its successor. Reads the traces in the messages
+//! ordinary scheduling instead of the config's real-time priority, for comparison, (4) kills
+//! a stage with SIGKILL and times the next pose that passed through its successor, and (5) at
+//! 30 Hz for 20 s with classify's stride fixed (no `--max-stride`), for comparison with the
+//! config's stride that grows under load. Reads the traces in the messages
 //! (through `armpose demo --json`) and writes benches/results/pipeline.json plus plots.
 //!
 //! `cargo run --release -p armpose-benches --bin pipeline [-- --seconds 60 --quick]`
@@ -70,10 +72,18 @@ fn main() -> anyhow::Result<()> {
     let ns = format!("bench{}", std::process::id());
 
     // (1) 30 Hz for `seconds`.
-    let cfg30 = write_config(&work, &ns, &data, false, true, "cfg30.toml")?;
+    let cfg30 = write_config(&work, &ns, &data, false, true, true, "cfg30.toml")?;
     let r30 = run_demo(&bin, &cfg30, seconds, &work.join("r30.json"))?;
     // (2) lockstep, as fast as it goes.
-    let cfgl = write_config(&work, &format!("{ns}l"), &data, true, true, "cfglock.toml")?;
+    let cfgl = write_config(
+        &work,
+        &format!("{ns}l"),
+        &data,
+        true,
+        true,
+        true,
+        "cfglock.toml",
+    )?;
     let rlock = run_demo(
         &bin,
         &cfgl,
@@ -87,6 +97,7 @@ fn main() -> anyhow::Result<()> {
         &data,
         false,
         false,
+        true,
         "cfg30_ordinary.toml",
     )?;
     let rord = run_demo(
@@ -97,6 +108,22 @@ fn main() -> anyhow::Result<()> {
     )?;
     // (4) kill -9 of each stage in turn: time to the next pose through its successor.
     let restarts = restart_times(&bin, &cfg30, &format!("{ns}"), if quick { 1 } else { 3 })?;
+    // (5) the same at 30 Hz, classify's stride fixed at the config's finest.
+    let cfgf = write_config(
+        &work,
+        &format!("{ns}f"),
+        &data,
+        false,
+        true,
+        false,
+        "cfg30_fixed_stride.toml",
+    )?;
+    let rfixed = run_demo(
+        &bin,
+        &cfgf,
+        if quick { 10.0 } else { 20.0 },
+        &work.join("rfixed.json"),
+    )?;
 
     let report = serde_json::json!({
         "machine": machine,
@@ -107,6 +134,7 @@ fn main() -> anyhow::Result<()> {
         "lockstep": rlock,
         "at_30hz_ordinary_scheduling": rord,
         "kill9_to_next_pose_ms": restarts,
+        "at_30hz_fixed_stride": rfixed,
     });
     let out = root.join("benches/results");
     std::fs::create_dir_all(&out)?;
@@ -135,19 +163,39 @@ fn machine() -> serde_json::Value {
 }
 
 /// A config of the committed default's stages (threads, stride) on a replay source, in lockstep or
-/// at 30 Hz, with the default's real-time scheduling or without.
+/// at 30 Hz, with the default's real-time scheduling or without, with classify's stride that grows
+/// under load or fixed at its finest.
 fn write_config(
     work: &Path,
     ns: &str,
     data: &Path,
     lockstep: bool,
     realtime: bool,
+    adaptive_stride: bool,
     name: &str,
 ) -> anyhow::Result<PathBuf> {
     let mut cfg: toml::Table = toml::from_str(include_str!("../models/pipeline.toml"))?;
     cfg.insert("namespace".into(), ns.into());
     if !realtime {
         cfg.remove("realtime_priority");
+    }
+    if !adaptive_stride {
+        let args = cfg
+            .get_mut("stages")
+            .and_then(|s| s.get_mut("classify"))
+            .and_then(|c| c.get_mut("args"))
+            .and_then(|a| a.as_array_mut())
+            .context("the default config has no classify args")?;
+        let mut kept = Vec::new();
+        let mut it = std::mem::take(args).into_iter();
+        while let Some(a) = it.next() {
+            if matches!(a.as_str(), Some("--max-stride" | "--budget-ms")) {
+                it.next();
+            } else {
+                kept.push(a);
+            }
+        }
+        *args = kept;
     }
     let mut src = toml::Table::new();
     src.insert("kind".into(), "replay".into());
@@ -164,6 +212,8 @@ fn write_config(
     Ok(path)
 }
 
+/// Runs `armpose demo` on `cfg` and returns its JSON report, with the classify stage's changes of
+/// stride (its log lines "stride a -> b: ...") added as `classify_stride_changes`.
 fn run_demo(
     bin: &Path,
     cfg: &Path,
@@ -171,17 +221,31 @@ fn run_demo(
     json: &Path,
 ) -> anyhow::Result<serde_json::Value> {
     eprintln!("running {} for {seconds} s", cfg.display());
-    let st = Command::new(bin)
+    let mut child = Command::new(bin)
         .args(["demo", "--seconds", &seconds.to_string(), "--config"])
         .arg(cfg)
         .arg("--json")
         .arg(json)
         .stdout(Stdio::inherit())
-        .status()?;
+        .stderr(Stdio::piped())
+        // The stages log at warn level in the demo; the stride's changes back to finer are info.
+        .env("RUST_LOG", "warn,armpose_classify=info")
+        .spawn()?;
+    let mut changes = Vec::new();
+    for line in BufReader::new(child.stderr.take().context("demo's stderr")?).lines() {
+        let line = line?;
+        eprintln!("{line}");
+        if let Some(i) = line.find("stride ").filter(|_| line.contains(" -> ")) {
+            changes.push(serde_json::Value::from(&line[i..]));
+        }
+    }
+    let st = child.wait()?;
     if !st.success() {
         bail!("armpose demo with {} failed", cfg.display());
     }
-    Ok(serde_json::from_str(&std::fs::read_to_string(json)?)?)
+    let mut report: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(json)?)?;
+    report["classify_stride_changes"] = changes.into();
+    Ok(report)
 }
 
 /// Starts the set, kills each stage (classify, vote, kinematics) `rounds` times with SIGKILL and
@@ -334,6 +398,7 @@ fn print_summary(r: &serde_json::Value) {
         ("30 Hz", "at_30hz"),
         ("lockstep", "lockstep"),
         ("30 Hz, ordinary scheduling", "at_30hz_ordinary_scheduling"),
+        ("30 Hz, classify's stride fixed", "at_30hz_fixed_stride"),
     ] {
         let x = &r[k];
         println!(

@@ -1090,3 +1090,93 @@ fn a_stage_refuses_a_real_time_priority_out_of_range() {
         v.tail()
     );
 }
+
+/// The strides of `armpose echo labels` lines ("labels seq N WxH stride S ...").
+fn label_strides(lines: &[String]) -> Vec<u32> {
+    lines
+        .iter()
+        .filter_map(|l| {
+            let rest = l.strip_prefix("labels seq ")?;
+            rest.split(" stride ")
+                .nth(1)?
+                .split(' ')
+                .next()?
+                .parse()
+                .ok()
+        })
+        .collect()
+}
+
+#[test]
+fn classify_coarsens_its_stride_while_frames_take_longer_than_the_budget() {
+    let ns = Namespace::new("stride");
+    let ns = ns.as_str();
+    let mut labels = echo(ns, "labels", &["--seconds", "240"]);
+    let mut capture = replay_capture(ns, &["--rate", "10", "--loop"]);
+    // No frame fits in 10 us: the step grows one at a time to the coarsest and stays there.
+    let mut classify = stage(
+        ns,
+        "classify",
+        &["--stride", "1", "--max-stride", "3", "--budget-ms", "0.01"],
+    );
+    let ok = labels.wait_for(Duration::from_secs(90), |p| {
+        label_strides(&p.out()).iter().filter(|&&s| s == 3).count() >= 5
+    });
+    let context = || {
+        [&labels, &capture, &classify]
+            .iter()
+            .map(|p| p.tail())
+            .collect::<String>()
+    };
+    assert!(
+        ok,
+        "no 5 label grids at stride 3 within 90 s\n{}",
+        context()
+    );
+    let strides = label_strides(&labels.out());
+    assert!(
+        strides.windows(2).all(|w| w[1] == w[0] || w[1] == w[0] + 1),
+        "the stride moved by more than one step, or back: {strides:?}"
+    );
+    assert_eq!(strides.first(), Some(&1), "{strides:?}");
+    assert!(strides.contains(&2), "{strides:?}");
+    assert!(
+        classify.err_has("stride 1 -> 2") && classify.err_has("stride 2 -> 3"),
+        "{}",
+        classify.tail()
+    );
+    for p in [&mut capture, &mut classify] {
+        assert!(p.running(), "{} ended\n{}", p.what(), p.tail());
+    }
+    for mut p in [capture, classify] {
+        let s = p.stop(Duration::from_secs(10));
+        assert!(s.success(), "{} ended with {s}\n{}", p.what(), p.tail());
+    }
+}
+
+#[test]
+fn classify_refuses_stride_limits_that_do_not_go_together() {
+    let ns = Namespace::new("badstride");
+    for (args, named) in [
+        (
+            &["--stride", "2", "--max-stride", "1", "--budget-ms", "25"][..],
+            "--max-stride 1 is finer",
+        ),
+        (&["--max-stride", "3"][..], "needs --budget-ms"),
+        (&["--budget-ms", "25"][..], "needs a --max-stride"),
+        (
+            &["--max-stride", "3", "--budget-ms=-1"][..],
+            "--budget-ms -1",
+        ),
+    ] {
+        let mut c = stage(ns.as_str(), "classify", args);
+        let status = c.wait_exit(Duration::from_secs(60));
+        assert_eq!(
+            status.and_then(|s| s.code()),
+            Some(2),
+            "{args:?}\n{}",
+            c.tail()
+        );
+        assert!(c.err_has(named), "{args:?}: no '{named}'\n{}", c.tail());
+    }
+}

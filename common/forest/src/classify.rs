@@ -162,6 +162,17 @@ impl Classifier {
         (self.width, self.height)
     }
 
+    /// The grid step: every `stride`-th pixel in x and y is classified.
+    pub fn stride(&self) -> u32 {
+        self.stride
+    }
+
+    /// Classifies every `stride`-th pixel from the next frame on (0 counts as 1); the compiled
+    /// trees do not depend on it, so a change costs nothing.
+    pub fn set_stride(&mut self, stride: u32) {
+        self.stride = stride.max(1);
+    }
+
     /// Classifies a frame of depth in millimetres (0 = invalid).
     pub fn classify(&mut self, depth_mm: &[u16]) -> Result<Classification, ForestError> {
         let mut out = Classification::default();

@@ -467,6 +467,37 @@ fn bad_training_parameters_are_refused_with_their_name() {
 }
 
 #[test]
+fn a_stride_set_on_the_fly_classifies_as_a_classifier_made_for_it() {
+    use armpose_forest::classify::Classifier;
+    let set = toy_set();
+    let (forest, _) = toy_forest(30, 3, 8, "00");
+    let img = &set.images[2];
+    let mut adaptive = Classifier::new(forest.clone(), 64, 48, 1);
+    let full = adaptive.classify(&img.depth_mm).unwrap();
+    for stride in [3, 2, 1] {
+        adaptive.set_stride(stride);
+        assert_eq!(adaptive.stride(), stride);
+        let got = adaptive.classify(&img.depth_mm).unwrap();
+        let want = Classifier::new(forest.clone(), 64, 48, stride)
+            .classify(&img.depth_mm)
+            .unwrap();
+        assert_eq!(
+            (got.width, got.height, got.stride),
+            (want.width, want.height, stride)
+        );
+        assert_eq!(got.labels, want.labels, "stride {stride}");
+        assert_eq!(got.leaves, want.leaves, "stride {stride}");
+    }
+    // Back at stride 1 after the coarser grids: the first frame's labels again.
+    assert_eq!(
+        adaptive.classify(&img.depth_mm).unwrap().labels,
+        full.labels
+    );
+    adaptive.set_stride(0);
+    assert_eq!(adaptive.stride(), 1, "stride 0 counts as 1");
+}
+
+#[test]
 fn the_fast_classifier_gives_the_labels_of_a_plain_walk_through_every_tree() {
     use armpose_forest::classify::Classifier;
     use armpose_forest::depth::DepthView;

@@ -12,6 +12,10 @@ use armpose_messages::{
 };
 use armpose_stage::{ConfigError, Ports, StageArgs, StageStatus, frames};
 
+pub mod stride;
+
+use stride::{StrideControl, StrideLimits};
+
 /// Labels depth pixels with robot parts and casts joint votes.
 #[derive(clap::Parser, Debug)]
 #[command(name = "armpose-classify", version)]
@@ -21,9 +25,17 @@ pub struct Args {
     /// The forest file (default: the shipped forest of the default robot).
     #[arg(long)]
     forest: Option<PathBuf>,
-    /// Classify every n-th pixel in x and y.
+    /// Classify every n-th pixel in x and y (the finest step, with `--max-stride`).
     #[arg(long, default_value_t = 1)]
     stride: u32,
+    /// The coarsest step when frames take longer than `--budget-ms` (default: `--stride`, a
+    /// fixed step).
+    #[arg(long)]
+    max_stride: Option<u32>,
+    /// The time a frame may take, milliseconds (classify, votes, publishing): while frames take
+    /// longer the step grows, up to `--max-stride`, and once the finer step fits again it shrinks.
+    #[arg(long)]
+    budget_ms: Option<f64>,
     /// Votes per joint at most (K): the votes message's capacity.
     #[arg(long, default_value_t = armpose_messages::DEFAULT_VOTES_PER_JOINT)]
     votes_per_joint: usize,
@@ -51,6 +63,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             "--stride and --votes-per-joint must be at least 1",
         ));
     }
+    let limits = stride_limits(&args)?;
     if args.max_vote_offset.is_some_and(|m| !(m > 0.0)) {
         return Err(ConfigError::new(
             "--max-vote-offset must be a positive length in metres",
@@ -68,9 +81,16 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         "forest {source}: {} trees, robot '{}', stride {}, {} threads",
         forest.trees.len(),
         robot.name,
-        args.stride,
+        match limits.max > limits.min {
+            true => format!(
+                "{}-{} (coarser while a frame takes over {} ms)",
+                limits.min, limits.max, limits.budget_ms
+            ),
+            false => limits.min.to_string(),
+        },
         args.stage.threads
     );
+    let mut control = StrideControl::new(limits);
     let params = VoteParams {
         max_votes_per_joint: args.votes_per_joint,
         ..VoteParams::default()
@@ -126,11 +146,12 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                     );
                     return Ok(true);
                 }
+                let step = control.stride();
                 let c = classifier.get_or_insert_with(|| {
-                    make_classifier(&forest_for_size, h.width, h.height, args.stride, !args.no_cleanup)
+                    make_classifier(&forest_for_size, h.width, h.height, step, !args.no_cleanup)
                 });
                 if c.size() != (h.width, h.height) {
-                    *c = make_classifier(&forest_for_size, h.width, h.height, args.stride, !args.no_cleanup);
+                    *c = make_classifier(&forest_for_size, h.width, h.height, step, !args.no_cleanup);
                 }
                 if let Err(e) = c.classify_into(px, &mut classification) {
                     tracing::error!("frame {}: {e}; skipped", h.meta.seq);
@@ -194,11 +215,62 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                     )?;
                 }
                 status.frame_done(t0);
+                if let Some(ch) = control.record(t0.elapsed().as_secs_f64() * 1e3) {
+                    c.set_stride(ch.to);
+                    // Coarser is a loss of detail the operator should hear of; finer is the
+                    // config's own step coming back.
+                    if ch.to > ch.from {
+                        tracing::warn!(
+                            "stride {} -> {}: a frame took {:.1} ms (median) against a budget of {} ms",
+                            ch.from, ch.to, ch.median_ms, limits.budget_ms
+                        );
+                    } else {
+                        tracing::info!(
+                            "stride {} -> {}: a frame took {:.1} ms (median), the finer step fits the budget of {} ms",
+                            ch.from, ch.to, ch.median_ms, limits.budget_ms
+                        );
+                    }
+                }
             }
             status.maybe_log(depth.counts());
             Ok(true)
         },
     )
+}
+
+/// The stride's limits from the arguments; a budget and a coarsest step come together.
+fn stride_limits(args: &Args) -> anyhow::Result<StrideLimits> {
+    let min = args.stride;
+    let max = args.max_stride.unwrap_or(min);
+    if max < min {
+        return Err(ConfigError::new(format!(
+            "--max-stride {max} is finer than --stride {min}"
+        )));
+    }
+    let budget_ms = match args.budget_ms {
+        Some(b) if !(b.is_finite() && b > 0.0) => {
+            return Err(ConfigError::new(format!(
+                "--budget-ms {b}: a frame's budget must be a positive time in milliseconds"
+            )));
+        }
+        Some(_) if max == min => {
+            return Err(ConfigError::new(format!(
+                "--budget-ms needs a --max-stride coarser than --stride {min}"
+            )));
+        }
+        Some(b) => b,
+        None if max > min => {
+            return Err(ConfigError::new(format!(
+                "--max-stride {max} needs --budget-ms: the time a frame may take before the stride grows"
+            )));
+        }
+        None => f64::INFINITY,
+    };
+    Ok(StrideLimits {
+        min,
+        max,
+        budget_ms,
+    })
 }
 
 fn make_classifier(
