@@ -28,7 +28,10 @@ pub fn default_robot() -> Result<Robot, RobotError> {
 
 /// The shipped forest of the default robot, from the embedded file.
 pub fn default_forest() -> Result<Forest, ForestError> {
-    armpose_forest::model_file::decode(DEFAULT_FOREST_BYTES, Path::new(DEFAULT_FOREST_SOURCE))
+    armpose_forest::model_file::decode_embedded(
+        DEFAULT_FOREST_BYTES,
+        Path::new(DEFAULT_FOREST_SOURCE),
+    )
 }
 
 /// The shipped forest's header (robot, classes, tuned run-time parameters), without its trees.

@@ -30,3 +30,14 @@ fn the_shipped_forest_belongs_to_the_default_robot() {
     // d_max is not nearer than the sensor's far range (3 m).
     assert!(h.features.d_max_mm >= 3000);
 }
+
+#[test]
+fn the_compiled_in_forest_passes_every_check_of_a_forest_file() {
+    // `default_forest` leaves out the trees' checksum (the bytes are the executable's own): the
+    // file that is compiled in must pass it, and decode to the same forest.
+    let path = std::path::Path::new(armpose_models::DEFAULT_FOREST_SOURCE);
+    let checked = armpose_forest::model_file::decode(armpose_models::DEFAULT_FOREST_BYTES, path)
+        .expect("the shipped forest's checksum matches its trees");
+    let embedded = armpose_models::default_forest().unwrap();
+    assert!(checked.trees == embedded.trees && checked.header == embedded.header);
+}

@@ -247,12 +247,24 @@ pub fn load(path: &Path) -> Result<Forest, ForestError> {
     decode(&read(path)?, path)
 }
 
-/// Decodes and checks a forest from the bytes of a forest file (for example one compiled into a
-/// binary); `path` names it in errors.
+/// Decodes and checks a forest from the bytes of a forest file; `path` names it in errors.
 pub fn decode(bytes: &[u8], path: &Path) -> Result<Forest, ForestError> {
+    decode_with(bytes, path, true)
+}
+
+/// [`decode`] for the bytes of a forest compiled into the executable, whose image the loader
+/// brought in: every check but the trees' checksum, which costs more than the rest of the start
+/// (SHA-256 of 23 MB: about 290 ms on this project's slower VM, which lacks SHA instructions, of a
+/// classify stage's 560 ms to its first frame) and would find damage only of the executable
+/// itself. A test checks the sum of the file that is compiled in.
+pub fn decode_embedded(bytes: &[u8], path: &Path) -> Result<Forest, ForestError> {
+    decode_with(bytes, path, false)
+}
+
+fn decode_with(bytes: &[u8], path: &Path, check_sum: bool) -> Result<Forest, ForestError> {
     let (header, sum, body) = parse(path, bytes)?;
     let (_, corrupt) = errors_for(path);
-    if Sha256::digest(body).as_slice() != sum {
+    if check_sum && Sha256::digest(body).as_slice() != sum {
         return Err(corrupt("checksum mismatch: the trees are damaged".into()));
     }
     let (trees, used): (Vec<Tree>, usize) = bincode::serde::decode_from_slice(body, config())

@@ -328,6 +328,18 @@ fn model_file_round_trip_and_every_bad_file() {
         "{e}"
     );
 
+    // Decoding compiled-in bytes skips only the checksum: the same forest from good bytes, and
+    // the other checks still refuse a cut or grown body.
+    assert_eq!(model_file::decode_embedded(&bytes, &path).unwrap(), forest);
+    let e = model_file::decode_embedded(&bytes[..bytes.len() - 10], &path).unwrap_err();
+    assert!(matches!(e, ForestError::Truncated { .. }), "{e}");
+    let mut grown = bytes.clone();
+    grown.push(0);
+    assert!(matches!(
+        model_file::decode_embedded(&grown, &path).unwrap_err(),
+        ForestError::Corrupt { .. }
+    ));
+
     let p = write("png.forest", b"\x89PNG\r\n\x1a\n....");
     assert!(matches!(
         model_file::load(&p).unwrap_err(),
