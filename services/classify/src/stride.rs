@@ -33,6 +33,15 @@ const WARM_UP_FRAMES: usize = 5;
 const UP_FRAMES: usize = 5;
 /// Frames whose median, scaled to the finer step, must fit before the step shrinks.
 const DOWN_FRAMES: usize = 30;
+/// The longest wait at a step before the finer one is tried again, frames (32 s at 30 Hz): each
+/// try that the finer step failed (it went over the budget again before [`SETTLED_FRAMES`])
+/// doubles the wait from [`DOWN_FRAMES`]. The scaling by pixels can underestimate the finer step
+/// (on this project's slower VM, stride 3 took 26 ms where stride 4's 11 ms predicted 20), and
+/// without the wait the step went back and forth every 35 frames.
+const MAX_DOWN_WAIT: usize = 960;
+/// Frames at a step after which a finer step that was tried counts as fitting, and the wait goes
+/// back to [`DOWN_FRAMES`].
+const SETTLED_FRAMES: usize = 300;
 /// The share of the budget that the finer step's predicted time must fit in, so that the step
 /// does not go back and forth.
 const DOWN_MARGIN: f64 = 0.8;
@@ -48,6 +57,10 @@ pub struct StrideControl {
     n: usize,
     /// Start-up frames still to pass uncounted.
     warm_up: usize,
+    /// Frames to spend at a step before the finer one is tried.
+    down_wait: usize,
+    /// Whether the last change was a try of a finer step, not yet settled.
+    trying_finer: bool,
 }
 
 impl StrideControl {
@@ -64,6 +77,8 @@ impl StrideControl {
             recent: [0.0; DOWN_FRAMES],
             n: 0,
             warm_up: WARM_UP_FRAMES,
+            down_wait: DOWN_FRAMES,
+            trying_finer: false,
         }
     }
 
@@ -84,12 +99,20 @@ impl StrideControl {
         }
         self.recent[self.n % DOWN_FRAMES] = ms;
         self.n += 1;
+        if self.trying_finer && self.n >= SETTLED_FRAMES {
+            self.trying_finer = false;
+            self.down_wait = DOWN_FRAMES;
+        }
         let s = self.stride;
         let up = self.median_of_last(UP_FRAMES);
         let (to, median_ms) =
             if self.n >= UP_FRAMES && s < self.limits.max && up > self.limits.budget_ms {
+                if self.trying_finer {
+                    self.down_wait = (2 * self.down_wait).min(MAX_DOWN_WAIT);
+                }
+                self.trying_finer = false;
                 (s + 1, up)
-            } else if self.n >= DOWN_FRAMES && s > self.limits.min {
+            } else if self.n >= self.down_wait.max(DOWN_FRAMES) && s > self.limits.min {
                 // The pixels are a 1 / stride^2 share of the frame; the rest of the work (the
                 // padding, the votes, publishing) does not shrink, so this overestimates the finer
                 // step's time: on the safe side.
@@ -98,6 +121,7 @@ impl StrideControl {
                 if m * scale >= DOWN_MARGIN * self.limits.budget_ms {
                     return None;
                 }
+                self.trying_finer = true;
                 (s - 1, m)
             } else {
                 return None;
@@ -220,6 +244,49 @@ mod tests {
         let mut c = control(1, 4, 25.0);
         run(&mut c, 20, 60.0);
         assert!((0..200).all(|_| c.record(12.0).is_none()));
+    }
+
+    #[test]
+    fn a_finer_step_that_keeps_failing_is_tried_ever_more_rarely() {
+        // Stride 3 takes 26 ms against 25 (over), stride 4 11 ms, which predicts 19.6 ms at 3
+        // (under 80 % of 25): the scaling by pixels is wrong on this machine.
+        let mut c = control(3, 4, 25.0);
+        let (mut changes, mut at_4) = (0, 0);
+        for _ in 0..6000 {
+            let ms = if c.stride() == 3 { 26.0 } else { 11.0 };
+            changes += c.record(ms).is_some() as usize;
+            at_4 += (c.stride() == 4) as usize;
+        }
+        // Without the growing wait: two changes every 35 frames, about 340 in all.
+        assert!(changes <= 25, "{changes} changes");
+        assert!(at_4 * 100 >= 95 * 6000, "{at_4} of 6000 frames at stride 4");
+        // Once the finer step fits again and holds, the wait is short again.
+        let mut c = control(3, 4, 25.0);
+        for _ in 0..2000 {
+            let ms = if c.stride() == 3 { 26.0 } else { 11.0 };
+            c.record(ms);
+        }
+        let to_3 = (0..MAX_DOWN_WAIT + 1)
+            .position(|_| {
+                let ms = if c.stride() == 3 { 12.0 } else { 5.0 };
+                c.record(ms);
+                c.stride() == 3
+            })
+            .expect("stride 3 tried again within the longest wait");
+        assert!(to_3 <= MAX_DOWN_WAIT, "{to_3}");
+        for _ in 0..SETTLED_FRAMES {
+            c.record(12.0);
+        }
+        assert_eq!(c.stride(), 3);
+        // A later overload and recovery: back at the finer step after the short wait.
+        let up = (0..100).position(|_| c.record(40.0).is_some()).unwrap();
+        assert!(up < UP_FRAMES + 1, "{up}");
+        let down = (0..200).position(|_| c.record(5.0).is_some()).unwrap();
+        assert_eq!(
+            down + 1,
+            DOWN_FRAMES,
+            "the wait is back to {DOWN_FRAMES} frames"
+        );
     }
 
     #[test]
