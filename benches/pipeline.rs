@@ -71,59 +71,48 @@ fn main() -> anyhow::Result<()> {
     let machine = machine();
     let ns = format!("bench{}", std::process::id());
 
+    let phase = |tag: &str, set_up: SetUp, secs: f64| -> anyhow::Result<_> {
+        let cfg = write_config(
+            &work,
+            &format!("{ns}{tag}"),
+            &data,
+            set_up,
+            &format!("cfg_{tag}.toml"),
+        )?;
+        let report = run_demo(&bin, &cfg, secs, &work.join(format!("r_{tag}.json")))?;
+        Ok((cfg, report))
+    };
+    let short = if quick { 10.0 } else { 20.0 };
     // (1) 30 Hz for `seconds`.
-    let cfg30 = write_config(&work, &ns, &data, false, true, true, "cfg30.toml")?;
-    let r30 = run_demo(&bin, &cfg30, seconds, &work.join("r30.json"))?;
+    let (cfg30, r30) = phase("30hz", SetUp::DEFAULT, seconds)?;
     // (2) lockstep, as fast as it goes.
-    let cfgl = write_config(
-        &work,
-        &format!("{ns}l"),
-        &data,
-        true,
-        true,
-        true,
-        "cfglock.toml",
-    )?;
-    let rlock = run_demo(
-        &bin,
-        &cfgl,
-        if quick { 10.0 } else { 30.0 },
-        &work.join("rlock.json"),
-    )?;
+    let lockstep = SetUp {
+        lockstep: true,
+        ..SetUp::DEFAULT
+    };
+    let (_, rlock) = phase("lock", lockstep, if quick { 10.0 } else { 30.0 })?;
     // (3) the same at 30 Hz, without real-time scheduling.
-    let cfgo = write_config(
-        &work,
-        &format!("{ns}o"),
-        &data,
-        false,
-        false,
-        true,
-        "cfg30_ordinary.toml",
-    )?;
-    let rord = run_demo(
-        &bin,
-        &cfgo,
-        if quick { 10.0 } else { 20.0 },
-        &work.join("rord.json"),
+    let (_, rord) = phase(
+        "ord",
+        SetUp {
+            realtime: false,
+            ..SetUp::DEFAULT
+        },
+        short,
     )?;
     // (4) kill -9 of each stage in turn: time to the next pose through its successor.
-    let restarts = restart_times(&bin, &cfg30, &format!("{ns}"), if quick { 1 } else { 3 })?;
-    // (5) the same at 30 Hz, classify's stride fixed at the config's finest.
-    let cfgf = write_config(
-        &work,
-        &format!("{ns}f"),
-        &data,
-        false,
-        true,
-        false,
-        "cfg30_fixed_stride.toml",
-    )?;
-    let rfixed = run_demo(
+    let restarts = restart_times(
         &bin,
-        &cfgf,
-        if quick { 10.0 } else { 20.0 },
-        &work.join("rfixed.json"),
+        &cfg30,
+        &format!("{ns}30hz"),
+        if quick { 1 } else { 3 },
     )?;
+    // (5) the same at 30 Hz, classify's stride fixed at the config's finest.
+    let fixed = SetUp {
+        adaptive_stride: false,
+        ..SetUp::DEFAULT
+    };
+    let (_, rfixed) = phase("fixed", fixed, short)?;
 
     let report = serde_json::json!({
         "machine": machine,
@@ -162,18 +151,40 @@ fn machine() -> serde_json::Value {
     })
 }
 
-/// A config of the committed default's stages (threads, stride) on a replay source, in lockstep or
-/// at 30 Hz, with the default's real-time scheduling or without, with classify's stride that grows
-/// under load or fixed at its finest.
+/// How a bench phase runs the committed default config.
+#[derive(Clone, Copy)]
+struct SetUp {
+    /// Frame n+1 only after the pose of frame n (else 30 Hz).
+    lockstep: bool,
+    /// The config's real-time scheduling (else ordinary).
+    realtime: bool,
+    /// Classify's stride that grows under load (else fixed at its finest).
+    adaptive_stride: bool,
+}
+
+impl SetUp {
+    /// The committed config as it is, at 30 Hz.
+    const DEFAULT: SetUp = SetUp {
+        lockstep: false,
+        realtime: true,
+        adaptive_stride: true,
+    };
+}
+
+/// A config of the committed default's stages (threads, stride) on a replay source, set up as
+/// `set_up` says.
 fn write_config(
     work: &Path,
     ns: &str,
     data: &Path,
-    lockstep: bool,
-    realtime: bool,
-    adaptive_stride: bool,
+    set_up: SetUp,
     name: &str,
 ) -> anyhow::Result<PathBuf> {
+    let SetUp {
+        lockstep,
+        realtime,
+        adaptive_stride,
+    } = set_up;
     let mut cfg: toml::Table = toml::from_str(include_str!("../models/pipeline.toml"))?;
     cfg.insert("namespace".into(), ns.into());
     if !realtime {
