@@ -81,12 +81,13 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         "forest {source}: {} trees, robot '{}', stride {}, {} threads",
         forest.trees.len(),
         robot.name,
-        match limits.max > limits.min {
-            true => format!(
+        if limits.max > limits.min {
+            format!(
                 "{}-{} (coarser while a frame takes over {} ms)",
                 limits.min, limits.max, limits.budget_ms
-            ),
-            false => limits.min.to_string(),
+            )
+        } else {
+            limits.min.to_string()
         },
         args.stage.threads
     );
