@@ -113,9 +113,11 @@ impl StrideControl {
                 self.trying_finer = false;
                 (s + 1, up)
             } else if self.n >= self.down_wait.max(DOWN_FRAMES) && s > self.limits.min {
-                // The pixels are a 1 / stride^2 share of the frame; the rest of the work (the
-                // padding, the votes, publishing) does not shrink, so this overestimates the finer
-                // step's time: on the safe side.
+                // The pixels are a 1 / stride^2 share of the frame. The rest of the work (the
+                // padding, the votes, publishing) does not shrink, which would make this an
+                // overestimate, but on a loaded machine the finer step can also take longer than
+                // its pixels say (other stages' work lands in its frame): the growing wait covers
+                // that case.
                 let scale = (s as f64 / (s - 1) as f64).powi(2);
                 let m = self.median_of_last(DOWN_FRAMES);
                 if m * scale >= DOWN_MARGIN * self.limits.budget_ms {
