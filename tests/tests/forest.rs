@@ -136,7 +136,9 @@ fn a_forest_for_a_simple_robot_labels_its_parts_and_finds_its_joints() {
     let mut lines = csv.lines();
     assert_eq!(
         lines.next(),
-        Some("frame,joint,visible,confidence,error_m,x_m,y_m,z_m,true_x_m,true_y_m,true_z_m")
+        Some(
+            "frame,joint,visible,confidence,error_m,x_m,y_m,z_m,true_x_m,true_y_m,true_z_m,support,votes,vote_weight"
+        )
     );
     let rows: Vec<Vec<&str>> = lines.map(|l| l.split(',').collect()).collect();
     let proposals: u64 = report["joints"]
@@ -153,7 +155,14 @@ fn a_forest_for_a_simple_robot_labels_its_parts_and_finds_its_joints() {
     for r in &rows {
         let v: Vec<f64> = r[4..].iter().map(|x| x.parse().unwrap()).collect();
         let err = v[0];
-        assert!(r.len() == 11 && err >= 0.0 && err < 5.0, "{r:?}");
+        assert!(r.len() == 14 && err >= 0.0 && err < 5.0, "{r:?}");
+        // A mode holds at least one vote bin of at least one vote, and the joint's votes weigh
+        // at least its confidence (the mode's weight, or less where the bones lowered it).
+        let conf: f64 = r[3].parse().unwrap();
+        assert!(
+            v[7] >= 1.0 && v[8] >= v[7] && conf <= v[9] * (1.0 + 1e-4),
+            "{r:?}"
+        );
         // The error is the distance between the estimate and the truth written beside it.
         let d = ((v[1] - v[4]).powi(2) + (v[2] - v[5]).powi(2) + (v[3] - v[6]).powi(2)).sqrt();
         assert!((d - err).abs() < 2e-3, "{r:?}: distance {d}");

@@ -114,7 +114,7 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
     let mut per_joint_in_view: Vec<Vec<JointFrame>> = vec![Vec::with_capacity(n); nj];
     // Every frame's strongest proposal per joint, for a look beyond the averages.
     let mut proposals_csv = String::from(
-        "frame,joint,visible,confidence,error_m,x_m,y_m,z_m,true_x_m,true_y_m,true_z_m\n",
+        "frame,joint,visible,confidence,error_m,x_m,y_m,z_m,true_x_m,true_y_m,true_z_m,support,votes,vote_weight\n",
     );
     // Per joint, the signed errors (estimate - truth, camera frame) where the joint is visible.
     let mut signed: Vec<[Vec<f64>; 3]> = vec![Default::default(); nj];
@@ -221,19 +221,30 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
                             v.push(e.position[a] as f64 - t[a]);
                         }
                     }
-                    Some((e.confidence as f64, d, e.position, *t))
+                    Some((e.confidence as f64, d, e.position, *t, e.support))
                 }
                 _ => None,
             };
-            if let Some((conf, d, e, t)) = proposal {
+            if let Some((conf, d, e, t, support)) = proposal {
                 use std::fmt::Write;
+                // What the ranking could use beside the confidence: the mode's vote bins, and all
+                // the votes the joint got.
+                let cast = votes.per_joint.get(j).map_or(&[][..], |v| &v[..]);
+                let weight: f64 = cast.iter().map(|v| v.weight as f64).sum();
                 let _ = writeln!(
                     proposals_csv,
-                    "{i},{name},{},{conf},{d:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4}",
-                    visible as u8, e[0], e[1], e[2], t[0], t[1], t[2]
+                    "{i},{name},{},{conf},{d:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{support},{},{weight}",
+                    visible as u8,
+                    e[0],
+                    e[1],
+                    e[2],
+                    t[0],
+                    t[1],
+                    t[2],
+                    cast.len()
                 );
             }
-            let proposal = proposal.map(|(conf, d, _, _)| (conf, d));
+            let proposal = proposal.map(|(conf, d, _, _, _)| (conf, d));
             per_joint[j].push(JointFrame { visible, proposal });
             let in_view = visible && true_position.is_some_and(|t| camera.in_view(*t));
             per_joint_in_view[j].push(JointFrame {
