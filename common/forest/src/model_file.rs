@@ -29,42 +29,33 @@ struct HeaderV1 {
     training: String,
 }
 
-/// The header of a version-2 file.
+/// The header of a version-2 file: version 1's fields, then the vote lengths (bincode writes a
+/// nested struct's fields in line, so this reads the flat layout that version 2 wrote).
 #[derive(serde::Deserialize)]
 struct HeaderV2 {
-    robot_name: String,
-    robot_hash: String,
-    classes: crate::model::ClassTable,
-    features: crate::feature::FeatureParams,
-    with_background: bool,
-    training: String,
+    v1: HeaderV1,
     vote_lengths_m: Vec<f32>,
 }
 
 impl From<HeaderV1> for HeaderV2 {
-    fn from(h: HeaderV1) -> Self {
+    fn from(v1: HeaderV1) -> Self {
         HeaderV2 {
-            robot_name: h.robot_name,
-            robot_hash: h.robot_hash,
-            classes: h.classes,
-            features: h.features,
-            with_background: h.with_background,
-            training: h.training,
+            v1,
             vote_lengths_m: Vec::new(),
         }
     }
 }
 
 impl From<HeaderV2> for ForestHeader {
-    fn from(h: HeaderV2) -> Self {
+    fn from(HeaderV2 { v1, vote_lengths_m }: HeaderV2) -> Self {
         ForestHeader {
-            robot_name: h.robot_name,
-            robot_hash: h.robot_hash,
-            classes: h.classes,
-            features: h.features,
-            with_background: h.with_background,
-            training: h.training,
-            vote_lengths_m: h.vote_lengths_m,
+            robot_name: v1.robot_name,
+            robot_hash: v1.robot_hash,
+            classes: v1.classes,
+            features: v1.features,
+            with_background: v1.with_background,
+            training: v1.training,
+            vote_lengths_m,
             position_sigma_m: None,
         }
     }
