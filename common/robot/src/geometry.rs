@@ -76,7 +76,11 @@ pub(crate) fn load_mesh(
             "unsupported mesh format '.{ext}' (STL, OBJ and COLLADA .dae are supported)"
         )));
     }
-    let loader = mesh_loader::Loader::default().merge_meshes(true);
+    // Sub-meshes are loaded unmerged (the default) and offset by the running vertex count below:
+    // mesh-loader 0.1.13's `merge_meshes(true)` offsets each sub-mesh's faces by the previous
+    // sub-mesh's last index + 1 instead of the vertices so far, so from the third sub-mesh on
+    // faces point at the wrong vertices (end caps and holes lost on the Panda's OBJ files).
+    let loader = mesh_loader::Loader::default();
     // mesh-loader can panic on some malformed inputs; keep a bad file an error, not a crash.
     let scene = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| loader.load(path)))
         .map_err(|_| err("the mesh parser failed on this file".into()))?
