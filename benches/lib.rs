@@ -1,12 +1,14 @@
 //! Shared set-ups for the benchmarks, so that the criterion benches and the comparison scripts
 //! measure exactly the same work.
 
-use std::path::PathBuf;
+use std::collections::BTreeMap;
+use std::io::Write;
+use std::path::{Path, PathBuf};
 
-use armpose_render::{DepthCamera, Intrinsics, RenderScene, SensorModel};
+use armpose_render::{DepthCamera, DepthImage, Intrinsics, RenderScene, SensorModel};
 use armpose_robot::spatial::look_at;
 use armpose_robot::{JointConfig, Robot};
-use nalgebra::{Isometry3, Point3, Vector3};
+use nalgebra::{Isometry3, Matrix3, Point3, Rotation3, Translation3, UnitQuaternion, Vector3};
 
 /// The third-party Panda description used for the render comparison.
 pub fn panda_urdf() -> PathBuf {
@@ -73,4 +75,65 @@ pub fn panda_frame() -> PandaFrame {
         camera_pose,
         camera,
     }
+}
+
+/// One frame of a depth request (`render-panda depth`): joint values by name (the actuated joints
+/// that are not named stay at zero; names the robot does not actuate, such as the Panda's mimic
+/// finger, are ignored) and the optical frame's pose in the base frame (x right, y down,
+/// z forward) as a row-major 4 x 4 matrix.
+#[derive(Debug, Clone, serde::Deserialize)]
+pub struct DepthRequest {
+    pub joints: BTreeMap<String, f64>,
+    pub camera_pose: [[f64; 4]; 4],
+}
+
+/// A row-major 4 x 4 rigid transform as an isometry (the rotation re-orthonormalised).
+pub fn isometry_from_rows(m: &[[f64; 4]; 4]) -> Isometry3<f64> {
+    let r = Matrix3::from_fn(|i, j| m[i][j]);
+    let rot = UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix(&r));
+    Isometry3::from_parts(Translation3::new(m[0][3], m[1][3], m[2][3]), rot)
+}
+
+/// The ideal depth (z along the optical axis, metres, 0 = nothing) of `robot` at the request's
+/// joints seen from its camera.
+pub fn render_ideal_depth(
+    robot: &Robot,
+    scene: &RenderScene,
+    camera: &DepthCamera,
+    req: &DepthRequest,
+) -> anyhow::Result<DepthImage> {
+    let named = req
+        .joints
+        .iter()
+        .filter(|(n, _)| robot.actuated_names().contains(&n.as_str()))
+        .map(|(n, v)| (n.clone(), *v))
+        .collect();
+    let q = JointConfig::from_named(robot, &JointConfig::zeros(robot), &named)?;
+    let poses = scene.world_poses(&robot.forward(&q)?);
+    Ok(camera.capture(scene, &poses, &isometry_from_rows(&req.camera_pose), 1, 0))
+}
+
+/// Writes a little-endian float32 array in NumPy's .npy format (version 1.0, C order).
+pub fn write_npy_f32(path: &Path, shape: &[usize], data: &[f32]) -> std::io::Result<()> {
+    assert_eq!(shape.iter().product::<usize>(), data.len(), "npy shape");
+    let dims: Vec<String> = shape.iter().map(|d| d.to_string()).collect();
+    let dims = if dims.len() == 1 {
+        format!("{},", dims[0])
+    } else {
+        dims.join(", ")
+    };
+    let mut header = format!("{{'descr': '<f4', 'fortran_order': False, 'shape': ({dims}), }}");
+    // Magic (6) + version (2) + header length (2) + header + newline, padded to 64 bytes.
+    while (10 + header.len() + 1) % 64 != 0 {
+        header.push(' ');
+    }
+    header.push('\n');
+    let mut f = std::io::BufWriter::new(std::fs::File::create(path)?);
+    f.write_all(b"\x93NUMPY\x01\x00")?;
+    f.write_all(&(header.len() as u16).to_le_bytes())?;
+    f.write_all(header.as_bytes())?;
+    for v in data {
+        f.write_all(&v.to_le_bytes())?;
+    }
+    f.flush()
 }

@@ -6,7 +6,8 @@
 #                     sleeping receivers (+ transport_p50.png, transport_p99.png)
 #   pipeline.json     the real service set: 30 Hz replay for 60 s, lockstep, kill -9 to next pose
 #                     (+ pipeline_latency_cdf.png, pipeline_stages.png)
-#   render_vs_pybullet.json   only when pybullet is installed (pip install pybullet)
+#   render_vs_pybullet.json, render_vs_pybullet_accuracy.json   only when pybullet and numpy are
+#                     installed (pip install pybullet numpy)
 # Run it on an otherwise idle machine; it takes about 10 minutes after the build.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -37,6 +38,11 @@ target/release/transport
 target/release/pipeline
 if python3 -c "import pybullet" 2>/dev/null; then
     python3 benches/render_vs_pybullet.py 30
+    if python3 -c "import numpy" 2>/dev/null; then
+        python3 benches/render_vs_pybullet.py accuracy
+    else
+        echo "numpy not installed: render accuracy comparison skipped (pip install numpy)"
+    fi
 else
     echo "pybullet not installed: render comparison skipped (pip install pybullet)"
 fi
