@@ -1,0 +1,1344 @@
+//! The dense fit: the joint configuration whose model surface explains the robot's depth pixels.
+//!
+//! Cost over the adjusted joints `theta`, minimised by damped Gauss-Newton (Levenberg-Marquardt)
+//! with a fixed budget of cost evaluations, re-associating every evaluation:
+//!
+//! ```text
+//! F(theta) = 1/2 sum_i  w_d  huber(sdf_L(i)(x_i))                 observed robot points
+//!          + 1/2 sum_s  w_f  huber(dt(pi(s)) z_s / f)              model surface seen as free space
+//!          + 1/2 sum_j  c_j  cauchy(|p_j(theta) - p_hat_j|) / s_e^2 joint estimates (weak)
+//!          + 1/2 sum_k  (theta_k - mu_k)^2 / sigma_k^2            encoder prior
+//! ```
+//!
+//! - Observed points: robot-labelled pixels back-projected to 3D, each associated with the link
+//!   whose signed-distance grid gives it the smallest distance at the current pose (the labels
+//!   choose the pixels, not the link); points farther than `outlier_m` from every link count a
+//!   constant cost (they are not the robot's). The residual is the point's signed distance
+//!   (point-to-plane to first order), its Jacobian `-n . v(x)`, the surface normal against the
+//!   velocity that the joints give a point of the link at `x`, relative to the camera.
+//! - Free space (the "negative information" of DART-style trackers): points sampled once on each
+//!   link's surface are projected into the image; one that faces the camera and lands on a pixel
+//!   that saw something farther away (not the robot, not hidden behind a nearer surface) costs its
+//!   image distance to the nearest robot pixel, in metres at its depth. This pulls the model's
+//!   silhouette into the observed one and keeps an arm from being fitted into a wall.
+//! - The joint estimates of the vote stage keep the fit in the right basin; the encoder prior
+//!   (centred on the encoders, or the encoders plus a learned bias) holds joints that the image
+//!   does not see.
+//!
+//! The fit ends after `evaluations` cost evaluations whatever happens, so that its time is bounded
+//! and its result is deterministic for a given frame. Its verdict ([`DenseStatus`]) says whether
+//! the final residuals are plausible.
+
+use std::sync::Arc;
+
+use armpose_robot::{Forward, JointConfig, JointId, JointKind, JointObservation, LinkId, Robot};
+use nalgebra::{DMatrix, DVector, Isometry3, Matrix3, Point3, Vector3};
+
+use crate::error::FitError;
+use crate::sdf::{GridParams, SdfGrid, robot_grids};
+
+/// Settings of the dense fit.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DenseParams {
+    /// Observed robot points used at most (an even subsample of the robot pixels).
+    pub max_points: usize,
+    /// Cost evaluations (one per Gauss-Newton step tried) per fit: the fixed budget.
+    pub evaluations: u32,
+    /// For the first third of the budget the Huber and outlier distances are this many times
+    /// larger (coarse to fine: a start several centimetres off still feels every point).
+    pub coarse_scale: f64,
+    /// Points are associated with links afresh every this many evaluations (and after a change of
+    /// the coarse scale); in between, each keeps its link (an ICP round).
+    pub associate_every: u32,
+    /// A step's largest joint change at most (radians; a longer step is shortened): the
+    /// linearisation holds only so far, and the association changes with the pose.
+    pub max_step_rad: f64,
+    /// Expected distance of an observed point from the model surface, metres (sensor noise).
+    pub point_sigma_m: f64,
+    /// Residuals beyond this (metres) are weighed linearly (Huber loss).
+    pub huber_m: f64,
+    /// Points farther than this from every link are not the robot's (metres).
+    pub outlier_m: f64,
+    /// A point goes to a link of another part than its label only when that link is nearer
+    /// than the labelled part's by more than this (metres): the labels are a hint, not the
+    /// association.
+    pub label_hint_m: f64,
+    /// The observed points count as this many independent measurements together, however many
+    /// there are (neighbouring pixels' noise is correlated).
+    pub effective_points: f64,
+    /// Weight of the free-space term against the observed points (0 turns it off).
+    pub free_space_weight: f64,
+    /// Surface samples over all links for the free-space term.
+    pub surface_samples: usize,
+    /// A model point within this depth (metres) of the observed surface is consistent with it.
+    pub depth_tolerance_m: f64,
+    /// Expected error of a joint estimate, metres: the weak term that keeps the right basin.
+    pub estimate_sigma_m: f64,
+    /// Cauchy scale of the joint-estimate residuals, metres.
+    pub estimate_robust_m: f64,
+    /// Fewer usable points than this: the fit is not tried.
+    pub min_points: usize,
+    /// A fit whose points lie within `2 huber_m` of the model less often than this is rejected.
+    pub min_inlier_fraction: f64,
+    /// A fit whose inliers' RMS distance exceeds this (metres) is rejected.
+    pub max_rms_m: f64,
+    /// A fit that moves a joint farther than this many prior sigmas from the prior's centre is
+    /// rejected.
+    pub max_prior_sigmas: f64,
+    /// The distance grids.
+    pub grid: GridParams,
+}
+
+impl Default for DenseParams {
+    fn default() -> Self {
+        DenseParams {
+            max_points: 1500,
+            evaluations: 40,
+            max_step_rad: 0.05,
+            associate_every: 1,
+            coarse_scale: 2.0,
+            point_sigma_m: 0.004,
+            huber_m: 0.01,
+            outlier_m: 0.04,
+            label_hint_m: 0.03,
+            effective_points: 1000.0,
+            free_space_weight: 0.5,
+            surface_samples: 2000,
+            depth_tolerance_m: 0.03,
+            estimate_sigma_m: 0.05,
+            estimate_robust_m: 0.05,
+            min_points: 80,
+            min_inlier_fraction: 0.5,
+            max_rms_m: 0.015,
+            max_prior_sigmas: 6.0,
+            grid: GridParams::default(),
+        }
+    }
+}
+
+impl DenseParams {
+    fn check(&self) -> Result<(), FitError> {
+        let positive = [
+            ("point_sigma_m", self.point_sigma_m),
+            ("huber_m", self.huber_m),
+            ("max_step_rad", self.max_step_rad),
+            ("coarse_scale", self.coarse_scale),
+            ("outlier_m", self.outlier_m),
+            ("label_hint_m", self.label_hint_m),
+            ("effective_points", self.effective_points),
+            ("depth_tolerance_m", self.depth_tolerance_m),
+            ("estimate_sigma_m", self.estimate_sigma_m),
+            ("estimate_robust_m", self.estimate_robust_m),
+            ("max_rms_m", self.max_rms_m),
+            ("max_prior_sigmas", self.max_prior_sigmas),
+            ("grid.voxel_m", self.grid.voxel_m),
+            ("grid.margin_m", self.grid.margin_m),
+        ];
+        for (name, v) in positive {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(FitError::Params {
+                    name,
+                    message: format!("must be positive and finite, got {v}"),
+                });
+            }
+        }
+        if !(self.free_space_weight.is_finite() && self.free_space_weight >= 0.0) {
+            return Err(FitError::Params {
+                name: "free_space_weight",
+                message: format!(
+                    "must be finite and not negative, got {}",
+                    self.free_space_weight
+                ),
+            });
+        }
+        if !(0.0..=1.0).contains(&self.min_inlier_fraction) {
+            return Err(FitError::Params {
+                name: "min_inlier_fraction",
+                message: format!("must be within 0..1, got {}", self.min_inlier_fraction),
+            });
+        }
+        if self.max_points == 0 || self.evaluations == 0 || self.associate_every == 0 {
+            return Err(FitError::Params {
+                name: "max_points / evaluations / associate_every",
+                message: "must be at least 1".into(),
+            });
+        }
+        if self.grid.margin_m < self.outlier_m {
+            return Err(FitError::Params {
+                name: "grid.margin_m",
+                message: format!(
+                    "must reach at least outlier_m ({} m), got {} m",
+                    self.outlier_m, self.grid.margin_m
+                ),
+            });
+        }
+        Ok(())
+    }
+}
+
+/// A depth frame: millimetres, row-major, 0 = no return, with its pinhole intrinsics (pixel
+/// centres at integer coordinates).
+#[derive(Debug, Clone, Copy)]
+pub struct DepthImage<'a> {
+    pub width: u32,
+    pub height: u32,
+    pub fx: f64,
+    pub fy: f64,
+    pub cx: f64,
+    pub cy: f64,
+    pub depth_mm: &'a [u16],
+}
+
+/// The classified grid of a frame: one label per `stride`-th pixel of every `stride`-th row
+/// (label-image values: `armpose_robot::label`).
+#[derive(Debug, Clone, Copy)]
+pub struct LabelGrid<'a> {
+    pub width: u32,
+    pub height: u32,
+    pub stride: u32,
+    pub labels: &'a [u8],
+}
+
+/// What one frame gives the fit.
+#[derive(Debug, Clone, Copy)]
+pub struct FitFrame<'a> {
+    pub depth: DepthImage<'a>,
+    pub labels: LabelGrid<'a>,
+    /// The vote stage's joint estimates (`robot.parts.estimated` order, camera frame).
+    pub estimates: &'a [Option<JointObservation>],
+    /// The camera in the robot's base frame; required when the robot carries no camera link.
+    pub camera_pose: Option<&'a Isometry3<f64>>,
+}
+
+/// The encoder prior: its centre and standard deviation per actuated joint.
+#[derive(Debug, Clone, Copy)]
+pub struct Prior<'a> {
+    pub centre: &'a [f64],
+    pub sigma: &'a [f64],
+}
+
+/// The verdict on a fit.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum DenseStatus {
+    /// The final residuals are plausible: the configuration explains the depth pixels.
+    Accepted,
+    /// Too few robot pixels with depth: not tried (the start is returned).
+    TooFewPoints,
+    /// Too few points near the model, or their distance too large, at the end.
+    PoorFit,
+    /// A joint ended implausibly far from the prior.
+    Implausible,
+}
+
+impl DenseStatus {
+    /// A short lower-case description, for logs and reports.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            DenseStatus::Accepted => "accepted",
+            DenseStatus::TooFewPoints => "too few robot pixels",
+            DenseStatus::PoorFit => "residuals too large",
+            DenseStatus::Implausible => "implausible joint change",
+        }
+    }
+}
+
+/// The result of one fit.
+#[derive(Debug, Clone)]
+pub struct DenseResult {
+    /// The fitted configuration (actuated order, within the limits); the start when the fit was
+    /// not tried.
+    pub config: JointConfig,
+    pub status: DenseStatus,
+    /// Observed points used.
+    pub points: usize,
+    /// Share of the points within `2 huber_m` of the model at the end.
+    pub inlier_fraction: f64,
+    /// RMS distance of those points to the model at the end, metres.
+    pub rms_m: f64,
+    /// Surface samples that the free-space term penalised at the end.
+    pub free_space_hits: usize,
+    /// Cost evaluations done.
+    pub evaluations: u32,
+    /// Per actuated joint, the standard deviation that the image alone (points, free space and
+    /// estimates, without the prior) gives it at the end; infinite for joints it does not see.
+    pub data_sigma: Vec<f64>,
+}
+
+impl Default for DenseResult {
+    fn default() -> Self {
+        DenseResult {
+            config: JointConfig(Vec::new()),
+            status: DenseStatus::TooFewPoints,
+            points: 0,
+            inlier_fraction: 0.0,
+            rms_m: 0.0,
+            free_space_hits: 0,
+            evaluations: 0,
+            data_sigma: Vec::new(),
+        }
+    }
+}
+
+/// One joint's share in the velocity of a link's points relative to the camera.
+#[derive(Debug, Clone, Copy)]
+struct ChainTerm {
+    joint: JointId,
+    /// Index into the unknowns.
+    unknown: usize,
+    /// +1 (moves the link), -1 (moves the camera), times a mimic's multiplier.
+    coef: f64,
+    rotational: bool,
+}
+
+/// A point sampled on a link's surface, in the link frame.
+#[derive(Debug, Clone, Copy)]
+struct SurfaceSample {
+    link: LinkId,
+    point: Point3<f64>,
+    normal: Vector3<f64>,
+}
+
+/// The dense fit of one robot, built once (its distance grids take a moment) and reused for
+/// every frame without allocating.
+#[derive(Debug, Clone)]
+pub struct DenseFit {
+    robot_name: String,
+    n_actuated: usize,
+    params: DenseParams,
+    grids: Arc<Vec<Option<SdfGrid>>>,
+    /// Links with a grid.
+    grid_links: Vec<LinkId>,
+    /// Per link, the joints that move it relative to the camera.
+    chains: Vec<Vec<ChainTerm>>,
+    /// Per link, the unknowns in its chain (sorted, unique).
+    touched: Vec<Vec<usize>>,
+    /// The adjusted joints, as indices into `Robot::actuated`.
+    unknowns: Vec<usize>,
+    limits: Vec<Option<(f64, f64)>>,
+    samples: Vec<SurfaceSample>,
+    /// Per link, its label-image value.
+    link_labels: Vec<u8>,
+    /// Per link, its grid's bounding sphere in the link frame: centre and squared radius.
+    spheres: Vec<(Point3<f64>, f64)>,
+    camera_link: Option<LinkId>,
+    buf: Buffers,
+}
+
+#[derive(Debug, Clone)]
+struct Buffers {
+    fwd: Forward,
+    /// Per link, the inverse of its pose as a rotation matrix and a translation.
+    link_inv: Vec<(Matrix3<f64>, Vector3<f64>)>,
+    /// Per link with a grid, the centre of its grid's bounding sphere in the root frame.
+    sphere_centre: Vec<Vector3<f64>>,
+    /// Per joint, its motion axis and axis point in the root frame.
+    axes: Vec<(Vector3<f64>, Vector3<f64>)>,
+    /// Observed points, camera frame, with their labels.
+    points: Vec<(Vector3<f64>, u8)>,
+    /// Per point, the link it was last associated with (`None`: not the robot's).
+    assoc: Vec<Option<LinkId>>,
+    /// Distance (in grid pixels) of each label-grid pixel to the nearest robot pixel.
+    dt: Vec<f32>,
+    hess: DMatrix<f64>,
+    hess_data: DMatrix<f64>,
+    grad: DVector<f64>,
+    system: DMatrix<f64>,
+    step: DVector<f64>,
+    row: DVector<f64>,
+    theta: JointConfig,
+    trial: JointConfig,
+    unit: DVector<f64>,
+    /// The current configuration's curvature and gradient, kept while a step is tried.
+    saved_hess: DMatrix<f64>,
+    saved_hess_data: DMatrix<f64>,
+    saved_grad: DVector<f64>,
+}
+
+/// What one evaluation found.
+#[derive(Debug, Clone, Copy, Default)]
+struct Evaluation {
+    cost: f64,
+    inliers: usize,
+    inlier_sq: f64,
+    free_space_hits: usize,
+}
+
+impl DenseFit {
+    /// A dense fit for `robot`: builds every link's distance grid and surface samples.
+    pub fn new(robot: &Robot, params: DenseParams) -> Result<DenseFit, FitError> {
+        params.check()?;
+        let grids = robot_grids(robot, &params.grid)?;
+        let grid_links: Vec<LinkId> = (0..robot.links.len())
+            .filter(|&l| grids[l].is_some())
+            .collect();
+        let camera_chain: &[JointId] = robot
+            .camera_link
+            .map_or(&[][..], |c| robot.ancestors[c].as_slice());
+        // The actuated joint (and factor) that drives joint k.
+        let driver = |k: JointId| -> Option<(usize, f64)> {
+            let joint = &robot.joints[k];
+            if joint.kind == JointKind::Fixed {
+                return None;
+            }
+            match (robot.actuated_index[k], joint.mimic) {
+                (Some(i), _) => Some((i, 1.0)),
+                (None, Some(m)) => robot.actuated_index[m.target].map(|i| (i, m.multiplier)),
+                (None, None) => None,
+            }
+        };
+        let mut unknowns: Vec<usize> = Vec::new();
+        let raw: Vec<Vec<(JointId, usize, f64)>> = (0..robot.links.len())
+            .map(|l| {
+                let own = &robot.ancestors[l];
+                let mut terms = Vec::new();
+                for &k in own.iter().filter(|k| !camera_chain.contains(k)) {
+                    if let Some((i, f)) = driver(k) {
+                        terms.push((k, i, f));
+                    }
+                }
+                for &k in camera_chain.iter().filter(|k| !own.contains(k)) {
+                    if let Some((i, f)) = driver(k) {
+                        terms.push((k, i, -f));
+                    }
+                }
+                terms
+            })
+            .collect();
+        for terms in &raw {
+            for &(_, i, _) in terms {
+                if !unknowns.contains(&i) {
+                    unknowns.push(i);
+                }
+            }
+        }
+        unknowns.sort_unstable();
+        let chains: Vec<Vec<ChainTerm>> = raw
+            .iter()
+            .map(|terms| {
+                terms
+                    .iter()
+                    .map(|&(k, i, coef)| ChainTerm {
+                        joint: k,
+                        unknown: unknowns.binary_search(&i).expect("collected above"),
+                        coef,
+                        rotational: robot.joints[k].kind.is_rotational(),
+                    })
+                    .collect()
+            })
+            .collect();
+        let touched = chains
+            .iter()
+            .map(|c| {
+                let mut t: Vec<usize> = c.iter().map(|t| t.unknown).collect();
+                t.sort_unstable();
+                t.dedup();
+                t
+            })
+            .collect();
+        let limits = unknowns
+            .iter()
+            .map(|&i| {
+                let joint = &robot.joints[robot.actuated[i]];
+                (joint.kind != JointKind::Continuous).then_some(joint.limits)
+            })
+            .collect();
+        // Surface samples: each link's share of the budget by its surface area (cells).
+        let total_cells: usize = grid_links
+            .iter()
+            .filter_map(|&l| grids[l].as_ref())
+            .map(SdfGrid::surface_cells)
+            .sum();
+        let mut samples = Vec::new();
+        for &l in &grid_links {
+            let g = grids[l].as_ref().expect("grid link");
+            let cells = g.surface_cells();
+            if cells == 0 || params.surface_samples == 0 {
+                continue;
+            }
+            let share = (params.surface_samples as f64 * cells as f64 / total_cells as f64)
+                .ceil()
+                .max(1.0);
+            let every = (cells as f64 / share).ceil() as usize;
+            samples.extend(
+                g.surface_points(every)
+                    .into_iter()
+                    .map(|(p, n)| SurfaceSample {
+                        link: l,
+                        point: Point3::from(p),
+                        normal: n,
+                    }),
+            );
+        }
+        let spheres = grids
+            .iter()
+            .map(|g| {
+                g.as_ref().map_or((Point3::origin(), 0.0), |g| {
+                    let (lo, hi) = g.bounds();
+                    (
+                        Point3::from((lo + hi) * 0.5),
+                        (hi - lo).norm_squared() * 0.25,
+                    )
+                })
+            })
+            .collect();
+        let n = unknowns.len();
+        let n_act = robot.actuated.len();
+        Ok(DenseFit {
+            robot_name: robot.name.clone(),
+            n_actuated: n_act,
+            buf: Buffers {
+                fwd: Forward::for_robot(robot),
+                link_inv: vec![(Matrix3::identity(), Vector3::zeros()); robot.links.len()],
+                sphere_centre: vec![Vector3::zeros(); robot.links.len()],
+                axes: vec![(Vector3::zeros(), Vector3::zeros()); robot.joints.len()],
+                points: Vec::with_capacity(params.max_points),
+                assoc: Vec::with_capacity(params.max_points),
+                dt: Vec::new(),
+                hess: DMatrix::zeros(n, n),
+                hess_data: DMatrix::zeros(n, n),
+                grad: DVector::zeros(n),
+                system: DMatrix::zeros(n, n),
+                step: DVector::zeros(n),
+                row: DVector::zeros(n),
+                theta: JointConfig(vec![0.0; n_act]),
+                trial: JointConfig(vec![0.0; n_act]),
+                unit: DVector::zeros(n),
+                saved_hess: DMatrix::zeros(n, n),
+                saved_hess_data: DMatrix::zeros(n, n),
+                saved_grad: DVector::zeros(n),
+            },
+            params,
+            grids,
+            grid_links,
+            chains,
+            touched,
+            unknowns,
+            limits,
+            samples,
+            link_labels: (0..robot.links.len())
+                .map(|l| robot.parts.link_label(l))
+                .collect(),
+            spheres,
+            camera_link: robot.camera_link,
+        })
+    }
+
+    /// The settings.
+    pub fn params(&self) -> &DenseParams {
+        &self.params
+    }
+
+    /// The joints the fit adjusts, as indices into `Robot::actuated`.
+    pub fn unknowns(&self) -> &[usize] {
+        &self.unknowns
+    }
+
+    /// Surface samples of the free-space term, over all links.
+    pub fn surface_samples(&self) -> usize {
+        self.samples.len()
+    }
+
+    /// Cells in all distance grids (4 bytes each).
+    pub fn grid_cells(&self) -> usize {
+        self.grids.iter().flatten().map(SdfGrid::cells).sum()
+    }
+
+    /// Fits the robot to `frame`, starting from `start` (for example the joint-estimate
+    /// correction), with the encoder prior `prior`. Errors (nothing written to `out`): wrong
+    /// lengths or sizes, non-finite inputs, a missing camera pose, another robot.
+    pub fn fit_into(
+        &mut self,
+        robot: &Robot,
+        frame: &FitFrame<'_>,
+        start: &JointConfig,
+        prior: &Prior<'_>,
+        out: &mut DenseResult,
+    ) -> Result<(), FitError> {
+        self.check_input(robot, frame, start, prior)?;
+        let camera = match (self.camera_link, frame.camera_pose) {
+            (Some(_), _) => None,
+            (None, Some(p)) => Some(*p),
+            (None, None) => {
+                return Err(FitError::Input(format!(
+                    "robot '{}' carries no camera: the camera pose is needed",
+                    robot.name
+                )));
+            }
+        };
+        self.collect_points(frame);
+        self.buf.assoc.clear();
+        self.buf.assoc.resize(self.buf.points.len(), None);
+        self.distance_transform(&frame.labels);
+        let n_points = self.buf.points.len();
+        out.config.0.clear();
+        out.config.0.extend_from_slice(&start.0);
+        out.data_sigma.clear();
+        out.data_sigma.resize(self.n_actuated, f64::INFINITY);
+        out.points = n_points;
+        out.evaluations = 0;
+        out.free_space_hits = 0;
+        out.inlier_fraction = 0.0;
+        out.rms_m = 0.0;
+        if n_points < self.params.min_points {
+            out.status = DenseStatus::TooFewPoints;
+            return Ok(());
+        }
+        let n = self.unknowns.len();
+        {
+            let theta = &mut self.buf.theta;
+            theta.0.copy_from_slice(&start.0);
+            for (&i, lim) in self.unknowns.iter().zip(&self.limits) {
+                if let Some((lo, hi)) = *lim {
+                    theta.0[i] = theta.0[i].clamp(lo, hi);
+                }
+            }
+        }
+        let mut theta = std::mem::replace(&mut self.buf.theta, JointConfig(Vec::new()));
+        let mut trial = std::mem::replace(&mut self.buf.trial, JointConfig(Vec::new()));
+        let coarse_until = self.params.evaluations / 3;
+        let mut scale = if coarse_until > 1 {
+            self.params.coarse_scale.max(1.0)
+        } else {
+            1.0
+        };
+        let mut current =
+            self.evaluate(robot, frame, &theta, prior, camera.as_ref(), scale, true)?;
+        let mut evaluations = 1;
+        let mut associated_at = 0;
+        // Marquardt's damping, relative to each joint's own curvature: the head, which moves every
+        // point, must not hold back a wrist roll that few points see.
+        let lambda_floor = 1e-7;
+        let mut lambda = 1e-3;
+        while evaluations < self.params.evaluations && n > 0 {
+            let coarse_ends = scale > 1.0 && evaluations >= coarse_until;
+            let round_ends = self.params.associate_every > 1
+                && evaluations - associated_at >= self.params.associate_every;
+            if coarse_ends || round_ends {
+                if coarse_ends {
+                    scale = 1.0;
+                }
+                current =
+                    self.evaluate(robot, frame, &theta, prior, camera.as_ref(), scale, true)?;
+                associated_at = evaluations;
+                evaluations += 1;
+                continue;
+            }
+            self.solve_step(lambda);
+            let longest = self.buf.step.amax();
+            if longest > self.params.max_step_rad {
+                self.buf.step *= self.params.max_step_rad / longest;
+            }
+            trial.0.copy_from_slice(&theta.0);
+            for (k, (&i, lim)) in self.unknowns.iter().zip(&self.limits).enumerate() {
+                let mut v = theta.0[i] - self.buf.step[k];
+                if let Some((lo, hi)) = *lim {
+                    v = v.clamp(lo, hi);
+                }
+                trial.0[i] = v;
+            }
+            // The evaluation overwrites the curvature: keep the current one for a retry.
+            let buf = &mut self.buf;
+            buf.saved_hess.copy_from(&buf.hess);
+            buf.saved_hess_data.copy_from(&buf.hess_data);
+            buf.saved_grad.copy_from(&buf.grad);
+            let every = self.params.associate_every == 1;
+            let evaluated =
+                self.evaluate(robot, frame, &trial, prior, camera.as_ref(), scale, every)?;
+            evaluations += 1;
+            if evaluated.cost < current.cost {
+                std::mem::swap(&mut theta, &mut trial);
+                current = evaluated;
+                lambda = (lambda * 0.2).max(lambda_floor);
+            } else {
+                let buf = &mut self.buf;
+                buf.hess.copy_from(&buf.saved_hess);
+                buf.hess_data.copy_from(&buf.saved_hess_data);
+                buf.grad.copy_from(&buf.saved_grad);
+                lambda *= 8.0;
+            }
+        }
+        self.data_sigmas(&mut out.data_sigma);
+        out.config.0.copy_from_slice(&theta.0);
+        out.evaluations = evaluations;
+        out.free_space_hits = current.free_space_hits;
+        out.inlier_fraction = current.inliers as f64 / n_points as f64;
+        out.rms_m = if current.inliers > 0 {
+            (current.inlier_sq / current.inliers as f64).sqrt()
+        } else {
+            f64::INFINITY
+        };
+        let far = self.unknowns.iter().any(|&i| {
+            (theta.0[i] - prior.centre[i]).abs() > self.params.max_prior_sigmas * prior.sigma[i]
+        });
+        out.status = if out.inlier_fraction < self.params.min_inlier_fraction
+            || out.rms_m > self.params.max_rms_m
+        {
+            DenseStatus::PoorFit
+        } else if far {
+            DenseStatus::Implausible
+        } else {
+            DenseStatus::Accepted
+        };
+        self.buf.theta = theta;
+        self.buf.trial = trial;
+        Ok(())
+    }
+
+    fn check_input(
+        &self,
+        robot: &Robot,
+        frame: &FitFrame<'_>,
+        start: &JointConfig,
+        prior: &Prior<'_>,
+    ) -> Result<(), FitError> {
+        if robot.name != self.robot_name
+            || robot.actuated.len() != self.n_actuated
+            || robot.camera_link != self.camera_link
+        {
+            return Err(FitError::Robot {
+                built_for: self.robot_name.clone(),
+                got: robot.name.clone(),
+            });
+        }
+        let d = &frame.depth;
+        if d.width == 0 || d.height == 0 || d.depth_mm.len() != (d.width * d.height) as usize {
+            return Err(FitError::Input(format!(
+                "{} depth values for a {}x{} frame",
+                d.depth_mm.len(),
+                d.width,
+                d.height
+            )));
+        }
+        let intrinsics = [d.fx, d.fy, d.cx, d.cy];
+        if !intrinsics.iter().all(|v| v.is_finite()) || d.fx <= 0.0 || d.fy <= 0.0 {
+            return Err(FitError::Input(format!(
+                "implausible intrinsics fx {} fy {} cx {} cy {}",
+                d.fx, d.fy, d.cx, d.cy
+            )));
+        }
+        let l = &frame.labels;
+        if l.stride == 0
+            || l.labels.len() != (l.width * l.height) as usize
+            || l.width.saturating_sub(1) * l.stride >= d.width
+            || l.height.saturating_sub(1) * l.stride >= d.height
+        {
+            return Err(FitError::Input(format!(
+                "a {}x{} label grid at stride {} ({} labels) does not fit a {}x{} frame",
+                l.width,
+                l.height,
+                l.stride,
+                l.labels.len(),
+                d.width,
+                d.height
+            )));
+        }
+        if frame.estimates.len() != robot.parts.estimated.len() {
+            return Err(FitError::Input(format!(
+                "{} joint estimates for {} estimated joints",
+                frame.estimates.len(),
+                robot.parts.estimated.len()
+            )));
+        }
+        for (what, v) in [
+            ("start", &start.0[..]),
+            ("prior centre", prior.centre),
+            ("prior sigma", prior.sigma),
+        ] {
+            if v.len() != self.n_actuated {
+                return Err(FitError::Input(format!(
+                    "{what}: {} values for {} actuated joints",
+                    v.len(),
+                    self.n_actuated
+                )));
+            }
+            if let Some(i) = v.iter().position(|x| !x.is_finite()) {
+                return Err(FitError::Input(format!(
+                    "{what} of joint '{}' is {}",
+                    robot.joints[robot.actuated[i]].name, v[i]
+                )));
+            }
+        }
+        if let Some(i) = prior.sigma.iter().position(|&s| s <= 0.0) {
+            return Err(FitError::Input(format!(
+                "prior sigma of joint '{}' is {} (must be positive)",
+                robot.joints[robot.actuated[i]].name, prior.sigma[i]
+            )));
+        }
+        if let Some(p) = frame.camera_pose {
+            let finite = p.translation.vector.iter().all(|v| v.is_finite())
+                && p.rotation.coords.iter().all(|v| v.is_finite());
+            if !finite {
+                return Err(FitError::Input("the camera pose is not finite".into()));
+            }
+        }
+        Ok(())
+    }
+
+    /// The robot pixels with depth, back-projected, subsampled to the budget evenly within each
+    /// part and with an equal share per part, so that a hand is not outweighed by an upper arm.
+    fn collect_points(&mut self, frame: &FitFrame<'_>) {
+        let (d, l) = (&frame.depth, &frame.labels);
+        let depth_at = |g: usize| {
+            let (gx, gy) = (
+                (g as u32 % l.width) * l.stride,
+                (g as u32 / l.width) * l.stride,
+            );
+            (gx, gy, d.depth_mm[(gy * d.width + gx) as usize])
+        };
+        let mut count = [0usize; 256];
+        for (g, &lab) in l.labels.iter().enumerate() {
+            if lab >= armpose_robot::label::FIRST_PART && depth_at(g).2 > 0 {
+                count[lab as usize] += 1;
+            }
+        }
+        let present = count.iter().filter(|&&c| c > 0).count().max(1);
+        let share = (self.params.max_points / present).max(1);
+        let mut every = [0usize; 256];
+        for (e, &c) in every.iter_mut().zip(&count) {
+            *e = c.div_ceil(share).max(1);
+        }
+        let points = &mut self.buf.points;
+        points.clear();
+        let mut seen = [0usize; 256];
+        for (g, &lab) in l.labels.iter().enumerate() {
+            if lab < armpose_robot::label::FIRST_PART {
+                continue;
+            }
+            let (x, y, mm) = depth_at(g);
+            if mm == 0 {
+                continue;
+            }
+            seen[lab as usize] += 1;
+            if seen[lab as usize] % every[lab as usize] != 0 {
+                continue;
+            }
+            let z = mm as f64 * 1e-3;
+            points.push((
+                Vector3::new(
+                    (x as f64 - d.cx) * z / d.fx,
+                    (y as f64 - d.cy) * z / d.fy,
+                    z,
+                ),
+                lab,
+            ));
+        }
+    }
+
+    /// The chamfer distance (3-4 weights, in grid pixels) of every label-grid pixel to the
+    /// nearest robot pixel.
+    fn distance_transform(&mut self, l: &LabelGrid<'_>) {
+        let (w, h) = (l.width as usize, l.height as usize);
+        let dt = &mut self.buf.dt;
+        dt.clear();
+        let far = (w + h) as f32 * 3.0;
+        dt.extend(l.labels.iter().map(|&lab| {
+            if lab >= armpose_robot::label::FIRST_PART {
+                0.0
+            } else {
+                far
+            }
+        }));
+        let (a, b) = (1.0f32, 4.0 / 3.0);
+        for y in 0..h {
+            for x in 0..w {
+                let i = y * w + x;
+                let mut v = dt[i];
+                if x > 0 {
+                    v = v.min(dt[i - 1] + a);
+                }
+                if y > 0 {
+                    v = v.min(dt[i - w] + a);
+                    if x > 0 {
+                        v = v.min(dt[i - w - 1] + b);
+                    }
+                    if x + 1 < w {
+                        v = v.min(dt[i - w + 1] + b);
+                    }
+                }
+                dt[i] = v;
+            }
+        }
+        for y in (0..h).rev() {
+            for x in (0..w).rev() {
+                let i = y * w + x;
+                let mut v = dt[i];
+                if x + 1 < w {
+                    v = v.min(dt[i + 1] + a);
+                }
+                if y + 1 < h {
+                    v = v.min(dt[i + w] + a);
+                    if x + 1 < w {
+                        v = v.min(dt[i + w + 1] + b);
+                    }
+                    if x > 0 {
+                        v = v.min(dt[i + w - 1] + b);
+                    }
+                }
+                dt[i] = v;
+            }
+        }
+    }
+
+    /// Fills `row` (over the unknowns) with the derivative of `dir . x` for a point `p` (root
+    /// frame) fixed on `link`, moving relative to the camera; `dir` in the root frame.
+    fn jacobian_row(&mut self, link: LinkId, p: &Vector3<f64>, dir: &Vector3<f64>) {
+        let row = &mut self.buf.row;
+        for &u in &self.touched[link] {
+            row[u] = 0.0;
+        }
+        for t in &self.chains[link] {
+            let (axis, origin) = &self.buf.axes[t.joint];
+            let v = if t.rotational {
+                axis.cross(&(p - origin))
+            } else {
+                *axis
+            };
+            row[t.unknown] += t.coef * v.dot(dir);
+        }
+    }
+
+    /// Adds `weight * row row^T` and `weight * row * r` over the link's unknowns.
+    fn accumulate(&mut self, link: LinkId, weight: f64, r: f64) {
+        let buf = &mut self.buf;
+        for &a in &self.touched[link] {
+            let ra = buf.row[a] * weight;
+            buf.grad[a] += ra * r;
+            for &b in &self.touched[link] {
+                buf.hess_data[(a, b)] += ra * buf.row[b];
+            }
+        }
+    }
+
+    /// The link nearest to `x` (root frame), a link of the labelled part winning within the hint:
+    /// the link, the signed distance and its gradient (link frame); `None` beyond `outlier_m`.
+    fn associate(
+        &self,
+        x: &Vector3<f64>,
+        label: u8,
+        outlier_m: f64,
+    ) -> Option<(LinkId, f64, Vector3<f64>)> {
+        // The candidates by the nearest cell's distance (one load each), then the winner exactly.
+        let mut best: Option<(LinkId, f64)> = None;
+        for &l in &self.grid_links {
+            if (x - self.buf.sphere_centre[l]).norm_squared() > self.spheres[l].1 {
+                continue;
+            }
+            let (rt, t) = &self.buf.link_inv[l];
+            let grid = self.grids[l].as_ref().expect("grid link");
+            if let Some(d) = grid.nearest(&(rt * x + t)) {
+                let hint = if self.link_labels[l] == label {
+                    0.0
+                } else {
+                    self.params.label_hint_m
+                };
+                if best.is_none_or(|(_, bh)| d + hint < bh) {
+                    best = Some((l, d + hint));
+                }
+            }
+        }
+        let (l, _) = best?;
+        let (rt, t) = &self.buf.link_inv[l];
+        let grid = self.grids[l].as_ref().expect("grid link");
+        grid.sample(&(rt * x + t))
+            .filter(|(d, _)| d.abs() <= outlier_m)
+            .map(|(d, g)| (l, d, g))
+    }
+
+    /// Evaluates the cost at `q` with the curvature and gradient of every term; with `associate`
+    /// each point finds its link afresh, otherwise it keeps the last one.
+    fn evaluate(
+        &mut self,
+        robot: &Robot,
+        frame: &FitFrame<'_>,
+        q: &JointConfig,
+        prior: &Prior<'_>,
+        fixed_camera: Option<&Isometry3<f64>>,
+        scale: f64,
+        associate: bool,
+    ) -> Result<Evaluation, FitError> {
+        robot.forward_into(q, &mut self.buf.fwd)?;
+        let cam = match (self.camera_link, fixed_camera) {
+            (Some(c), _) => self.buf.fwd.links[c],
+            (None, Some(p)) => *p,
+            (None, None) => unreachable!("checked by fit_into"),
+        };
+        let cam_inv = cam.inverse();
+        for &l in &self.grid_links {
+            let pose = &self.buf.fwd.links[l];
+            let rt = pose.rotation.to_rotation_matrix().into_inner().transpose();
+            self.buf.link_inv[l] = (rt, -(rt * pose.translation.vector));
+            self.buf.sphere_centre[l] = (pose * self.spheres[l].0).coords;
+        }
+        for chain in &self.chains {
+            for t in chain {
+                let frame = &self.buf.fwd.joint_frames[t.joint];
+                self.buf.axes[t.joint] = (
+                    frame.rotation * robot.joints[t.joint].axis.into_inner(),
+                    frame.translation.vector,
+                );
+            }
+        }
+        self.buf.hess_data.fill(0.0);
+        self.buf.grad.fill(0.0);
+        let p = self.params;
+        let mut e = Evaluation::default();
+        let (delta, outlier_m) = (p.huber_m * scale, p.outlier_m * scale);
+        let huber = |r: f64| {
+            let a = r.abs();
+            if a <= delta {
+                (r * r, 1.0)
+            } else {
+                (2.0 * delta * a - delta * delta, delta / a)
+            }
+        };
+        let inv_s2 = 1.0 / (p.point_sigma_m * p.point_sigma_m);
+
+        // Observed points against the nearest link's surface.
+        let n_points = self.buf.points.len();
+        let w_point = p.effective_points / n_points.max(1) as f64 * inv_s2;
+        let outlier_cost = 0.5 * w_point * huber(outlier_m).0;
+        for i in 0..n_points {
+            let (x_cam, label) = self.buf.points[i];
+            let x_root = cam * Point3::from(x_cam);
+            let found = if associate {
+                let found = self.associate(&x_root.coords, label, outlier_m);
+                self.buf.assoc[i] = found.map(|(l, _, _)| l);
+                found
+            } else {
+                self.buf.assoc[i].and_then(|l| {
+                    let (rt, t) = &self.buf.link_inv[l];
+                    let grid = self.grids[l].as_ref().expect("grid link");
+                    grid.sample(&(rt * x_root.coords + t))
+                        .filter(|(d, _)| d.abs() <= outlier_m)
+                        .map(|(d, g)| (l, d, g))
+                })
+            };
+            let Some((link, d, g)) = found else {
+                e.cost += outlier_cost;
+                continue;
+            };
+            let gn = g.norm();
+            if gn < 1e-6 {
+                e.cost += outlier_cost;
+                continue;
+            }
+            let (rho, w) = huber(d);
+            e.cost += 0.5 * w_point * rho;
+            if d.abs() <= 2.0 * p.huber_m {
+                e.inliers += 1;
+                e.inlier_sq += d * d;
+            }
+            // The interpolant's own gradient (not normalised): the derivative of this residual.
+            let normal = self.buf.fwd.links[link].rotation * g;
+            // d(sdf)/d(theta) = -n . v(x): the surface moving towards the point shrinks it.
+            self.jacobian_row(link, &x_root.coords, &(-normal));
+            self.accumulate(link, w_point * w, d);
+        }
+
+        // Free space: model surface facing the camera where the image saw past it.
+        if p.free_space_weight > 0.0 && !self.samples.is_empty() {
+            let d = &frame.depth;
+            let l = &frame.labels;
+            let w_free =
+                p.free_space_weight * p.effective_points / self.samples.len() as f64 * inv_s2;
+            let (gw, gh) = (l.width as i64, l.height as i64);
+            for s in 0..self.samples.len() {
+                let sample = self.samples[s];
+                let link_pose = self.buf.fwd.links[sample.link];
+                let x_root = link_pose * sample.point;
+                let y = cam_inv * x_root;
+                if y.z < 0.05 {
+                    continue;
+                }
+                let n_cam = cam_inv.rotation * (link_pose.rotation * sample.normal);
+                if n_cam.dot(&y.coords) >= 0.0 {
+                    continue;
+                }
+                let u = d.fx * y.x / y.z + d.cx;
+                let v = d.fy * y.y / y.z + d.cy;
+                let (gx, gy) = (
+                    (u / l.stride as f64).round() as i64,
+                    (v / l.stride as f64).round() as i64,
+                );
+                if gx < 1 || gy < 1 || gx >= gw - 1 || gy >= gh - 1 {
+                    continue;
+                }
+                let (px, py) = (gx as u32 * l.stride, gy as u32 * l.stride);
+                let mm = d.depth_mm[(py * d.width + px) as usize];
+                // No return: nothing within range, or a projector shadow (which lies beside the
+                // robot, where the distance to its pixels is small anyway).
+                let z_obs = if mm == 0 {
+                    f64::INFINITY
+                } else {
+                    mm as f64 * 1e-3
+                };
+                if z_obs < y.z + p.depth_tolerance_m {
+                    // Hidden behind a nearer surface, or on it.
+                    continue;
+                }
+                let gi = (gy * gw + gx) as usize;
+                let dist_px = self.buf.dt[gi] as f64;
+                if dist_px <= 0.0 {
+                    continue;
+                }
+                let gu = 0.5 * (self.buf.dt[gi + 1] - self.buf.dt[gi - 1]) as f64;
+                let gv =
+                    0.5 * (self.buf.dt[gi + gw as usize] - self.buf.dt[gi - gw as usize]) as f64;
+                let f = 0.5 * (d.fx + d.fy);
+                let r = dist_px * l.stride as f64 * y.z / f;
+                e.free_space_hits += 1;
+                let (rho, w) = huber(r);
+                e.cost += 0.5 * w_free * rho;
+                let dir_cam = Vector3::new(gu, gv, -(gu * y.x + gv * y.y) / y.z);
+                let dir_root = cam.rotation * dir_cam;
+                self.jacobian_row(sample.link, &x_root.coords, &dir_root);
+                self.accumulate(sample.link, w_free * w, r);
+            }
+        }
+
+        // The joint estimates, weakly.
+        let s2 = p.estimate_robust_m * p.estimate_robust_m;
+        let inv_e2 = 1.0 / (p.estimate_sigma_m * p.estimate_sigma_m);
+        let (used, conf_sum) = frame
+            .estimates
+            .iter()
+            .flatten()
+            .filter(|o| usable(o))
+            .fold((0usize, 0.0), |(n, s), o| (n + 1, s + o.confidence));
+        let mean_conf = if used > 0 {
+            conf_sum / used as f64
+        } else {
+            1.0
+        };
+        for (k, est) in frame.estimates.iter().enumerate() {
+            let Some(o) = est.filter(usable) else {
+                continue;
+            };
+            let j = robot.parts.estimated[k];
+            let link = robot.joints[j].parent;
+            let x_root = self.buf.fwd.joint_frames[j].translation.vector;
+            let y = cam_inv * Point3::from(x_root);
+            let r = y.coords - Vector3::new(o.position[0], o.position[1], o.position[2]);
+            let c = o.confidence / mean_conf;
+            let r2 = r.norm_squared();
+            e.cost += 0.5 * c * s2 * (r2 / s2).ln_1p() * inv_e2;
+            let w = c / (1.0 + r2 / s2) * inv_e2;
+            for a in 0..3 {
+                let dir_root = cam.rotation * Vector3::ith(a, 1.0);
+                self.jacobian_row(link, &x_root, &dir_root);
+                self.accumulate(link, w, r[a]);
+            }
+        }
+
+        // The prior.
+        let buf = &mut self.buf;
+        buf.hess.copy_from(&buf.hess_data);
+        for (u, &i) in self.unknowns.iter().enumerate() {
+            let inv = 1.0 / (prior.sigma[i] * prior.sigma[i]);
+            let dq = q.0[i] - prior.centre[i];
+            e.cost += 0.5 * dq * dq * inv;
+            buf.hess[(u, u)] += inv;
+            buf.grad[u] += dq * inv;
+        }
+        Ok(e)
+    }
+
+    /// The damped step `(H + lambda diag(H))^-1 g` into `buf.step` (to be subtracted).
+    fn solve_step(&mut self, lambda: f64) {
+        let buf = &mut self.buf;
+        buf.system.copy_from(&buf.hess);
+        for u in 0..buf.system.nrows() {
+            buf.system[(u, u)] *= 1.0 + lambda;
+        }
+        buf.step.copy_from(&buf.grad);
+        let system = std::mem::replace(&mut buf.system, DMatrix::zeros(0, 0));
+        match nalgebra::Cholesky::new(system) {
+            Some(chol) => {
+                chol.solve_mut(&mut buf.step);
+                buf.system = chol.unpack_dirty();
+            }
+            None => {
+                let n = buf.step.len();
+                buf.step.fill(0.0);
+                buf.system = DMatrix::zeros(n, n);
+            }
+        }
+    }
+
+    /// Per actuated joint, the marginal standard deviation from the image terms alone.
+    fn data_sigmas(&mut self, out: &mut [f64]) {
+        let buf = &mut self.buf;
+        let n = self.unknowns.len();
+        if n == 0 {
+            return;
+        }
+        let max_diag = (0..n).map(|k| buf.hess_data[(k, k)]).fold(0.0, f64::max);
+        if max_diag <= 0.0 {
+            return;
+        }
+        // A ridge far below any informed direction: unseen joints get a huge variance.
+        let ridge = 1e-9 * max_diag;
+        buf.system.copy_from(&buf.hess_data);
+        for u in 0..n {
+            buf.system[(u, u)] += ridge;
+        }
+        let system = std::mem::replace(&mut buf.system, DMatrix::zeros(0, 0));
+        let Some(chol) = nalgebra::Cholesky::new(system) else {
+            buf.system = DMatrix::zeros(n, n);
+            return;
+        };
+        for (u, &i) in self.unknowns.iter().enumerate() {
+            buf.unit.fill(0.0);
+            buf.unit[u] = 1.0;
+            chol.solve_mut(&mut buf.unit);
+            let var = buf.unit[u];
+            // Beyond a radian the image says nothing about the joint.
+            out[i] = if var.is_finite() && var < 1.0 {
+                var.sqrt()
+            } else {
+                f64::INFINITY
+            };
+        }
+        buf.system = chol.unpack_dirty();
+    }
+}
+
+fn usable(o: &JointObservation) -> bool {
+    o.position.iter().all(|v| v.is_finite()) && o.confidence.is_finite() && o.confidence > 0.0
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use armpose_render::{DepthCamera, Intrinsics, RenderScene, SensorModel};
+
+    fn dual_wam() -> Robot {
+        let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../models/dual_wam");
+        Robot::load(&dir).unwrap()
+    }
+
+    /// The analytic gradient of the cost equals its finite differences.
+    #[test]
+    fn the_gradient_matches_finite_differences() {
+        let robot = dual_wam();
+        // Both hands in view (a frame of the synthetic trajectory).
+        let angles = [
+            ("left_j2", 85.0),
+            ("left_j3", 31.0),
+            ("left_j4", 19.0),
+            ("left_j5", -5.0),
+            ("left_j6", 65.0),
+            ("left_j7", 58.0),
+            ("left_f1_spread", 80.0),
+            ("left_f1_prox", 60.0),
+            ("right_j1", -42.0),
+            ("right_j2", 39.0),
+            ("right_j3", -57.0),
+            ("right_j4", 85.0),
+            ("right_j5", -13.0),
+            ("right_j6", -42.0),
+            ("right_j7", 94.0),
+            ("right_f2_prox", 120.0),
+            ("head_pan", -10.0),
+            ("head_tilt", 40.0),
+        ];
+        let mut q = JointConfig::zeros(&robot);
+        for (name, deg) in angles {
+            q.0[robot.actuated_index[robot.joint(name).unwrap()].unwrap()] = f64::to_radians(deg);
+        }
+        let intr = Intrinsics::xtion();
+        let scene = RenderScene::robot(&robot);
+        let fk = robot.forward(&q).unwrap();
+        let cam = fk.links[robot.camera_link.unwrap()];
+        let img = DepthCamera::new(intr, SensorModel::ideal()).capture(
+            &scene,
+            &scene.world_poses(&fk),
+            &cam,
+            1,
+            0,
+        );
+        let depth = img.depth_mm();
+        let stride = 2u32;
+        let (gw, gh) = (intr.width / stride, intr.height / stride);
+        let labels: Vec<u8> = (0..gh)
+            .flat_map(|y| (0..gw).map(move |x| (x, y)))
+            .map(|(x, y)| img.labels[((y * stride) * intr.width + x * stride) as usize])
+            .collect();
+        let est = vec![None; robot.parts.estimated.len()];
+        let frame = FitFrame {
+            depth: DepthImage {
+                width: intr.width,
+                height: intr.height,
+                fx: intr.fx,
+                fy: intr.fy,
+                cx: intr.cx,
+                cy: intr.cy,
+                depth_mm: &depth,
+            },
+            labels: LabelGrid {
+                width: gw,
+                height: gh,
+                stride,
+                labels: &labels,
+            },
+            estimates: &est,
+            camera_pose: None,
+        };
+        let mut fit = DenseFit::new(
+            &robot,
+            DenseParams {
+                free_space_weight: 0.0,
+                ..DenseParams::default()
+            },
+        )
+        .unwrap();
+        fit.collect_points(&frame);
+        fit.buf.assoc.resize(fit.buf.points.len(), None);
+        fit.distance_transform(&frame.labels);
+        let sigma = vec![0.1; q.0.len()];
+        let mut off = q.clone();
+        for v in off.0.iter_mut() {
+            *v += 0.01;
+        }
+        let prior = Prior {
+            centre: &q.0,
+            sigma: &sigma,
+        };
+        let e0 = fit
+            .evaluate(&robot, &frame, &off, &prior, None, 1.0, true)
+            .unwrap();
+        let grad = fit.buf.grad.clone();
+        let at_truth = fit
+            .evaluate(&robot, &frame, &q, &prior, None, 1.0, true)
+            .unwrap();
+        eprintln!(
+            "cost at the offset {:.4}, at the truth {:.4}, inliers {}/{}",
+            e0.cost,
+            at_truth.cost,
+            at_truth.inliers,
+            fit.buf.points.len()
+        );
+        for (u, &i) in fit.unknowns.clone().iter().enumerate() {
+            let h = 1e-6;
+            let mut a = off.clone();
+            a.0[i] += h;
+            let ca = fit
+                .evaluate(&robot, &frame, &a, &prior, None, 1.0, true)
+                .unwrap()
+                .cost;
+            a.0[i] -= 2.0 * h;
+            let cb = fit
+                .evaluate(&robot, &frame, &a, &prior, None, 1.0, true)
+                .unwrap()
+                .cost;
+            let num = (ca - cb) / (2.0 * h);
+            let name = &robot.joints[robot.actuated[i]].name;
+            eprintln!("{name}: analytic {:.5} numeric {:.5}", grad[u], num);
+            assert!(
+                (grad[u] - num).abs() <= 1e-3 * num.abs().max(1.0),
+                "{name}: {} vs {num}",
+                grad[u]
+            );
+        }
+    }
+}
