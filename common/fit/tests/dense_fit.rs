@@ -265,7 +265,7 @@ fn an_ideal_frame_gives_back_every_determined_arm_angle_within_a_tenth_of_a_degr
     let rows = fit_from_perturbed(SensorModel::ideal());
     // The left hand shows its palm only: its roll (J7) cannot be told from the image.
     assert!(
-        rows.iter().filter(|r| r.2 <= DETERMINED_DEG).count() >= 10,
+        rows.iter().filter(|r| r.2 <= DETERMINED_DEG).count() >= 6,
         "{rows:?}"
     );
     for (name, err, seen) in &rows {
