@@ -82,9 +82,12 @@ pub struct DenseParams {
     pub min_inlier_fraction: f64,
     /// A fit whose inliers' RMS distance exceeds this (metres) is rejected.
     pub max_rms_m: f64,
-    /// A fit that moves a joint farther than this many prior sigmas from the prior's centre is
-    /// rejected.
+    /// A fit that moves a joint farther than this many prior sigmas (each at least
+    /// `plausible_sigma_rad`) from the prior's centre is rejected.
     pub max_prior_sigmas: f64,
+    /// The least sigma of the plausibility check, radians: a prior made narrow by frames of
+    /// tracking must not turn a joint re-homed since into a rejection for good.
+    pub plausible_sigma_rad: f64,
     /// The distance grids.
     pub grid: GridParams,
 }
@@ -111,6 +114,7 @@ impl Default for DenseParams {
             min_inlier_fraction: 0.5,
             max_rms_m: 0.015,
             max_prior_sigmas: 6.0,
+            plausible_sigma_rad: 3f64.to_radians(),
             grid: GridParams::default(),
         }
     }
@@ -131,6 +135,7 @@ impl DenseParams {
             ("estimate_robust_m", self.estimate_robust_m),
             ("max_rms_m", self.max_rms_m),
             ("max_prior_sigmas", self.max_prior_sigmas),
+            ("plausible_sigma_rad", self.plausible_sigma_rad),
             ("grid.voxel_m", self.grid.voxel_m),
             ("grid.margin_m", self.grid.margin_m),
         ];
@@ -668,7 +673,8 @@ impl DenseFit {
             f64::INFINITY
         };
         let far = self.unknowns.iter().any(|&i| {
-            (theta.0[i] - prior.centre[i]).abs() > self.params.max_prior_sigmas * prior.sigma[i]
+            (theta.0[i] - prior.centre[i]).abs()
+                > self.params.max_prior_sigmas * prior.sigma[i].max(self.params.plausible_sigma_rad)
         });
         out.status = if out.inlier_fraction < self.params.min_inlier_fraction
             || out.rms_m > self.params.max_rms_m

@@ -5,9 +5,11 @@
 //! - [`sdf`]: per-link signed-distance grids, built once from the URDF geometry.
 //! - [`dense`]: the per-frame fit (point-to-plane, free space, joint estimates, encoder prior).
 //! - [`track`]: the per-joint encoder bias, filtered across frames.
+//! - [`estimator`]: the three together, as the kinematics stage and `armpose eval` run them.
 
 pub mod dense;
 pub mod error;
+pub mod estimator;
 pub mod sdf;
 pub mod track;
 
@@ -15,5 +17,6 @@ pub use dense::{
     DenseFit, DenseParams, DenseResult, DenseStatus, DepthImage, FitFrame, LabelGrid, Prior,
 };
 pub use error::FitError;
+pub use estimator::{Estimate, EstimatorParams, FrameInput, Mode, PoseEstimator, Source};
 pub use sdf::{GridParams, SdfGrid};
 pub use track::{BiasParams, BiasTracker};

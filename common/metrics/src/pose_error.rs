@@ -3,18 +3,20 @@
 
 use serde::Serialize;
 
-/// Per-frame errors collected per joint, before (encoders) and after (corrected).
+/// Per-frame errors collected per joint and per method (the raw encoders, and each way of
+/// correcting them), against the truth.
 #[derive(Debug, Clone)]
 pub struct PoseErrors {
+    methods: Vec<String>,
     angle_names: Vec<String>,
     point_names: Vec<String>,
-    angle_before: Vec<Vec<f64>>,
-    angle_after: Vec<Vec<f64>>,
-    point_before: Vec<Vec<f64>>,
-    point_after: Vec<Vec<f64>>,
+    /// Per method, per actuated joint, the absolute angle errors of the frames.
+    angles: Vec<Vec<Vec<f64>>>,
+    /// Per method, per estimated joint, the position errors of the frames.
+    points: Vec<Vec<Vec<f64>>>,
 }
 
-/// One joint's median errors over the frames.
+/// One joint's median errors over the frames, before and after a correction.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct JointErrorRow {
     /// The joint.
@@ -28,23 +30,32 @@ pub struct JointErrorRow {
 }
 
 impl PoseErrors {
-    /// Errors of the joints with these angle names (actuated joints) and point names (estimated
-    /// joints).
+    /// Errors of two methods, `encoders` and `corrected`, for the joints with these angle names
+    /// (actuated joints) and point names (estimated joints).
     pub fn new(angle_names: Vec<String>, point_names: Vec<String>) -> Self {
+        Self::with_methods(&["encoders", "corrected"], angle_names, point_names)
+    }
+
+    /// Errors of the named methods.
+    pub fn with_methods(methods: &[&str], angle_names: Vec<String>, point_names: Vec<String>) -> Self {
         let (na, np) = (angle_names.len(), point_names.len());
         PoseErrors {
+            methods: methods.iter().map(|m| m.to_string()).collect(),
             angle_names,
             point_names,
-            angle_before: vec![Vec::new(); na],
-            angle_after: vec![Vec::new(); na],
-            point_before: vec![Vec::new(); np],
-            point_after: vec![Vec::new(); np],
+            angles: vec![vec![Vec::new(); na]; methods.len()],
+            points: vec![vec![Vec::new(); np]; methods.len()],
         }
     }
 
-    /// Adds a frame: encoder, corrected and true angles; encoder-pose, corrected-pose and true
-    /// joint positions (same frame, metres). Non-finite values are not counted.
-    #[allow(clippy::too_many_arguments)]
+    /// The methods, in the order they were given.
+    pub fn methods(&self) -> &[String] {
+        &self.methods
+    }
+
+    /// Adds a frame of the first two methods: encoder, corrected and true angles; encoder-pose,
+    /// corrected-pose and true joint positions (same frame, metres). Non-finite values are not
+    /// counted.
     pub fn add(
         &mut self,
         encoders: &[f64],
@@ -54,72 +65,108 @@ impl PoseErrors {
         corrected_points: &[[f64; 3]],
         true_points: &[[f64; 3]],
     ) {
+        self.add_method(0, encoders, truth, encoder_points, true_points);
+        self.add_method(1, corrected, truth, corrected_points, true_points);
+    }
+
+    /// Adds one method's frame: its angles against the true ones, its joint positions against the
+    /// true ones. Non-finite values are not counted.
+    pub fn add_method(
+        &mut self,
+        method: usize,
+        angles: &[f64],
+        truth: &[f64],
+        points: &[[f64; 3]],
+        true_points: &[[f64; 3]],
+    ) {
         for j in 0..self.angle_names.len() {
-            let (Some(&e), Some(&c), Some(&t)) = (encoders.get(j), corrected.get(j), truth.get(j))
-            else {
+            let (Some(&a), Some(&t)) = (angles.get(j), truth.get(j)) else {
                 continue;
             };
-            if e.is_finite() && c.is_finite() && t.is_finite() {
-                self.angle_before[j].push(angle_diff(e, t).abs());
-                self.angle_after[j].push(angle_diff(c, t).abs());
+            if a.is_finite() && t.is_finite() {
+                self.angles[method][j].push(angle_diff(a, t).abs());
             }
         }
         for j in 0..self.point_names.len() {
-            let (Some(e), Some(c), Some(t)) = (
-                encoder_points.get(j),
-                corrected_points.get(j),
-                true_points.get(j),
-            ) else {
+            let (Some(p), Some(t)) = (points.get(j), true_points.get(j)) else {
                 continue;
             };
-            let (de, dc) = (dist(e, t), dist(c, t));
-            if de.is_finite() && dc.is_finite() {
-                self.point_before[j].push(de);
-                self.point_after[j].push(dc);
+            let d = dist(p, t);
+            if d.is_finite() {
+                self.points[method][j].push(d);
             }
         }
     }
 
-    /// Frames added (counted on the first angle).
+    /// Frames added (counted on the first method's first angle).
     pub fn frames(&self) -> usize {
-        self.angle_before.first().map_or(0, Vec::len)
+        self.angles
+            .first()
+            .and_then(|m| m.first())
+            .map_or(0, Vec::len)
     }
 
-    /// Per actuated joint: median absolute angle error before and after, radians.
+    /// Per actuated joint: median absolute angle error of the first two methods, radians.
     pub fn angle_rows(&self) -> Vec<JointErrorRow> {
-        rows(&self.angle_names, &self.angle_before, &self.angle_after)
+        rows(&self.angle_names, &self.angles[0], &self.angles[1])
     }
 
-    /// Per estimated joint: median position error before and after, metres.
+    /// Per estimated joint: median position error of the first two methods, metres.
     pub fn point_rows(&self) -> Vec<JointErrorRow> {
-        rows(&self.point_names, &self.point_before, &self.point_after)
+        rows(&self.point_names, &self.points[0], &self.points[1])
     }
 
-    /// Median position error before and after over all frames of the named joints together.
+    /// Per actuated joint, the median angle error of each method (radians; `None` without
+    /// frames) and the frames of the first.
+    pub fn angle_table(&self) -> Vec<(String, Vec<Option<f64>>, usize)> {
+        table(&self.angle_names, &self.angles)
+    }
+
+    /// Per estimated joint, the same for positions (metres).
+    pub fn point_table(&self) -> Vec<(String, Vec<Option<f64>>, usize)> {
+        table(&self.point_names, &self.points)
+    }
+
+    /// Median position error of the first two methods over all frames of the named joints.
     pub fn pooled_points(&self, names: &[&str]) -> Option<(f64, f64)> {
-        let mut b = Vec::new();
-        let mut a = Vec::new();
-        for (j, n) in self.point_names.iter().enumerate() {
-            if names.contains(&n.as_str()) {
-                b.extend(&self.point_before[j]);
-                a.extend(&self.point_after[j]);
-            }
-        }
-        Some((median(&mut b)?, median(&mut a)?))
+        Some((self.pooled_points_of(0, names)?, self.pooled_points_of(1, names)?))
     }
 
-    /// Median angle error before and after over all frames of the named joints together.
+    /// Median angle error of the first two methods over all frames of the named joints.
     pub fn pooled_angles(&self, names: &[&str]) -> Option<(f64, f64)> {
-        let mut b = Vec::new();
-        let mut a = Vec::new();
-        for (j, n) in self.angle_names.iter().enumerate() {
-            if names.contains(&n.as_str()) {
-                b.extend(&self.angle_before[j]);
-                a.extend(&self.angle_after[j]);
-            }
-        }
-        Some((median(&mut b)?, median(&mut a)?))
+        Some((self.pooled_angles_of(0, names)?, self.pooled_angles_of(1, names)?))
     }
+
+    /// Median position error of one method over all frames of the named joints together.
+    pub fn pooled_points_of(&self, method: usize, names: &[&str]) -> Option<f64> {
+        pooled(&self.point_names, &self.points[method], names)
+    }
+
+    /// Median angle error of one method over all frames of the named joints together.
+    pub fn pooled_angles_of(&self, method: usize, names: &[&str]) -> Option<f64> {
+        pooled(&self.angle_names, &self.angles[method], names)
+    }
+}
+
+fn pooled(all: &[String], per_joint: &[Vec<f64>], names: &[&str]) -> Option<f64> {
+    let mut v: Vec<f64> = all
+        .iter()
+        .zip(per_joint)
+        .filter(|(n, _)| names.contains(&n.as_str()))
+        .flat_map(|(_, e)| e.iter().copied())
+        .collect();
+    median(&mut v)
+}
+
+fn table(names: &[String], per_method: &[Vec<Vec<f64>>]) -> Vec<(String, Vec<Option<f64>>, usize)> {
+    names
+        .iter()
+        .enumerate()
+        .map(|(j, n)| {
+            let medians = per_method.iter().map(|m| median(&mut m[j].clone())).collect();
+            (n.clone(), medians, per_method.first().map_or(0, |m| m[j].len()))
+        })
+        .collect()
 }
 
 fn rows(names: &[String], before: &[Vec<f64>], after: &[Vec<f64>]) -> Vec<JointErrorRow> {
@@ -197,5 +244,39 @@ mod tests {
     fn angle_differences_wrap() {
         assert!((angle_diff(3.1, -3.1) - (6.2 - std::f64::consts::TAU)).abs() < 1e-12);
         assert!((angle_diff(0.2, 0.1) - 0.1).abs() < 1e-12);
+    }
+}
+
+#[cfg(test)]
+mod method_tests {
+    use super::*;
+
+    #[test]
+    fn each_method_keeps_its_own_errors() {
+        let mut e = PoseErrors::with_methods(
+            &["encoders", "votes", "dense"],
+            vec!["a".into(), "b".into()],
+            vec!["p".into()],
+        );
+        for k in 0..5 {
+            let t = [0.1 * k as f64, -0.2];
+            let tp = [[0.0, 0.0, 1.0]];
+            e.add_method(0, &[t[0] + 0.04, t[1] - 0.04], &t, &[[0.04, 0.0, 1.0]], &tp);
+            e.add_method(1, &[t[0] + 0.02, t[1]], &t, &[[0.0, 0.02, 1.0]], &tp);
+            e.add_method(2, &[t[0] - 0.01, t[1] + 0.01], &t, &[[0.0, 0.0, 1.01]], &tp);
+        }
+        assert_eq!(e.frames(), 5);
+        assert_eq!(e.methods(), ["encoders", "votes", "dense"]);
+        let close = |a: Option<f64>, b: f64| (a.unwrap() - b).abs() < 1e-9;
+        assert!(close(e.pooled_angles_of(0, &["a", "b"]), 0.04));
+        // votes: 0.02 on a, 0 on b -> median of five 0.02 and five 0 is 0.01.
+        assert!(close(e.pooled_angles_of(1, &["a", "b"]), 0.01));
+        assert!(close(e.pooled_angles_of(2, &["a"]), 0.01));
+        assert!(close(e.pooled_points_of(1, &["p"]), 0.02));
+        let table = e.angle_table();
+        assert_eq!(table[1].0, "b");
+        assert!(close(table[1].1[1], 0.0) && close(table[1].1[2], 0.01));
+        assert_eq!(table[1].2, 5);
+        assert!(e.pooled_angles_of(0, &["none"]).is_none());
     }
 }

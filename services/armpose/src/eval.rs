@@ -74,6 +74,17 @@ pub struct EvalArgs {
     /// alone could reach; the part scores stay the forest's.
     #[arg(long)]
     true_labels: bool,
+    /// Evaluate the frames in order as one sequence and score the tracked estimate (the dense
+    /// fit with the encoders' bias learned over frames) from the warm-up's end on.
+    #[arg(long)]
+    sequence: bool,
+    /// The arm joints whose angle errors `arm_angles_deg` pools (default: the description's
+    /// `arm` role, else every estimated revolute joint).
+    #[arg(long, value_delimiter = ',')]
+    arm_joints: Option<Vec<String>>,
+    /// Dense fit: cost evaluations per frame (its fixed budget).
+    #[arg(long, default_value_t = armpose_fit::DenseParams::default().evaluations)]
+    fit_evaluations: u32,
 }
 
 fn median(v: &mut [f64]) -> f64 {
@@ -143,17 +154,25 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
         (None, Some(_)) => "the forest",
         (None, None) => "the default",
     };
-    let mut corrector = armpose_robot::Corrector::new(
-        &robot,
-        armpose_robot::CorrectParams {
+    let estimator = armpose_fit::EstimatorParams {
+        votes: armpose_robot::CorrectParams {
             prior_sigma_rad: args.encoder_sigma_deg.to_radians(),
             position_sigma_m: position_sigma,
             robust_scale_m: args.robust_scale,
             ..Default::default()
         },
+        dense: armpose_fit::DenseParams {
+            evaluations: args.fit_evaluations,
+            ..Default::default()
+        },
+        ..Default::default()
+    };
+    let mut scoring = crate::pose_scoring::PoseScoring::new(
+        &robot,
+        &estimator,
+        args.sequence,
+        args.arm_joints.as_deref(),
     )?;
-    let mut pose_errors = pose_errors_of(&robot);
-    let mut t_kin = Vec::new();
     // Classified pixels, and those whose label the u8 leaf histograms could have changed.
     let (mut n_classified, mut n_uncertain) = (0u64, 0u64);
     let mut skeleton = SkeletonEstimator::for_robot(&robot, !args.no_skeleton);
@@ -198,17 +217,8 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
         t_class.push((t1 - t0).as_secs_f64() * 1e3);
         t_votes.push((t2 - t1).as_secs_f64() * 1e3);
         t_ms.push((t3 - t2).as_secs_f64() * 1e3);
-        match add_correction_errors(
-            &robot,
-            &mut corrector,
-            &f.record,
-            truth,
-            &est,
-            &mut pose_errors,
-        ) {
-            Ok(Some(ms)) => t_kin.push(ms),
-            Ok(None) => {}
-            Err(e) => skipped.push(format!("frame {i}: kinematic correction: {e}")),
+        if let Err(e) = scoring.frame(&robot, &f.record, truth, &camera, &f.depth_mm, &c, &est) {
+            skipped.push(format!("frame {i}: kinematic correction: {e:#}"));
         }
         for gy in 0..c.height {
             for gx in 0..c.width {
@@ -336,7 +346,7 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
         median(&mut t_votes),
         median(&mut t_ms),
     );
-    let mut correction = correction_report(&robot, &pose_errors, median(&mut t_kin));
+    let mut correction = scoring.report(&robot);
     correction["position_sigma_m"] = position_sigma.into();
     correction["position_sigma_from"] = position_sigma_from.into();
     let report = serde_json::json!({
@@ -421,15 +431,22 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
         &[("mAP".to_string(), series)],
     )?;
 
-    if let Some((b, a)) = correction["wrist_position_m"]["encoders"]
-        .as_f64()
-        .zip(correction["wrist_position_m"]["corrected"].as_f64())
-    {
+    scoring.plot(&args.out.join("pose_error_vs_time.png"))?;
+    println!("{}", scoring.summary());
+    let wrist = &correction["wrist_position_m"];
+    if let Some(b) = wrist["encoders"].as_f64() {
+        let cell = |k: &str| {
+            wrist[k]
+                .as_f64()
+                .map(|v| format!(", {k} {:.1} cm", v * 100.0))
+                .unwrap_or_default()
+        };
         println!(
-            "kinematic correction (position scale {position_sigma} m, {position_sigma_from}): median wrist position error {:.1} cm (encoders) -> {:.1} cm (corrected), ratio {:.2}",
+            "median wrist position error (position scale {position_sigma} m, {position_sigma_from}): encoders {:.1} cm{}{}{}",
             b * 100.0,
-            a * 100.0,
-            a / b.max(1e-12)
+            cell("votes"),
+            cell("dense"),
+            cell("tracked")
         );
     }
     // AP of the role joints (shoulder, elbow, wrist), and where the joint is in the image.
@@ -581,45 +598,6 @@ fn correction_errors(
         (enc, c.config.0, true_angles, enc_pts, cor_pts, true_pts),
         ms,
     )))
-}
-
-/// The report's `pose_correction` section: per role and overall, median position error of the
-/// encoders' pose and of the corrected pose; per joint angle errors in degrees.
-pub fn correction_report(
-    robot: &armpose_robot::Robot,
-    e: &armpose_metrics::PoseErrors,
-    median_ms: f64,
-) -> serde_json::Value {
-    let names = |ids: &[usize]| -> Vec<String> {
-        ids.iter().map(|&j| robot.joints[j].name.clone()).collect()
-    };
-    let mut out = serde_json::Map::new();
-    out.insert("frames".into(), e.frames().into());
-    out.insert("median_ms".into(), median_ms.into());
-    let mut pooled = |key: String, ids: Vec<String>| {
-        let refs: Vec<&str> = ids.iter().map(String::as_str).collect();
-        if let Some((b, a)) = e.pooled_points(&refs) {
-            out.insert(
-                key,
-                serde_json::json!({"encoders": b, "corrected": a, "ratio": a / b.max(1e-12)}),
-            );
-        }
-    };
-    for (role, ids) in &robot.parts.roles {
-        pooled(format!("{role}_position_m"), names(ids));
-    }
-    pooled("all_position_m".into(), names(&robot.parts.estimated));
-    let rows: Vec<serde_json::Value> = e
-        .angle_rows()
-        .iter()
-        .map(|r| serde_json::json!({"joint": r.name, "encoders_deg": r.before.to_degrees(), "corrected_deg": r.after.to_degrees(), "frames": r.frames}))
-        .collect();
-    out.insert("angles".into(), rows.into());
-    out.insert(
-        "positions".into(),
-        serde_json::to_value(e.point_rows()).unwrap_or_default(),
-    );
-    out.into()
 }
 
 #[cfg(test)]

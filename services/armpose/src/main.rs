@@ -4,6 +4,7 @@ mod demo;
 mod echo;
 mod eval;
 mod pipeline;
+mod pose_scoring;
 mod progress;
 mod record;
 mod robot_arg;
