@@ -220,6 +220,10 @@ pub struct FitFrame<'a> {
 pub struct Prior<'a> {
     pub centre: &'a [f64],
     pub sigma: &'a [f64],
+    /// The prior's full information matrix (inverse covariance, actuated x actuated), when the
+    /// joints' errors are correlated (a tracked bias); `sigma` then serves the plausibility
+    /// check only.
+    pub information: Option<&'a DMatrix<f64>>,
 }
 
 /// The verdict on a fit.
@@ -267,6 +271,9 @@ pub struct DenseResult {
     /// Per actuated joint, the standard deviation that the image alone (points, free space and
     /// estimates, without the prior) gives it at the end; infinite for joints it does not see.
     pub data_sigma: Vec<f64>,
+    /// The posterior information matrix (image and prior, actuated x actuated; zero rows for
+    /// joints the fit does not adjust) at the end.
+    pub information: DMatrix<f64>,
 }
 
 impl Default for DenseResult {
@@ -280,6 +287,7 @@ impl Default for DenseResult {
             free_space_hits: 0,
             evaluations: 0,
             data_sigma: Vec::new(),
+            information: DMatrix::zeros(0, 0),
         }
     }
 }
@@ -663,6 +671,15 @@ impl DenseFit {
             }
         }
         self.data_sigmas(&mut out.data_sigma);
+        if out.information.nrows() != self.n_actuated {
+            out.information = DMatrix::zeros(self.n_actuated, self.n_actuated);
+        }
+        out.information.fill(0.0);
+        for (u, &i) in self.unknowns.iter().enumerate() {
+            for (v, &k) in self.unknowns.iter().enumerate() {
+                out.information[(i, k)] = self.buf.hess[(u, v)];
+            }
+        }
         out.config.0.copy_from_slice(&theta.0);
         out.evaluations = evaluations;
         out.free_space_hits = current.free_space_hits;
@@ -768,6 +785,18 @@ impl DenseFit {
             return Err(FitError::Input(format!(
                 "prior sigma of joint '{}' is {} (must be positive)",
                 robot.joints[robot.actuated[i]].name, prior.sigma[i]
+            )));
+        }
+        if let Some(info) = prior.information
+            && (info.nrows() != self.n_actuated
+                || info.ncols() != self.n_actuated
+                || info.iter().any(|v| !v.is_finite()))
+        {
+            return Err(FitError::Input(format!(
+                "the prior's information matrix is {}x{} (or not finite) for {} actuated joints",
+                info.nrows(),
+                info.ncols(),
+                self.n_actuated
             )));
         }
         if let Some(p) = frame.camera_pose {
@@ -1139,12 +1168,27 @@ impl DenseFit {
         // The prior.
         let buf = &mut self.buf;
         buf.hess.copy_from(&buf.hess_data);
-        for (u, &i) in self.unknowns.iter().enumerate() {
-            let inv = 1.0 / (prior.sigma[i] * prior.sigma[i]);
-            let dq = q.0[i] - prior.centre[i];
-            e.cost += 0.5 * dq * dq * inv;
-            buf.hess[(u, u)] += inv;
-            buf.grad[u] += dq * inv;
+        match prior.information {
+            None => {
+                for (u, &i) in self.unknowns.iter().enumerate() {
+                    let inv = 1.0 / (prior.sigma[i] * prior.sigma[i]);
+                    let dq = q.0[i] - prior.centre[i];
+                    e.cost += 0.5 * dq * dq * inv;
+                    buf.hess[(u, u)] += inv;
+                    buf.grad[u] += dq * inv;
+                }
+            }
+            Some(info) => {
+                for (u, &i) in self.unknowns.iter().enumerate() {
+                    let dqi = q.0[i] - prior.centre[i];
+                    for (v, &k) in self.unknowns.iter().enumerate() {
+                        let dqk = q.0[k] - prior.centre[k];
+                        e.cost += 0.5 * dqi * info[(i, k)] * dqk;
+                        buf.hess[(u, v)] += info[(i, k)];
+                        buf.grad[u] += info[(i, k)] * dqk;
+                    }
+                }
+            }
         }
         Ok(e)
     }
@@ -1309,6 +1353,7 @@ mod tests {
         let prior = Prior {
             centre: &q.0,
             sigma: &sigma,
+            information: None,
         };
         let e0 = fit
             .evaluate(&robot, &frame, &off, &prior, None, 1.0, true)

@@ -129,7 +129,10 @@ impl PoseEstimator {
         if !(params.max_votes_residual_m.is_finite() && params.max_votes_residual_m > 0.0) {
             return Err(FitError::Params {
                 name: "max_votes_residual_m",
-                message: format!("must be positive and finite, got {}", params.max_votes_residual_m),
+                message: format!(
+                    "must be positive and finite, got {}",
+                    params.max_votes_residual_m
+                ),
             });
         }
         let corrector = Corrector::new(robot, params.votes.clone())?;
@@ -245,7 +248,9 @@ impl PoseEstimator {
             Source::Encoders
         };
         out.dense_ran = false;
-        if let (Some(fit), Some(depth), Some(labels)) = (self.dense.as_mut(), input.depth, input.labels) {
+        if let (Some(fit), Some(depth), Some(labels)) =
+            (self.dense.as_mut(), input.depth, input.labels)
+        {
             if !follows {
                 self.start.0.copy_from_slice(&out.config.0);
             }
@@ -258,6 +263,7 @@ impl PoseEstimator {
             let prior = crate::dense::Prior {
                 centre: &out.prior_centre,
                 sigma: &self.prior_sigma,
+                information: tracked.then(|| self.tracker.prior_information()),
             };
             fit.fit_into(robot, &frame, &self.start, &prior, &mut out.dense)?;
             out.dense_ran = true;
@@ -266,7 +272,12 @@ impl PoseEstimator {
                 out.source = Source::Dense;
             }
             if tracked {
-                self.tracker.update(input.encoders, &out.prior_centre, &self.prior_sigma, &out.dense);
+                self.tracker.update(
+                    input.encoders,
+                    &out.prior_centre,
+                    &self.prior_sigma,
+                    &out.dense,
+                );
             }
         }
         out.bias.clear();

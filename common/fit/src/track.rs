@@ -1,13 +1,17 @@
-//! The encoders' bias, learned over frames: a Kalman filter per joint whose measurement is each
-//! accepted dense fit.
+//! The encoders' bias, learned over frames: a Kalman filter over all joints together whose
+//! update is each accepted dense fit.
 //!
-//! Model: `encoder_k = true_k - bias_k + noise_k`, with a bias that stays constant but for a slow
-//! random walk and, rarely, a jump (a joint re-homed). The filter predicts the bias (its variance
-//! grows with the time since the last frame), gives the next fit its prior (centred on the
-//! encoders plus the bias, as wide as the bias is uncertain plus the per-frame noise), then takes
-//! the fit's angle less the encoder as a measurement of the bias, as precise as the image alone
-//! makes it (the fit's data sigma). A measurement far outside its expected spread is not used; a
-//! run of them means the bias jumped, and the joint starts over from its initial uncertainty.
+//! Model: `true = encoder + bias + noise`, with a bias that stays constant but for a slow random
+//! walk and, rarely, a jump (a joint re-homed). The filter predicts the bias (its covariance grows
+//! with the time since the last frame) and gives the next fit its prior: centred on the encoders
+//! plus the bias, with the bias's covariance plus the per-frame noise as its full information
+//! matrix (the joints' errors are correlated: two roll joints that the image sees only together
+//! stay coupled). The fit minimises that prior together with the image's terms, which is the
+//! Kalman update itself: its result less the encoders is the new bias, and its curvature the new
+//! information. A joint that the fit moves far outside the prior's spread, frame after frame, had
+//! its bias jump: it starts over from its initial uncertainty.
+
+use nalgebra::{DMatrix, DVector};
 
 use crate::dense::{DenseResult, DenseStatus};
 use crate::error::FitError;
@@ -21,10 +25,11 @@ pub struct BiasParams {
     pub drift_per_sqrt_s: f64,
     /// Per-frame encoder noise, radians.
     pub frame_noise: f64,
-    /// The fit's image-only sigma is multiplied by this before use (neighbouring pixels' errors
-    /// are correlated, and the model is linearised).
+    /// The image's information is divided by the square of this before use (neighbouring
+    /// pixels' errors are correlated, and the model is linearised): the filter trusts a frame
+    /// less than the fit does.
     pub data_sigma_scale: f64,
-    /// A measurement this many expected spreads from the estimate is an outlier.
+    /// A fit this many prior spreads from the prior's centre is an outlier for that joint.
     pub gate_sigmas: f64,
     /// This many outliers of one joint in a row restart it (the bias jumped).
     pub restart_after: u32,
@@ -52,7 +57,13 @@ impl Default for BiasParams {
 pub struct BiasTracker {
     params: BiasParams,
     bias: Vec<f64>,
-    var: Vec<f64>,
+    /// The bias's covariance.
+    cov: DMatrix<f64>,
+    /// The last prior's covariance and information (bias covariance plus the per-frame noise).
+    prior_cov: DMatrix<f64>,
+    prior_info: DMatrix<f64>,
+    work: DMatrix<f64>,
+    unit: DVector<f64>,
     outliers: Vec<u32>,
     last: Option<(u64, u64)>,
     last_pose: Vec<f64>,
@@ -89,7 +100,11 @@ impl BiasTracker {
         let v0 = params.initial_sigma * params.initial_sigma;
         Ok(BiasTracker {
             bias: vec![0.0; n],
-            var: vec![v0; n],
+            cov: DMatrix::from_diagonal_element(n, n, v0),
+            prior_cov: DMatrix::zeros(n, n),
+            prior_info: DMatrix::zeros(n, n),
+            work: DMatrix::zeros(n, n),
+            unit: DVector::zeros(n),
             outliers: vec![0; n],
             last: None,
             last_pose: Vec::with_capacity(n),
@@ -103,7 +118,8 @@ impl BiasTracker {
     pub fn reset(&mut self) {
         let v0 = self.params.initial_sigma * self.params.initial_sigma;
         self.bias.fill(0.0);
-        self.var.fill(v0);
+        self.cov.fill(0.0);
+        self.cov.fill_diagonal(v0);
         self.outliers.fill(0);
         self.last = None;
         self.last_pose.clear();
@@ -116,7 +132,12 @@ impl BiasTracker {
 
     /// Their standard deviations.
     pub fn sigma(&self) -> impl Iterator<Item = f64> + '_ {
-        self.var.iter().map(|v| v.sqrt())
+        self.cov
+            .diagonal()
+            .into_iter()
+            .map(|v| v.max(0.0).sqrt())
+            .collect::<Vec<_>>()
+            .into_iter()
     }
 
     /// Joints restarted after a run of outliers, so far.
@@ -129,9 +150,15 @@ impl BiasTracker {
         self.updates
     }
 
-    /// Predicts to the frame `(seq, time_ns)`: fills the fit's prior (centre and sigma per joint)
-    /// from `encoders`, and returns the previous frame's pose when this frame follows it closely
-    /// (the place to start the fit from), `None` otherwise.
+    /// The information matrix of the last prior ([`BiasTracker::predict`]), for the fit.
+    pub fn prior_information(&self) -> &DMatrix<f64> {
+        &self.prior_info
+    }
+
+    /// Predicts to the frame `(seq, time_ns)`: fills the fit's prior (centre and sigma per joint;
+    /// its full information in [`BiasTracker::prior_information`]) from `encoders`, and returns
+    /// the previous frame's pose when this frame follows it closely (the place to start the fit
+    /// from), `None` otherwise.
     pub fn predict(
         &mut self,
         seq: u64,
@@ -145,21 +172,32 @@ impl BiasTracker {
             .map_or(0.0, |(_, t)| time_ns.saturating_sub(t) as f64 * 1e-9);
         let q = self.params.drift_per_sqrt_s * self.params.drift_per_sqrt_s * dt;
         let noise2 = self.params.frame_noise * self.params.frame_noise;
-        for k in 0..self.bias.len() {
-            self.var[k] += q;
+        let n = self.bias.len();
+        for k in 0..n {
+            self.cov[(k, k)] += q;
             centre[k] = encoders[k] + self.bias[k];
-            sigma[k] = (self.var[k] + noise2).sqrt();
         }
+        self.prior_cov.copy_from(&self.cov);
+        for k in 0..n {
+            self.prior_cov[(k, k)] += noise2;
+            sigma[k] = self.prior_cov[(k, k)].sqrt();
+        }
+        invert_spd(
+            &self.prior_cov,
+            &mut self.work,
+            &mut self.unit,
+            &mut self.prior_info,
+        );
         let follows = self
             .last
             .is_some_and(|(s, t)| seq == s + 1 && time_ns >= t && dt <= self.params.max_gap_s);
         self.last = Some((seq, time_ns));
-        (follows && self.last_pose.len() == self.bias.len()).then_some(&self.last_pose[..])
+        (follows && self.last_pose.len() == n).then_some(&self.last_pose[..])
     }
 
-    /// Takes the frame's fit (after [`BiasTracker::predict`] for the same frame, with the same
-    /// encoders and the prior it filled) as a measurement of the bias. A rejected fit changes
-    /// nothing but the starting pose, which it clears.
+    /// Takes the frame's fit (made with the prior of [`BiasTracker::predict`] for the same frame
+    /// and the same encoders) as the update. A rejected fit changes nothing but the starting
+    /// pose, which it clears.
     pub fn update(
         &mut self,
         encoders: &[f64],
@@ -167,42 +205,104 @@ impl BiasTracker {
         prior_sigma: &[f64],
         fit: &DenseResult,
     ) {
-        if fit.status != DenseStatus::Accepted {
+        let n = self.bias.len();
+        if fit.status != DenseStatus::Accepted || fit.information.nrows() != n {
+            self.last_pose.clear();
+            return;
+        }
+        let adjusted = |i: usize| fit.information[(i, i)] != 0.0;
+        // A joint the image puts far outside the prior, frame after frame, was re-homed; a frame
+        // that does so for any joint teaches nothing else (a fit in a wrong basin would).
+        let mut gated = false;
+        for k in 0..n {
+            let moved = fit.config.0[k] - prior_centre[k];
+            if !adjusted(k) || moved.abs() <= self.params.gate_sigmas * prior_sigma[k] {
+                self.outliers[k] = 0;
+                continue;
+            }
+            gated = true;
+            self.outliers[k] += 1;
+            if self.outliers[k] >= self.params.restart_after {
+                self.bias[k] = fit.config.0[k] - encoders[k];
+                for j in 0..n {
+                    self.cov[(k, j)] = 0.0;
+                    self.cov[(j, k)] = 0.0;
+                }
+                self.cov[(k, k)] = self.params.initial_sigma * self.params.initial_sigma;
+                self.outliers[k] = 0;
+                self.restarts += 1;
+            }
+        }
+        if gated {
             self.last_pose.clear();
             return;
         }
         self.updates += 1;
-        let noise2 = self.params.frame_noise * self.params.frame_noise;
-        for k in 0..self.bias.len() {
-            let ds = fit.data_sigma[k] * self.params.data_sigma_scale;
-            if !ds.is_finite() {
-                self.outliers[k] = 0;
-                continue;
+        // The fit's posterior information (prior + image), where it adjusted both joints.
+        let post = |i: usize, k: usize| {
+            if adjusted(i) && adjusted(k) {
+                fit.information[(i, k)]
+            } else {
+                self.prior_info[(i, k)]
             }
-            // The image's own angle: the fit less its prior's pull (scalar posterior inverted).
-            let sp2 = prior_sigma[k] * prior_sigma[k];
-            let d2 = fit.data_sigma[k] * fit.data_sigma[k];
-            let seen = fit.config.0[k] + (d2 / sp2).min(10.0) * (fit.config.0[k] - prior_centre[k]);
-            let z = seen - encoders[k];
-            let r = ds * ds + noise2;
-            let innovation = z - self.bias[k];
-            let spread = (self.var[k] + r).sqrt();
-            if innovation.abs() > self.params.gate_sigmas * spread {
-                self.outliers[k] += 1;
-                if self.outliers[k] >= self.params.restart_after {
-                    self.bias[k] = z;
-                    self.var[k] = self.params.initial_sigma * self.params.initial_sigma;
-                    self.outliers[k] = 0;
-                    self.restarts += 1;
-                }
-                continue;
+        };
+        // The image's information tempered: prior + (posterior - prior) / s^2. The fit's step
+        // from the prior's centre, d, satisfies (prior + image) d = image (theta_image - centre),
+        // so the tempered step is tempered^-1 (posterior d) / s^2.
+        let t = 1.0 / (self.params.data_sigma_scale * self.params.data_sigma_scale);
+        for i in 0..n {
+            for k in 0..n {
+                let p = self.prior_info[(i, k)];
+                self.work[(i, k)] = p + t * (post(i, k) - p);
             }
-            self.outliers[k] = 0;
-            let gain = self.var[k] / (self.var[k] + r);
-            self.bias[k] += gain * innovation;
-            self.var[k] *= 1.0 - gain;
+        }
+        for i in 0..n {
+            let mut r = 0.0;
+            for k in 0..n {
+                r += post(i, k) * (fit.config.0[k] - prior_centre[k]);
+            }
+            self.unit[i] = r * t;
+        }
+        let rhs = self.unit.clone_owned();
+        let tempered = self.work.clone_owned();
+        let mut scratch = self.work.clone_owned();
+        invert_spd(&tempered, &mut scratch, &mut self.unit, &mut self.cov);
+        let step = &self.cov * rhs;
+        for k in 0..n {
+            self.bias[k] = prior_centre[k] + step[k] - encoders[k];
         }
         self.last_pose.clear();
         self.last_pose.extend_from_slice(&fit.config.0);
+    }
+}
+
+/// `out = a^-1` for a symmetric positive definite `a` (`work` and `unit` as scratch, all sized
+/// alike); a matrix that is not positive definite leaves `out` as its diagonal's inverse.
+fn invert_spd(
+    a: &DMatrix<f64>,
+    work: &mut DMatrix<f64>,
+    unit: &mut DVector<f64>,
+    out: &mut DMatrix<f64>,
+) {
+    let n = a.nrows();
+    work.copy_from(a);
+    let m = std::mem::replace(work, DMatrix::zeros(0, 0));
+    match nalgebra::Cholesky::new(m) {
+        Some(chol) => {
+            for c in 0..n {
+                unit.fill(0.0);
+                unit[c] = 1.0;
+                chol.solve_mut(unit);
+                out.set_column(c, unit);
+            }
+            *work = chol.unpack_dirty();
+        }
+        None => {
+            out.fill(0.0);
+            for k in 0..n {
+                out[(k, k)] = 1.0 / a[(k, k)].max(f64::MIN_POSITIVE);
+            }
+            *work = DMatrix::zeros(n, n);
+        }
     }
 }

@@ -103,6 +103,7 @@ fn fit_frame(
     centre: &[f64],
     sigma: &[f64],
     estimates: &[Option<JointObservation>],
+    information: Option<&nalgebra::DMatrix<f64>>,
 ) -> DenseResult {
     let stride = 2;
     let (g, gw, gh) = grid(labels, intr, stride);
@@ -126,8 +127,18 @@ fn fit_frame(
         camera_pose: None,
     };
     let mut out = DenseResult::default();
-    fit.fit_into(robot, &frame, start, &Prior { centre, sigma }, &mut out)
-        .unwrap();
+    fit.fit_into(
+        robot,
+        &frame,
+        start,
+        &Prior {
+            centre,
+            sigma,
+            information,
+        },
+        &mut out,
+    )
+    .unwrap();
     out
 }
 
@@ -229,12 +240,12 @@ fn fit_from_perturbed(sensor: SensorModel) -> Vec<(String, f64, f64)> {
         .unwrap_or(1);
     for _ in 0..repeat {
         let _ = fit_frame(
-            &robot, &mut fit, &depth, &labels, &intr, &start, &start.0, &sigma, &est,
+            &robot, &mut fit, &depth, &labels, &intr, &start, &start.0, &sigma, &est, None,
         );
     }
     let t0 = std::time::Instant::now();
     let out = fit_frame(
-        &robot, &mut fit, &depth, &labels, &intr, &start, &start.0, &sigma, &est,
+        &robot, &mut fit, &depth, &labels, &intr, &start, &start.0, &sigma, &est, None,
     );
     eprintln!(
         "{} points, {} evaluations in {:.1} ms, inliers {:.3}, rms {:.2} mm, free-space hits {}",
@@ -307,14 +318,14 @@ fn garbage_depth_is_rejected_and_the_start_returned() {
     let all_robot = vec![armpose_robot::label::FIRST_PART; wall.len()];
     let none = no_estimates(&robot);
     let out = fit_frame(
-        &robot, &mut fit, &wall, &all_robot, &intr, &truth, &truth.0, &sigma, &none,
+        &robot, &mut fit, &wall, &all_robot, &intr, &truth, &truth.0, &sigma, &none, None,
     );
     assert_ne!(out.status, DenseStatus::Accepted, "{out:?}");
     assert_eq!(out.config, truth);
     // No return anywhere: not tried.
     let empty = vec![0u16; wall.len()];
     let out = fit_frame(
-        &robot, &mut fit, &empty, &all_robot, &intr, &truth, &truth.0, &sigma, &none,
+        &robot, &mut fit, &empty, &all_robot, &intr, &truth, &truth.0, &sigma, &none, None,
     );
     assert_eq!(out.status, DenseStatus::TooFewPoints);
     assert_eq!(out.config, truth);
@@ -351,6 +362,7 @@ fn garbage_depth_is_rejected_and_the_start_returned() {
             &Prior {
                 centre: &truth.0,
                 sigma: &sigma,
+                information: None,
             },
             &mut out,
         )
@@ -391,8 +403,18 @@ fn the_tracked_bias_converges_to_the_encoders_bias() {
             .map(|p| JointConfig(p.to_vec()))
             .unwrap_or_else(|| JointConfig(centre.clone()));
         let est = estimates_near(&robot, &truth);
+        let info = tracker.prior_information().clone();
         let out = fit_frame(
-            &robot, &mut fit, &depth, &labels, &intr, &start, &centre, &sigma, &est,
+            &robot,
+            &mut fit,
+            &depth,
+            &labels,
+            &intr,
+            &start,
+            &centre,
+            &sigma,
+            &est,
+            Some(&info),
         );
         assert_eq!(out.status, DenseStatus::Accepted, "frame {f}");
         tracker.update(&encoders, &centre, &sigma, &out);
@@ -403,7 +425,7 @@ fn the_tracked_bias_converges_to_the_encoders_bias() {
         let err = (tracker.bias()[*i] - bias_true[*i]).abs().to_degrees();
         let s = sigma[*i].to_degrees();
         eprintln!("  {name}: bias {:.3} deg off, sigma {s:.3} deg", err);
-        if s < 0.15 {
+        if s < 0.3 {
             determined += 1;
             assert!(err < 0.05, "{name} bias {err:.3} deg off (sigma {s:.3})");
         } else {

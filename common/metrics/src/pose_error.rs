@@ -37,7 +37,11 @@ impl PoseErrors {
     }
 
     /// Errors of the named methods.
-    pub fn with_methods(methods: &[&str], angle_names: Vec<String>, point_names: Vec<String>) -> Self {
+    pub fn with_methods(
+        methods: &[&str],
+        angle_names: Vec<String>,
+        point_names: Vec<String>,
+    ) -> Self {
         let (na, np) = (angle_names.len(), point_names.len());
         PoseErrors {
             methods: methods.iter().map(|m| m.to_string()).collect(),
@@ -129,12 +133,18 @@ impl PoseErrors {
 
     /// Median position error of the first two methods over all frames of the named joints.
     pub fn pooled_points(&self, names: &[&str]) -> Option<(f64, f64)> {
-        Some((self.pooled_points_of(0, names)?, self.pooled_points_of(1, names)?))
+        Some((
+            self.pooled_points_of(0, names)?,
+            self.pooled_points_of(1, names)?,
+        ))
     }
 
     /// Median angle error of the first two methods over all frames of the named joints.
     pub fn pooled_angles(&self, names: &[&str]) -> Option<(f64, f64)> {
-        Some((self.pooled_angles_of(0, names)?, self.pooled_angles_of(1, names)?))
+        Some((
+            self.pooled_angles_of(0, names)?,
+            self.pooled_angles_of(1, names)?,
+        ))
     }
 
     /// Median position error of one method over all frames of the named joints together.
@@ -163,8 +173,15 @@ fn table(names: &[String], per_method: &[Vec<Vec<f64>>]) -> Vec<(String, Vec<Opt
         .iter()
         .enumerate()
         .map(|(j, n)| {
-            let medians = per_method.iter().map(|m| median(&mut m[j].clone())).collect();
-            (n.clone(), medians, per_method.first().map_or(0, |m| m[j].len()))
+            let medians = per_method
+                .iter()
+                .map(|m| median(&mut m[j].clone()))
+                .collect();
+            (
+                n.clone(),
+                medians,
+                per_method.first().map_or(0, |m| m[j].len()),
+            )
         })
         .collect()
 }

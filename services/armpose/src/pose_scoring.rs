@@ -7,10 +7,12 @@ use std::path::Path;
 use std::time::Instant;
 
 use anyhow::Context;
-use armpose_fit::{DepthImage, Estimate, EstimatorParams, FrameInput, LabelGrid, Mode, PoseEstimator};
+use armpose_fit::{
+    DepthImage, Estimate, EstimatorParams, FrameInput, LabelGrid, Mode, PoseEstimator,
+};
 use armpose_forest::classify::Classification;
 use armpose_metrics::PoseErrors;
-use armpose_robot::{JointObservation, JointKind, Robot};
+use armpose_robot::{JointKind, JointObservation, Robot};
 
 /// The methods, in the report's order.
 pub const METHODS: [&str; 4] = ["encoders", "votes", "dense", "tracked"];
@@ -60,13 +62,21 @@ pub fn arm_joints(
         return Ok((ids, "--arm-joints"));
     }
     if let Some(js) = robot.parts.roles.get("arm") {
-        return Ok((js.iter().filter_map(|&j| actuated(j)).collect(), "the arm role"));
+        return Ok((
+            js.iter().filter_map(|&j| actuated(j)).collect(),
+            "the arm role",
+        ));
     }
     let ids = robot
         .parts
         .estimated
         .iter()
-        .filter(|&&j| matches!(robot.joints[j].kind, JointKind::Revolute | JointKind::Continuous))
+        .filter(|&&j| {
+            matches!(
+                robot.joints[j].kind,
+                JointKind::Revolute | JointKind::Continuous
+            )
+        })
         .filter_map(|&j| actuated(j))
         .collect();
     Ok((ids, "every estimated revolute joint"))
@@ -80,6 +90,19 @@ impl PoseScoring {
         sequence: bool,
         arm_names: Option<&[String]>,
     ) -> anyhow::Result<PoseScoring> {
+        let mut params = params.clone();
+        if let Some(v) = std::env::var("ARMPOSE_BIAS_SCALE")
+            .ok()
+            .and_then(|v| v.parse().ok())
+        {
+            params.bias.data_sigma_scale = v;
+        }
+        if let Some(v) = std::env::var("ARMPOSE_BIAS_NOISE")
+            .ok()
+            .and_then(|v: String| v.parse::<f64>().ok())
+        {
+            params.bias.frame_noise = v.to_radians();
+        }
         let with_mode = |mode| EstimatorParams {
             mode,
             ..params.clone()
@@ -92,7 +115,10 @@ impl PoseScoring {
             .context("setting up the tracked fit")?;
         let names = |ids: &[usize]| ids.iter().map(|&j| robot.joints[j].name.clone()).collect();
         let (arm, arm_from) = arm_joints(robot, arm_names)?;
-        let arm_names = arm.iter().map(|&i| robot.joints[robot.actuated[i]].name.clone()).collect();
+        let arm_names = arm
+            .iter()
+            .map(|&i| robot.joints[robot.actuated[i]].name.clone())
+            .collect();
         Ok(PoseScoring {
             dense,
             tracked,
@@ -188,7 +214,8 @@ impl PoseScoring {
             })
             .collect();
         let t0 = Instant::now();
-        self.dense.estimate_into(robot, &input, &mut self.dense_estimate)?;
+        self.dense
+            .estimate_into(robot, &input, &mut self.dense_estimate)?;
         self.t_dense.push(t0.elapsed().as_secs_f64() * 1e3);
         let points = |q: &[f64]| {
             armpose_robot::joint_positions_in_camera(
@@ -241,7 +268,11 @@ impl PoseScoring {
         let mut e: Vec<f64> = self
             .arm
             .iter()
-            .map(|&i| armpose_metrics::pose_error::angle_diff(q[i], truth[i]).abs().to_degrees())
+            .map(|&i| {
+                armpose_metrics::pose_error::angle_diff(q[i], truth[i])
+                    .abs()
+                    .to_degrees()
+            })
             .collect();
         armpose_metrics::pose_error::median(&mut e)
     }
@@ -327,12 +358,17 @@ impl PoseScoring {
         let stats = |v: &[f64]| {
             let mut s = v.to_vec();
             s.sort_by(f64::total_cmp);
-            let at = |q: f64| s.get(((s.len() as f64 - 1.0) * q).round() as usize).copied();
+            let at = |q: f64| {
+                s.get(((s.len() as f64 - 1.0) * q).round() as usize)
+                    .copied()
+            };
             serde_json::json!({"median": at(0.5), "p99": at(0.99), "max": s.last()})
         };
         out.insert("dense_ms".into(), stats(&self.t_dense));
-        if self.tracked.is_some() {
+        if let Some(t) = &self.tracked {
             out.insert("tracked_ms".into(), stats(&self.t_tracked));
+            out.insert("tracked_updates".into(), t.tracker().updates().into());
+            out.insert("tracked_restarts".into(), t.tracker().restarts().into());
             out.insert("tracked_warmup_s".into(), TRACKED_WARMUP_S.into());
             out.insert("tracked_frames".into(), self.tracked_frames.into());
         }
@@ -370,7 +406,11 @@ impl PoseScoring {
         let cells: Vec<String> = (0..n)
             .map(|m| {
                 let v = self.errors.pooled_angles_of(m, &refs);
-                format!("{} {}", METHODS[m], v.map_or("n/a".into(), |v| format!("{:.2}", v.to_degrees())))
+                format!(
+                    "{} {}",
+                    METHODS[m],
+                    v.map_or("n/a".into(), |v| format!("{:.2}", v.to_degrees()))
+                )
             })
             .collect();
         format!(
