@@ -241,7 +241,7 @@ fn message_layouts_match_the_rust_structs() {
         ("armpose::FrameMeta", 168),
         ("armpose::DepthHeader", 208),
         ("armpose::EncoderReading", 544),
-        ("armpose::Pose", 1800),
+        ("armpose::Pose", 2832),
         ("armpose::Truth", 1512),
     ] {
         let line = stdout

@@ -95,7 +95,7 @@ pub struct DenseParams {
 impl Default for DenseParams {
     fn default() -> Self {
         DenseParams {
-            max_points: 1500,
+            max_points: 1000,
             evaluations: 40,
             max_step_rad: 0.05,
             associate_every: 1,
@@ -274,6 +274,9 @@ pub struct DenseResult {
     /// The posterior information matrix (image and prior, actuated x actuated; zero rows for
     /// joints the fit does not adjust) at the end.
     pub information: DMatrix<f64>,
+    /// With [`DenseStatus::Implausible`], the joint (index into `Robot::actuated`) that moved too
+    /// far.
+    pub implausible_joint: Option<usize>,
 }
 
 impl Default for DenseResult {
@@ -288,6 +291,7 @@ impl Default for DenseResult {
             evaluations: 0,
             data_sigma: Vec::new(),
             information: DMatrix::zeros(0, 0),
+            implausible_joint: None,
         }
     }
 }
@@ -551,9 +555,14 @@ impl DenseFit {
         self.samples.len()
     }
 
-    /// Cells in all distance grids (4 bytes each).
+    /// Cells in all distance grids.
     pub fn grid_cells(&self) -> usize {
         self.grids.iter().flatten().map(SdfGrid::cells).sum()
+    }
+
+    /// Bytes of all distance grids.
+    pub fn grid_bytes(&self) -> usize {
+        self.grids.iter().flatten().map(SdfGrid::bytes).sum()
     }
 
     /// Fits the robot to `frame`, starting from `start` (for example the joint-estimate
@@ -567,6 +576,22 @@ impl DenseFit {
         prior: &Prior<'_>,
         out: &mut DenseResult,
     ) -> Result<(), FitError> {
+        let budget = self.params.evaluations;
+        self.fit_with_budget(robot, frame, start, prior, budget, out)
+    }
+
+    /// [`DenseFit::fit_into`] with another budget of cost evaluations (for example fewer from a
+    /// start as close as the previous frame's pose).
+    pub fn fit_with_budget(
+        &mut self,
+        robot: &Robot,
+        frame: &FitFrame<'_>,
+        start: &JointConfig,
+        prior: &Prior<'_>,
+        evaluations: u32,
+        out: &mut DenseResult,
+    ) -> Result<(), FitError> {
+        let evaluations = evaluations.max(1);
         self.check_input(robot, frame, start, prior)?;
         let camera = match (self.camera_link, frame.camera_pose) {
             (Some(_), _) => None,
@@ -590,6 +615,7 @@ impl DenseFit {
         out.points = n_points;
         out.evaluations = 0;
         out.free_space_hits = 0;
+        out.implausible_joint = None;
         out.inlier_fraction = 0.0;
         out.rms_m = 0.0;
         if n_points < self.params.min_points {
@@ -608,7 +634,7 @@ impl DenseFit {
         }
         let mut theta = std::mem::replace(&mut self.buf.theta, JointConfig(Vec::new()));
         let mut trial = std::mem::replace(&mut self.buf.trial, JointConfig(Vec::new()));
-        let coarse_until = self.params.evaluations / 3;
+        let coarse_until = evaluations / 3;
         let mut scale = if coarse_until > 1 {
             self.params.coarse_scale.max(1.0)
         } else {
@@ -616,24 +642,24 @@ impl DenseFit {
         };
         let mut current =
             self.evaluate(robot, frame, &theta, prior, camera.as_ref(), scale, true)?;
-        let mut evaluations = 1;
+        let mut done = 1;
         let mut associated_at = 0;
         // Marquardt's damping, relative to each joint's own curvature: the head, which moves every
         // point, must not hold back a wrist roll that few points see.
         let lambda_floor = 1e-7;
         let mut lambda = 1e-3;
-        while evaluations < self.params.evaluations && n > 0 {
-            let coarse_ends = scale > 1.0 && evaluations >= coarse_until;
+        while done < evaluations && n > 0 {
+            let coarse_ends = scale > 1.0 && done >= coarse_until;
             let round_ends = self.params.associate_every > 1
-                && evaluations - associated_at >= self.params.associate_every;
+                && done - associated_at >= self.params.associate_every;
             if coarse_ends || round_ends {
                 if coarse_ends {
                     scale = 1.0;
                 }
                 current =
                     self.evaluate(robot, frame, &theta, prior, camera.as_ref(), scale, true)?;
-                associated_at = evaluations;
-                evaluations += 1;
+                associated_at = done;
+                done += 1;
                 continue;
             }
             self.solve_step(lambda);
@@ -657,7 +683,7 @@ impl DenseFit {
             let every = self.params.associate_every == 1;
             let evaluated =
                 self.evaluate(robot, frame, &trial, prior, camera.as_ref(), scale, every)?;
-            evaluations += 1;
+            done += 1;
             if evaluated.cost < current.cost {
                 std::mem::swap(&mut theta, &mut trial);
                 current = evaluated;
@@ -681,7 +707,7 @@ impl DenseFit {
             }
         }
         out.config.0.copy_from_slice(&theta.0);
-        out.evaluations = evaluations;
+        out.evaluations = done;
         out.free_space_hits = current.free_space_hits;
         out.inlier_fraction = current.inliers as f64 / n_points as f64;
         out.rms_m = if current.inliers > 0 {
@@ -689,15 +715,16 @@ impl DenseFit {
         } else {
             f64::INFINITY
         };
-        let far = self.unknowns.iter().any(|&i| {
+        let far = self.unknowns.iter().copied().find(|&i| {
             (theta.0[i] - prior.centre[i]).abs()
                 > self.params.max_prior_sigmas * prior.sigma[i].max(self.params.plausible_sigma_rad)
         });
+        out.implausible_joint = far;
         out.status = if out.inlier_fraction < self.params.min_inlier_fraction
             || out.rms_m > self.params.max_rms_m
         {
             DenseStatus::PoorFit
-        } else if far {
+        } else if far.is_some() {
             DenseStatus::Implausible
         } else {
             DenseStatus::Accepted
@@ -952,21 +979,30 @@ impl DenseFit {
         label: u8,
         outlier_m: f64,
     ) -> Option<(LinkId, f64, Vector3<f64>)> {
-        // The candidates by the nearest cell's distance (one load each), then the winner exactly.
+        // The candidates by the nearest cell's distance, the labelled part's links first; a link
+        // whose block bound cannot beat the best so far is passed over without a load.
         let mut best: Option<(LinkId, f64)> = None;
-        for &l in &self.grid_links {
-            if (x - self.buf.sphere_centre[l]).norm_squared() > self.spheres[l].1 {
-                continue;
-            }
-            let (rt, t) = &self.buf.link_inv[l];
-            let grid = self.grids[l].as_ref().expect("grid link");
-            if let Some(d) = grid.nearest(&(rt * x + t)) {
-                let hint = if self.link_labels[l] == label {
-                    0.0
-                } else {
-                    self.params.label_hint_m
+        for pass in [true, false] {
+            for &l in &self.grid_links {
+                if (self.link_labels[l] == label) != pass {
+                    continue;
+                }
+                if (x - self.buf.sphere_centre[l]).norm_squared() > self.spheres[l].1 {
+                    continue;
+                }
+                let (rt, t) = &self.buf.link_inv[l];
+                let grid = self.grids[l].as_ref().expect("grid link");
+                let xl = rt * x + t;
+                let hint = if pass { 0.0 } else { self.params.label_hint_m };
+                let Some(bound) = grid.lower_bound(&xl) else {
+                    continue;
                 };
-                if best.is_none_or(|(_, bh)| d + hint < bh) {
+                if best.is_some_and(|(_, bh)| bound + hint >= bh) {
+                    continue;
+                }
+                if let Some(d) = grid.nearest(&xl)
+                    && best.is_none_or(|(_, bh)| d + hint < bh)
+                {
                     best = Some((l, d + hint));
                 }
             }

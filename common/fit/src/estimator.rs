@@ -58,6 +58,9 @@ pub struct EstimatorParams {
     pub max_votes_residual_m: f64,
     /// The dense fit.
     pub dense: DenseParams,
+    /// Cost evaluations of a dense fit that starts from the previous frame's pose (tracked mode,
+    /// consecutive frames): that start is close, and the budget bounds the stage's time.
+    pub tracking_evaluations: u32,
     /// The bias filter (tracked mode).
     pub bias: BiasParams,
 }
@@ -69,6 +72,7 @@ impl Default for EstimatorParams {
             votes: CorrectParams::default(),
             max_votes_residual_m: 0.15,
             dense: DenseParams::default(),
+            tracking_evaluations: 12,
             bias: BiasParams::default(),
         }
     }
@@ -265,7 +269,12 @@ impl PoseEstimator {
                 sigma: &self.prior_sigma,
                 information: tracked.then(|| self.tracker.prior_information()),
             };
-            fit.fit_into(robot, &frame, &self.start, &prior, &mut out.dense)?;
+            let budget = if follows {
+                self.params.tracking_evaluations
+            } else {
+                self.params.dense.evaluations
+            };
+            fit.fit_with_budget(robot, &frame, &self.start, &prior, budget, &mut out.dense)?;
             out.dense_ran = true;
             if out.dense.status == DenseStatus::Accepted {
                 out.config.0.copy_from_slice(&out.dense.config.0);

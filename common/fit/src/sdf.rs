@@ -41,9 +41,64 @@ pub struct SdfGrid {
     voxel: f64,
     dims: [usize; 3],
     values: Vec<f32>,
+    /// Per block of `BLOCK`^3 cells, the least value in it: a lower bound that is small enough to
+    /// stay in cache, so that most links can be ruled out for a point without touching `values`.
+    blocks: Vec<f32>,
+    block_dims: [usize; 3],
 }
 
+/// Cells per block edge of [`SdfGrid`]'s lower bounds.
+const BLOCK: usize = 4;
+
 impl SdfGrid {
+    fn new(origin: Vector3<f64>, voxel: f64, dims: [usize; 3], values: Vec<f32>) -> SdfGrid {
+        let block_dims = dims.map(|d| d.div_ceil(BLOCK));
+        let mut blocks = vec![f32::INFINITY; block_dims[0] * block_dims[1] * block_dims[2]];
+        for z in 0..dims[2] {
+            for y in 0..dims[1] {
+                for x in 0..dims[0] {
+                    let b = ((z / BLOCK) * block_dims[1] + y / BLOCK) * block_dims[0] + x / BLOCK;
+                    let v = values[(z * dims[1] + y) * dims[0] + x];
+                    if v < blocks[b] {
+                        blocks[b] = v;
+                    }
+                }
+            }
+        }
+        SdfGrid {
+            origin,
+            voxel,
+            dims,
+            values,
+            blocks,
+            block_dims,
+        }
+    }
+
+    /// The nearest cell's index of `p` (link frame), `None` outside the grid.
+    #[inline]
+    fn nearest_cell(&self, p: &Vector3<f64>) -> Option<[usize; 3]> {
+        let g = (p - self.origin) / self.voxel;
+        if !(g.x >= -0.5 && g.y >= -0.5 && g.z >= -0.5) {
+            return None;
+        }
+        let c = [
+            (g.x + 0.5) as usize,
+            (g.y + 0.5) as usize,
+            (g.z + 0.5) as usize,
+        ];
+        (c[0] < self.dims[0] && c[1] < self.dims[1] && c[2] < self.dims[2]).then_some(c)
+    }
+
+    /// A lower bound of [`SdfGrid::nearest`] at `p` (the least value of its block), `None`
+    /// outside the grid.
+    #[inline]
+    pub fn lower_bound(&self, p: &Vector3<f64>) -> Option<f64> {
+        let [x, y, z] = self.nearest_cell(p)?;
+        let [bx, by, _] = self.block_dims;
+        Some(self.blocks[((z / BLOCK) * by + y / BLOCK) * bx + x / BLOCK] as f64)
+    }
+
     /// The grid's bounds in the link frame: the centres of its first and last cells.
     pub fn bounds(&self) -> (Vector3<f64>, Vector3<f64>) {
         let d = Vector3::new(
@@ -62,6 +117,11 @@ impl SdfGrid {
     /// Number of cells.
     pub fn cells(&self) -> usize {
         self.values.len()
+    }
+
+    /// Bytes of distance values (cells and block bounds).
+    pub fn bytes(&self) -> usize {
+        4 * (self.values.len() + self.blocks.len())
     }
 
     /// The signed distance at `p` (link frame) and its gradient, or `None` outside the grid.
@@ -106,20 +166,8 @@ impl SdfGrid {
     /// quick look, within about a cell of [`SdfGrid::sample`].
     #[inline]
     pub fn nearest(&self, p: &Vector3<f64>) -> Option<f64> {
-        let g = (p - self.origin) / self.voxel;
-        let [nx, ny, nz] = self.dims;
-        if !(g.x >= 0.0 && g.y >= 0.0 && g.z >= 0.0) {
-            return None;
-        }
-        let (ix, iy, iz) = (
-            (g.x + 0.5) as usize,
-            (g.y + 0.5) as usize,
-            (g.z + 0.5) as usize,
-        );
-        if ix >= nx || iy >= ny || iz >= nz {
-            return None;
-        }
-        Some(self.values[(iz * ny + iy) * nx + ix] as f64)
+        let [x, y, z] = self.nearest_cell(p)?;
+        Some(self.values[(z * self.dims[1] + y) * self.dims[0] + x] as f64)
     }
 
     /// Cell centres near the surface (|distance| below half a cell), projected onto it, with
@@ -352,12 +400,7 @@ pub fn link_grid(
             })
         })
         .collect();
-    Ok(Some(SdfGrid {
-        origin: lo,
-        voxel,
-        dims,
-        values,
-    }))
+    Ok(Some(SdfGrid::new(lo, voxel, dims, values)))
 }
 
 /// Every link's grid (`None` for links without geometry), shared between fits.

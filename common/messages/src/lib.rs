@@ -21,7 +21,7 @@ pub use payload::{
 pub use topic::{Topic, TopicKind, topics};
 
 /// Version of the message layouts; a consumer refuses messages of another version.
-pub const FORMAT_VERSION: u32 = 1;
+pub const FORMAT_VERSION: u32 = 2;
 /// Capacity for actuated joints (encoder readings, corrected angles).
 pub const MAX_JOINTS: usize = 64;
 /// Capacity for estimated joints (joint estimates, joint positions).

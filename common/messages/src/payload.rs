@@ -150,16 +150,18 @@ impl Default for JointEstimates {
     }
 }
 
-/// How the kinematic correction of a frame ended.
+/// Where a frame's pose comes from: how far the correction got before a check rejected it.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 #[repr(u32)]
 pub enum PoseStatus {
-    /// The step became small.
+    /// The dense fit to the depth pixels converged with plausible residuals: the pose explains
+    /// the image.
     Converged = 0,
-    /// The iteration limit was reached.
-    MaxIterations = 1,
-    /// Too few joint estimates: the pose is the encoders'.
-    NotEnoughEstimates = 2,
+    /// The dense fit was rejected (or not run): the pose is the joint-estimate correction's.
+    EstimatesOnly = 1,
+    /// Every correction was rejected (too few estimates, implausible residuals): the pose is the
+    /// encoders' (plus the learned bias when tracking).
+    Encoders = 2,
     /// No encoder reading near the frame's capture time: the pose is the last corrected one.
     NoEncoders = 3,
 }
@@ -169,12 +171,22 @@ impl PoseStatus {
     pub fn from_u32(v: u32) -> Option<PoseStatus> {
         [
             PoseStatus::Converged,
-            PoseStatus::MaxIterations,
-            PoseStatus::NotEnoughEstimates,
+            PoseStatus::EstimatesOnly,
+            PoseStatus::Encoders,
             PoseStatus::NoEncoders,
         ]
         .into_iter()
         .find(|s| *s as u32 == v)
+    }
+
+    /// The status's name, as consumers print it.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            PoseStatus::Converged => "converged",
+            PoseStatus::EstimatesOnly => "estimates_only",
+            PoseStatus::Encoders => "encoders",
+            PoseStatus::NoEncoders => "no_encoders",
+        }
     }
 }
 
@@ -198,12 +210,21 @@ pub struct Pose {
     pub points: [[f32; 3]; MAX_ESTIMATED],
     /// Confidence-weighted RMS distance of the used estimates to the corrected pose, metres.
     pub residual_m: f32,
-    /// Iterations of the correction.
+    /// Iterations of the joint-estimate correction.
     pub iterations: u32,
     /// Joint estimates used.
     pub used: u32,
     /// A [`PoseStatus`] value.
     pub status: u32,
+    /// RMS distance of the dense fit's robot points to the model, metres (0 when it did not run).
+    pub dense_rms_m: f32,
+    /// Share of the dense fit's robot points near the model (0 when it did not run).
+    pub dense_inliers: f32,
+    /// The learned encoder bias per actuated joint (radians; add it to the encoders), 0 outside
+    /// tracking.
+    pub bias: [f64; MAX_JOINTS],
+    /// Its standard deviation per joint.
+    pub bias_sigma: [f64; MAX_JOINTS],
 }
 
 impl Default for Pose {
@@ -220,6 +241,10 @@ impl Default for Pose {
             iterations: 0,
             used: 0,
             status: 0,
+            dense_rms_m: 0.0,
+            dense_inliers: 0.0,
+            bias: [0.0; MAX_JOINTS],
+            bias_sigma: [0.0; MAX_JOINTS],
         }
     }
 }

@@ -394,6 +394,22 @@ impl<T: Debug + ZeroCopySend + Copy + 'static, H: Debug + ZeroCopySend + 'static
         Ok(newest)
     }
 
+    /// Every buffered sample, oldest first (for an input matched to another by sequence
+    /// number, where the newest alone may be a frame too far).
+    pub fn drain(&self, mut f: impl FnMut(&H, &[T])) -> anyhow::Result<usize> {
+        let mut n = 0;
+        while let Some(s) = self
+            .subscriber
+            .receive()
+            .map_err(|e| anyhow!("receiving from {}: {e:?}", self.topic.name))?
+        {
+            self.tracker.see((self.seq)(s.user_header()));
+            f(s.user_header(), s.payload());
+            n += 1;
+        }
+        Ok(n)
+    }
+
     /// Frames received and frames skipped so far.
     pub fn counts(&self) -> (u64, u64) {
         (self.tracker.received.get(), self.tracker.skipped.get())

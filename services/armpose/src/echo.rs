@@ -141,13 +141,31 @@ pub fn run(args: EchoArgs) -> anyhow::Result<()> {
             }
         ),
         TopicKind::Pose => fixed!(Pose, |p| p.meta.seq_key(), |p: &Pose| {
+            let n = (p.n_joints as usize).min(p.bias.len());
+            // The joints whose bias is known best, with their learned bias.
+            let mut known: Vec<usize> = (0..n).filter(|&i| p.bias_sigma[i] > 0.0).collect();
+            known.sort_by(|&a, &b| p.bias_sigma[a].total_cmp(&p.bias_sigma[b]));
+            let bias: Vec<String> = known
+                .iter()
+                .take(4)
+                .map(|&i| {
+                    format!(
+                        "{i}:{:+.2}+-{:.2}deg",
+                        p.bias[i].to_degrees(),
+                        p.bias_sigma[i].to_degrees()
+                    )
+                })
+                .collect();
             format!(
-                "pose seq {} status {} used {} iterations {} residual {:.3} m latency {:.1} ms",
+                "pose seq {} status {} used {} iterations {} residual {:.3} m dense rms {:.1} mm inliers {:.2} bias [{}] latency {:.1} ms",
                 p.meta.seq,
-                p.status,
+                armpose_messages::PoseStatus::from_u32(p.status).map_or("unknown", |s| s.as_str()),
                 p.used,
                 p.iterations,
                 p.residual_m,
+                p.dense_rms_m * 1e3,
+                p.dense_inliers,
+                bias.join(" "),
                 age_ms(&p.meta)
             )
         }),

@@ -85,6 +85,12 @@ pub struct EvalArgs {
     /// Dense fit: cost evaluations per frame (its fixed budget).
     #[arg(long, default_value_t = armpose_fit::DenseParams::default().evaluations)]
     fit_evaluations: u32,
+    /// Dense fit: robot pixels used at most (an even subsample, an equal share per part).
+    #[arg(long, default_value_t = armpose_fit::DenseParams::default().max_points)]
+    fit_points: usize,
+    /// Dense fit: cost evaluations when it starts from the previous frame's pose (tracked).
+    #[arg(long, default_value_t = armpose_fit::EstimatorParams::default().tracking_evaluations)]
+    tracking_evaluations: u32,
 }
 
 fn median(v: &mut [f64]) -> f64 {
@@ -163,8 +169,10 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
         },
         dense: armpose_fit::DenseParams {
             evaluations: args.fit_evaluations,
+            max_points: args.fit_points,
             ..Default::default()
         },
+        tracking_evaluations: args.tracking_evaluations,
         ..Default::default()
     };
     let mut scoring = crate::pose_scoring::PoseScoring::new(

@@ -40,6 +40,8 @@ pub struct PoseScoring {
     t_tracked: Vec<f64>,
     dense_runs: usize,
     dense_rejected: usize,
+    /// Per dense-fit verdict (per-frame fits), how many frames.
+    dense_verdicts: std::collections::BTreeMap<String, usize>,
     tracked_frames: usize,
     first_time_s: Option<f64>,
 }
@@ -137,6 +139,7 @@ impl PoseScoring {
             t_tracked: Vec::new(),
             dense_runs: 0,
             dense_rejected: 0,
+            dense_verdicts: Default::default(),
             tracked_frames: 0,
             first_time_s: None,
         })
@@ -232,6 +235,15 @@ impl PoseScoring {
         };
         if d.dense_ran {
             self.dense_runs += 1;
+            let verdict = match d.dense.implausible_joint {
+                Some(i) => format!(
+                    "{} ({})",
+                    d.dense.status.as_str(),
+                    robot.joints[robot.actuated[i]].name
+                ),
+                None => d.dense.status.as_str().to_string(),
+            };
+            *self.dense_verdicts.entry(verdict).or_default() += 1;
             if d.dense.status != armpose_fit::DenseStatus::Accepted {
                 self.dense_rejected += 1;
             }
@@ -364,6 +376,10 @@ impl PoseScoring {
             };
             serde_json::json!({"median": at(0.5), "p99": at(0.99), "max": s.last()})
         };
+        out.insert(
+            "dense_verdicts".into(),
+            serde_json::to_value(&self.dense_verdicts).unwrap_or_default(),
+        );
         out.insert("dense_ms".into(), stats(&self.t_dense));
         if let Some(t) = &self.tracked {
             out.insert("tracked_ms".into(), stats(&self.t_tracked));

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 from typing import Optional
 
 # common/messages/src/lib.rs
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2
 MAX_JOINTS = 64
 MAX_ESTIMATED = 48
 
@@ -30,8 +30,8 @@ FLAG_LOCKSTEP = 2
 # Pose.status values (payload.rs `PoseStatus`).
 POSE_STATUS = {
     0: "converged",
-    1: "max_iterations",
-    2: "not_enough_estimates",
+    1: "estimates_only",
+    2: "encoders",
     3: "no_encoders",
 }
 
@@ -134,6 +134,10 @@ class Pose(ctypes.Structure):
         ("iterations", u32),
         ("used", u32),
         ("status", u32),
+        ("dense_rms_m", f32),
+        ("dense_inliers", f32),
+        ("bias", f64 * MAX_JOINTS),
+        ("bias_sigma", f64 * MAX_JOINTS),
     ]
 
     @staticmethod

@@ -43,10 +43,13 @@ def pose_line(p: msg.Pose, now_ns: int) -> str:
     latency_ms = (now_ns - p.meta.capture_time_ns) / 1e6
     first = ", ".join(f"{a:.4f}" for a in p.corrected[: min(n, 4)])
     status = msg.POSE_STATUS.get(p.status, f"unknown({p.status})")
+    bias = ", ".join(f"{b:.4f}" for b in p.bias[: min(n, 4)])
     return (
         f"pose seq {p.meta.seq} status {status} joints {n} used {p.used} "
         f"iterations {p.iterations} residual {p.residual_m:.4f} m "
-        f"latency {latency_ms:.1f} ms corrected [{first}{', ...' if n > 4 else ''}]"
+        f"dense_rms {p.dense_rms_m * 1e3:.1f} mm "
+        f"latency {latency_ms:.1f} ms corrected [{first}{', ...' if n > 4 else ''}] "
+        f"bias [{bias}{', ...' if n > 4 else ''}]"
     )
 
 

@@ -1,31 +1,59 @@
-//! `armpose-kinematics`: corrects the encoder pose of each frame so that it agrees with the joint
-//! estimates (DESIGN.md step 6), and publishes the corrected angles, the encoder angles, the
-//! corrected pose's joint positions in the camera frame, the residual and the iterations.
-//! Encoder readings are matched to a frame by capture time (interpolated between the readings
-//! around it), not by sequence number: a robot driver publishes them at its own rate.
+//! `armpose-kinematics`: corrects the encoder pose of each frame with the image (DESIGN.md steps
+//! 6-6c): the joint-estimate correction from the encoders, then the dense fit of the robot model
+//! to the frame's depth pixels, then, over frames, the encoders' bias ([`armpose_fit`], the code
+//! `armpose eval` scores). It publishes the corrected angles, the encoder angles, the corrected
+//! pose's joint positions in the camera frame, the learned bias and a status that says which step
+//! the pose comes from. Encoder readings are matched to a frame by capture time (interpolated
+//! between the readings around it), not by sequence number: a robot driver publishes them at its
+//! own rate. The depth frame and the labels are matched to the joint estimates by sequence number.
 
 mod encoders;
+mod frames;
 
 use std::time::{Duration, Instant};
 
+use armpose_fit::{
+    DepthImage, EstimatorParams, FrameInput, LabelGrid, Mode, PoseEstimator, Source,
+};
 use armpose_messages::{
-    EncoderReading, FORMAT_VERSION, JointEstimates, Pose, PoseStatus, Stage, now_ns, topics,
+    DepthHeader, EncoderReading, FORMAT_VERSION, JointEstimates, LabelHeader, LabelPixel, Pose,
+    PoseStatus, Stage, now_ns, topics,
 };
-use armpose_robot::{
-    CorrectParams, CorrectStatus, Correction, Corrector, Forward, JointConfig, JointObservation,
-};
+use armpose_robot::{CorrectParams, Forward, JointConfig, JointObservation};
 use armpose_stage::{ConfigError, Ports, StageArgs};
 use nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion};
 
 use encoders::EncoderHistory;
+use frames::FrameRing;
 
-/// Corrects the encoder pose with the joint estimates.
+/// How far the correction goes.
+#[derive(clap::ValueEnum, Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ModeArg {
+    /// The joint-estimate correction only (the paper's step 6).
+    Votes,
+    /// Then the dense fit to the depth pixels, frame by frame.
+    Dense,
+    /// Then the dense fit with the encoders' bias learned over frames.
+    Tracked,
+}
+
+impl From<ModeArg> for Mode {
+    fn from(m: ModeArg) -> Mode {
+        match m {
+            ModeArg::Votes => Mode::Votes,
+            ModeArg::Dense => Mode::Dense,
+            ModeArg::Tracked => Mode::Tracked,
+        }
+    }
+}
+
+/// Corrects the encoder pose with the joint estimates and the depth pixels.
 #[derive(clap::Parser, Debug)]
 #[command(name = "armpose-kinematics", version)]
 pub struct Args {
     #[command(flatten)]
     stage: StageArgs,
-    /// Iterations of the correction at most.
+    /// Iterations of the joint-estimate correction at most.
     #[arg(long, default_value_t = 30)]
     max_iterations: u32,
     /// Prior on the encoders' error, degrees (smaller trusts the encoders more).
@@ -38,6 +66,46 @@ pub struct Args {
     /// Use an encoder reading at most this far (seconds) from the frame's capture time.
     #[arg(long, default_value_t = 0.25)]
     max_encoder_gap: f64,
+    /// How far the correction goes.
+    #[arg(long, value_enum, default_value_t = ModeArg::Tracked)]
+    mode: ModeArg,
+    /// Dense fit: cost evaluations per frame (its fixed budget).
+    #[arg(long, default_value_t = armpose_fit::DenseParams::default().evaluations)]
+    fit_evaluations: u32,
+    /// Dense fit: robot pixels used at most (an even subsample, an equal share per part).
+    #[arg(long, default_value_t = armpose_fit::DenseParams::default().max_points)]
+    fit_points: usize,
+    /// Dense fit: cost evaluations when it starts from the previous frame's pose (tracked).
+    #[arg(long, default_value_t = EstimatorParams::default().tracking_evaluations)]
+    tracking_evaluations: u32,
+}
+
+/// The camera pose a frame states, if any.
+fn camera_of(meta: &armpose_messages::FrameMeta) -> Option<Isometry3<f64>> {
+    meta.camera_pose().map(|a| {
+        Isometry3::from_parts(
+            Translation3::new(a[0], a[1], a[2]),
+            UnitQuaternion::from_quaternion(Quaternion::new(a[6], a[3], a[4], a[5])),
+        )
+    })
+}
+
+/// A depth header whose size and intrinsics a frame can be fitted with.
+fn plausible_depth(h: &DepthHeader, len: usize) -> Result<(), String> {
+    if h.width == 0 || h.height == 0 || (h.width as usize * h.height as usize) != len {
+        return Err(format!(
+            "{len} depth values for a {}x{} frame",
+            h.width, h.height
+        ));
+    }
+    let k = [h.fx, h.fy, h.cx, h.cy];
+    if !k.iter().all(|v| v.is_finite()) || h.fx <= 0.0 || h.fy <= 0.0 {
+        return Err(format!(
+            "implausible intrinsics fx {} fy {} cx {} cy {}",
+            h.fx, h.fy, h.cx, h.cy
+        ));
+    }
+    Ok(())
 }
 
 /// Runs the stage until Ctrl-C, SIGTERM or (for a finite source) its end.
@@ -47,32 +115,55 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         robot,
         robot_id,
     } = args.stage.start()?;
-    let params = CorrectParams {
-        max_iterations: args.max_iterations,
-        prior_sigma_rad: args.encoder_sigma_deg.to_radians(),
-        position_sigma_m: args.position_sigma,
-        ..CorrectParams::default()
+    let mode: Mode = args.mode.into();
+    let params = EstimatorParams {
+        mode,
+        votes: CorrectParams {
+            max_iterations: args.max_iterations,
+            prior_sigma_rad: args.encoder_sigma_deg.to_radians(),
+            position_sigma_m: args.position_sigma,
+            ..CorrectParams::default()
+        },
+        dense: armpose_fit::DenseParams {
+            evaluations: args.fit_evaluations,
+            max_points: args.fit_points,
+            ..Default::default()
+        },
+        tracking_evaluations: args.tracking_evaluations,
+        ..EstimatorParams::default()
     };
-    let mut corrector = Corrector::new(&robot, params).map_err(|e| {
+    let t_setup = Instant::now();
+    let mut estimator = PoseEstimator::new(&robot, params).map_err(|e| {
         ConfigError::new(format!(
             "setting up the kinematics of '{}': {e}",
             robot.name
         ))
     })?;
+    tracing::info!(
+        "correction: {} (set up in {:.2} s)",
+        mode.as_str(),
+        t_setup.elapsed().as_secs_f64()
+    );
     let ports = Ports::new("armpose-kinematics", &args.stage.namespace)?;
     let joints = ports.input::<JointEstimates>(topics::JOINTS, |m| m.meta.seq_key())?;
     let enc_in = ports.input::<EncoderReading>(topics::ENCODERS, |e| (e.seq, 0))?;
+    let dense = mode != Mode::Votes;
+    let depth_in = dense
+        .then(|| ports.slice_input::<u16, DepthHeader>(topics::DEPTH, |h| h.meta.seq_key()))
+        .transpose()?;
+    let labels_in = dense
+        .then(|| ports.slice_input::<LabelPixel, LabelHeader>(topics::LABELS, |h| h.meta.seq_key()))
+        .transpose()?;
     let output = ports.output::<Pose>(topics::POSE)?;
     let n_act = robot.actuated.len();
     let n_est = robot.parts.estimated.len();
     let mut history = EncoderHistory::new(512, (args.max_encoder_gap * 1e9) as u64);
-    // Buffers kept across frames, so that a frame does not allocate: the encoder pose, the
-    // correction, the forward kinematics and the joint positions of the corrected pose.
+    // Buffers kept across frames, so that a frame does not allocate.
+    let mut depths: FrameRing<u16> = FrameRing::new(4);
+    let mut label_grids: FrameRing<u8> = FrameRing::new(4);
+    let mut encoders = vec![0.0; n_act];
     let mut theta0 = JointConfig(Vec::with_capacity(n_act));
-    let mut correction = Correction {
-        config: JointConfig(Vec::with_capacity(n_act)),
-        ..Correction::default()
-    };
+    let mut estimate = PoseEstimator::empty_estimate(&robot);
     let mut fk = Forward::for_robot(&robot);
     let mut points: Vec<[f64; 3]> = Vec::with_capacity(n_est);
     // The last corrected angles (empty before the first correction).
@@ -80,11 +171,17 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let mut observations = vec![None; n_est];
     let mut status = armpose_stage::StageStatus::new("corrected", args.stage.status_every);
     let mut errors_logged = 0u32;
-    let (mut foreign, mut foreign_encoders) = (
+    let (mut foreign, mut foreign_encoders, mut bad_depth) = (
+        armpose_stage::SkipLog::default(),
         armpose_stage::SkipLog::default(),
         armpose_stage::SkipLog::default(),
     );
-    ports.run(&shutdown, &[joints.listener(), enc_in.listener()], Duration::from_millis(200), |_| {
+    let mut listeners = vec![joints.listener(), enc_in.listener()];
+    if let (Some(d), Some(l)) = (&depth_in, &labels_in) {
+        listeners.push(d.listener());
+        listeners.push(l.listener());
+    }
+    ports.run(&shutdown, &listeners, Duration::from_millis(200), |_| {
         enc_in.drain(|e| {
             if let Err(err) = robot_id.check("an encoder reading", e.robot_hash) {
                 foreign_encoders.skip(err);
@@ -92,6 +189,44 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 history.push(e.time_ns, &e.angles[..n_act]);
             }
         })?;
+        if let Some(d) = &depth_in {
+            d.drain(|h, values| {
+                if let Err(e) = robot_id.check("the depth frame", h.meta.robot_hash) {
+                    bad_depth.skip(format_args!("frame {}: {e}", h.meta.seq));
+                } else if h.meta.version != FORMAT_VERSION {
+                    bad_depth.skip(format_args!(
+                        "frame {}: message format {} (expected {FORMAT_VERSION})",
+                        h.meta.seq, h.meta.version
+                    ));
+                } else if let Err(e) = plausible_depth(h, values.len()) {
+                    bad_depth.skip(format_args!("frame {}: {e}; no dense fit for it", h.meta.seq));
+                } else {
+                    depths.keep(
+                        h.meta.seq,
+                        h.width,
+                        h.height,
+                        [h.fx, h.fy, h.cx, h.cy],
+                        values.iter().copied(),
+                    );
+                }
+            })?;
+        }
+        if let Some(l) = &labels_in {
+            l.drain(|h, values| {
+                if h.meta.version == FORMAT_VERSION
+                    && h.stride > 0
+                    && (h.width as usize * h.height as usize) == values.len()
+                {
+                    label_grids.keep(
+                        h.meta.seq,
+                        h.width,
+                        h.height,
+                        [h.stride as f64, 0.0, 0.0, 0.0],
+                        values.iter().map(|p| p.label),
+                    );
+                }
+            })?;
+        }
         if let Some(sample) = joints.newest()? {
             let received = now_ns();
             let t0 = Instant::now();
@@ -120,30 +255,57 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 n_points: n_est as u32,
                 ..Default::default()
             };
-            let camera = est.meta.camera_pose().map(|a| {
-                Isometry3::from_parts(
-                    Translation3::new(a[0], a[1], a[2]),
-                    UnitQuaternion::from_quaternion(Quaternion::new(a[6], a[3], a[4], a[5])),
-                )
-            });
+            let camera = camera_of(&est.meta);
             match history.at_into(est.meta.capture_time_ns, &mut theta0) {
                 Some(time) => {
                     pose.encoder_time_ns = time;
                     pose.encoders[..n_act].copy_from_slice(&theta0.0);
-                    match corrector.correct_into(&robot, &theta0, &observations, camera.as_ref(), &mut correction) {
+                    encoders.copy_from_slice(&theta0.0);
+                    let seq = est.meta.seq;
+                    let depth = depths.get(seq).map(|d| DepthImage {
+                        width: d.width,
+                        height: d.height,
+                        fx: d.params[0],
+                        fy: d.params[1],
+                        cx: d.params[2],
+                        cy: d.params[3],
+                        depth_mm: &d.values,
+                    });
+                    let labels = label_grids.get(seq).map(|l| LabelGrid {
+                        width: l.width,
+                        height: l.height,
+                        stride: l.params[0] as u32,
+                        labels: &l.values,
+                    });
+                    let input = FrameInput {
+                        seq,
+                        time_ns: est.meta.capture_time_ns,
+                        encoders: &encoders,
+                        estimates: &observations,
+                        depth,
+                        labels,
+                        camera_pose: camera.as_ref(),
+                    };
+                    match estimator.estimate_into(&robot, &input, &mut estimate) {
                         Ok(()) => {
-                            let c = &correction;
-                            pose.corrected[..n_act].copy_from_slice(&c.config.0);
-                            pose.residual_m = c.residual_m as f32;
-                            pose.iterations = c.iterations;
-                            pose.used = c.used as u32;
-                            pose.status = match c.status {
-                                CorrectStatus::Converged => PoseStatus::Converged,
-                                CorrectStatus::MaxIterations => PoseStatus::MaxIterations,
-                                CorrectStatus::NotEnoughEstimates => PoseStatus::NotEnoughEstimates,
+                            let e = &estimate;
+                            pose.corrected[..n_act].copy_from_slice(&e.config.0);
+                            pose.residual_m = e.votes.residual_m as f32;
+                            pose.iterations = e.votes.iterations;
+                            pose.used = e.votes.used as u32;
+                            pose.status = match e.source {
+                                Source::Dense => PoseStatus::Converged,
+                                Source::Votes => PoseStatus::EstimatesOnly,
+                                Source::Encoders => PoseStatus::Encoders,
                             } as u32;
+                            if e.dense_ran {
+                                pose.dense_rms_m = e.dense.rms_m.min(f64::from(f32::MAX)) as f32;
+                                pose.dense_inliers = e.dense.inlier_fraction as f32;
+                            }
+                            pose.bias[..n_act].copy_from_slice(&e.bias);
+                            pose.bias_sigma[..n_act].copy_from_slice(&e.bias_sigma);
                             match armpose_robot::joint_positions_in_camera_into(
-                                &robot, &c.config, camera.as_ref(), &mut fk, &mut points,
+                                &robot, &e.config, camera.as_ref(), &mut fk, &mut points,
                             ) {
                                 Ok(()) => {
                                     for (o, p) in pose.points.iter_mut().zip(&points) {
@@ -153,7 +315,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                                 Err(e) => tracing::warn!("frame {}: joint positions: {e}", est.meta.seq),
                             }
                             last_corrected.clear();
-                            last_corrected.extend_from_slice(&c.config.0);
+                            last_corrected.extend_from_slice(&e.config.0);
                         }
                         Err(e) => {
                             if errors_logged < 10 {
@@ -161,7 +323,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                                 errors_logged += 1;
                             }
                             pose.corrected[..n_act].copy_from_slice(&theta0.0);
-                            pose.status = PoseStatus::NotEnoughEstimates as u32;
+                            pose.status = PoseStatus::Encoders as u32;
                         }
                     }
                 }
