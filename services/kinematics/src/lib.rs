@@ -132,6 +132,18 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         tracking_evaluations: args.tracking_evaluations,
         ..EstimatorParams::default()
     };
+    // Subscribed first, so that frames published while the grids are built wait in the buffers.
+    let ports = Ports::new("armpose-kinematics", &args.stage.namespace)?;
+    let joints = ports.input::<JointEstimates>(topics::JOINTS, |m| m.meta.seq_key())?;
+    let enc_in = ports.input::<EncoderReading>(topics::ENCODERS, |e| (e.seq, 0))?;
+    let dense = mode != Mode::Votes;
+    let depth_in = dense
+        .then(|| ports.slice_input::<u16, DepthHeader>(topics::DEPTH, |h| h.meta.seq_key()))
+        .transpose()?;
+    let labels_in = dense
+        .then(|| ports.slice_input::<LabelPixel, LabelHeader>(topics::LABELS, |h| h.meta.seq_key()))
+        .transpose()?;
+    let output = ports.output::<Pose>(topics::POSE)?;
     let t_setup = Instant::now();
     let mut estimator = PoseEstimator::new(&robot, params).map_err(|e| {
         ConfigError::new(format!(
@@ -144,17 +156,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         mode.as_str(),
         t_setup.elapsed().as_secs_f64()
     );
-    let ports = Ports::new("armpose-kinematics", &args.stage.namespace)?;
-    let joints = ports.input::<JointEstimates>(topics::JOINTS, |m| m.meta.seq_key())?;
-    let enc_in = ports.input::<EncoderReading>(topics::ENCODERS, |e| (e.seq, 0))?;
-    let dense = mode != Mode::Votes;
-    let depth_in = dense
-        .then(|| ports.slice_input::<u16, DepthHeader>(topics::DEPTH, |h| h.meta.seq_key()))
-        .transpose()?;
-    let labels_in = dense
-        .then(|| ports.slice_input::<LabelPixel, LabelHeader>(topics::LABELS, |h| h.meta.seq_key()))
-        .transpose()?;
-    let output = ports.output::<Pose>(topics::POSE)?;
+
     let n_act = robot.actuated.len();
     let n_est = robot.parts.estimated.len();
     let mut history = EncoderHistory::new(512, (args.max_encoder_gap * 1e9) as u64);
