@@ -56,7 +56,11 @@ fn default_robot_counts() {
         names(&robot, &robot.parts.roles["elbow"]),
         set(&["left_j4", "right_j4"])
     );
-    assert_eq!(robot.parts.roles.len(), 3);
+    assert_eq!(robot.parts.roles.len(), 4);
+    // The arm joints whose angle errors eval pools: J1-J7 of both arms.
+    let arm = names(&robot, &robot.parts.roles["arm"]);
+    assert_eq!(arm.len(), 14);
+    assert!(arm.contains("left_j1") && arm.contains("right_j7"));
     // Synthetic-data hints: six head poses.
     assert_eq!(robot.synth_hints.camera_poses.len(), 6);
     // Motion ranges are narrower than the joints' limits, and name actuated joints.
