@@ -368,6 +368,31 @@ fn lockstep_replay_delivers_every_frame_and_the_correction_beats_the_encoders() 
         cor < enc,
         "the corrected pose ({cor} m) is not closer to the truth than the encoders ({enc} m)\n{context}"
     );
+    // The arm itself, not only the camera: its angles beat the encoders', and most poses come
+    // from the dense fit to the depth pixels.
+    let arm = &report["errors"]["arm_angles_rad"];
+    let (enc_arm, cor_arm) = (
+        arm["encoders"].as_f64().expect("encoder arm angles"),
+        arm["corrected"].as_f64().expect("corrected arm angles"),
+    );
+    eprintln!(
+        "lockstep: median arm angle error encoders {:.2} deg, corrected {:.2} deg",
+        enc_arm.to_degrees(),
+        cor_arm.to_degrees()
+    );
+    assert!(
+        cor_arm < enc_arm,
+        "the corrected arm angles ({cor_arm} rad) do not beat the encoders' ({enc_arm} rad)\n{context}"
+    );
+    let converged = poses
+        .out()
+        .iter()
+        .filter(|l| l.starts_with("pose seq ") && l.contains(" status converged "))
+        .count();
+    assert!(
+        converged >= 50,
+        "{converged} of 100 poses from the dense fit\n{context}"
+    );
     assert!(
         demo.out()
             .iter()

@@ -222,6 +222,26 @@ impl Report {
                 serde_json::json!({"encoders": b, "corrected": a}),
             );
         }
+        if let Ok((arm, from)) = crate::pose_scoring::arm_joints(robot, None) {
+            let names: Vec<String> = arm
+                .iter()
+                .map(|&i| robot.joints[robot.actuated[i]].name.clone())
+                .collect();
+            let refs: Vec<&str> = names.iter().map(String::as_str).collect();
+            if let Some((b, a)) = e.pooled_angles(&refs) {
+                lines.push(format!(
+                    "  {:<26}{:>8.2} deg{:>7.2} deg{:>6.2}",
+                    "arm angles (median)",
+                    b.to_degrees(),
+                    a.to_degrees(),
+                    a / b.max(1e-12)
+                ));
+                json_err.insert(
+                    "arm_angles_rad".into(),
+                    serde_json::json!({"encoders": b, "corrected": a, "joints": from}),
+                );
+            }
+        }
         let actuated: Vec<String> = robot
             .actuated
             .iter()
