@@ -452,13 +452,7 @@ impl DenseFit {
                 t
             })
             .collect();
-        let limits = unknowns
-            .iter()
-            .map(|&i| {
-                let joint = &robot.joints[robot.actuated[i]];
-                (joint.kind != JointKind::Continuous).then_some(joint.limits)
-            })
-            .collect();
+        let limits = unknowns.iter().map(|&i| robot.bounded_limits(i)).collect();
         // Surface samples: each link's share of the budget by its surface area (cells).
         let total_cells: usize = grid_links
             .iter()

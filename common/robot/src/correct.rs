@@ -29,7 +29,7 @@ use nalgebra::{DMatrix, DVector, Isometry3, Matrix3xX, Point3, Vector3};
 
 use crate::error::RobotError;
 use crate::kinematics::{Forward, JointConfig};
-use crate::model::{JointId, JointKind, LinkId, Robot};
+use crate::model::{JointId, LinkId, Robot};
 
 /// A step whose largest joint change is below this (radians or metres) ends the optimisation.
 const STEP_TOLERANCE: f64 = 1e-5;
@@ -290,13 +290,7 @@ impl Corrector {
                 })
             })
             .collect();
-        let limits = unknowns
-            .iter()
-            .map(|&i| {
-                let joint = &robot.joints[robot.actuated[i]];
-                (joint.kind != JointKind::Continuous).then_some(joint.limits)
-            })
-            .collect();
+        let limits = unknowns.iter().map(|&i| robot.bounded_limits(i)).collect();
         let (m, n) = (estimated.len(), unknowns.len());
         Ok(Corrector {
             robot_name: robot.name.clone(),

@@ -224,6 +224,13 @@ impl Robot {
         crate::hash::table_hash(self)
     }
 
+    /// The limits of actuated joint `i` (index into [`Robot::actuated`]); `None` for a
+    /// continuous joint, which has none.
+    pub fn bounded_limits(&self, i: usize) -> Option<(f64, f64)> {
+        let joint = &self.joints[self.actuated[i]];
+        (joint.kind != JointKind::Continuous).then_some(joint.limits)
+    }
+
     /// Total number of triangles of mesh geometry (for reports).
     pub fn mesh_triangles(&self) -> usize {
         self.links

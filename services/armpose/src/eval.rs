@@ -519,6 +519,34 @@ type FrameErrors = (
     Vec<[f64; 3]>,
 );
 
+/// The actuated joints' values (actuated order) from a map by joint name; `None` when one lacks.
+pub fn actuated_values(
+    robot: &armpose_robot::Robot,
+    by_name: &std::collections::BTreeMap<String, f64>,
+) -> Option<Vec<f64>> {
+    robot
+        .actuated
+        .iter()
+        .map(|&j| by_name.get(&robot.joints[j].name).copied())
+        .collect()
+}
+
+/// The estimated joints' true positions (camera frame; NaN where the truth has none).
+pub fn true_points(robot: &armpose_robot::Robot, truth: &armpose_dataset::Truth) -> Vec<[f64; 3]> {
+    robot
+        .parts
+        .estimated
+        .iter()
+        .map(|&j| {
+            truth
+                .joint_positions
+                .get(&robot.joints[j].name)
+                .copied()
+                .unwrap_or([f64::NAN; 3])
+        })
+        .collect()
+}
+
 /// The kinematic correction's position scale for a forest: the one `armpose tune-votes` stored in
 /// its header, else the correction's default.
 pub fn forest_position_sigma(forest: &armpose_forest::Forest) -> f64 {
@@ -561,15 +589,10 @@ fn correction_errors(
     truth: &armpose_dataset::Truth,
     est: &[Option<armpose_forest::JointEstimate>],
 ) -> anyhow::Result<Option<(FrameErrors, f64)>> {
-    let value = |m: &std::collections::BTreeMap<String, f64>| -> Option<Vec<f64>> {
-        robot
-            .actuated
-            .iter()
-            .map(|&j| m.get(&robot.joints[j].name).copied())
-            .collect()
-    };
-    let (Some(enc), Some(true_angles)) = (value(&record.encoders), value(&truth.joint_angles))
-    else {
+    let (Some(enc), Some(true_angles)) = (
+        actuated_values(robot, &record.encoders),
+        actuated_values(robot, &truth.joint_angles),
+    ) else {
         return Ok(None);
     };
     let theta0 = armpose_robot::JointConfig(enc.clone());
@@ -590,18 +613,7 @@ fn correction_errors(
     let ms = t0.elapsed().as_secs_f64() * 1e3;
     let enc_pts = armpose_robot::joint_positions_in_camera(robot, &theta0, camera.as_ref())?;
     let cor_pts = armpose_robot::joint_positions_in_camera(robot, &c.config, camera.as_ref())?;
-    let true_pts: Vec<[f64; 3]> = robot
-        .parts
-        .estimated
-        .iter()
-        .map(|&j| {
-            truth
-                .joint_positions
-                .get(&robot.joints[j].name)
-                .copied()
-                .unwrap_or([f64::NAN; 3])
-        })
-        .collect();
+    let true_pts = true_points(robot, truth);
     Ok(Some((
         (enc, c.config.0, true_angles, enc_pts, cor_pts, true_pts),
         ms,

@@ -158,16 +158,10 @@ impl PoseScoring {
         classification: &Classification,
         estimates: &[Option<armpose_forest::JointEstimate>],
     ) -> anyhow::Result<Option<()>> {
-        let value = |m: &std::collections::BTreeMap<String, f64>| -> Option<Vec<f64>> {
-            robot
-                .actuated
-                .iter()
-                .map(|&j| m.get(&robot.joints[j].name).copied())
-                .collect()
-        };
-        let (Some(encoders), Some(true_angles)) =
-            (value(&record.encoders), value(&truth.joint_angles))
-        else {
+        let (Some(encoders), Some(true_angles)) = (
+            crate::eval::actuated_values(robot, &record.encoders),
+            crate::eval::actuated_values(robot, &truth.joint_angles),
+        ) else {
             return Ok(None);
         };
         let camera = record
@@ -204,18 +198,7 @@ impl PoseScoring {
             }),
             camera_pose: camera.as_ref(),
         };
-        let true_points: Vec<[f64; 3]> = robot
-            .parts
-            .estimated
-            .iter()
-            .map(|&j| {
-                truth
-                    .joint_positions
-                    .get(&robot.joints[j].name)
-                    .copied()
-                    .unwrap_or([f64::NAN; 3])
-            })
-            .collect();
+        let true_points = crate::eval::true_points(robot, truth);
         let t0 = Instant::now();
         self.dense
             .estimate_into(robot, &input, &mut self.dense_estimate)?;
