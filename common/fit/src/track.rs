@@ -63,6 +63,12 @@ pub struct BiasTracker {
     prior_cov: DMatrix<f64>,
     prior_info: DMatrix<f64>,
     work: DMatrix<f64>,
+    /// Scratch of the update: the tempered information, a factorisation's room, the right-hand
+    /// side and the step (so that a frame does not allocate).
+    tempered: DMatrix<f64>,
+    scratch: DMatrix<f64>,
+    rhs: DVector<f64>,
+    step: DVector<f64>,
     unit: DVector<f64>,
     outliers: Vec<u32>,
     last: Option<(u64, u64)>,
@@ -104,6 +110,10 @@ impl BiasTracker {
             prior_cov: DMatrix::zeros(n, n),
             prior_info: DMatrix::zeros(n, n),
             work: DMatrix::zeros(n, n),
+            tempered: DMatrix::zeros(n, n),
+            scratch: DMatrix::zeros(n, n),
+            rhs: DVector::zeros(n),
+            step: DVector::zeros(n),
             unit: DVector::zeros(n),
             outliers: vec![0; n],
             last: None,
@@ -132,12 +142,7 @@ impl BiasTracker {
 
     /// Their standard deviations.
     pub fn sigma(&self) -> impl Iterator<Item = f64> + '_ {
-        self.cov
-            .diagonal()
-            .into_iter()
-            .map(|v| v.max(0.0).sqrt())
-            .collect::<Vec<_>>()
-            .into_iter()
+        (0..self.bias.len()).map(|k| self.cov[(k, k)].max(0.0).sqrt())
     }
 
     /// Joints restarted after a run of outliers, so far.
@@ -261,15 +266,18 @@ impl BiasTracker {
             for k in 0..n {
                 r += post(i, k) * (fit.config.0[k] - prior_centre[k]);
             }
-            self.unit[i] = r * t;
+            self.rhs[i] = r * t;
         }
-        let rhs = self.unit.clone_owned();
-        let tempered = self.work.clone_owned();
-        let mut scratch = self.work.clone_owned();
-        invert_spd(&tempered, &mut scratch, &mut self.unit, &mut self.cov);
-        let step = &self.cov * rhs;
+        self.tempered.copy_from(&self.work);
+        invert_spd(
+            &self.tempered,
+            &mut self.scratch,
+            &mut self.unit,
+            &mut self.cov,
+        );
+        self.step.gemv(1.0, &self.cov, &self.rhs, 0.0);
         for k in 0..n {
-            self.bias[k] = prior_centre[k] + step[k] - encoders[k];
+            self.bias[k] = prior_centre[k] + self.step[k] - encoders[k];
         }
         self.last_pose.clear();
         self.last_pose.extend_from_slice(&fit.config.0);
