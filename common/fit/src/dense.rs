@@ -1164,19 +1164,9 @@ impl DenseFit {
         // The joint estimates, weakly.
         let s2 = p.estimate_robust_m * p.estimate_robust_m;
         let inv_e2 = 1.0 / (p.estimate_sigma_m * p.estimate_sigma_m);
-        let (used, conf_sum) = frame
-            .estimates
-            .iter()
-            .flatten()
-            .filter(|o| usable(o))
-            .fold((0usize, 0.0), |(n, s), o| (n + 1, s + o.confidence));
-        let mean_conf = if used > 0 {
-            conf_sum / used as f64
-        } else {
-            1.0
-        };
+        let (_, mean_conf) = JointObservation::mean_confidence(frame.estimates);
         for (k, est) in frame.estimates.iter().enumerate() {
-            let Some(o) = est.filter(usable) else {
+            let Some(o) = est.filter(JointObservation::is_usable) else {
                 continue;
             };
             let j = robot.parts.estimated[k];
@@ -1281,10 +1271,6 @@ impl DenseFit {
         }
         buf.system = chol.unpack_dirty();
     }
-}
-
-fn usable(o: &JointObservation) -> bool {
-    o.position.iter().all(|v| v.is_finite()) && o.confidence.is_finite() && o.confidence > 0.0
 }
 
 #[cfg(test)]

@@ -125,6 +125,26 @@ pub struct JointObservation {
     pub confidence: f64,
 }
 
+impl JointObservation {
+    /// True for an estimate a correction can use: finite, with a positive confidence.
+    pub fn is_usable(&self) -> bool {
+        self.position.iter().all(|v| v.is_finite())
+            && self.confidence.is_finite()
+            && self.confidence > 0.0
+    }
+
+    /// The usable estimates' count and mean confidence (1 when there is none): confidences are
+    /// weighed relative to it.
+    pub fn mean_confidence(estimates: &[Option<JointObservation>]) -> (usize, f64) {
+        let (used, sum) = estimates
+            .iter()
+            .flatten()
+            .filter(|o| o.is_usable())
+            .fold((0usize, 0.0), |(n, s), o| (n + 1, s + o.confidence));
+        (used, if used > 0 { sum / used as f64 } else { 1.0 })
+    }
+}
+
 /// Where the camera is: carried by the robot, or fixed in its base frame.
 #[derive(Clone, Copy)]
 enum Camera {
@@ -398,23 +418,9 @@ impl Corrector {
         let camera = Camera::resolve(robot, camera_pose)?;
 
         // The usable estimates, confidences normalised by their mean.
-        let usable = |o: &JointObservation| {
-            o.position.iter().all(|v| v.is_finite())
-                && o.confidence.is_finite()
-                && o.confidence > 0.0
-        };
-        let (used, conf_sum) = estimates
-            .iter()
-            .flatten()
-            .filter(|o| usable(o))
-            .fold((0usize, 0.0), |(n, s), o| (n + 1, s + o.confidence));
-        let mean_conf = if used > 0 {
-            conf_sum / used as f64
-        } else {
-            1.0
-        };
+        let (used, mean_conf) = JointObservation::mean_confidence(estimates);
         for (slot, est) in setup.obs.iter_mut().zip(estimates) {
-            *slot = est.filter(usable).map(|o| {
+            *slot = est.filter(JointObservation::is_usable).map(|o| {
                 (
                     Vector3::new(o.position[0], o.position[1], o.position[2]),
                     o.confidence / mean_conf,
