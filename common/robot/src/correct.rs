@@ -688,6 +688,7 @@ mod tests {
     use std::f64::consts::PI;
 
     use super::*;
+    use crate::model::JointKind;
     use crate::spatial::look_at;
 
     /// A 4-joint arm (j1 continuous about z, j2 and j3 about y, j4 roll about z) with a finger,
