@@ -106,6 +106,8 @@ pub struct Estimate {
     pub votes_accepted: bool,
     /// Whether the dense fit ran on this frame.
     pub dense_ran: bool,
+    /// Why the frame's depth or labels could not be fitted, when they could not.
+    pub dense_skipped: Option<String>,
     /// The dense fit (meaningful when it ran).
     pub dense: DenseResult,
     /// The prior's centre: the encoders, plus the bias in tracked mode.
@@ -184,6 +186,7 @@ impl PoseEstimator {
             },
             votes_accepted: false,
             dense_ran: false,
+            dense_skipped: None,
             dense: DenseResult::default(),
             prior_centre: Vec::with_capacity(n),
             bias: Vec::with_capacity(n),
@@ -252,6 +255,7 @@ impl PoseEstimator {
             Source::Encoders
         };
         out.dense_ran = false;
+        out.dense_skipped = None;
         if let (Some(fit), Some(depth), Some(labels)) =
             (self.dense.as_mut(), input.depth, input.labels)
         {
@@ -274,19 +278,26 @@ impl PoseEstimator {
             } else {
                 self.params.dense.evaluations
             };
-            fit.fit_with_budget(robot, &frame, &self.start, &prior, budget, &mut out.dense)?;
-            out.dense_ran = true;
-            if out.dense.status == DenseStatus::Accepted {
-                out.config.0.copy_from_slice(&out.dense.config.0);
-                out.source = Source::Dense;
-            }
-            if tracked {
-                self.tracker.update(
-                    input.encoders,
-                    &out.prior_centre,
-                    &self.prior_sigma,
-                    &out.dense,
-                );
+            match fit.fit_with_budget(robot, &frame, &self.start, &prior, budget, &mut out.dense) {
+                Ok(()) => {
+                    out.dense_ran = true;
+                    if out.dense.status == DenseStatus::Accepted {
+                        out.config.0.copy_from_slice(&out.dense.config.0);
+                        out.source = Source::Dense;
+                    }
+                    if tracked {
+                        self.tracker.update(
+                            input.encoders,
+                            &out.prior_centre,
+                            &self.prior_sigma,
+                            &out.dense,
+                        );
+                    }
+                }
+                // A depth frame or label grid that the fit cannot use costs the frame its dense
+                // fit, not its pose: the votes' result (or the encoders) stands.
+                Err(FitError::Input(why)) => out.dense_skipped = Some(why),
+                Err(e) => return Err(e),
             }
         }
         out.bias.clear();

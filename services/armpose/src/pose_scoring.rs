@@ -216,6 +216,12 @@ impl PoseScoring {
         } else {
             d.config.0.clone()
         };
+        if let Some(why) = &d.dense_skipped {
+            *self
+                .dense_verdicts
+                .entry(format!("not run: {why}"))
+                .or_default() += 1;
+        }
         if d.dense_ran {
             self.dense_runs += 1;
             let verdict = match d.dense.implausible_joint {

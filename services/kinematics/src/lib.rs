@@ -291,6 +291,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                     match estimator.estimate_into(&robot, &input, &mut estimate) {
                         Ok(()) => {
                             let e = &estimate;
+                            if let Some(why) = &e.dense_skipped {
+                                bad_depth.skip(format_args!("frame {}: no dense fit: {why}", est.meta.seq));
+                            }
                             pose.corrected[..n_act].copy_from_slice(&e.config.0);
                             pose.residual_m = e.votes.residual_m as f32;
                             pose.iterations = e.votes.iterations;
