@@ -237,12 +237,22 @@ fn message_layouts_match_the_rust_structs() {
     assert_success(&out, "python3 armpose_messages.py");
     let stdout = String::from_utf8_lossy(&out.stdout);
     // The sizes of the Rust structs (repr(C)); opening a service with another size fails anyway.
+    use std::mem::size_of;
     for (name, size) in [
-        ("armpose::FrameMeta", 168),
-        ("armpose::DepthHeader", 208),
-        ("armpose::EncoderReading", 544),
-        ("armpose::Pose", 2832),
-        ("armpose::Truth", 1512),
+        (
+            "armpose::FrameMeta",
+            size_of::<armpose_messages::FrameMeta>(),
+        ),
+        (
+            "armpose::DepthHeader",
+            size_of::<armpose_messages::DepthHeader>(),
+        ),
+        (
+            "armpose::EncoderReading",
+            size_of::<armpose_messages::EncoderReading>(),
+        ),
+        ("armpose::Pose", size_of::<armpose_messages::Pose>()),
+        ("armpose::Truth", size_of::<armpose_messages::Truth>()),
     ] {
         let line = stdout
             .lines()

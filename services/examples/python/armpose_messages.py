@@ -169,7 +169,7 @@ RUST_LAYOUT = {
     FrameMeta: (168, 8),
     DepthHeader: (208, 8),
     EncoderReading: (544, 8),
-    Pose: (1800, 8),
+    Pose: (2832, 8),
     Truth: (1512, 8),
 }
 
