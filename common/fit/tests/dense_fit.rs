@@ -1,6 +1,10 @@
 //! The dense fit against frames of the default robot rendered by the project's rasteriser (which
 //! draws tessellated primitives: an implementation independent of the fit's analytic distance
 //! grids): from a start 5 degrees off, it recovers the arm's angles; garbage depth is rejected.
+//!
+//! `FIT_*` environment variables (`FIT_AMP`, `FIT_HEAD`, `FIT_EVALS`, `FIT_POINTS`, `FIT_VOXEL`, ...)
+//! change the start and the fit's settings for the trials of docs/experiments.md; unset, the
+//! tests run and assert with the defaults.
 
 use armpose_fit::{
     BiasParams, BiasTracker, DenseFit, DenseParams, DenseResult, DenseStatus, DepthImage, FitFrame,
