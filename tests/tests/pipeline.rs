@@ -426,6 +426,141 @@ fn lockstep_delivers_frame_0_without_a_start_delay() {
     assert_eq!(seqs, vec![0, 1, 2, 3, 4], "{context}");
 }
 
+/// A copy of `from` whose ground truth is all wrong: joint angles, joint positions, the true
+/// camera pose and every frame's label image (frame 0's for all). The depth and the encoders stay.
+fn dataset_with_corrupted_truth(from: &Path, to: &Path) {
+    copy_dir(from, to);
+    let jsonl = to.join("frames.jsonl");
+    let mut out = String::new();
+    let mut first_labels: Option<PathBuf> = None;
+    for line in std::fs::read_to_string(&jsonl).unwrap().lines() {
+        let mut v: serde_json::Value = serde_json::from_str(line).unwrap();
+        let t = &mut v["truth"];
+        assert!(t.is_object(), "the test dataset has truth: {line}");
+        for (_, a) in t["joint_angles"].as_object_mut().unwrap() {
+            *a = (a.as_f64().unwrap() + 0.7).into();
+        }
+        for (_, p) in t["joint_positions"].as_object_mut().unwrap() {
+            for c in p.as_array_mut().unwrap() {
+                *c = (c.as_f64().unwrap() * 3.0 - 1.0).into();
+            }
+        }
+        t["camera_pose"]["translation"] = serde_json::json!([5.0, -5.0, 9.0]);
+        if let Some(l) = v["labels"].as_str() {
+            let path = to.join(l);
+            match &first_labels {
+                None => first_labels = Some(path),
+                Some(f) => {
+                    std::fs::copy(f, &path).unwrap();
+                }
+            }
+        }
+        out.push_str(&v.to_string());
+        out.push('\n');
+    }
+    assert!(first_labels.is_some(), "the test dataset has label images");
+    std::fs::write(&jsonl, out).unwrap();
+}
+
+/// `armpose up` in lockstep gives, frame by frame, the poses that `armpose eval --sequence`
+/// computes from the same dataset (the stages and the evaluation run one library), and the
+/// stages never read the truth: the set replays a copy whose truth is corrupted.
+#[test]
+fn lockstep_poses_are_eval_sequence_poses_and_no_stage_reads_the_truth() {
+    const FRAMES: u64 = 40;
+    let ns = Namespace::new("same_as_eval");
+    let dir = tempfile::tempdir().unwrap();
+    let corrupt = dir.path().join("corrupt");
+    dataset_with_corrupted_truth(dataset(), &corrupt);
+    let cfg = write_config(
+        dir.path(),
+        "lockstep.toml",
+        ns.as_str(),
+        &format!(
+            "[source]\nkind = \"replay\"\ndata = {}\nlockstep = true\nframes = {FRAMES}\n\n\
+             [stages.classify]\nthreads = 2\n",
+            q(&corrupt)
+        ),
+    );
+    let mut poses = echo(ns.as_str(), "pose", &["--json", "--seconds", "240"]);
+    let mut up = Proc::armpose("armpose up", &["up", "--config", cfg.to_str().unwrap()]);
+    let last = FRAMES - 1;
+    let seq_of = |l: &str| -> Option<u64> {
+        serde_json::from_str::<serde_json::Value>(l).ok()?["seq"].as_u64()
+    };
+    let done = poses.wait_for(Duration::from_secs(200), |p| {
+        p.out().iter().any(|l| seq_of(l) == Some(last))
+    });
+    up.stop(Duration::from_secs(15));
+    poses.stop(Duration::from_secs(5));
+    let context = format!("{}{}", poses.tail(), up.tail());
+    assert!(done, "no pose of frame {last}\n{context}");
+    let live: std::collections::BTreeMap<u64, serde_json::Value> = poses
+        .out()
+        .iter()
+        .filter_map(|l| serde_json::from_str::<serde_json::Value>(l).ok())
+        .map(|v| (v["seq"].as_u64().unwrap(), v))
+        .collect();
+
+    // The evaluation, on the intact dataset, in one process.
+    let out = dir.path().join("eval");
+    let run = armpose(&[
+        "eval",
+        "--data",
+        dataset().to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--sequence",
+        "--frames",
+        &FRAMES.to_string(),
+        "--overlays",
+        "0",
+    ]);
+    assert_success(&run, "armpose eval --sequence");
+    let offline: Vec<serde_json::Value> = std::fs::read_to_string(out.join("poses.jsonl"))
+        .expect("eval wrote poses.jsonl")
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    assert_eq!(offline.len() as u64, FRAMES, "one line per frame");
+
+    let status_of = |source: &str| match source {
+        "dense" => "converged",
+        "votes" => "estimates_only",
+        _ => "encoders",
+    };
+    let (mut worst, mut worst_seq, mut converged) = (0.0f64, 0, 0);
+    for e in &offline {
+        let seq = e["seq"].as_u64().unwrap();
+        let p = live
+            .get(&seq)
+            .unwrap_or_else(|| panic!("no pose of frame {seq} on the pose topic\n{context}"));
+        let (a, b) = (p["corrected"].as_array().unwrap(), e["tracked"].as_array().unwrap());
+        assert_eq!(a.len(), b.len(), "frame {seq}: joint count");
+        for (x, y) in a.iter().zip(b) {
+            let d = (x.as_f64().unwrap() - y.as_f64().unwrap()).abs();
+            if d > worst {
+                (worst, worst_seq) = (d, seq);
+            }
+        }
+        assert_eq!(
+            p["status"].as_str().unwrap(),
+            status_of(e["tracked_source"].as_str().unwrap()),
+            "frame {seq}: the stage's status against eval's source\n{p}\n{e}"
+        );
+        assert_eq!(p["encoders"], e["encoders"], "frame {seq}: the encoders");
+        converged += usize::from(p["status"] == "converged");
+    }
+    eprintln!(
+        "lockstep vs eval --sequence: {FRAMES} frames, {converged} converged, largest joint difference {worst:.3e} rad (frame {worst_seq})"
+    );
+    assert!(
+        worst <= 1e-9,
+        "the stage and eval disagree by {worst:.3e} rad at frame {worst_seq}\n{context}"
+    );
+    assert!(converged >= FRAMES as usize / 2, "{converged} of {FRAMES} frames converged");
+}
+
 // ---------------------------------------------------------------------------------------------
 // 2. A stage killed with SIGKILL
 

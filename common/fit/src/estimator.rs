@@ -48,6 +48,17 @@ pub enum Source {
     Encoders,
 }
 
+impl Source {
+    /// The source's name, as reports write it.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Source::Dense => "dense",
+            Source::Votes => "votes",
+            Source::Encoders => "encoders",
+        }
+    }
+}
+
 /// Settings of the estimator.
 #[derive(Debug, Clone)]
 pub struct EstimatorParams {

@@ -87,7 +87,10 @@ pub struct FrameMeta {
     pub flags: u32,
     /// The source's frame sequence number.
     pub seq: u64,
-    /// When the depth frame was captured, nanoseconds since the Unix epoch.
+    /// The depth frame's sensor time, nanoseconds since the Unix epoch: when a live sensor
+    /// captured it, or its recorded time for a replay (rebased onto the wall clock at the
+    /// replay's first frame). Encoder readings are matched to it; latency is measured from the
+    /// capture stage's trace stamp instead ([`FrameMeta::published_at_source_ns`]).
     pub capture_time_ns: u64,
     /// The robot's identity: [`robot_hash_u64`] of its table hash (0 = not stated).
     pub robot_hash: u64,
@@ -121,6 +124,16 @@ impl FrameMeta {
     /// The sequence number and upstream skips, as inputs track them.
     pub fn seq_key(&self) -> (u64, u64) {
         (self.seq, self.upstream_skipped())
+    }
+
+    /// Wall-clock time at which the capture stage took the frame from its source (the trace's
+    /// capture stamp; the sensor time for a source that does not stamp its trace): where the
+    /// pipeline's latency starts.
+    pub fn published_at_source_ns(&self) -> u64 {
+        match self.trace.received_ns[Stage::Capture as usize] {
+            0 => self.capture_time_ns,
+            t => t,
+        }
     }
 
     /// The camera pose, when the source stated it.

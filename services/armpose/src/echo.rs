@@ -24,10 +24,37 @@ pub struct EchoArgs {
     /// End after this many seconds.
     #[arg(long)]
     seconds: Option<f64>,
+    /// Print each pose as one JSON object (every field at full precision) instead of a summary
+    /// line; for the pose topic.
+    #[arg(long)]
+    json: bool,
+}
+
+/// A pose as one JSON line: its header, status and every per-joint array over its joints.
+fn pose_json(p: &Pose) -> String {
+    let n = (p.n_joints as usize).min(p.corrected.len());
+    let np = (p.n_points as usize).min(p.points.len());
+    serde_json::json!({
+        "seq": p.meta.seq,
+        "capture_time_ns": p.meta.capture_time_ns,
+        "status": armpose_messages::PoseStatus::from_u32(p.status).map_or("unknown", |s| s.as_str()),
+        "corrected": &p.corrected[..n],
+        "encoders": &p.encoders[..n],
+        "encoder_time_ns": p.encoder_time_ns,
+        "points": &p.points[..np],
+        "residual_m": p.residual_m,
+        "iterations": p.iterations,
+        "used": p.used,
+        "dense_rms_m": p.dense_rms_m,
+        "dense_inliers": p.dense_inliers,
+        "bias": &p.bias[..n],
+        "bias_sigma": &p.bias_sigma[..n],
+    })
+    .to_string()
 }
 
 fn age_ms(meta: &FrameMeta) -> f64 {
-    now_ns().saturating_sub(meta.capture_time_ns) as f64 / 1e6
+    now_ns().saturating_sub(meta.published_at_source_ns()) as f64 / 1e6
 }
 
 pub fn run(args: EchoArgs) -> anyhow::Result<()> {
@@ -39,6 +66,9 @@ pub fn run(args: EchoArgs) -> anyhow::Result<()> {
             names.join(", ")
         );
     };
+    if args.json && topic.kind != TopicKind::Pose {
+        bail!("--json prints the pose topic; {} has summary lines only", topic.name);
+    }
     let shutdown = Shutdown::install()?;
     let ports = Ports::new("armpose-echo", &args.namespace)?;
     let start = Instant::now();
@@ -140,6 +170,7 @@ pub fn run(args: EchoArgs) -> anyhow::Result<()> {
                 )
             }
         ),
+        TopicKind::Pose if args.json => fixed!(Pose, |p| p.meta.seq_key(), pose_json),
         TopicKind::Pose => fixed!(Pose, |p| p.meta.seq_key(), |p: &Pose| {
             let n = (p.n_joints as usize).min(p.bias.len());
             // The joints whose bias is known best, with their learned bias.

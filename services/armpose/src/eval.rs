@@ -440,6 +440,7 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
     )?;
 
     scoring.plot(&args.out.join("pose_error_vs_time.png"))?;
+    scoring.write_poses(&args.out.join("poses.jsonl"))?;
     println!("{}", scoring.summary());
     let wrist = &correction["wrist_position_m"];
     if let Some(b) = wrist["encoders"].as_f64() {

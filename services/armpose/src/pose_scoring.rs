@@ -44,6 +44,8 @@ pub struct PoseScoring {
     dense_verdicts: std::collections::BTreeMap<String, usize>,
     tracked_frames: usize,
     first_time_s: Option<f64>,
+    /// Per frame, each method's pose: the lines of `poses.jsonl`.
+    poses: Vec<serde_json::Value>,
 }
 
 /// The `arm` joints (indices into `Robot::actuated`): `names` when given, else the description's
@@ -142,6 +144,7 @@ impl PoseScoring {
             dense_verdicts: Default::default(),
             tracked_frames: 0,
             first_time_s: None,
+            poses: Vec::new(),
         })
     }
 
@@ -178,7 +181,7 @@ impl PoseScoring {
             .collect();
         let input = FrameInput {
             seq: record.seq,
-            time_ns: (record.timestamp_s * 1e9) as u64,
+            time_ns: (record.timestamp_s * 1e9).round() as u64,
             encoders: &encoders,
             estimates: &obs,
             depth: Some(DepthImage {
@@ -248,12 +251,23 @@ impl PoseScoring {
                 .add_method(m, q, &true_angles, &points(q)?, &true_points);
             row[m] = self.arm_median_deg(q, &true_angles);
         }
+        let mut line = serde_json::json!({
+            "seq": record.seq,
+            "timestamp_s": record.timestamp_s,
+            "encoders": &encoders,
+            "votes": &votes_q,
+            "dense": &dense_q,
+            "dense_source": d.source.as_str(),
+        });
         let first = *self.first_time_s.get_or_insert(record.timestamp_s);
         if let Some(tracked) = self.tracked.as_mut() {
             let t0 = Instant::now();
             tracked.estimate_into(robot, &input, &mut self.tracked_estimate)?;
             self.t_tracked.push(t0.elapsed().as_secs_f64() * 1e3);
             let q = self.tracked_estimate.config.0.clone();
+            line["tracked"] = serde_json::json!(&q);
+            line["tracked_source"] = self.tracked_estimate.source.as_str().into();
+            line["bias"] = serde_json::json!(&self.tracked_estimate.bias);
             row[TRACKED] = self.arm_median_deg(&q, &true_angles);
             if record.timestamp_s - first >= TRACKED_WARMUP_S {
                 self.errors
@@ -262,6 +276,7 @@ impl PoseScoring {
             }
         }
         self.series.push((record.timestamp_s - first, row));
+        self.poses.push(line);
         Ok(Some(()))
     }
 
@@ -378,6 +393,17 @@ impl PoseScoring {
             out.insert("tracked_frames".into(), self.tracked_frames.into());
         }
         out.into()
+    }
+
+    /// Writes each frame's pose per method (actuated joint order, radians), one JSON object a
+    /// line.
+    pub fn write_poses(&self, path: &Path) -> anyhow::Result<()> {
+        let mut text = String::new();
+        for l in &self.poses {
+            text.push_str(&l.to_string());
+            text.push('\n');
+        }
+        std::fs::write(path, text).with_context(|| format!("writing {}", path.display()))
     }
 
     /// Writes the per-frame median arm-angle error of each method against time.

@@ -1,9 +1,10 @@
 //! `armpose-capture`: the pipeline's source. Replays a dataset directory (frames decoded ahead of
 //! time, at the recorded or a given rate, optionally looping) or renders the robot live along a
 //! trajectory with simulated encoders. Publishes encoder readings, the truth (when known) and depth
-//! frames. It never waits for a slow downstream, except in `--lockstep` mode (tests and
+//! frames. A replayed frame carries its recorded time (`clock`). It never waits for a slow downstream, except in `--lockstep` mode (tests and
 //! benchmarks), where frame n+1 goes out once the pose of frame n has arrived.
 
+mod clock;
 mod producer;
 
 use std::path::PathBuf;
@@ -68,6 +69,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         robot_id,
     } = args.stage.start()?;
     let source = Source::from_args(&args, &robot)?;
+    let source_is_replay = matches!(source, Source::Replay { .. });
     let rate = args.rate.unwrap_or(source.default_rate());
     if !(rate.is_finite() && rate > 0.0) {
         return Err(ConfigError::new(format!(
@@ -100,7 +102,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let mut seq = 0u64;
     let mut waiting_for: Option<(u64, Instant)> = None;
     // Lockstep: the frame last sent (sent again while the stages start) and whether any pose came.
-    let mut last_sent: Option<Produced> = None;
+    let mut last_sent: Option<(Produced, u64)> = None;
     let mut pipeline_up = false;
     let mut late = 0u64;
     let lockstep_timeout = Duration::from_secs_f64(args.lockstep_timeout.max(0.01));
@@ -114,15 +116,17 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let mut ended = false;
     let mut allocs = armpose_stage::AllocMeter::default();
 
-    let publish = |p: &Produced, seq: u64| -> anyhow::Result<()> {
+    let mut clock = clock::SensorClock::new(source_is_replay, rate);
+    // `stamp` is the frame's sensor time (the recorded one for a replay), `trace` the wall clock.
+    let publish = |p: &Produced, seq: u64, stamp: u64| -> anyhow::Result<()> {
         let captured = now_ns();
-        let mut meta = FrameMeta::new(seq, captured, hash);
+        let mut meta = FrameMeta::new(seq, stamp, hash);
         meta.trace.received_ns[Stage::Capture as usize] = captured;
         if args.lockstep {
             meta.flags |= flags::LOCKSTEP;
         }
         frames::set_camera_pose(&mut meta, p.record.camera_pose.as_ref());
-        let enc = frames::encoder_message(&robot, hash, seq, captured, &p.record.encoders)
+        let enc = frames::encoder_message(&robot, hash, seq, stamp, &p.record.encoders)
             .map_err(|e| anyhow::anyhow!("frame {}: {e}", p.name))?;
         encoders.send(&enc)?;
         if let Some(t) = &p.record.truth {
@@ -177,9 +181,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 // Until the first pose, the stages may still be starting and subscribing: the
                 // frame is sent again (same sequence number) every second, so none is lost.
                 Some((s, t)) if !pipeline_up && t.elapsed() >= Duration::from_secs(1) => {
-                    if let Some(p) = &last_sent {
+                    if let Some((p, stamp)) = &last_sent {
                         tracing::info!("lockstep: no pose for frame {s} yet; sending it again");
-                        publish(p, s)?;
+                        publish(p, s, *stamp)?;
                     }
                     waiting_for = Some((s, Instant::now()));
                     false
@@ -196,10 +200,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         if send_now {
             match next_frame(&rx, args.lockstep)? {
                 Some(p) => {
-                    publish(&p, seq)?;
+                    let stamp = clock.stamp(p.record.timestamp_s, now_ns());
+                    publish(&p, seq, stamp)?;
                     if args.lockstep {
                         waiting_for = Some((seq, Instant::now()));
-                        last_sent = Some(p);
+                        last_sent = Some((p, stamp));
                     }
                     seq += 1;
                     allocs.frame_done(seq);

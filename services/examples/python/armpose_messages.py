@@ -83,6 +83,11 @@ class FrameMeta(ctypes.Structure):
         m.camera_pose[6] = 1.0  # identity rotation (x, y, z, w)
         return m
 
+    def published_at_source_ns(self) -> int:
+        """Wall-clock time the capture stage took the frame (Rust's ``published_at_source_ns``):
+        the trace's capture stamp, or the sensor time when the source did not stamp its trace."""
+        return self.trace.received_ns[0] or self.capture_time_ns
+
 
 class DepthHeader(ctypes.Structure):
     """User header of a depth frame; the payload is a ``[u16]`` slice of width * height (mm)."""

@@ -40,7 +40,7 @@ def _stop(signum, _frame):
 
 def pose_line(p: msg.Pose, now_ns: int) -> str:
     n = min(p.n_joints, msg.MAX_JOINTS)
-    latency_ms = (now_ns - p.meta.capture_time_ns) / 1e6
+    latency_ms = (now_ns - p.meta.published_at_source_ns()) / 1e6
     first = ", ".join(f"{a:.4f}" for a in p.corrected[: min(n, 4)])
     status = msg.POSE_STATUS.get(p.status, f"unknown({p.status})")
     bias = ", ".join(f"{b:.4f}" for b in p.bias[: min(n, 4)])

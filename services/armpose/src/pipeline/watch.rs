@@ -61,10 +61,9 @@ impl PoseStats {
         self.last_seq = Some(p.meta.seq);
         self.last_ns = received_ns;
         let us = |ns: u64| (ns / 1000).max(1);
-        if received_ns > p.meta.capture_time_ns && p.meta.capture_time_ns > 0 {
-            let _ = self
-                .latency_us
-                .record(us(received_ns - p.meta.capture_time_ns));
+        let start = p.meta.published_at_source_ns();
+        if received_ns > start && start > 0 {
+            let _ = self.latency_us.record(us(received_ns - start));
         }
         for s in Stage::ALL {
             if let Some(ns) = t.stage_ns(s) {

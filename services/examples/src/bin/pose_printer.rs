@@ -65,7 +65,7 @@ fn main() -> anyhow::Result<()> {
                 "pose seq {} status {} latency {:.1} ms residual {:.3} m angles {:.3?}",
                 p.meta.seq,
                 p.status,
-                now_ns().saturating_sub(p.meta.capture_time_ns) as f64 / 1e6,
+                now_ns().saturating_sub(p.meta.published_at_source_ns()) as f64 / 1e6,
                 p.residual_m,
                 &p.corrected[..n.min(7)]
             );
