@@ -7,6 +7,9 @@
 #
 #   bash benches/precision.sh                 # 8 sequences (seeds 101-108) of 300 frames
 #   SEEDS="101 102" FRAMES=150 bash benches/precision.sh
+#   # occluders: boxes and cylinders in front of the arms, an object in the left hand
+#   OUT=/tmp/armpose-occluded EXTRA="--occluders 3 --held-object" SEEDS="101 102 103 104" \
+#     RESULT=benches/results/precision_occluded.json bash benches/precision.sh
 set -euo pipefail
 cd "$(dirname "$0")/.."
 OUT=${OUT:-/tmp/armpose-precision}

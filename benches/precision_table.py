@@ -2,7 +2,8 @@
 """Summarises the `armpose eval --sequence` reports of benches/precision.sh.
 
 Usage: python3 benches/precision_table.py OUT_DIR SEED [SEED ...]
-Prints a Markdown table per sequence and per joint; writes benches/results/precision.json.
+Prints a Markdown table per sequence and per joint; writes benches/results/precision.json (or
+$RESULT).
 """
 import json
 import os
@@ -59,7 +60,7 @@ def main() -> int:
     for j, d in joints.items():
         print(f"| {j} | " + " | ".join(f(d[m]) for m in METHODS) + " |")
     root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-    path = os.path.join(root, "benches", "results", "precision.json")
+    path = os.environ.get("RESULT") or os.path.join(root, "benches", "results", "precision.json")
     with open(path, "w") as fh:
         json.dump({"sequences": rows, "summary": summary, "per_joint_deg": joints}, fh, indent=1)
     print(f"\nwrote {path}")

@@ -71,6 +71,16 @@ impl Default for EncoderConfig {
     }
 }
 
+/// Things between the camera and the robot that hide parts of it (labelled background).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+pub struct OccluderConfig {
+    /// Boxes and cylinders per furniture layout, each on a line of sight from the camera to one
+    /// of the robot's joints at the layout's first frame; they stand still while the arm moves.
+    pub count: u32,
+    /// A cylinder held in the hand after the description's first `wrist` joint, moving with it.
+    pub held_object: bool,
+}
+
 /// The whole configuration of a synthetic dataset.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct SynthConfig {
@@ -90,6 +100,9 @@ pub struct SynthConfig {
     pub layout_every: u64,
     pub motion: MotionConfig,
     pub encoders: EncoderConfig,
+    /// Occluders (none in datasets made before they existed).
+    #[serde(default)]
+    pub occluders: OccluderConfig,
 }
 
 impl SynthConfig {
@@ -114,6 +127,7 @@ impl SynthConfig {
             layout_every: 50,
             motion: MotionConfig::default(),
             encoders: EncoderConfig::default(),
+            occluders: OccluderConfig::default(),
         }
     }
 

@@ -2,7 +2,7 @@
 
 use armpose_render::camera_model::DepthCamera;
 use armpose_render::{DepthImage, RenderScene};
-use armpose_robot::{JointConfig, Robot, Visual};
+use armpose_robot::{Forward, JointConfig, Robot, Visual};
 use nalgebra::{Isometry3, Point3};
 
 use crate::camera::CameraRig;
@@ -10,6 +10,7 @@ use crate::config::{Background, SynthConfig};
 use crate::encoders::Encoders;
 use crate::error::SynthError;
 use crate::motion::Trajectory;
+use crate::occluders::{HeldObject, sample_occluders};
 use crate::rng::{Stream, rng, sensor_seed};
 
 /// A rendered frame with everything known about it.
@@ -43,6 +44,7 @@ pub struct Generator<'a> {
     trajectory: Trajectory,
     encoders: Encoders,
     keep_out: f64,
+    held: Option<HeldObject>,
 }
 
 impl<'a> Generator<'a> {
@@ -59,6 +61,11 @@ impl<'a> Generator<'a> {
         let trajectory = Trajectory::new(robot, &cfg.motion, cfg.seed, rig.held_joints());
         let encoders = Encoders::new(robot, &cfg.encoders, cfg.seed);
         let keep_out = (reach(robot, &trajectory) + 0.25).max(camera_clearance(&cfg.camera));
+        let held = cfg
+            .occluders
+            .held_object
+            .then(|| HeldObject::new(robot))
+            .transpose()?;
         Ok(Generator {
             robot,
             robot_scene: RenderScene::robot(robot),
@@ -67,6 +74,7 @@ impl<'a> Generator<'a> {
             trajectory,
             encoders,
             keep_out,
+            held,
             cfg,
         })
     }
@@ -87,8 +95,8 @@ impl<'a> Generator<'a> {
         }
     }
 
-    /// Renders frame `i`. A pure function of the configuration and `i`.
-    pub fn frame(&self, i: u64) -> Result<SynthFrame, SynthError> {
+    /// The true configuration, its forward kinematics and the camera pose of frame `i`.
+    fn state(&self, i: u64) -> Result<(JointConfig, Forward, Isometry3<f64>), SynthError> {
         let robot = self.robot;
         let t = i as f64 / self.cfg.fps;
         let mut base = JointConfig::mid_range(robot);
@@ -96,8 +104,40 @@ impl<'a> Generator<'a> {
         let truth = self.trajectory.at(i, t, &base);
         let fk = robot.forward(&truth)?;
         let camera_pose = self.rig.pose(i, &fk);
+        Ok((truth, fk, camera_pose))
+    }
 
-        let shapes = self.scene_shapes(i);
+    /// The occluders of frame `i`: those of its layout, placed at the layout's first frame, and
+    /// the held object at the hand's pose in `fk`.
+    fn occluder_shapes(&self, i: u64, fk: &Forward) -> Result<Vec<Visual>, SynthError> {
+        let mut shapes = Vec::new();
+        let count = self.cfg.occluders.count;
+        if count > 0 {
+            let layout = i / self.cfg.layout_every;
+            let (_, fk0, camera0) = self.state(layout * self.cfg.layout_every)?;
+            shapes = sample_occluders(
+                &mut rng(self.cfg.seed, Stream::Occluders, layout),
+                count,
+                self.robot,
+                &fk0,
+                &camera0,
+                &self.cfg.intrinsics,
+            );
+        }
+        if let Some(h) = &self.held {
+            shapes.push(h.shape(fk));
+        }
+        Ok(shapes)
+    }
+
+    /// Renders frame `i`. A pure function of the configuration and `i`.
+    pub fn frame(&self, i: u64) -> Result<SynthFrame, SynthError> {
+        let robot = self.robot;
+        let t = i as f64 / self.cfg.fps;
+        let (truth, fk, camera_pose) = self.state(i)?;
+
+        let mut shapes = self.scene_shapes(i);
+        shapes.extend(self.occluder_shapes(i, &fk)?);
         let mut poses = self.robot_scene.world_poses(&fk);
         poses.extend(shapes.iter().map(|v| v.origin));
         let scene = self.robot_scene.clone().with_static(&shapes);

@@ -11,11 +11,12 @@ pub mod encoders;
 pub mod error;
 pub mod generator;
 pub mod motion;
+mod occluders;
 mod rng;
 pub mod room;
 pub mod write;
 
-pub use config::{Background, CameraSpec, SynthConfig};
+pub use config::{Background, CameraSpec, OccluderConfig, SynthConfig};
 pub use error::SynthError;
 pub use generator::{Generator, SynthFrame};
 pub use write::write_dataset;

@@ -14,6 +14,7 @@ pub(crate) enum Stream {
     EncoderBias = 6,
     EncoderNoise = 7,
     Sensor = 8,
+    Occluders = 9,
 }
 
 /// The generator for (seed, stream, index).

@@ -110,3 +110,116 @@ fn encoders_carry_the_sequence_bias() {
         );
     }
 }
+
+/// The same small, ideal, empty-room sequence with and without occluders.
+fn occluded_pair(occluders: armpose_synth::OccluderConfig) -> (Generator<'static>, Generator<'static>) {
+    let robot: &'static armpose_robot::Robot = Box::leak(Box::new(robot()));
+    let mut cfg = SynthConfig::defaults_for(robot);
+    cfg.intrinsics = armpose_render::Intrinsics::xtion_scaled(160, 120);
+    cfg.sensor = armpose_render::SensorModel::ideal();
+    cfg.background = armpose_synth::Background::None;
+    cfg.seed = 4;
+    let mut with = cfg.clone();
+    with.occluders = occluders;
+    (
+        Generator::new(robot, cfg).unwrap(),
+        Generator::new(robot, with).unwrap(),
+    )
+}
+
+/// Occluders hide robot pixels only by standing in front of them: each pixel the robot loses is
+/// nearer the camera than the robot was there, no robot pixel appears or changes, and the truth
+/// and the encoders stay as they were.
+#[test]
+fn occluders_hide_the_robot_by_standing_in_front_of_it() {
+    let robot_label = |l: u8| l >= armpose_robot::label::ROBOT_STATIC;
+    for (what, occ) in [
+        (
+            "3 occluders",
+            armpose_synth::OccluderConfig {
+                count: 3,
+                held_object: false,
+            },
+        ),
+        (
+            "the held object",
+            armpose_synth::OccluderConfig {
+                count: 0,
+                held_object: true,
+            },
+        ),
+    ] {
+        let held = occ.held_object;
+        let (plain, occluded) = occluded_pair(occ);
+        let (mut robot_px, mut hidden) = (0usize, 0usize);
+        // The held object can only hide what is near the hand: the parts of the links from the
+        // one before the first wrist joint on.
+        let r = robot();
+        let wrist = r.parts.roles["wrist"][0];
+        let mut hand_links = vec![r.joints[wrist].child, r.joints[wrist].parent];
+        for j in &r.joints {
+            if hand_links[..].contains(&j.parent) {
+                hand_links.push(j.child);
+            }
+        }
+        let near_hand: Vec<u8> = r
+            .parts
+            .parts
+            .iter()
+            .enumerate()
+            .filter(|(_, p)| p.links.iter().any(|l| hand_links.contains(l)))
+            .map(|(k, _)| armpose_robot::label::FIRST_PART + k as u8)
+            .collect();
+        for i in [0, 20, 45, 70] {
+            let (a, b) = (plain.frame(i).unwrap(), occluded.frame(i).unwrap());
+            assert_eq!(a.truth, b.truth, "{what}: frame {i}: the truth changed");
+            assert_eq!(a.encoders, b.encoders, "{what}: frame {i}: the encoders changed");
+            for p in 0..a.image.labels.len() {
+                let (la, lb) = (a.image.labels[p], b.image.labels[p]);
+                let (da, db) = (a.image.depth[p], b.image.depth[p]);
+                if robot_label(lb) {
+                    assert!(
+                        la == lb && da == db,
+                        "{what}: frame {i} pixel {p}: robot pixel changed ({la} at {da} m -> {lb} at {db} m)"
+                    );
+                }
+                if robot_label(la) {
+                    robot_px += 1;
+                    if !robot_label(lb) {
+                        hidden += 1;
+                        assert!(
+                            !held || near_hand.contains(&la),
+                            "{what}: frame {i}: the held object hid label {la}, far from the hand"
+                        );
+                        assert_eq!(lb, armpose_robot::label::BACKGROUND, "{what}: frame {i}: an occluder is background");
+                        assert!(
+                            db > 0.0 && db < da,
+                            "{what}: frame {i} pixel {p}: hidden robot pixel at {da} m, occluder at {db} m"
+                        );
+                    }
+                }
+            }
+        }
+        let share = hidden as f64 / robot_px as f64;
+        eprintln!("{what}: {:.1} % of the robot's pixels hidden", 100.0 * share);
+        let least = if held { 0.001 } else { 0.02 };
+        assert!(
+            share > least && share < 0.8,
+            "{what}: {hidden} of {robot_px} robot pixels hidden"
+        );
+    }
+}
+
+#[test]
+fn a_held_object_needs_a_wrist_role_and_says_so() {
+    let urdf = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../../shared/robots/franka_panda/panda.urdf");
+    let panda = armpose_robot::Robot::load(&urdf).unwrap();
+    let mut cfg = SynthConfig::defaults_for(&panda);
+    cfg.occluders.held_object = true;
+    match Generator::new(&panda, cfg) {
+        Err(SynthError::Config(m)) => assert!(m.contains("wrist") && m.contains(&panda.name), "{m}"),
+        Err(e) => panic!("wrong error: {e}"),
+        Ok(_) => panic!("a robot without a wrist role got a held object"),
+    }
+}

@@ -73,6 +73,15 @@ pub struct SynthArgs {
     /// Standard deviation of the simulated encoders' constant bias, degrees.
     #[arg(long)]
     encoder_bias_deg: Option<f64>,
+    /// Boxes and cylinders between the camera and the robot, per furniture layout: each stands on
+    /// the line of sight to one of the robot's joints at the layout's first frame (labelled
+    /// background).
+    #[arg(long)]
+    occluders: Option<u32>,
+    /// A cylinder held in the hand after the description's first `wrist` joint, moving with it
+    /// (labelled background).
+    #[arg(long)]
+    held_object: bool,
     /// A configuration file (JSON): a full synthetic-data configuration, or a dataset's manifest.json
     /// to make that dataset again. Command-line options override it.
     #[arg(long)]
@@ -182,6 +191,12 @@ pub fn run(args: SynthArgs) -> anyhow::Result<()> {
     if let Some(b) = args.encoder_bias_deg {
         cfg.encoders.bias_sigma_deg = b;
     }
+    if let Some(n) = args.occluders {
+        cfg.occluders.count = n;
+    }
+    if args.held_object {
+        cfg.occluders.held_object = true;
+    }
 
     eprintln!(
         "robot '{}' ({} links, {} actuated joints, {} parts, {} estimated joints, {} mesh triangles), table hash {}",
@@ -202,7 +217,7 @@ pub fn run(args: SynthArgs) -> anyhow::Result<()> {
     bar.finish_and_clear();
     let secs = start.elapsed().as_secs_f64();
     println!(
-        "wrote {} frames of '{}' ({}x{}, {} background, {} sensor) to {} in {:.1} s ({:.1} frames/s)",
+        "wrote {} frames of '{}' ({}x{}, {} background, {} sensor{}) to {} in {:.1} s ({:.1} frames/s)",
         summary.frames,
         robot.name,
         cfg.intrinsics.width,
@@ -215,6 +230,13 @@ pub fn run(args: SynthArgs) -> anyhow::Result<()> {
             "ideal"
         } else {
             "structured-light"
+        },
+        match (cfg.occluders.count, cfg.occluders.held_object) {
+            (0, false) => String::new(),
+            (n, held) => format!(
+                ", {n} occluders per layout{}",
+                if held { " and a held object" } else { "" }
+            ),
         },
         summary.dir.display(),
         secs,
