@@ -13,7 +13,10 @@
 //! - Observed points: robot-labelled pixels back-projected to 3D, each associated with the link
 //!   whose signed-distance grid gives it the smallest distance at the current pose (the labels
 //!   choose the pixels, not the link); points farther than `outlier_m` from every link count a
-//!   constant cost (they are not the robot's). The residual is the point's signed distance
+//!   constant cost (they are not the robot's). A pixel whose label most of its neighbours do not
+//!   share is not used: part borders and objects the forest has never seen (something in front of
+//!   the arm) come out as a speckle of parts, which would pull the arm onto them. The residual is
+//!   the point's signed distance
 //!   (point-to-plane to first order), its Jacobian `-n . v(x)`, the surface normal against the
 //!   velocity that the joints give a point of the link at `x`, relative to the camera.
 //! - Free space (the "negative information" of DART-style trackers): points sampled once on each
@@ -59,6 +62,9 @@ pub struct DenseParams {
     pub huber_m: f64,
     /// Points farther than this from every link are not the robot's (metres).
     pub outlier_m: f64,
+    /// A robot pixel is used only when at least this many of its 8 neighbours on the label
+    /// grid have its label (0: every robot pixel).
+    pub min_label_agreement: u32,
     /// A point goes to a link of another part than its label only when that link is nearer
     /// than the labelled part's by more than this (metres): the labels are a hint, not the
     /// association.
@@ -103,6 +109,7 @@ impl Default for DenseParams {
             point_sigma_m: 0.004,
             huber_m: 0.01,
             outlier_m: 0.04,
+            min_label_agreement: 7,
             label_hint_m: 0.03,
             effective_points: 1000.0,
             free_space_weight: 0.5,
@@ -153,6 +160,15 @@ impl DenseParams {
                 message: format!(
                     "must be finite and not negative, got {}",
                     self.free_space_weight
+                ),
+            });
+        }
+        if self.min_label_agreement > 8 {
+            return Err(FitError::Params {
+                name: "min_label_agreement",
+                message: format!(
+                    "counts the 8 neighbours of a pixel: at most 8, got {}",
+                    self.min_label_agreement
                 ),
             });
         }
@@ -841,9 +857,27 @@ impl DenseFit {
             );
             (gx, gy, d.depth_mm[(gy * d.width + gx) as usize])
         };
+        // A pixel whose label few of its 8 neighbours share is speckle (an object the forest
+        // does not know, taken for a mix of parts), not a surface of the robot.
+        let min_agree = self.params.min_label_agreement;
+        let agrees = |g: usize, lab: u8| {
+            if min_agree == 0 {
+                return true;
+            }
+            let (w, h) = (l.width as i64, l.height as i64);
+            let (x, y) = (g as i64 % w, g as i64 / w);
+            let mut same = 0;
+            for (dx, dy) in [(-1, -1), (0, -1), (1, -1), (-1, 0), (1, 0), (-1, 1), (0, 1), (1, 1)] {
+                let (u, v) = (x + dx, y + dy);
+                if u >= 0 && v >= 0 && u < w && v < h && l.labels[(v * w + u) as usize] == lab {
+                    same += 1;
+                }
+            }
+            same >= min_agree
+        };
         let mut count = [0usize; 256];
         for (g, &lab) in l.labels.iter().enumerate() {
-            if lab >= armpose_robot::label::FIRST_PART && depth_at(g).2 > 0 {
+            if lab >= armpose_robot::label::FIRST_PART && depth_at(g).2 > 0 && agrees(g, lab) {
                 count[lab as usize] += 1;
             }
         }
@@ -861,7 +895,7 @@ impl DenseFit {
                 continue;
             }
             let (x, y, mm) = depth_at(g);
-            if mm == 0 {
+            if mm == 0 || !agrees(g, lab) {
                 continue;
             }
             seen[lab as usize] += 1;

@@ -442,3 +442,86 @@ fn the_tracked_bias_converges_to_the_encoders_bias() {
     }
     assert!(determined >= 6, "{determined} arm joints determined");
 }
+
+/// A box in front of the left forearm that the classifier took for robot parts (a speckle of
+/// 4 x 4-pixel patches of every part, as the forest labels an object it has never seen), the
+/// fit started 2 degrees off: the arm is not pulled onto the box. Without the speckle filter, it
+/// is.
+#[test]
+fn an_unknown_object_labelled_as_a_speckle_of_parts_does_not_pull_the_arm_onto_it() {
+    let robot = dual_wam();
+    let truth = pose(&robot);
+    let fk = robot.forward(&truth).unwrap();
+    let cam = fk.links[robot.camera_link.unwrap()];
+    let elbow = fk.joint_point(robot.joint("left_j4").unwrap());
+    let eye = nalgebra::Point3::from(cam.translation.vector);
+    let centre = eye + (elbow - eye) * 0.7;
+    let occluder = armpose_robot::Visual {
+        origin: nalgebra::Isometry3::translation(centre.x, centre.y, centre.z),
+        shape: armpose_robot::Shape::Box {
+            size: [0.14, 0.14, 0.14],
+        },
+    };
+    let scene = RenderScene::robot(&robot).with_static(std::slice::from_ref(&occluder));
+    let intr = Intrinsics::xtion();
+    let img = DepthCamera::new(intr, SensorModel::ideal()).capture(
+        &scene,
+        &scene.world_poses(&fk),
+        &cam,
+        3,
+        0,
+    );
+    let (depth, mut labels) = (img.depth_mm(), img.labels.clone());
+    // The box's pixels: background in front of where the robot alone would be seen.
+    let plain = render(&robot, &truth, SensorModel::ideal());
+    let n_parts = robot.parts.parts.len() as u32;
+    let mut speckled = 0;
+    for (p, l) in labels.iter_mut().enumerate() {
+        if *l == armpose_robot::label::BACKGROUND && plain.0[p] != depth[p] {
+            let (x, y) = (p as u32 % intr.width / 4, p as u32 / intr.width / 4);
+            let h = x.wrapping_mul(2_654_435_761) ^ y.wrapping_mul(40_503);
+            *l = armpose_robot::label::FIRST_PART + (h.wrapping_mul(2_246_822_519) >> 7) as u8 % n_parts as u8;
+            speckled += 1;
+        }
+    }
+    assert!(speckled > 2000, "the box covers {speckled} pixels only");
+
+    let mut start = truth.clone();
+    for (k, (_, i)) in arm_joints(&robot).iter().enumerate() {
+        start.0[*i] += f64::to_radians(if k % 2 == 0 { 2.0 } else { -2.0 });
+    }
+    let sigma = vec![4f64.to_radians(); robot.actuated.len()];
+    let est = no_estimates(&robot);
+    let left: Vec<usize> = arm_joints(&robot)
+        .into_iter()
+        .filter(|(n, _)| n.starts_with("left"))
+        .map(|(_, i)| i)
+        .collect();
+    let worst = |params: DenseParams| {
+        let mut fit = DenseFit::new(&robot, params).unwrap();
+        let out = fit_frame(
+            &robot, &mut fit, &depth, &labels, &intr, &start, &start.0, &sigma, &est, None,
+        );
+        let w = left
+            .iter()
+            .map(|&i| (out.config.0[i] - truth.0[i]).to_degrees().abs())
+            .fold(0.0, f64::max);
+        (w, out.status)
+    };
+    let (filtered, status) = worst(DenseParams::default());
+    let (unfiltered, _) = worst(DenseParams {
+        min_label_agreement: 0,
+        ..DenseParams::default()
+    });
+    eprintln!(
+        "{speckled} speckled pixels; worst left-arm error {filtered:.2} deg ({status:?}), without the filter {unfiltered:.2} deg"
+    );
+    assert!(
+        filtered <= 2.5,
+        "the arm moved {filtered:.2} deg with the speckle filter"
+    );
+    assert!(
+        unfiltered > filtered,
+        "the filter made no difference ({unfiltered:.2} vs {filtered:.2} deg)"
+    );
+}
