@@ -535,7 +535,10 @@ fn lockstep_poses_are_eval_sequence_poses_and_no_stage_reads_the_truth() {
         let p = live
             .get(&seq)
             .unwrap_or_else(|| panic!("no pose of frame {seq} on the pose topic\n{context}"));
-        let (a, b) = (p["corrected"].as_array().unwrap(), e["tracked"].as_array().unwrap());
+        let (a, b) = (
+            p["corrected"].as_array().unwrap(),
+            e["tracked"].as_array().unwrap(),
+        );
         assert_eq!(a.len(), b.len(), "frame {seq}: joint count");
         for (x, y) in a.iter().zip(b) {
             let d = (x.as_f64().unwrap() - y.as_f64().unwrap()).abs();
@@ -558,7 +561,10 @@ fn lockstep_poses_are_eval_sequence_poses_and_no_stage_reads_the_truth() {
         worst <= 1e-9,
         "the stage and eval disagree by {worst:.3e} rad at frame {worst_seq}\n{context}"
     );
-    assert!(converged >= FRAMES as usize / 2, "{converged} of {FRAMES} frames converged");
+    assert!(
+        converged >= FRAMES as usize / 2,
+        "{converged} of {FRAMES} frames converged"
+    );
 }
 
 // ---------------------------------------------------------------------------------------------

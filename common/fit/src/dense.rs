@@ -867,7 +867,16 @@ impl DenseFit {
             let (w, h) = (l.width as i64, l.height as i64);
             let (x, y) = (g as i64 % w, g as i64 / w);
             let mut same = 0;
-            for (dx, dy) in [(-1, -1), (0, -1), (1, -1), (-1, 0), (1, 0), (-1, 1), (0, 1), (1, 1)] {
+            for (dx, dy) in [
+                (-1, -1),
+                (0, -1),
+                (1, -1),
+                (-1, 0),
+                (1, 0),
+                (-1, 1),
+                (0, 1),
+                (1, 1),
+            ] {
                 let (u, v) = (x + dx, y + dy);
                 if u >= 0 && v >= 0 && u < w && v < h && l.labels[(v * w + u) as usize] == lab {
                     same += 1;

@@ -480,7 +480,8 @@ fn an_unknown_object_labelled_as_a_speckle_of_parts_does_not_pull_the_arm_onto_i
         if *l == armpose_robot::label::BACKGROUND && plain.0[p] != depth[p] {
             let (x, y) = (p as u32 % intr.width / 4, p as u32 / intr.width / 4);
             let h = x.wrapping_mul(2_654_435_761) ^ y.wrapping_mul(40_503);
-            *l = armpose_robot::label::FIRST_PART + (h.wrapping_mul(2_246_822_519) >> 7) as u8 % n_parts as u8;
+            *l = armpose_robot::label::FIRST_PART
+                + (h.wrapping_mul(2_246_822_519) >> 7) as u8 % n_parts as u8;
             speckled += 1;
         }
     }

@@ -112,7 +112,9 @@ fn encoders_carry_the_sequence_bias() {
 }
 
 /// The same small, ideal, empty-room sequence with and without occluders.
-fn occluded_pair(occluders: armpose_synth::OccluderConfig) -> (Generator<'static>, Generator<'static>) {
+fn occluded_pair(
+    occluders: armpose_synth::OccluderConfig,
+) -> (Generator<'static>, Generator<'static>) {
     let robot: &'static armpose_robot::Robot = Box::leak(Box::new(robot()));
     let mut cfg = SynthConfig::defaults_for(robot);
     cfg.intrinsics = armpose_render::Intrinsics::xtion_scaled(160, 120);
@@ -173,7 +175,10 @@ fn occluders_hide_the_robot_by_standing_in_front_of_it() {
         for i in [0, 20, 45, 70] {
             let (a, b) = (plain.frame(i).unwrap(), occluded.frame(i).unwrap());
             assert_eq!(a.truth, b.truth, "{what}: frame {i}: the truth changed");
-            assert_eq!(a.encoders, b.encoders, "{what}: frame {i}: the encoders changed");
+            assert_eq!(
+                a.encoders, b.encoders,
+                "{what}: frame {i}: the encoders changed"
+            );
             for p in 0..a.image.labels.len() {
                 let (la, lb) = (a.image.labels[p], b.image.labels[p]);
                 let (da, db) = (a.image.depth[p], b.image.depth[p]);
@@ -191,7 +196,11 @@ fn occluders_hide_the_robot_by_standing_in_front_of_it() {
                             !held || near_hand.contains(&la),
                             "{what}: frame {i}: the held object hid label {la}, far from the hand"
                         );
-                        assert_eq!(lb, armpose_robot::label::BACKGROUND, "{what}: frame {i}: an occluder is background");
+                        assert_eq!(
+                            lb,
+                            armpose_robot::label::BACKGROUND,
+                            "{what}: frame {i}: an occluder is background"
+                        );
                         assert!(
                             db > 0.0 && db < da,
                             "{what}: frame {i} pixel {p}: hidden robot pixel at {da} m, occluder at {db} m"
@@ -201,7 +210,10 @@ fn occluders_hide_the_robot_by_standing_in_front_of_it() {
             }
         }
         let share = hidden as f64 / robot_px as f64;
-        eprintln!("{what}: {:.1} % of the robot's pixels hidden", 100.0 * share);
+        eprintln!(
+            "{what}: {:.1} % of the robot's pixels hidden",
+            100.0 * share
+        );
         let least = if held { 0.001 } else { 0.02 };
         assert!(
             share > least && share < 0.8,
@@ -218,7 +230,9 @@ fn a_held_object_needs_a_wrist_role_and_says_so() {
     let mut cfg = SynthConfig::defaults_for(&panda);
     cfg.occluders.held_object = true;
     match Generator::new(&panda, cfg) {
-        Err(SynthError::Config(m)) => assert!(m.contains("wrist") && m.contains(&panda.name), "{m}"),
+        Err(SynthError::Config(m)) => {
+            assert!(m.contains("wrist") && m.contains(&panda.name), "{m}")
+        }
         Err(e) => panic!("wrong error: {e}"),
         Ok(_) => panic!("a robot without a wrist role got a held object"),
     }

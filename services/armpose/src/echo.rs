@@ -67,7 +67,10 @@ pub fn run(args: EchoArgs) -> anyhow::Result<()> {
         );
     };
     if args.json && topic.kind != TopicKind::Pose {
-        bail!("--json prints the pose topic; {} has summary lines only", topic.name);
+        bail!(
+            "--json prints the pose topic; {} has summary lines only",
+            topic.name
+        );
     }
     let shutdown = Shutdown::install()?;
     let ports = Ports::new("armpose-echo", &args.namespace)?;

@@ -77,7 +77,10 @@ mod tests {
         // The dataset starts again.
         let d = c.stamp(0.0, 7);
         let e = c.stamp(0.1, 8);
-        assert_eq!((b - a, d - b, e - d), (100_000_000, 100_000_000, 100_000_000));
+        assert_eq!(
+            (b - a, d - b, e - d),
+            (100_000_000, 100_000_000, 100_000_000)
+        );
     }
 
     #[test]
