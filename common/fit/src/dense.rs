@@ -16,9 +16,9 @@
 //!   constant cost (they are not the robot's). A pixel whose label most of its neighbours do not
 //!   share is not used: part borders and objects the forest has never seen (something in front of
 //!   the arm) come out as a speckle of parts, which would pull the arm onto them. The residual is
-//!   the point's signed distance
-//!   (point-to-plane to first order), its Jacobian `-n . v(x)`, the surface normal against the
-//!   velocity that the joints give a point of the link at `x`, relative to the camera.
+//!   the point's signed distance (point-to-plane to first order), its Jacobian `-n . v(x)`, the
+//!   surface normal against the velocity that the joints give a point of the link at `x`,
+//!   relative to the camera.
 //! - Free space (the "negative information" of DART-style trackers): points sampled once on each
 //!   link's surface are projected into the image; one that faces the camera and lands on a pixel
 //!   that saw something farther away (not the robot, not hidden behind a nearer surface) costs its
@@ -857,8 +857,8 @@ impl DenseFit {
             );
             (gx, gy, d.depth_mm[(gy * d.width + gx) as usize])
         };
-        // A pixel whose label few of its 8 neighbours share is speckle (an object the forest
-        // does not know, taken for a mix of parts), not a surface of the robot.
+        // A pixel whose label few of its 8 neighbours share is speckle (a part border, or an
+        // object the forest does not know taken for a mix of parts), not a surface of the robot.
         let min_agree = self.params.min_label_agreement;
         let agrees = |g: usize, lab: u8| {
             if min_agree == 0 {

@@ -1,8 +1,9 @@
 //! `armpose-capture`: the pipeline's source. Replays a dataset directory (frames decoded ahead of
 //! time, at the recorded or a given rate, optionally looping) or renders the robot live along a
 //! trajectory with simulated encoders. Publishes encoder readings, the truth (when known) and depth
-//! frames. A replayed frame carries its recorded time (`clock`). It never waits for a slow downstream, except in `--lockstep` mode (tests and
-//! benchmarks), where frame n+1 goes out once the pose of frame n has arrived.
+//! frames; a replayed frame carries its recorded time (`clock`). It never waits for a slow
+//! downstream, except in `--lockstep` mode (tests and benchmarks), where frame n+1 goes out once
+//! the pose of frame n has arrived.
 
 mod clock;
 mod producer;
