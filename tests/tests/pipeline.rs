@@ -464,7 +464,8 @@ fn dataset_with_corrupted_truth(from: &Path, to: &Path) {
 
 /// `armpose up` in lockstep gives, frame by frame, the poses that `armpose eval --sequence`
 /// computes from the same dataset (the stages and the evaluation run one library), and the
-/// stages never read the truth: the set replays a copy whose truth is corrupted.
+/// stages never read the truth: the set replays a copy whose truth is corrupted. (Capture starts
+/// once the other stages have subscribed, so that frame 0's depth reaches the kinematics stage.)
 #[test]
 fn lockstep_poses_are_eval_sequence_poses_and_no_stage_reads_the_truth() {
     const FRAMES: u64 = 40;
@@ -478,8 +479,9 @@ fn lockstep_poses_are_eval_sequence_poses_and_no_stage_reads_the_truth() {
         ns.as_str(),
         &format!(
             "[source]\nkind = \"replay\"\ndata = {}\nlockstep = true\nframes = {FRAMES}\n\n\
-             [stages.classify]\nthreads = 2\n",
-            q(&corrupt)
+             [stages.capture]\nexec = {}\n\n[stages.classify]\nthreads = 2\n",
+            q(&corrupt),
+            q(&delayed_capture(dir.path()))
         ),
     );
     let mut poses = echo(ns.as_str(), "pose", &["--json", "--seconds", "240"]);
