@@ -36,6 +36,9 @@ pub struct BiasParams {
     /// A gap longer than this (seconds) between frames makes the next one a fresh start for the
     /// pose (not for the bias).
     pub max_gap_s: f64,
+    /// A frame's fit starts from the last accepted pose when that is at most this many frames
+    /// old (and within `max_gap_s`): one rejected fit does not cost the next frame a fresh start.
+    pub follow_frames: u64,
 }
 
 impl Default for BiasParams {
@@ -48,6 +51,7 @@ impl Default for BiasParams {
             gate_sigmas: 5.0,
             restart_after: 8,
             max_gap_s: 0.5,
+            follow_frames: 3,
         }
     }
 }
@@ -73,6 +77,8 @@ pub struct BiasTracker {
     outliers: Vec<u32>,
     last: Option<(u64, u64)>,
     last_pose: Vec<f64>,
+    /// The frame (sequence number, time) whose accepted fit `last_pose` is.
+    pose_at: Option<(u64, u64)>,
     restarts: u64,
     updates: u64,
 }
@@ -118,6 +124,7 @@ impl BiasTracker {
             outliers: vec![0; n],
             last: None,
             last_pose: Vec::with_capacity(n),
+            pose_at: None,
             restarts: 0,
             updates: 0,
             params,
@@ -133,6 +140,7 @@ impl BiasTracker {
         self.outliers.fill(0);
         self.last = None;
         self.last_pose.clear();
+        self.pose_at = None;
     }
 
     /// The current bias estimates (to add to the encoders).
@@ -162,7 +170,7 @@ impl BiasTracker {
 
     /// Predicts to the frame `(seq, time_ns)`: fills the fit's prior (centre and sigma per joint;
     /// its full information in [`BiasTracker::prior_information`]) from `encoders`, and returns
-    /// the previous frame's pose when this frame follows it closely (the place to start the fit
+    /// the last accepted pose when this frame follows it closely (the place to start the fit
     /// from), `None` otherwise.
     pub fn predict(
         &mut self,
@@ -193,16 +201,19 @@ impl BiasTracker {
             &mut self.unit,
             &mut self.prior_info,
         );
-        let follows = self
-            .last
-            .is_some_and(|(s, t)| seq == s + 1 && time_ns >= t && dt <= self.params.max_gap_s);
+        let follows = self.pose_at.is_some_and(|(s, t)| {
+            seq > s
+                && seq - s <= self.params.follow_frames
+                && time_ns >= t
+                && (time_ns - t) as f64 * 1e-9 <= self.params.max_gap_s
+        });
         self.last = Some((seq, time_ns));
         (follows && self.last_pose.len() == n).then_some(&self.last_pose[..])
     }
 
     /// Takes the frame's fit (made with the prior of [`BiasTracker::predict`] for the same frame
-    /// and the same encoders) as the update. A rejected fit changes nothing but the starting
-    /// pose, which it clears.
+    /// and the same encoders) as the update. A rejected fit changes nothing: the next frame starts
+    /// from the last accepted pose.
     pub fn update(
         &mut self,
         encoders: &[f64],
@@ -212,7 +223,6 @@ impl BiasTracker {
     ) {
         let n = self.bias.len();
         if fit.status != DenseStatus::Accepted || fit.information.nrows() != n {
-            self.last_pose.clear();
             return;
         }
         let adjusted = |i: usize| fit.information[(i, i)] != 0.0;
@@ -239,7 +249,6 @@ impl BiasTracker {
             }
         }
         if gated {
-            self.last_pose.clear();
             return;
         }
         self.updates += 1;
@@ -281,6 +290,7 @@ impl BiasTracker {
         }
         self.last_pose.clear();
         self.last_pose.extend_from_slice(&fit.config.0);
+        self.pose_at = self.last;
     }
 }
 
