@@ -393,10 +393,22 @@ fn lockstep_replay_delivers_every_frame_and_the_correction_beats_the_encoders() 
         converged >= 50,
         "{converged} of 100 poses from the dense fit\n{context}"
     );
+    // The four columns: the votes correction and the dense fit run by the demo on the frames it
+    // kept, beside the encoders and the set's tracked pose.
+    let kept = report["method_frames"].as_u64().unwrap_or(0);
+    assert!(kept >= 90, "the demo kept {kept} of 100 frames\n{report:#}");
+    let m = &report["methods"]["arm_angles_rad"];
+    for key in ["encoders", "votes", "dense", "tracked"] {
+        assert!(m[key].as_f64().is_some(), "no {key} column: {m}");
+    }
+    assert!(
+        m["dense"].as_f64() < m["encoders"].as_f64(),
+        "the demo's dense fit does not beat the encoders: {m}"
+    );
     assert!(
         demo.out()
             .iter()
-            .any(|l| l.contains("(100 frames with truth)")),
+            .any(|l| l.contains("(100 frames with truth;")),
         "every pose met its truth\n{context}"
     );
 }
@@ -531,7 +543,9 @@ fn lockstep_poses_are_eval_sequence_poses_and_no_stage_reads_the_truth() {
         "votes" => "estimates_only",
         _ => "encoders",
     };
-    let (mut worst, mut worst_seq, mut converged) = (0.0f64, 0, 0);
+    // Per frame: the largest joint difference and whether the status agrees; the first frame
+    // that differs is the one to look at.
+    let mut rows = Vec::new();
     for e in &offline {
         let seq = e["seq"].as_u64().unwrap();
         let p = live
@@ -542,27 +556,28 @@ fn lockstep_poses_are_eval_sequence_poses_and_no_stage_reads_the_truth() {
             e["tracked"].as_array().unwrap(),
         );
         assert_eq!(a.len(), b.len(), "frame {seq}: joint count");
-        for (x, y) in a.iter().zip(b) {
-            let d = (x.as_f64().unwrap() - y.as_f64().unwrap()).abs();
-            if d > worst {
-                (worst, worst_seq) = (d, seq);
-            }
-        }
-        assert_eq!(
-            p["status"].as_str().unwrap(),
-            status_of(e["tracked_source"].as_str().unwrap()),
-            "frame {seq}: the stage's status against eval's source\n{p}\n{e}"
-        );
         assert_eq!(p["encoders"], e["encoders"], "frame {seq}: the encoders");
-        converged += usize::from(p["status"] == "converged");
+        let d = a
+            .iter()
+            .zip(b)
+            .map(|(x, y)| (x.as_f64().unwrap() - y.as_f64().unwrap()).abs())
+            .fold(0.0f64, f64::max);
+        let (live_status, eval_status) = (
+            p["status"].as_str().unwrap().to_string(),
+            status_of(e["tracked_source"].as_str().unwrap()),
+        );
+        rows.push((seq, d, live_status, eval_status, p.clone(), e.clone()));
     }
+    let converged = rows.iter().filter(|r| r.2 == "converged").count();
+    let worst = rows.iter().map(|r| r.1).fold(0.0f64, f64::max);
     eprintln!(
-        "lockstep vs eval --sequence: {FRAMES} frames, {converged} converged, largest joint difference {worst:.3e} rad (frame {worst_seq})"
+        "lockstep vs eval --sequence: {FRAMES} frames, {converged} converged, largest joint difference {worst:.3e} rad"
     );
-    assert!(
-        worst <= 1e-9,
-        "the stage and eval disagree by {worst:.3e} rad at frame {worst_seq}\n{context}"
-    );
+    if let Some((seq, d, ls, es, p, e)) = rows.iter().find(|r| r.1 > 1e-9 || r.2 != r.3) {
+        panic!(
+            "the stage and eval first disagree at frame {seq}: {d:.3e} rad, status {ls} against {es}\n{p}\n{e}\n{context}"
+        );
+    }
     assert!(
         converged >= FRAMES as usize / 2,
         "{converged} of {FRAMES} frames converged"

@@ -36,9 +36,10 @@ pub struct BiasParams {
     /// A gap longer than this (seconds) between frames makes the next one a fresh start for the
     /// pose (not for the bias).
     pub max_gap_s: f64,
-    /// A frame's fit starts from the last accepted pose when that is at most this many frames
-    /// old (and within `max_gap_s`): one rejected fit does not cost the next frame a fresh start.
-    pub follow_frames: u64,
+    /// A frame's fit starts from the last accepted pose when that is the previous frame's (within
+    /// `max_gap_s`) or at most this old (seconds): at a camera's rate, one rejected fit does not
+    /// cost the next frame a fresh start, while a slow sequence's older pose is too far off.
+    pub follow_within_s: f64,
 }
 
 impl Default for BiasParams {
@@ -51,7 +52,7 @@ impl Default for BiasParams {
             gate_sigmas: 5.0,
             restart_after: 8,
             max_gap_s: 0.5,
-            follow_frames: 3,
+            follow_within_s: 0.15,
         }
     }
 }
@@ -92,6 +93,7 @@ impl BiasTracker {
             ("data_sigma_scale", params.data_sigma_scale),
             ("gate_sigmas", params.gate_sigmas),
             ("max_gap_s", params.max_gap_s),
+            ("follow_within_s", params.follow_within_s),
         ] {
             if !(v.is_finite() && v > 0.0) {
                 return Err(FitError::Params {
@@ -202,10 +204,11 @@ impl BiasTracker {
             &mut self.prior_info,
         );
         let follows = self.pose_at.is_some_and(|(s, t)| {
+            let age = time_ns.saturating_sub(t) as f64 * 1e-9;
             seq > s
-                && seq - s <= self.params.follow_frames
                 && time_ns >= t
-                && (time_ns - t) as f64 * 1e-9 <= self.params.max_gap_s
+                && ((seq == s + 1 && age <= self.params.max_gap_s)
+                    || age <= self.params.follow_within_s)
         });
         self.last = Some((seq, time_ns));
         (follows && self.last_pose.len() == n).then_some(&self.last_pose[..])

@@ -198,3 +198,21 @@ pub fn isometry_of(a: &[f64; 7]) -> nalgebra::Isometry3<f64> {
         )),
     )
 }
+
+/// The joint estimates of a message as the correction takes them, written into `out` (one per
+/// estimated joint; `None` where the vote stage found none).
+pub fn joint_observations(
+    est: &armpose_messages::JointEstimates,
+    out: &mut [Option<armpose_robot::JointObservation>],
+) {
+    for (o, e) in out.iter_mut().zip(&est.joints) {
+        *o = (e.valid != 0 && e.confidence > 0.0).then(|| armpose_robot::JointObservation {
+            position: [
+                e.position[0] as f64,
+                e.position[1] as f64,
+                e.position[2] as f64,
+            ],
+            confidence: e.confidence as f64,
+        });
+    }
+}

@@ -1,6 +1,7 @@
 //! `armpose demo`: the README's main job. Starts the default service set (live synthetic source,
 //! default robot, shipped forest) for a fixed time and prints per-stage latency and the pose error
-//! before and after the kinematic correction.
+//! of the encoders and of the correction's steps: the joint-estimate correction (votes) and the
+//! per-frame dense fit, run by the demo on the frames it kept, and the set's own tracked pose.
 
 use std::collections::BTreeMap;
 use std::path::PathBuf;
@@ -53,6 +54,7 @@ pub fn run(args: DemoArgs) -> anyhow::Result<()> {
     };
     let mut truths: BTreeMap<u64, Truth> = BTreeMap::new();
     let mut poses: Vec<Pose> = Vec::new();
+    let tap = crate::frame_tap::FrameTap::start(&cfg.namespace, robot.parts.estimated.len())?;
     let summary = serve(
         &cfg,
         &opts,
@@ -71,7 +73,9 @@ pub fn run(args: DemoArgs) -> anyhow::Result<()> {
         );
     }
     let errors = pose_errors(&robot, &poses, &truths)?;
-    let report = Report::new(&robot, &summary.stats, &errors, args.seconds);
+    let kept = tap.finish()?;
+    let methods = method_errors(&robot, &cfg, &poses, &truths, &kept)?;
+    let report = Report::new(&robot, &summary.stats, &errors, &methods, args.seconds);
     report.print();
     if let Some(path) = &args.json {
         std::fs::write(path, serde_json::to_string_pretty(&report.json)?)?;
@@ -130,6 +134,103 @@ pub fn pose_errors(
     Ok(errors)
 }
 
+/// The errors of the four methods (`pose_scoring::METHODS`) on the kept frames: the encoders and
+/// the tracked pose as the set published them, the votes correction and the dense fit run here on
+/// the frame's inputs with the kinematics stage's settings.
+fn method_errors(
+    robot: &Robot,
+    cfg: &PipelineConfig,
+    poses: &[Pose],
+    truths: &BTreeMap<u64, Truth>,
+    kept: &[crate::frame_tap::TappedFrame],
+) -> anyhow::Result<PoseErrors> {
+    use armpose_fit::{DepthImage, EstimatorParams, FrameInput, LabelGrid, Mode, PoseEstimator};
+    let names = |ids: &[usize]| ids.iter().map(|&j| robot.joints[j].name.clone()).collect();
+    let mut errors = PoseErrors::with_methods(
+        &crate::pose_scoring::METHODS,
+        names(&robot.actuated),
+        names(&robot.parts.estimated),
+    );
+    if kept.is_empty() {
+        return Ok(errors);
+    }
+    let params = |mode| EstimatorParams {
+        mode,
+        votes: armpose_robot::CorrectParams {
+            position_sigma_m: cfg
+                .forest_position_sigma()
+                .unwrap_or(armpose_robot::CorrectParams::default().position_sigma_m),
+            ..Default::default()
+        },
+        ..Default::default()
+    };
+    let mut dense = PoseEstimator::new(robot, params(Mode::Dense))?;
+    let mut estimate = PoseEstimator::empty_estimate(robot);
+    let by_seq: BTreeMap<u64, &Pose> = poses.iter().map(|p| (p.meta.seq, p)).collect();
+    let n = robot.actuated.len();
+    let ne = robot.parts.estimated.len();
+    for f in kept {
+        let (Some(p), Some(t)) = (by_seq.get(&f.seq), truths.get(&f.seq)) else {
+            continue;
+        };
+        if p.status == armpose_messages::PoseStatus::NoEncoders as u32 {
+            continue;
+        }
+        let camera = p
+            .meta
+            .camera_pose()
+            .map(|a| armpose_stage::frames::isometry_of(&a));
+        let encoders = p.encoders[..n].to_vec();
+        let input = FrameInput {
+            seq: f.seq,
+            time_ns: f.time_ns,
+            encoders: &encoders,
+            estimates: &f.estimates,
+            depth: Some(DepthImage {
+                width: f.depth.width,
+                height: f.depth.height,
+                fx: f.depth.fx,
+                fy: f.depth.fy,
+                cx: f.depth.cx,
+                cy: f.depth.cy,
+                depth_mm: &f.depth_mm,
+            }),
+            labels: Some(LabelGrid {
+                width: f.labels.width,
+                height: f.labels.height,
+                stride: f.labels.stride,
+                labels: &f.label_values,
+            }),
+            camera_pose: camera.as_ref(),
+        };
+        dense.estimate_into(robot, &input, &mut estimate)?;
+        let votes_q = if estimate.votes_accepted {
+            estimate.votes.config.0.clone()
+        } else {
+            encoders.clone()
+        };
+        let true_points: Vec<[f64; 3]> = t.points[..ne]
+            .iter()
+            .map(|q| [q[0] as f64, q[1] as f64, q[2] as f64])
+            .collect();
+        let tracked = p.corrected[..n].to_vec();
+        for (m, q) in [
+            (0, &encoders),
+            (1, &votes_q),
+            (2, &estimate.config.0),
+            (3, &tracked),
+        ] {
+            let pts = armpose_robot::joint_positions_in_camera(
+                robot,
+                &JointConfig(q.to_vec()),
+                camera.as_ref(),
+            )?;
+            errors.add_method(m, q, &t.angles[..n], &pts, &true_points);
+        }
+    }
+    Ok(errors)
+}
+
 /// The demo's table and its JSON.
 struct Report {
     lines: Vec<String>,
@@ -141,6 +242,7 @@ impl Report {
         robot: &Robot,
         s: &crate::pipeline::watch::PoseStats,
         e: &PoseErrors,
+        m: &PoseErrors,
         seconds: f64,
     ) -> Report {
         let mut lines = Vec::new();
@@ -173,94 +275,114 @@ impl Report {
             json_stages.insert(format!("hop {h}"), serde_json::json!({"p50_ms": ms(&s.hop_us[i], 0.5), "p99_ms": ms(&s.hop_us[i], 0.99)}));
         }
         lines.push(String::new());
-        lines.push(format!(
-            "  {:<26}{:>10}{:>11}{:>8}   ({} frames with truth)",
-            "pose error vs truth",
-            "encoders",
-            "corrected",
-            "ratio",
-            e.frames()
-        ));
+        let four = m.frames() > 0;
+        lines.push(if four {
+            format!(
+                "  {:<26}{:>10}{:>10}{:>10}{:>10}   ({} frames with truth; votes and dense run here on {} of them)",
+                "pose error vs truth",
+                "encoders",
+                "votes",
+                "dense",
+                "tracked",
+                e.frames(),
+                m.frames()
+            )
+        } else {
+            format!(
+                "  {:<26}{:>10}{:>10}   ({} frames with truth)",
+                "pose error vs truth",
+                "encoders",
+                "tracked",
+                e.frames()
+            )
+        });
+        let (arm, arm_from) =
+            crate::pose_scoring::arm_joints(robot, None).unwrap_or((Vec::new(), "no arm joints"));
         let mut json_err = serde_json::Map::new();
+        let mut json_methods = serde_json::Map::new();
+        // One row: the measure over all frames (encoders, tracked) for the JSON's `errors`, and
+        // over the kept frames per method for the table and `methods`.
+        let mut add_row = |label: &str,
+                           key: &str,
+                           all: Option<(f64, f64)>,
+                           of: &dyn Fn(usize) -> Option<f64>,
+                           angle: bool| {
+            let Some((b, a)) = all else {
+                return;
+            };
+            let mut extra = serde_json::json!({"encoders": b, "corrected": a});
+            if key == "arm_angles_rad" {
+                extra["joints"] = arm_from.into();
+            }
+            json_err.insert(key.into(), extra);
+            let cell = |v: Option<f64>| match (v, angle) {
+                (Some(v), true) => format!("{:>6.2} deg", v.to_degrees()),
+                (Some(v), false) => format!("{:>7.1} cm", v * 100.0),
+                (None, _) => format!("{:>10}", "-"),
+            };
+            let vals: Vec<Option<f64>> = if four {
+                (0..4).map(of).collect()
+            } else {
+                vec![Some(b), Some(a)]
+            };
+            if four {
+                json_methods.insert(
+                    key.into(),
+                    crate::pose_scoring::METHODS
+                        .iter()
+                        .zip(&vals)
+                        .map(|(k, v)| (k.to_string(), (*v).into()))
+                        .collect::<serde_json::Map<_, _>>()
+                        .into(),
+                );
+            }
+            let cells: Vec<String> = vals.into_iter().map(cell).collect();
+            lines.push(format!("  {label:<26}{}", cells.join("")));
+        };
         let name_of = |ids: &[usize]| -> Vec<String> {
             ids.iter().map(|&j| robot.joints[j].name.clone()).collect()
         };
         for (role, ids) in &robot.parts.roles {
             let names = name_of(ids);
             let refs: Vec<&str> = names.iter().map(String::as_str).collect();
-            if let Some((b, a)) = e.pooled_points(&refs) {
-                lines.push(format!(
-                    "  {:<26}{:>8.1} cm{:>8.1} cm{:>8.2}",
-                    format!("{role} position (median)"),
-                    b * 100.0,
-                    a * 100.0,
-                    a / b.max(1e-9)
-                ));
-                json_err.insert(
-                    format!("{role}_position_m"),
-                    serde_json::json!({"encoders": b, "corrected": a}),
-                );
-            }
+            add_row(
+                &format!("{role} position (median)"),
+                &format!("{role}_position_m"),
+                e.pooled_points(&refs),
+                &|k| m.pooled_points_of(k, &refs),
+                false,
+            );
         }
-        let all: Vec<String> = robot
-            .parts
-            .estimated
-            .iter()
-            .map(|&j| robot.joints[j].name.clone())
-            .collect();
+        let all = name_of(&robot.parts.estimated);
         let refs: Vec<&str> = all.iter().map(String::as_str).collect();
-        if let Some((b, a)) = e.pooled_points(&refs) {
-            lines.push(format!(
-                "  {:<26}{:>8.1} cm{:>8.1} cm{:>8.2}",
-                "all joints position",
-                b * 100.0,
-                a * 100.0,
-                a / b.max(1e-9)
-            ));
-            json_err.insert(
-                "all_position_m".into(),
-                serde_json::json!({"encoders": b, "corrected": a}),
-            );
-        }
-        if let Ok((arm, from)) = crate::pose_scoring::arm_joints(robot, None) {
-            let names: Vec<String> = arm
-                .iter()
-                .map(|&i| robot.joints[robot.actuated[i]].name.clone())
-                .collect();
-            let refs: Vec<&str> = names.iter().map(String::as_str).collect();
-            if let Some((b, a)) = e.pooled_angles(&refs) {
-                lines.push(format!(
-                    "  {:<26}{:>8.2} deg{:>7.2} deg{:>6.2}",
-                    "arm angles (median)",
-                    b.to_degrees(),
-                    a.to_degrees(),
-                    a / b.max(1e-12)
-                ));
-                json_err.insert(
-                    "arm_angles_rad".into(),
-                    serde_json::json!({"encoders": b, "corrected": a, "joints": from}),
-                );
-            }
-        }
-        let actuated: Vec<String> = robot
-            .actuated
+        add_row(
+            "all joints position",
+            "all_position_m",
+            e.pooled_points(&refs),
+            &|k| m.pooled_points_of(k, &refs),
+            false,
+        );
+        let arm_names: Vec<String> = arm
             .iter()
-            .map(|&j| robot.joints[j].name.clone())
+            .map(|&i| robot.joints[robot.actuated[i]].name.clone())
             .collect();
+        let refs: Vec<&str> = arm_names.iter().map(String::as_str).collect();
+        add_row(
+            "arm angles (median)",
+            "arm_angles_rad",
+            e.pooled_angles(&refs),
+            &|k| m.pooled_angles_of(k, &refs),
+            true,
+        );
+        let actuated = name_of(&robot.actuated);
         let refs: Vec<&str> = actuated.iter().map(String::as_str).collect();
-        if let Some((b, a)) = e.pooled_angles(&refs) {
-            lines.push(format!(
-                "  {:<26}{:>8.2} deg{:>7.2} deg{:>6.2}",
-                "joint angles (median)",
-                b.to_degrees(),
-                a.to_degrees(),
-                a / b.max(1e-12)
-            ));
-            json_err.insert(
-                "angles_rad".into(),
-                serde_json::json!({"encoders": b, "corrected": a}),
-            );
-        }
+        add_row(
+            "joint angles (median)",
+            "angles_rad",
+            e.pooled_angles(&refs),
+            &|k| m.pooled_angles_of(k, &refs),
+            true,
+        );
         let cdf: Vec<serde_json::Value> = (0..=100)
             .map(|k| {
                 let q = if k == 100 { 1.0 } else { k as f64 / 100.0 };
@@ -278,6 +400,8 @@ impl Report {
             "latency_ms": {"p50": ms(&s.latency_us, 0.5), "p99": ms(&s.latency_us, 0.99), "max": s.latency_us.max() as f64 / 1000.0},
             "stages": json_stages,
             "errors": json_err,
+            "methods": json_methods,
+            "method_frames": m.frames(),
             "angle_rows": e.angle_rows(),
             "point_rows": e.point_rows(),
         });

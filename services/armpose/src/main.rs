@@ -3,6 +3,7 @@
 mod demo;
 mod echo;
 mod eval;
+mod frame_tap;
 mod pipeline;
 mod pose_scoring;
 mod progress;

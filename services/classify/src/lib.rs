@@ -167,7 +167,32 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 let stamp = |m: &mut armpose_messages::FrameMeta| {
                     m.trace.published_ns[Stage::Classify as usize] = now_ns()
                 };
-                // The votes first: the next stage waits for them; the labels are for consumers.
+                // The labels first: the kinematics stage fits them when the frame's joint
+                // estimates arrive, a stage later, so they must be out before the votes are.
+                let grid = &classification;
+                if grid.labels.len() > labels.max_len() {
+                    tracing::error!(
+                        "frame {}: a {}x{} label grid exceeds the labels topic's capacity ({}); labels not published",
+                        meta.seq, grid.width, grid.height, labels.max_len()
+                    );
+                } else {
+                    labels.send_from_fn(
+                        LabelHeader {
+                            meta,
+                            width: grid.width,
+                            height: grid.height,
+                            stride: grid.stride,
+                            n_trees: grid.n_trees as u32,
+                        },
+                        grid.labels.len(),
+                        |i| LabelPixel {
+                            label: grid.labels[i],
+                            confidence: grid.confidence[i],
+                        },
+                        |h| stamp(&mut h.meta),
+                    )?;
+                }
+                // Then the votes, which the next stage waits for.
                 let mut header = VotesHeader {
                     meta,
                     n_joints: n_joints as u32,
@@ -192,29 +217,6 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                     },
                     |h| stamp(&mut h.meta),
                 )?;
-                let grid = &classification;
-                if grid.labels.len() > labels.max_len() {
-                    tracing::error!(
-                        "frame {}: a {}x{} label grid exceeds the labels topic's capacity ({}); labels not published",
-                        meta.seq, grid.width, grid.height, labels.max_len()
-                    );
-                } else {
-                    labels.send_from_fn(
-                        LabelHeader {
-                            meta,
-                            width: grid.width,
-                            height: grid.height,
-                            stride: grid.stride,
-                            n_trees: grid.n_trees as u32,
-                        },
-                        grid.labels.len(),
-                        |i| LabelPixel {
-                            label: grid.labels[i],
-                            confidence: grid.confidence[i],
-                        },
-                        |h| stamp(&mut h.meta),
-                    )?;
-                }
                 status.frame_done(t0);
                 if let Some(ch) = control.record(t0.elapsed().as_secs_f64() * 1e3) {
                     c.set_stride(ch.to);

@@ -19,7 +19,7 @@ use armpose_messages::{
     DepthHeader, EncoderReading, FORMAT_VERSION, JointEstimates, LabelHeader, LabelPixel, Pose,
     PoseStatus, Stage, now_ns, topics,
 };
-use armpose_robot::{CorrectParams, Forward, JointConfig, JointObservation};
+use armpose_robot::{CorrectParams, Forward, JointConfig};
 use armpose_stage::{ConfigError, Ports, StageArgs};
 use nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion};
 
@@ -245,12 +245,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 );
                 return Ok(true);
             }
-            for (o, e) in observations.iter_mut().zip(&est.joints) {
-                *o = (e.valid != 0 && e.confidence > 0.0).then(|| JointObservation {
-                    position: [e.position[0] as f64, e.position[1] as f64, e.position[2] as f64],
-                    confidence: e.confidence as f64,
-                });
-            }
+            armpose_stage::frames::joint_observations(&est, &mut observations);
             let mut pose = Pose {
                 meta: est.meta,
                 n_joints: n_act as u32,
