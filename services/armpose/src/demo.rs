@@ -103,35 +103,55 @@ pub fn pose_errors(
             .map(|&j| robot.joints[j].name.clone())
             .collect(),
     );
-    for p in poses {
-        let Some(t) = truths.get(&p.meta.seq) else {
-            continue;
-        };
-        if p.status == armpose_messages::PoseStatus::NoEncoders as u32 {
-            continue;
-        }
-        let camera = p
-            .meta
-            .camera_pose()
-            .map(|a| armpose_stage::frames::isometry_of(&a));
-        let enc = JointConfig(p.encoders[..n].to_vec());
-        let enc_pts = armpose_robot::joint_positions_in_camera(robot, &enc, camera.as_ref())?;
-        let f = |a: &[[f32; 3]]| -> Vec<[f64; 3]> {
-            a.iter()
-                .map(|q| [q[0] as f64, q[1] as f64, q[2] as f64])
-                .collect()
-        };
-        let ne = robot.parts.estimated.len();
+    let ne = robot.parts.estimated.len();
+    for s in scored(robot, poses, truths) {
+        let enc = JointConfig(s.pose.encoders[..n].to_vec());
+        let enc_pts = armpose_robot::joint_positions_in_camera(robot, &enc, s.camera.as_ref())?;
         errors.add(
-            &p.encoders[..n],
-            &p.corrected[..n],
-            &t.angles[..n],
+            &s.pose.encoders[..n],
+            &s.pose.corrected[..n],
+            &s.truth.angles[..n],
             &enc_pts,
-            &f(&p.points[..ne]),
-            &f(&t.points[..ne]),
+            &points_f64(&s.pose.points[..ne]),
+            &s.true_points,
         );
     }
     Ok(errors)
+}
+
+/// A pose that met its truth, with what scoring it needs.
+struct Scored<'a> {
+    pose: &'a Pose,
+    truth: &'a Truth,
+    camera: Option<nalgebra::Isometry3<f64>>,
+    true_points: Vec<[f64; 3]>,
+}
+
+/// The poses whose truth was seen and that had encoders.
+fn scored<'a>(
+    robot: &Robot,
+    poses: &'a [Pose],
+    truths: &'a BTreeMap<u64, Truth>,
+) -> impl Iterator<Item = Scored<'a>> {
+    let ne = robot.parts.estimated.len();
+    poses.iter().filter_map(move |p| {
+        let t = truths.get(&p.meta.seq)?;
+        (p.status != armpose_messages::PoseStatus::NoEncoders as u32).then(|| Scored {
+            pose: p,
+            truth: t,
+            camera: p
+                .meta
+                .camera_pose()
+                .map(|a| armpose_stage::frames::isometry_of(&a)),
+            true_points: points_f64(&t.points[..ne]),
+        })
+    })
+}
+
+fn points_f64(a: &[[f32; 3]]) -> Vec<[f64; 3]> {
+    a.iter()
+        .map(|q| [q[0] as f64, q[1] as f64, q[2] as f64])
+        .collect()
 }
 
 /// The errors of the four methods (`pose_scoring::METHODS`) on the kept frames: the encoders and
@@ -166,20 +186,20 @@ fn method_errors(
     };
     let mut dense = PoseEstimator::new(robot, params(Mode::Dense))?;
     let mut estimate = PoseEstimator::empty_estimate(robot);
-    let by_seq: BTreeMap<u64, &Pose> = poses.iter().map(|p| (p.meta.seq, p)).collect();
+    let by_seq: BTreeMap<u64, Scored> = scored(robot, poses, truths)
+        .map(|s| (s.pose.meta.seq, s))
+        .collect();
     let n = robot.actuated.len();
-    let ne = robot.parts.estimated.len();
     for f in kept {
-        let (Some(p), Some(t)) = (by_seq.get(&f.seq), truths.get(&f.seq)) else {
+        let Some(Scored {
+            pose: p,
+            truth: t,
+            camera,
+            true_points,
+        }) = by_seq.get(&f.seq)
+        else {
             continue;
         };
-        if p.status == armpose_messages::PoseStatus::NoEncoders as u32 {
-            continue;
-        }
-        let camera = p
-            .meta
-            .camera_pose()
-            .map(|a| armpose_stage::frames::isometry_of(&a));
         let encoders = p.encoders[..n].to_vec();
         let input = FrameInput {
             seq: f.seq,
@@ -209,10 +229,6 @@ fn method_errors(
         } else {
             encoders.clone()
         };
-        let true_points: Vec<[f64; 3]> = t.points[..ne]
-            .iter()
-            .map(|q| [q[0] as f64, q[1] as f64, q[2] as f64])
-            .collect();
         let tracked = p.corrected[..n].to_vec();
         for (m, q) in [
             (0, &encoders),
@@ -225,7 +241,7 @@ fn method_errors(
                 &JointConfig(q.to_vec()),
                 camera.as_ref(),
             )?;
-            errors.add_method(m, q, &t.angles[..n], &pts, &true_points);
+            errors.add_method(m, q, &t.angles[..n], &pts, true_points);
         }
     }
     Ok(errors)
