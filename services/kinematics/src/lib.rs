@@ -173,7 +173,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let mut observations = vec![None; n_est];
     let mut status = armpose_stage::StageStatus::new("corrected", args.stage.status_every);
     let mut errors_logged = 0u32;
-    let (mut foreign, mut foreign_encoders, mut bad_depth) = (
+    let (mut foreign, mut foreign_encoders, mut bad_depth, mut missing) = (
+        armpose_stage::SkipLog::default(),
         armpose_stage::SkipLog::default(),
         armpose_stage::SkipLog::default(),
         armpose_stage::SkipLog::default(),
@@ -274,6 +275,12 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                         stride: l.params[0] as u32,
                         labels: &l.values,
                     });
+                    if dense && (depth.is_none() || labels.is_none()) {
+                        missing.skip(format_args!(
+                            "frame {seq}: its {} had not arrived with its joint estimates: no dense fit for it",
+                            if depth.is_none() { "depth" } else { "labels" }
+                        ));
+                    }
                     let input = FrameInput {
                         seq,
                         time_ns: est.meta.capture_time_ns,
