@@ -584,6 +584,26 @@ fn lockstep_poses_are_eval_sequence_poses_and_no_stage_reads_the_truth() {
     );
 }
 
+/// `echo --json` prints whole poses; for another topic it says so instead of listening.
+#[test]
+fn echo_json_on_a_topic_other_than_pose_is_a_clear_error() {
+    let run = armpose(&[
+        "echo",
+        "depth",
+        "--json",
+        "--namespace",
+        "t_echo_json",
+        "--seconds",
+        "2",
+    ]);
+    assert!(!run.status.success(), "echo depth --json succeeded");
+    let err = String::from_utf8_lossy(&run.stderr);
+    assert!(
+        err.contains("--json prints the pose topic") && err.contains("depth"),
+        "{err}"
+    );
+}
+
 // ---------------------------------------------------------------------------------------------
 // 2. A stage killed with SIGKILL
 

@@ -526,3 +526,16 @@ fn an_unknown_object_labelled_as_a_speckle_of_parts_does_not_pull_the_arm_onto_i
         "the filter made no difference ({unfiltered:.2} vs {filtered:.2} deg)"
     );
 }
+
+#[test]
+fn a_label_agreement_beyond_the_8_neighbours_is_refused_by_name() {
+    let robot = dual_wam();
+    let params = DenseParams {
+        min_label_agreement: 9,
+        ..DenseParams::default()
+    };
+    match DenseFit::new(&robot, params) {
+        Err(e) => assert!(e.to_string().contains("min_label_agreement"), "{e}"),
+        Ok(_) => panic!("a label agreement of 9 of 8 neighbours was accepted"),
+    }
+}
