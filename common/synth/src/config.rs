@@ -71,6 +71,25 @@ impl Default for EncoderConfig {
     }
 }
 
+/// A constant calibration error of an external camera's recorded pose, as a hand-eye calibration
+/// leaves it: the recorded pose is the true one moved by this much in a direction drawn from the
+/// seed (translation and rotation axis each a random unit vector, in the camera frame). The
+/// rendering and the truth keep the true pose.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
+pub struct CameraPoseError {
+    /// Length of the translation error, millimetres.
+    pub translation_mm: f64,
+    /// Angle of the rotation error, degrees.
+    pub rotation_deg: f64,
+}
+
+impl CameraPoseError {
+    /// Whether there is any error.
+    pub fn is_zero(&self) -> bool {
+        self.translation_mm == 0.0 && self.rotation_deg == 0.0
+    }
+}
+
 /// Things between the camera and the robot that hide parts of it (labelled background).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
 pub struct OccluderConfig {
@@ -103,6 +122,10 @@ pub struct SynthConfig {
     /// Occluders (none in datasets made before they existed).
     #[serde(default)]
     pub occluders: OccluderConfig,
+    /// The constant error of an external camera's recorded pose (none in datasets made before it
+    /// existed).
+    #[serde(default)]
+    pub camera_pose_error: CameraPoseError,
 }
 
 impl SynthConfig {
@@ -128,6 +151,7 @@ impl SynthConfig {
             motion: MotionConfig::default(),
             encoders: EncoderConfig::default(),
             occluders: OccluderConfig::default(),
+            camera_pose_error: CameraPoseError::default(),
         }
     }
 
@@ -161,6 +185,14 @@ impl SynthConfig {
             ("motion perturbation", self.motion.perturbation),
             ("camera jitter", self.camera_jitter_deg),
             ("disparity noise", self.sensor.disparity_noise_px),
+            (
+                "camera pose error (translation)",
+                self.camera_pose_error.translation_mm,
+            ),
+            (
+                "camera pose error (rotation)",
+                self.camera_pose_error.rotation_deg,
+            ),
         ] {
             if !(v.is_finite() && v >= 0.0) {
                 return Err(crate::SynthError::Config(format!(

@@ -3,10 +3,11 @@
 use armpose_render::camera_model::DepthCamera;
 use armpose_render::{DepthImage, RenderScene};
 use armpose_robot::{Forward, JointConfig, Robot, Visual};
-use nalgebra::{Isometry3, Point3};
+use nalgebra::{Isometry3, Point3, UnitQuaternion, Vector3};
+use rand::Rng;
 
 use crate::camera::CameraRig;
-use crate::config::{Background, SynthConfig};
+use crate::config::{Background, CameraPoseError, SynthConfig};
 use crate::encoders::Encoders;
 use crate::error::SynthError;
 use crate::motion::Trajectory;
@@ -26,6 +27,8 @@ pub struct SynthFrame {
     pub encoders: JointConfig,
     /// The optical frame's pose in the robot's base frame.
     pub camera_pose: Isometry3<f64>,
+    /// The camera pose as recorded: the true one with the configured calibration error.
+    pub recorded_camera_pose: Isometry3<f64>,
     /// True when the camera does not ride on the robot (its pose is known without the encoders).
     pub external_camera: bool,
     /// Per estimated joint: its axis point in the camera frame.
@@ -45,6 +48,8 @@ pub struct Generator<'a> {
     encoders: Encoders,
     keep_out: f64,
     held: Option<HeldObject>,
+    /// The recorded camera pose's error, in the camera frame (`recorded = true * error`).
+    camera_error: Isometry3<f64>,
 }
 
 impl<'a> Generator<'a> {
@@ -66,6 +71,14 @@ impl<'a> Generator<'a> {
             .held_object
             .then(|| HeldObject::new(robot))
             .transpose()?;
+        let e = cfg.camera_pose_error;
+        if !e.is_zero() && rig.on_robot() {
+            return Err(SynthError::Config(format!(
+                "a camera pose error applies to an external camera, and robot '{}' carries this one (its pose follows from the encoders)",
+                robot.name
+            )));
+        }
+        let camera_error = sample_camera_error(&e, cfg.seed);
         Ok(Generator {
             robot,
             robot_scene: RenderScene::robot(robot),
@@ -75,6 +88,7 @@ impl<'a> Generator<'a> {
             encoders,
             keep_out,
             held,
+            camera_error,
             cfg,
         })
     }
@@ -171,11 +185,32 @@ impl<'a> Generator<'a> {
             encoders: self.encoders.read(robot, i, &truth),
             truth,
             camera_pose,
+            recorded_camera_pose: camera_pose * self.camera_error,
             external_camera: !self.rig.on_robot(),
             joint_positions,
             visible_pixels,
         })
     }
+}
+
+/// The calibration error: a translation of the configured length and a rotation of the
+/// configured angle, each along a random unit vector drawn from the seed.
+fn sample_camera_error(e: &CameraPoseError, seed: u64) -> Isometry3<f64> {
+    let mut r = rng(seed, Stream::CameraPoseError, 0);
+    let mut unit = || loop {
+        let v = Vector3::<f64>::new(
+            r.random_range(-1.0..1.0),
+            r.random_range(-1.0..1.0),
+            r.random_range(-1.0..1.0),
+        );
+        let n = v.norm();
+        if (0.1..=1.0).contains(&n) {
+            return v / n;
+        }
+    };
+    let t: Vector3<f64> = unit() * e.translation_mm * 1e-3;
+    let axis = unit() * e.rotation_deg.to_radians();
+    Isometry3::from_parts(t.into(), UnitQuaternion::from_scaled_axis(axis))
 }
 
 /// How far the moving robot reaches horizontally from its base: the largest distance of any link

@@ -16,7 +16,7 @@ mod rng;
 pub mod room;
 pub mod write;
 
-pub use config::{Background, CameraSpec, OccluderConfig, SynthConfig};
+pub use config::{Background, CameraPoseError, CameraSpec, OccluderConfig, SynthConfig};
 pub use error::SynthError;
 pub use generator::{Generator, SynthFrame};
 pub use write::write_dataset;

@@ -15,6 +15,7 @@ pub(crate) enum Stream {
     EncoderNoise = 7,
     Sensor = 8,
     Occluders = 9,
+    CameraPoseError = 10,
 }
 
 /// The generator for (seed, stream, index).

@@ -76,7 +76,9 @@ pub fn frame_record(robot: &Robot, f: &SynthFrame) -> FrameRecord {
         seq: f.seq,
         timestamp_s: f.timestamp_s,
         encoders: named(&f.encoders),
-        camera_pose: f.external_camera.then(|| pose_record(&f.camera_pose)),
+        camera_pose: f
+            .external_camera
+            .then(|| pose_record(&f.recorded_camera_pose)),
         truth: Some(Truth {
             joint_angles: f.truth.to_named(robot),
             joint_positions: names

@@ -237,3 +237,73 @@ fn a_held_object_needs_a_wrist_role_and_says_so() {
         Ok(_) => panic!("a robot without a wrist role got a held object"),
     }
 }
+
+#[test]
+fn a_camera_pose_error_moves_the_recorded_pose_only_and_by_the_amount_asked() {
+    use nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion};
+    let urdf = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../../shared/robots/franka_panda/panda.urdf");
+    let panda = armpose_robot::Robot::load(&urdf).unwrap();
+    let mut clean = SynthConfig::defaults_for(&panda);
+    clean.intrinsics = armpose_dataset::Intrinsics::xtion_scaled(160, 120);
+    clean.camera_every = 3;
+    let mut off = clean.clone();
+    off.camera_pose_error = armpose_synth::CameraPoseError {
+        translation_mm: 10.0,
+        rotation_deg: 1.0,
+    };
+    let iso = |p: &armpose_dataset::PoseRecord| {
+        let [x, y, z, w] = p.rotation_xyzw;
+        Isometry3::from_parts(
+            Translation3::from(nalgebra::Vector3::from(p.translation)),
+            UnitQuaternion::from_quaternion(Quaternion::new(w, x, y, z)),
+        )
+    };
+    let (g_clean, g_off) = (
+        Generator::new(&panda, clean).unwrap(),
+        Generator::new(&panda, off).unwrap(),
+    );
+    let mut errors = Vec::new();
+    for i in [0, 1, 4, 8] {
+        let (a, b) = (g_clean.frame(i).unwrap(), g_off.frame(i).unwrap());
+        assert_eq!(
+            a.image.depth_mm(),
+            b.image.depth_mm(),
+            "frame {i}: the images changed"
+        );
+        let (ra, rb) = (
+            armpose_synth::write::frame_record(&panda, &a),
+            armpose_synth::write::frame_record(&panda, &b),
+        );
+        assert_eq!(ra.truth, rb.truth, "frame {i}: the truth changed");
+        assert_eq!(ra.camera_pose, Some(ra.truth.as_ref().unwrap().camera_pose));
+        let truth = iso(&rb.truth.as_ref().unwrap().camera_pose);
+        let recorded = iso(rb.camera_pose.as_ref().unwrap());
+        let e = truth.inverse() * recorded;
+        assert!(
+            (e.translation.vector.norm() - 0.010).abs() < 1e-9,
+            "frame {i}: translation error {} m",
+            e.translation.vector.norm()
+        );
+        assert!(
+            (e.rotation.angle().to_degrees() - 1.0).abs() < 1e-7,
+            "frame {i}: rotation error {} deg",
+            e.rotation.angle().to_degrees()
+        );
+        errors.push(e);
+    }
+    // One calibration error for the whole sequence, whatever the camera's pose.
+    for e in &errors[1..] {
+        assert!((e.translation.vector - errors[0].translation.vector).norm() < 1e-9);
+        assert!(e.rotation.angle_to(&errors[0].rotation) < 1e-9);
+    }
+    // A camera on the robot has no recorded pose to be off.
+    let robot = robot();
+    let mut c = SynthConfig::defaults_for(&robot);
+    c.camera_pose_error.translation_mm = 5.0;
+    match Generator::new(&robot, c) {
+        Err(SynthError::Config(m)) => assert!(m.contains("external camera"), "{m}"),
+        Err(e) => panic!("wrong error: {e}"),
+        Ok(_) => panic!("a robot-carried camera took a camera pose error"),
+    }
+}

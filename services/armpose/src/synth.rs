@@ -73,6 +73,10 @@ pub struct SynthArgs {
     /// Standard deviation of the simulated encoders' constant bias, degrees.
     #[arg(long)]
     encoder_bias_deg: Option<f64>,
+    /// An external camera's recorded pose off by a constant calibration error: MM millimetres and
+    /// DEG degrees, in directions drawn from the seed (the images and the truth keep the true pose).
+    #[arg(long, value_name = "MM,DEG", value_parser = parse_camera_pose_error)]
+    camera_pose_error: Option<armpose_synth::CameraPoseError>,
     /// Boxes and cylinders between the camera and the robot, per furniture layout: each stands on
     /// the line of sight to one of the robot's joints at the layout's first frame (labelled
     /// background).
@@ -89,6 +93,26 @@ pub struct SynthArgs {
     /// Replace an existing dataset in --out.
     #[arg(long)]
     overwrite: bool,
+}
+
+/// `MM,DEG`: two finite numbers, not negative.
+fn parse_camera_pose_error(s: &str) -> Result<armpose_synth::CameraPoseError, String> {
+    let v: Vec<f64> = s
+        .split(',')
+        .map(|x| x.trim().parse::<f64>())
+        .collect::<Result<_, _>>()
+        .map_err(|_| format!("'{s}' is not two numbers MM,DEG"))?;
+    match v.as_slice() {
+        [mm, deg] if mm.is_finite() && deg.is_finite() && *mm >= 0.0 && *deg >= 0.0 => {
+            Ok(armpose_synth::CameraPoseError {
+                translation_mm: *mm,
+                rotation_deg: *deg,
+            })
+        }
+        _ => Err(format!(
+            "'{s}' is not two finite numbers MM,DEG, each at least 0"
+        )),
+    }
 }
 
 fn parse_triple(s: &str) -> anyhow::Result<[f64; 3]> {
@@ -190,6 +214,9 @@ pub fn run(args: SynthArgs) -> anyhow::Result<()> {
     }
     if let Some(b) = args.encoder_bias_deg {
         cfg.encoders.bias_sigma_deg = b;
+    }
+    if let Some(e) = args.camera_pose_error {
+        cfg.camera_pose_error = e;
     }
     if let Some(n) = args.occluders {
         cfg.occluders.count = n;
