@@ -28,6 +28,13 @@
 //!   (centred on the encoders, or the encoders plus a learned bias) holds joints that the image
 //!   does not see.
 //!
+//! - An external camera (one the robot does not carry) has a recorded pose that a calibration left
+//!   off by millimetres and a fraction of a degree. Given a prior for it, the fit adjusts it too:
+//!   six more unknowns `c` (translation in metres, then rotation vector in radians, both in the
+//!   camera frame), the camera being at `recorded * exp(c)`. What tells the camera's motion from
+//!   the joints' is the robot's static links (its base), whose pixels (labelled body) then join
+//!   the observed points.
+//!
 //! The fit ends after `evaluations` cost evaluations whatever happens, so that its time is bounded
 //! and its result is deterministic for a given frame. Its verdict ([`DenseStatus`]) says whether
 //! the final residuals are plausible.
@@ -35,7 +42,7 @@
 use std::sync::Arc;
 
 use armpose_robot::{Forward, JointConfig, JointId, JointKind, JointObservation, LinkId, Robot};
-use nalgebra::{DMatrix, DVector, Isometry3, Matrix3, Point3, Vector3};
+use nalgebra::{DMatrix, DVector, Isometry3, Matrix3, Point3, UnitQuaternion, Vector3};
 
 use crate::error::FitError;
 use crate::sdf::{GridParams, SdfGrid, robot_grids};
@@ -56,6 +63,8 @@ pub struct DenseParams {
     /// A step's largest joint change at most (radians; a longer step is shortened): the
     /// linearisation holds only so far, and the association changes with the pose.
     pub max_step_rad: f64,
+    /// A step's largest move of an external camera at most, metres.
+    pub max_step_m: f64,
     /// Expected distance of an observed point from the model surface, metres (sensor noise).
     pub point_sigma_m: f64,
     /// Residuals beyond this (metres) are weighed linearly (Huber loss).
@@ -78,6 +87,10 @@ pub struct DenseParams {
     pub surface_samples: usize,
     /// A model point within this depth (metres) of the observed surface is consistent with it.
     pub depth_tolerance_m: f64,
+    /// Depth pixels on the robot's static links (its base) used at most when an external camera
+    /// is fitted: whatever their label (the classifier sees a static link as background), the
+    /// pixels around where the base is seen, kept when near its surface.
+    pub static_points: usize,
     /// Expected error of a joint estimate, metres: the weak term that keeps the right basin.
     pub estimate_sigma_m: f64,
     /// Cauchy scale of the joint-estimate residuals, metres.
@@ -94,6 +107,8 @@ pub struct DenseParams {
     /// The least sigma of the plausibility check, radians: a prior made narrow by frames of
     /// tracking must not turn a joint re-homed since into a rejection for good.
     pub plausible_sigma_rad: f64,
+    /// The least sigma of the plausibility check of an external camera's translation, metres.
+    pub plausible_sigma_m: f64,
     /// The distance grids.
     pub grid: GridParams,
 }
@@ -104,6 +119,7 @@ impl Default for DenseParams {
             max_points: 1000,
             evaluations: 40,
             max_step_rad: 0.05,
+            max_step_m: 0.01,
             associate_every: 1,
             coarse_scale: 2.0,
             point_sigma_m: 0.004,
@@ -115,6 +131,7 @@ impl Default for DenseParams {
             free_space_weight: 0.5,
             surface_samples: 2000,
             depth_tolerance_m: 0.03,
+            static_points: 300,
             estimate_sigma_m: 0.05,
             estimate_robust_m: 0.05,
             min_points: 80,
@@ -122,6 +139,7 @@ impl Default for DenseParams {
             max_rms_m: 0.015,
             max_prior_sigmas: 6.0,
             plausible_sigma_rad: 3f64.to_radians(),
+            plausible_sigma_m: 0.005,
             grid: GridParams::default(),
         }
     }
@@ -133,6 +151,8 @@ impl DenseParams {
             ("point_sigma_m", self.point_sigma_m),
             ("huber_m", self.huber_m),
             ("max_step_rad", self.max_step_rad),
+            ("max_step_m", self.max_step_m),
+            ("plausible_sigma_m", self.plausible_sigma_m),
             ("coarse_scale", self.coarse_scale),
             ("outlier_m", self.outlier_m),
             ("label_hint_m", self.label_hint_m),
@@ -231,15 +251,30 @@ pub struct FitFrame<'a> {
     pub camera_pose: Option<&'a Isometry3<f64>>,
 }
 
-/// The encoder prior: its centre and standard deviation per actuated joint.
+/// The prior: its centre and standard deviation per fitted parameter. The parameters are the
+/// actuated joints (the encoder prior) and, to fit an external camera's pose as well, the
+/// camera's 6 corrections after them ([`CAMERA_PARAMETERS`]; without them the recorded camera
+/// pose is taken as exact).
 #[derive(Debug, Clone, Copy)]
 pub struct Prior<'a> {
     pub centre: &'a [f64],
     pub sigma: &'a [f64],
-    /// The prior's full information matrix (inverse covariance, actuated x actuated), when the
-    /// joints' errors are correlated (a tracked bias); `sigma` then serves the plausibility
-    /// check only.
+    /// The prior's full information matrix (inverse covariance, parameters x parameters), when
+    /// the errors are correlated (a tracked bias); `sigma` then serves the plausibility check only.
     pub information: Option<&'a DMatrix<f64>>,
+}
+
+/// Parameters of an external camera's correction `c`: translation x, y, z (metres), then rotation
+/// vector x, y, z (radians), in the camera frame; the camera is at `recorded * exp(c)`.
+pub const CAMERA_PARAMETERS: usize = 6;
+
+/// The camera pose `recorded * exp(c)` for a correction `c` ([`CAMERA_PARAMETERS`] values).
+pub fn corrected_camera(recorded: &Isometry3<f64>, c: &[f64]) -> Isometry3<f64> {
+    recorded
+        * Isometry3::from_parts(
+            Vector3::new(c[0], c[1], c[2]).into(),
+            UnitQuaternion::from_scaled_axis(Vector3::new(c[3], c[4], c[5])),
+        )
 }
 
 /// The verdict on a fit.
@@ -284,14 +319,20 @@ pub struct DenseResult {
     pub free_space_hits: usize,
     /// Cost evaluations done.
     pub evaluations: u32,
-    /// Per actuated joint, the standard deviation that the image alone (points, free space and
-    /// estimates, without the prior) gives it at the end; infinite for joints it does not see.
+    /// The external camera's fitted correction ([`CAMERA_PARAMETERS`] values; zeros when the
+    /// camera was not fitted).
+    pub camera: [f64; CAMERA_PARAMETERS],
+    /// The external camera's fitted pose, when the robot carries none.
+    pub camera_pose: Option<Isometry3<f64>>,
+    /// Per parameter (as the prior's), the standard deviation that the image alone (points, free
+    /// space and estimates, without the prior) gives it at the end; infinite for joints it does
+    /// not see.
     pub data_sigma: Vec<f64>,
-    /// The posterior information matrix (image and prior, actuated x actuated; zero rows for
+    /// The posterior information matrix (image and prior, parameters x parameters; zero rows for
     /// joints the fit does not adjust) at the end.
     pub information: DMatrix<f64>,
-    /// With [`DenseStatus::Implausible`], the joint (index into `Robot::actuated`) that moved too
-    /// far.
+    /// With [`DenseStatus::Implausible`], the parameter (an index into `Robot::actuated`, or
+    /// beyond for the camera's) that moved too far.
     pub implausible_joint: Option<usize>,
 }
 
@@ -305,6 +346,8 @@ impl Default for DenseResult {
             rms_m: 0.0,
             free_space_hits: 0,
             evaluations: 0,
+            camera: [0.0; CAMERA_PARAMETERS],
+            camera_pose: None,
             data_sigma: Vec::new(),
             information: DMatrix::zeros(0, 0),
             implausible_joint: None,
@@ -345,8 +388,13 @@ pub struct DenseFit {
     chains: Vec<Vec<ChainTerm>>,
     /// Per link, the unknowns in its chain (sorted, unique).
     touched: Vec<Vec<usize>>,
-    /// The adjusted joints, as indices into `Robot::actuated`.
+    /// The adjusted joints, as indices into `Robot::actuated`; the camera's unknowns (for a robot
+    /// that carries none) follow them in the solver's vectors.
     unknowns: Vec<usize>,
+    /// [`CAMERA_PARAMETERS`] for a robot that carries no camera, else 0.
+    n_camera: usize,
+    /// Per link, whether no joint moves it (its pixels place an external camera).
+    static_links: Vec<bool>,
     limits: Vec<Option<(f64, f64)>>,
     samples: Vec<SurfaceSample>,
     /// Per link, its label-image value.
@@ -366,6 +414,11 @@ struct Buffers {
     sphere_centre: Vec<Vector3<f64>>,
     /// Per joint, its motion axis and axis point in the root frame.
     axes: Vec<(Vector3<f64>, Vector3<f64>)>,
+    /// The current camera pose: the transpose of its rotation, and its position (root frame).
+    cam_rt: Matrix3<f64>,
+    cam_t: Vector3<f64>,
+    /// Whether the camera's unknowns are adjusted in this fit.
+    free_camera: bool,
     /// Observed points, camera frame, with their labels.
     points: Vec<(Vector3<f64>, u8)>,
     /// Per point, the link it was last associated with (`None`: not the robot's).
@@ -459,12 +512,19 @@ impl DenseFit {
                     .collect()
             })
             .collect();
+        let n_camera = if robot.camera_link.is_none() {
+            CAMERA_PARAMETERS
+        } else {
+            0
+        };
+        let n_joints = unknowns.len();
         let touched = chains
             .iter()
             .map(|c| {
                 let mut t: Vec<usize> = c.iter().map(|t| t.unknown).collect();
                 t.sort_unstable();
                 t.dedup();
+                t.extend(n_joints..n_joints + n_camera);
                 t
             })
             .collect();
@@ -508,8 +568,11 @@ impl DenseFit {
                 })
             })
             .collect();
-        let n = unknowns.len();
+        let n = unknowns.len() + n_camera;
         let n_act = robot.actuated.len();
+        let static_links = (0..robot.links.len())
+            .map(|l| robot.ancestors[l].iter().all(|&k| driver(k).is_none()))
+            .collect();
         Ok(DenseFit {
             robot_name: robot.name.clone(),
             n_actuated: n_act,
@@ -518,6 +581,9 @@ impl DenseFit {
                 link_inv: vec![(Matrix3::identity(), Vector3::zeros()); robot.links.len()],
                 sphere_centre: vec![Vector3::zeros(); robot.links.len()],
                 axes: vec![(Vector3::zeros(), Vector3::zeros()); robot.joints.len()],
+                cam_rt: Matrix3::identity(),
+                cam_t: Vector3::zeros(),
+                free_camera: false,
                 points: Vec::with_capacity(params.max_points),
                 assoc: Vec::with_capacity(params.max_points),
                 dt: Vec::new(),
@@ -540,6 +606,8 @@ impl DenseFit {
             chains,
             touched,
             unknowns,
+            n_camera,
+            static_links,
             limits,
             samples,
             link_labels: (0..robot.links.len())
@@ -603,7 +671,7 @@ impl DenseFit {
     ) -> Result<(), FitError> {
         let evaluations = evaluations.max(1);
         self.check_input(robot, frame, start, prior)?;
-        let camera = match (self.camera_link, frame.camera_pose) {
+        let recorded = match (self.camera_link, frame.camera_pose) {
             (Some(_), _) => None,
             (None, Some(p)) => Some(*p),
             (None, None) => {
@@ -613,15 +681,29 @@ impl DenseFit {
                 )));
             }
         };
+        let n_act = self.n_actuated;
+        let n_params = prior.centre.len();
+        let free_camera = n_params > n_act;
+        let n_joints = self.unknowns.len();
+        self.buf.free_camera = free_camera;
+        let mut camera = [0.0; CAMERA_PARAMETERS];
+        if free_camera {
+            camera.copy_from_slice(&prior.centre[n_act..]);
+        }
         self.collect_points(frame);
+        if free_camera && let Some(rec) = &recorded {
+            self.collect_static_points(robot, frame, start, &corrected_camera(rec, &camera))?;
+        }
         self.buf.assoc.clear();
         self.buf.assoc.resize(self.buf.points.len(), None);
         self.distance_transform(&frame.labels);
         let n_points = self.buf.points.len();
         out.config.0.clear();
         out.config.0.extend_from_slice(&start.0);
+        out.camera = camera;
+        out.camera_pose = recorded.map(|r| corrected_camera(&r, &camera));
         out.data_sigma.clear();
-        out.data_sigma.resize(self.n_actuated, f64::INFINITY);
+        out.data_sigma.resize(n_params, f64::INFINITY);
         out.points = n_points;
         out.evaluations = 0;
         out.free_space_hits = 0;
@@ -632,7 +714,7 @@ impl DenseFit {
             out.status = DenseStatus::TooFewPoints;
             return Ok(());
         }
-        let n = self.unknowns.len();
+        let n = n_joints + self.n_camera;
         {
             let theta = &mut self.buf.theta;
             theta.0.copy_from_slice(&start.0);
@@ -644,14 +726,15 @@ impl DenseFit {
         }
         let mut theta = std::mem::replace(&mut self.buf.theta, JointConfig(Vec::new()));
         let mut trial = std::mem::replace(&mut self.buf.trial, JointConfig(Vec::new()));
+        let mut trial_camera = camera;
         let coarse_until = evaluations / 3;
         let mut scale = if coarse_until > 1 {
             self.params.coarse_scale.max(1.0)
         } else {
             1.0
         };
-        let mut current =
-            self.evaluate(robot, frame, &theta, prior, camera.as_ref(), scale, true)?;
+        let rec = recorded.as_ref();
+        let mut current = self.evaluate(robot, frame, &theta, &camera, prior, rec, scale, true)?;
         let mut done = 1;
         let mut associated_at = 0;
         // Marquardt's damping, relative to each joint's own curvature: the head, which moves every
@@ -666,16 +749,23 @@ impl DenseFit {
                 if coarse_ends {
                     scale = 1.0;
                 }
-                current =
-                    self.evaluate(robot, frame, &theta, prior, camera.as_ref(), scale, true)?;
+                current = self.evaluate(robot, frame, &theta, &camera, prior, rec, scale, true)?;
                 associated_at = done;
                 done += 1;
                 continue;
             }
             self.solve_step(lambda);
-            let longest = self.buf.step.amax();
-            if longest > self.params.max_step_rad {
-                self.buf.step *= self.params.max_step_rad / longest;
+            // The longest move, against what the linearisation allows: joints and the camera's
+            // rotation in radians, its translation in metres.
+            let step = &self.buf.step;
+            let mut ratio = step.rows(0, n_joints).amax() / self.params.max_step_rad;
+            if self.n_camera > 0 {
+                ratio = ratio
+                    .max(step.rows(n_joints, 3).amax() / self.params.max_step_m)
+                    .max(step.rows(n_joints + 3, 3).amax() / self.params.max_step_rad);
+            }
+            if ratio > 1.0 {
+                self.buf.step /= ratio;
             }
             trial.0.copy_from_slice(&theta.0);
             for (k, (&i, lim)) in self.unknowns.iter().zip(&self.limits).enumerate() {
@@ -685,17 +775,29 @@ impl DenseFit {
                 }
                 trial.0[i] = v;
             }
+            for k in 0..self.n_camera {
+                trial_camera[k] = camera[k] - self.buf.step[n_joints + k];
+            }
             // The evaluation overwrites the curvature: keep the current one for a retry.
             let buf = &mut self.buf;
             buf.saved_hess.copy_from(&buf.hess);
             buf.saved_hess_data.copy_from(&buf.hess_data);
             buf.saved_grad.copy_from(&buf.grad);
             let every = self.params.associate_every == 1;
-            let evaluated =
-                self.evaluate(robot, frame, &trial, prior, camera.as_ref(), scale, every)?;
+            let evaluated = self.evaluate(
+                robot,
+                frame,
+                &trial,
+                &trial_camera,
+                prior,
+                rec,
+                scale,
+                every,
+            )?;
             done += 1;
             if evaluated.cost < current.cost {
                 std::mem::swap(&mut theta, &mut trial);
+                camera = trial_camera;
                 current = evaluated;
                 lambda = (lambda * 0.2).max(lambda_floor);
             } else {
@@ -706,17 +808,31 @@ impl DenseFit {
                 lambda *= 8.0;
             }
         }
-        self.data_sigmas(&mut out.data_sigma);
-        if out.information.nrows() != self.n_actuated {
-            out.information = DMatrix::zeros(self.n_actuated, self.n_actuated);
+        self.data_sigmas(&mut out.data_sigma, free_camera);
+        if out.information.nrows() != n_params {
+            out.information = DMatrix::zeros(n_params, n_params);
         }
         out.information.fill(0.0);
-        for (u, &i) in self.unknowns.iter().enumerate() {
-            for (v, &k) in self.unknowns.iter().enumerate() {
-                out.information[(i, k)] = self.buf.hess[(u, v)];
+        // Solver index -> parameter index (joints, then the camera's when it is fitted).
+        let param = |u: usize| {
+            if u < n_joints {
+                Some(self.unknowns[u])
+            } else if free_camera {
+                Some(n_act + u - n_joints)
+            } else {
+                None
+            }
+        };
+        for u in 0..n {
+            for v in 0..n {
+                if let (Some(i), Some(k)) = (param(u), param(v)) {
+                    out.information[(i, k)] = self.buf.hess[(u, v)];
+                }
             }
         }
         out.config.0.copy_from_slice(&theta.0);
+        out.camera = camera;
+        out.camera_pose = recorded.map(|r| corrected_camera(&r, &camera));
         out.evaluations = done;
         out.free_space_hits = current.free_space_hits;
         out.inlier_fraction = current.inliers as f64 / n_points as f64;
@@ -725,9 +841,23 @@ impl DenseFit {
         } else {
             f64::INFINITY
         };
-        let far = self.unknowns.iter().copied().find(|&i| {
-            (theta.0[i] - prior.centre[i]).abs()
-                > self.params.max_prior_sigmas * prior.sigma[i].max(self.params.plausible_sigma_rad)
+        let p = &self.params;
+        let value = |i: usize| {
+            if i < n_act {
+                theta.0[i]
+            } else {
+                camera[i - n_act]
+            }
+        };
+        let floor = |i: usize| {
+            if i >= n_act && i < n_act + 3 {
+                p.plausible_sigma_m
+            } else {
+                p.plausible_sigma_rad
+            }
+        };
+        let far = (0..n).filter_map(param).find(|&i| {
+            (value(i) - prior.centre[i]).abs() > p.max_prior_sigmas * prior.sigma[i].max(floor(i))
         });
         out.implausible_joint = far;
         out.status = if out.inlier_fraction < self.params.min_inlier_fraction
@@ -799,41 +929,67 @@ impl DenseFit {
                 robot.parts.estimated.len()
             )));
         }
+        let n_act = self.n_actuated;
+        let n_params = prior.centre.len();
+        let name = |i: usize| {
+            if i < n_act {
+                format!("joint '{}'", robot.joints[robot.actuated[i]].name)
+            } else {
+                format!("camera parameter {}", i - n_act)
+            }
+        };
+        if start.0.len() != n_act {
+            return Err(FitError::Input(format!(
+                "start: {} values for {} actuated joints",
+                start.0.len(),
+                n_act
+            )));
+        }
+        if n_params != n_act && n_params != n_act + self.n_camera {
+            return Err(FitError::Input(format!(
+                "prior centre: {n_params} values for {n_act} actuated joints{}",
+                if self.n_camera > 0 {
+                    format!(" (or {} with the camera's)", n_act + self.n_camera)
+                } else {
+                    String::new()
+                }
+            )));
+        }
+        if prior.sigma.len() != n_params {
+            return Err(FitError::Input(format!(
+                "prior sigma: {} values for a prior centre of {n_params}",
+                prior.sigma.len()
+            )));
+        }
         for (what, v) in [
             ("start", &start.0[..]),
             ("prior centre", prior.centre),
             ("prior sigma", prior.sigma),
         ] {
-            if v.len() != self.n_actuated {
-                return Err(FitError::Input(format!(
-                    "{what}: {} values for {} actuated joints",
-                    v.len(),
-                    self.n_actuated
-                )));
-            }
             if let Some(i) = v.iter().position(|x| !x.is_finite()) {
                 return Err(FitError::Input(format!(
-                    "{what} of joint '{}' is {}",
-                    robot.joints[robot.actuated[i]].name, v[i]
+                    "{what} of {} is {}",
+                    name(i),
+                    v[i]
                 )));
             }
         }
         if let Some(i) = prior.sigma.iter().position(|&s| s <= 0.0) {
             return Err(FitError::Input(format!(
-                "prior sigma of joint '{}' is {} (must be positive)",
-                robot.joints[robot.actuated[i]].name, prior.sigma[i]
+                "prior sigma of {} is {} (must be positive)",
+                name(i),
+                prior.sigma[i]
             )));
         }
         if let Some(info) = prior.information
-            && (info.nrows() != self.n_actuated
-                || info.ncols() != self.n_actuated
+            && (info.nrows() != n_params
+                || info.ncols() != n_params
                 || info.iter().any(|v| !v.is_finite()))
         {
             return Err(FitError::Input(format!(
-                "the prior's information matrix is {}x{} (or not finite) for {} actuated joints",
+                "the prior's information matrix is {}x{} (or not finite) for {n_params} parameters",
                 info.nrows(),
                 info.ncols(),
-                self.n_actuated
             )));
         }
         if let Some(p) = frame.camera_pose {
@@ -923,6 +1079,82 @@ impl DenseFit {
         }
     }
 
+    /// Adds the depth pixels around where the static links are seen from `camera` (labelled
+    /// [`armpose_robot::label::ROBOT_STATIC`], whatever the classifier said), evenly up to
+    /// `static_points`: they place an external camera against the base.
+    fn collect_static_points(
+        &mut self,
+        robot: &Robot,
+        frame: &FitFrame<'_>,
+        start: &JointConfig,
+        camera: &Isometry3<f64>,
+    ) -> Result<(), FitError> {
+        let budget = self.params.static_points;
+        if budget == 0 {
+            return Ok(());
+        }
+        robot.forward_into(start, &mut self.buf.fwd)?;
+        let (d, l) = (&frame.depth, &frame.labels);
+        let cam_inv = camera.inverse();
+        // The static links' bounding circles on the label grid.
+        let mut boxes: Vec<(i64, i64, i64, i64)> = Vec::new();
+        for &link in &self.grid_links {
+            if !self.static_links[link] {
+                continue;
+            }
+            let (c, r2) = self.spheres[link];
+            let y = cam_inv * (self.buf.fwd.links[link] * c);
+            let r = r2.sqrt() + self.params.outlier_m;
+            if y.z <= r.max(0.05) {
+                continue;
+            }
+            let s = l.stride as f64;
+            let (u, v) = ((d.fx * y.x / y.z + d.cx) / s, (d.fy * y.y / y.z + d.cy) / s);
+            let rad = r * d.fx.max(d.fy) / (y.z - r) / s;
+            boxes.push((
+                (u - rad).floor().max(0.0) as i64,
+                (v - rad).floor().max(0.0) as i64,
+                ((u + rad).ceil() as i64).min(l.width as i64 - 1),
+                ((v + rad).ceil() as i64).min(l.height as i64 - 1),
+            ));
+        }
+        let inside = |x: i64, y: i64| {
+            boxes
+                .iter()
+                .any(|&(x0, y0, x1, y1)| x >= x0 && x <= x1 && y >= y0 && y <= y1)
+        };
+        let candidate = |g: usize| {
+            let (x, y) = ((g as u32 % l.width) as i64, (g as u32 / l.width) as i64);
+            let mm = d.depth_mm[(y as u32 * l.stride * d.width + x as u32 * l.stride) as usize];
+            (l.labels[g] < armpose_robot::label::FIRST_PART && mm > 0 && inside(x, y))
+                .then_some((x, y, mm))
+        };
+        let count = (0..l.labels.len())
+            .filter(|&g| candidate(g).is_some())
+            .count();
+        if count == 0 {
+            return Ok(());
+        }
+        let every = count.div_ceil(budget).max(1);
+        let mut seen = 0usize;
+        for g in 0..l.labels.len() {
+            let Some((x, y, mm)) = candidate(g) else {
+                continue;
+            };
+            seen += 1;
+            if seen % every != 0 {
+                continue;
+            }
+            let z = mm as f64 * 1e-3;
+            let (px, py) = ((x as u32 * l.stride) as f64, (y as u32 * l.stride) as f64);
+            self.buf.points.push((
+                Vector3::new((px - d.cx) * z / d.fx, (py - d.cy) * z / d.fy, z),
+                armpose_robot::label::ROBOT_STATIC,
+            ));
+        }
+        Ok(())
+    }
+
     /// The chamfer distance (3-4 weights, in grid pixels) of every label-grid pixel to the
     /// nearest robot pixel.
     fn distance_transform(&mut self, l: &LabelGrid<'_>) {
@@ -994,6 +1226,18 @@ impl DenseFit {
             };
             row[t.unknown] += t.coef * v.dot(dir);
         }
+        // The camera's correction moves it on the right (in its own frame): a point fixed to the
+        // link moves relative to it by -(w x (p - c) + v), rotated into the camera frame.
+        if self.n_camera > 0 {
+            let nj = self.unknowns.len();
+            let rt = &self.buf.cam_rt;
+            let dv = -(rt * dir);
+            let dw = -(rt * (p - self.buf.cam_t).cross(dir));
+            for k in 0..3 {
+                row[nj + k] = dv[k];
+                row[nj + 3 + k] = dw[k];
+            }
+        }
     }
 
     /// Adds `weight * row row^T` and `weight * row * r` over the link's unknowns.
@@ -1019,9 +1263,10 @@ impl DenseFit {
         // The candidates by the nearest cell's distance, the labelled part's links first; a link
         // whose block bound cannot beat the best so far is passed over without a load.
         let mut best: Option<(LinkId, f64)> = None;
+        let on_base = label == armpose_robot::label::ROBOT_STATIC;
         for pass in [true, false] {
             for &l in &self.grid_links {
-                if (self.link_labels[l] == label) != pass {
+                if (self.link_labels[l] == label) != pass || (on_base && !self.static_links[l]) {
                     continue;
                 }
                 if (x - self.buf.sphere_centre[l]).norm_squared() > self.spheres[l].1 {
@@ -1059,18 +1304,21 @@ impl DenseFit {
         robot: &Robot,
         frame: &FitFrame<'_>,
         q: &JointConfig,
+        camera: &[f64; CAMERA_PARAMETERS],
         prior: &Prior<'_>,
-        fixed_camera: Option<&Isometry3<f64>>,
+        recorded_camera: Option<&Isometry3<f64>>,
         scale: f64,
         associate: bool,
     ) -> Result<Evaluation, FitError> {
         robot.forward_into(q, &mut self.buf.fwd)?;
-        let cam = match (self.camera_link, fixed_camera) {
+        let cam = match (self.camera_link, recorded_camera) {
             (Some(c), _) => self.buf.fwd.links[c],
-            (None, Some(p)) => *p,
+            (None, Some(p)) => corrected_camera(p, camera),
             (None, None) => unreachable!("checked by fit_into"),
         };
         let cam_inv = cam.inverse();
+        self.buf.cam_rt = cam.rotation.to_rotation_matrix().into_inner().transpose();
+        self.buf.cam_t = cam.translation.vector;
         for &l in &self.grid_links {
             let pose = &self.buf.fwd.links[l];
             let rt = pose.rotation.to_rotation_matrix().into_inner().transpose();
@@ -1228,24 +1476,53 @@ impl DenseFit {
             }
         }
 
-        // The prior.
+        // The prior, over the joints and (when it is fitted) the camera.
+        let n_act = self.n_actuated;
+        let nj = self.unknowns.len();
+        let free = self.buf.free_camera;
         let buf = &mut self.buf;
-        buf.hess.copy_from(&buf.hess_data);
-        match prior.information {
-            None => {
-                for (u, &i) in self.unknowns.iter().enumerate() {
-                    let inv = 1.0 / (prior.sigma[i] * prior.sigma[i]);
-                    let dq = q.0[i] - prior.centre[i];
-                    e.cost += 0.5 * dq * dq * inv;
-                    buf.hess[(u, u)] += inv;
-                    buf.grad[u] += dq * inv;
+        if self.n_camera > 0 && !free {
+            // The recorded camera pose is taken as exact: its unknowns stay where they are.
+            for a in nj..nj + self.n_camera {
+                buf.grad[a] = 0.0;
+                for b in 0..nj + self.n_camera {
+                    buf.hess_data[(a, b)] = 0.0;
+                    buf.hess_data[(b, a)] = 0.0;
                 }
             }
-            Some(info) => {
-                for (u, &i) in self.unknowns.iter().enumerate() {
-                    let dqi = q.0[i] - prior.centre[i];
-                    for (v, &k) in self.unknowns.iter().enumerate() {
-                        let dqk = q.0[k] - prior.centre[k];
+        }
+        buf.hess.copy_from(&buf.hess_data);
+        // Solver index -> parameter index, and the parameter's value.
+        let unknowns = &self.unknowns;
+        let param = |u: usize| -> Option<(usize, f64)> {
+            if u < nj {
+                Some((unknowns[u], q.0[unknowns[u]]))
+            } else if free {
+                Some((n_act + u - nj, camera[u - nj]))
+            } else {
+                None
+            }
+        };
+        let n = nj + self.n_camera;
+        for u in 0..n {
+            let Some((i, qi)) = param(u) else {
+                buf.hess[(u, u)] = 1.0;
+                continue;
+            };
+            let dqi = qi - prior.centre[i];
+            match prior.information {
+                None => {
+                    let inv = 1.0 / (prior.sigma[i] * prior.sigma[i]);
+                    e.cost += 0.5 * dqi * dqi * inv;
+                    buf.hess[(u, u)] += inv;
+                    buf.grad[u] += dqi * inv;
+                }
+                Some(info) => {
+                    for v in 0..n {
+                        let Some((k, qk)) = param(v) else {
+                            continue;
+                        };
+                        let dqk = qk - prior.centre[k];
                         e.cost += 0.5 * dqi * info[(i, k)] * dqk;
                         buf.hess[(u, v)] += info[(i, k)];
                         buf.grad[u] += info[(i, k)] * dqk;
@@ -1278,10 +1555,11 @@ impl DenseFit {
         }
     }
 
-    /// Per actuated joint, the marginal standard deviation from the image terms alone.
-    fn data_sigmas(&mut self, out: &mut [f64]) {
+    /// Per parameter, the marginal standard deviation from the image terms alone.
+    fn data_sigmas(&mut self, out: &mut [f64], free_camera: bool) {
         let buf = &mut self.buf;
-        let n = self.unknowns.len();
+        let nj = self.unknowns.len();
+        let n = nj + self.n_camera;
         if n == 0 {
             return;
         }
@@ -1300,7 +1578,14 @@ impl DenseFit {
             buf.system = DMatrix::zeros(n, n);
             return;
         };
-        for (u, &i) in self.unknowns.iter().enumerate() {
+        for u in 0..n {
+            let i = if u < nj {
+                self.unknowns[u]
+            } else if free_camera {
+                self.n_actuated + u - nj
+            } else {
+                continue;
+            };
             buf.unit.fill(0.0);
             buf.unit[u] = 1.0;
             chol.solve_mut(&mut buf.unit);
@@ -1415,11 +1700,29 @@ mod tests {
             information: None,
         };
         let e0 = fit
-            .evaluate(&robot, &frame, &off, &prior, None, 1.0, true)
+            .evaluate(
+                &robot,
+                &frame,
+                &off,
+                &[0.0; CAMERA_PARAMETERS],
+                &prior,
+                None,
+                1.0,
+                true,
+            )
             .unwrap();
         let grad = fit.buf.grad.clone();
         let at_truth = fit
-            .evaluate(&robot, &frame, &q, &prior, None, 1.0, true)
+            .evaluate(
+                &robot,
+                &frame,
+                &q,
+                &[0.0; CAMERA_PARAMETERS],
+                &prior,
+                None,
+                1.0,
+                true,
+            )
             .unwrap();
         eprintln!(
             "cost at the offset {:.4}, at the truth {:.4}, inliers {}/{}",
@@ -1433,12 +1736,30 @@ mod tests {
             let mut a = off.clone();
             a.0[i] += h;
             let ca = fit
-                .evaluate(&robot, &frame, &a, &prior, None, 1.0, true)
+                .evaluate(
+                    &robot,
+                    &frame,
+                    &a,
+                    &[0.0; CAMERA_PARAMETERS],
+                    &prior,
+                    None,
+                    1.0,
+                    true,
+                )
                 .unwrap()
                 .cost;
             a.0[i] -= 2.0 * h;
             let cb = fit
-                .evaluate(&robot, &frame, &a, &prior, None, 1.0, true)
+                .evaluate(
+                    &robot,
+                    &frame,
+                    &a,
+                    &[0.0; CAMERA_PARAMETERS],
+                    &prior,
+                    None,
+                    1.0,
+                    true,
+                )
                 .unwrap()
                 .cost;
             let num = (ca - cb) / (2.0 * h);
@@ -1450,5 +1771,150 @@ mod tests {
                 grad[u]
             );
         }
+    }
+
+    /// With an external camera fitted, the analytic gradient in the camera's corrections equals
+    /// its finite differences too.
+    #[test]
+    fn the_camera_gradient_matches_finite_differences() {
+        let urdf = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("../../../shared/robots/franka_panda/panda.urdf");
+        let robot = Robot::load(&urdf).unwrap();
+        let mut q = JointConfig::mid_range(&robot);
+        q.0[1] = 0.4;
+        q.0[3] = -1.9;
+        q.0[5] = 2.0;
+        let cam = armpose_robot::spatial::look_at(
+            Point3::new(1.3, -0.5, 0.9),
+            Point3::new(0.1, 0.0, 0.35),
+            Vector3::z(),
+        );
+        let intr = Intrinsics::xtion();
+        let scene = RenderScene::robot(&robot);
+        let fk = robot.forward(&q).unwrap();
+        let img = DepthCamera::new(intr, SensorModel::ideal()).capture(
+            &scene,
+            &scene.world_poses(&fk),
+            &cam,
+            1,
+            0,
+        );
+        let depth = img.depth_mm();
+        let stride = 2u32;
+        let (gw, gh) = (intr.width / stride, intr.height / stride);
+        let labels: Vec<u8> = (0..gh)
+            .flat_map(|y| (0..gw).map(move |x| (x, y)))
+            .map(|(x, y)| img.labels[((y * stride) * intr.width + x * stride) as usize])
+            .collect();
+        let est: Vec<Option<JointObservation>> = positions(&robot, &q, &cam);
+        let recorded = cam
+            * Isometry3::from_parts(
+                Vector3::new(0.004, -0.003, 0.002).into(),
+                UnitQuaternion::from_scaled_axis(Vector3::new(0.004, 0.006, -0.003)),
+            );
+        let frame = FitFrame {
+            depth: DepthImage {
+                width: intr.width,
+                height: intr.height,
+                fx: intr.fx,
+                fy: intr.fy,
+                cx: intr.cx,
+                cy: intr.cy,
+                depth_mm: &depth,
+            },
+            labels: LabelGrid {
+                width: gw,
+                height: gh,
+                stride,
+                labels: &labels,
+            },
+            estimates: &est,
+            camera_pose: Some(&recorded),
+        };
+        // Without the free-space term, as above: its Gauss-Newton direction leaves out how the
+        // residual's metres-per-pixel change with depth.
+        let mut fit = DenseFit::new(
+            &robot,
+            DenseParams {
+                free_space_weight: 0.0,
+                ..DenseParams::default()
+            },
+        )
+        .unwrap();
+        fit.buf.free_camera = true;
+        fit.collect_points(&frame);
+        let before = fit.buf.points.len();
+        fit.collect_static_points(&robot, &frame, &q, &recorded)
+            .unwrap();
+        assert!(fit.buf.points.len() > before + 50, "no base points");
+        fit.buf.assoc.resize(fit.buf.points.len(), None);
+        fit.distance_transform(&frame.labels);
+        let n_act = robot.actuated.len();
+        let mut centre = q.0.clone();
+        centre.extend([0.0; CAMERA_PARAMETERS]);
+        let sigma = vec![0.1; centre.len()];
+        let prior = Prior {
+            centre: &centre,
+            sigma: &sigma,
+            information: None,
+        };
+        let c0 = [0.001, 0.002, -0.001, 0.001, -0.002, 0.0015];
+        let nj = fit.unknowns.len();
+        fit.evaluate(&robot, &frame, &q, &c0, &prior, Some(&recorded), 1.0, true)
+            .unwrap();
+        let grad = fit.buf.grad.clone();
+        // Finite differences of the right perturbation recorded * exp(c0) * exp(h e_k), at the
+        // points' association of c0 (kept, so that the cost is smooth).
+        let base = corrected_camera(&recorded, &c0);
+        for k in 0..CAMERA_PARAMETERS {
+            let h = 1e-6;
+            let mut cost = [0.0; 2];
+            for (s, sign) in [1.0, -1.0].into_iter().enumerate() {
+                let mut e = [0.0; CAMERA_PARAMETERS];
+                e[k] = sign * h;
+                let moved = corrected_camera(&base, &e);
+                cost[s] = fit
+                    .evaluate(
+                        &robot,
+                        &frame,
+                        &q,
+                        &[0.0; CAMERA_PARAMETERS],
+                        &prior,
+                        Some(&moved),
+                        1.0,
+                        false,
+                    )
+                    .unwrap()
+                    .cost;
+            }
+            // The prior's part is not the same: it sees c = 0 above; take it out of both.
+            let num = (cost[0] - cost[1]) / (2.0 * h);
+            let prior_part = c0[k] / (0.1 * 0.1);
+            let analytic = grad[nj + k] - prior_part;
+            eprintln!("camera {k}: analytic {analytic:.4} numeric {num:.4}");
+            assert!(
+                (analytic - num).abs() <= 2e-3 * num.abs().max(1.0),
+                "camera parameter {k}: {analytic} vs {num}"
+            );
+        }
+        assert_eq!(n_act + CAMERA_PARAMETERS, centre.len());
+    }
+
+    /// The true joint positions in the camera frame, as joint estimates.
+    fn positions(
+        robot: &Robot,
+        q: &JointConfig,
+        cam: &Isometry3<f64>,
+    ) -> Vec<Option<JointObservation>> {
+        armpose_robot::joint_positions_in_camera(robot, q, Some(cam))
+            .unwrap()
+            .into_iter()
+            .map(|p| {
+                Some(JointObservation {
+                    position: p,
+                    confidence: 1.0,
+                })
+            })
+            .collect()
     }
 }

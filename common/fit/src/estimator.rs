@@ -10,7 +10,10 @@ use armpose_robot::{
 };
 use nalgebra::Isometry3;
 
-use crate::dense::{DenseFit, DenseParams, DenseResult, DenseStatus, DepthImage, LabelGrid};
+use crate::dense::{
+    CAMERA_PARAMETERS, DenseFit, DenseParams, DenseResult, DenseStatus, DepthImage, LabelGrid,
+    corrected_camera,
+};
 use crate::error::FitError;
 use crate::track::{BiasParams, BiasTracker};
 
@@ -101,7 +104,7 @@ pub struct FrameInput<'a> {
     /// The depth frame and the labels; without them the dense fit is not run.
     pub depth: Option<DepthImage<'a>>,
     pub labels: Option<LabelGrid<'a>>,
-    /// The camera in the robot's base frame, when the robot carries none.
+    /// The camera in the robot's base frame, as recorded, when the robot carries none.
     pub camera_pose: Option<&'a Isometry3<f64>>,
 }
 
@@ -121,12 +124,20 @@ pub struct Estimate {
     pub dense_skipped: Option<String>,
     /// The dense fit (meaningful when it ran).
     pub dense: DenseResult,
-    /// The prior's centre: the encoders, plus the bias in tracked mode.
+    /// The prior's centre: the encoders, plus the bias in tracked mode (then, for an external
+    /// camera, its corrections: [`crate::dense::Prior`]).
     pub prior_centre: Vec<f64>,
-    /// The bias estimates and their standard deviations (zeros and the initial sigma outside
-    /// tracked mode).
+    /// The bias estimates and their standard deviations (actuated order; zeros and the initial
+    /// sigma outside tracked mode).
     pub bias: Vec<f64>,
     pub bias_sigma: Vec<f64>,
+    /// The external camera's pose that goes with `config` (the dense fit's, or the recorded one
+    /// with the learned correction); `None` when the robot carries its camera.
+    pub camera_pose: Option<Isometry3<f64>>,
+    /// The learned correction of the external camera's recorded pose and its standard deviations
+    /// ([`CAMERA_PARAMETERS`] values each; empty when the robot carries its camera).
+    pub camera_correction: Vec<f64>,
+    pub camera_sigma: Vec<f64>,
 }
 
 /// The corrected pose of each frame, from the encoders, the joint estimates and the depth.
@@ -136,6 +147,8 @@ pub struct PoseEstimator {
     dense: Option<DenseFit>,
     tracker: BiasTracker,
     prior_sigma: Vec<f64>,
+    /// Whether the robot's camera is external (its pose is fitted and learned too).
+    external: bool,
     start: JointConfig,
     theta0: JointConfig,
 }
@@ -158,9 +171,11 @@ impl PoseEstimator {
             Mode::Dense | Mode::Tracked => Some(DenseFit::new(robot, params.dense)?),
         };
         let n = robot.actuated.len();
-        let tracker = BiasTracker::new(n, params.bias.clone())?;
+        let external = robot.camera_link.is_none();
+        let tracker = BiasTracker::new(n, external, params.bias.clone())?;
         Ok(PoseEstimator {
             prior_sigma: vec![params.votes.prior_sigma_rad; n],
+            external,
             params,
             corrector,
             dense,
@@ -199,9 +214,12 @@ impl PoseEstimator {
             dense_ran: false,
             dense_skipped: None,
             dense: DenseResult::default(),
-            prior_centre: Vec::with_capacity(n),
+            prior_centre: Vec::with_capacity(n + CAMERA_PARAMETERS),
             bias: Vec::with_capacity(n),
             bias_sigma: Vec::with_capacity(n),
+            camera_pose: None,
+            camera_correction: Vec::with_capacity(CAMERA_PARAMETERS),
+            camera_sigma: Vec::with_capacity(CAMERA_PARAMETERS),
         }
     }
 
@@ -228,9 +246,13 @@ impl PoseEstimator {
             )));
         }
         let tracked = self.params.mode == Mode::Tracked;
-        // The prior: the encoders, plus what is known of their bias.
+        // The prior: the encoders, plus what is known of their bias; an external camera's
+        // recorded pose, plus what is known of its error.
+        let n_params = n + if self.external { CAMERA_PARAMETERS } else { 0 };
         out.prior_centre.clear();
         out.prior_centre.extend_from_slice(input.encoders);
+        out.prior_centre.resize(n_params, 0.0);
+        self.prior_sigma.resize(n_params, 0.0);
         let mut follows = false;
         if tracked {
             let previous = self.tracker.predict(
@@ -245,14 +267,23 @@ impl PoseEstimator {
                 follows = true;
             }
         } else {
-            self.prior_sigma.fill(self.params.votes.prior_sigma_rad);
+            self.prior_sigma[..n].fill(self.params.votes.prior_sigma_rad);
+            if self.external {
+                let b = &self.params.bias;
+                self.prior_sigma[n..n + 3].fill(b.camera_initial_sigma_m);
+                self.prior_sigma[n + 3..].fill(b.camera_initial_sigma_rad);
+            }
         }
-        self.theta0.0.copy_from_slice(&out.prior_centre);
+        self.theta0.0.copy_from_slice(&out.prior_centre[..n]);
+        let prior_camera = input
+            .camera_pose
+            .map(|p| corrected_camera(p, &out.prior_centre[n..]));
+        out.camera_pose = prior_camera.filter(|_| self.external);
         self.corrector.correct_into(
             robot,
             &self.theta0,
             input.estimates,
-            input.camera_pose,
+            prior_camera.as_ref(),
             &mut out.votes,
         )?;
         out.votes_accepted = out.votes.status != CorrectStatus::NotEnoughEstimates
@@ -262,7 +293,7 @@ impl PoseEstimator {
             out.config.0.extend_from_slice(&out.votes.config.0);
             Source::Votes
         } else {
-            out.config.0.extend_from_slice(&out.prior_centre);
+            out.config.0.extend_from_slice(&out.prior_centre[..n]);
             Source::Encoders
         };
         out.dense_ran = false;
@@ -294,6 +325,9 @@ impl PoseEstimator {
                     out.dense_ran = true;
                     if out.dense.status == DenseStatus::Accepted {
                         out.config.0.copy_from_slice(&out.dense.config.0);
+                        if self.external {
+                            out.camera_pose = out.dense.camera_pose;
+                        }
                         out.source = Source::Dense;
                     }
                     if tracked {
@@ -312,9 +346,14 @@ impl PoseEstimator {
             }
         }
         out.bias.clear();
-        out.bias.extend_from_slice(self.tracker.bias());
+        out.bias.extend_from_slice(&self.tracker.bias()[..n]);
         out.bias_sigma.clear();
-        out.bias_sigma.extend(self.tracker.sigma());
+        out.bias_sigma.extend(self.tracker.sigma().take(n));
+        out.camera_correction.clear();
+        out.camera_correction
+            .extend_from_slice(&self.tracker.bias()[n..]);
+        out.camera_sigma.clear();
+        out.camera_sigma.extend(self.tracker.sigma().skip(n));
         Ok(())
     }
 }

@@ -14,7 +14,8 @@ pub mod sdf;
 pub mod track;
 
 pub use dense::{
-    DenseFit, DenseParams, DenseResult, DenseStatus, DepthImage, FitFrame, LabelGrid, Prior,
+    CAMERA_PARAMETERS, DenseFit, DenseParams, DenseResult, DenseStatus, DepthImage, FitFrame,
+    LabelGrid, Prior, corrected_camera,
 };
 pub use error::FitError;
 pub use estimator::{Estimate, EstimatorParams, FrameInput, Mode, PoseEstimator, Source};

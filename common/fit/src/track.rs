@@ -10,10 +10,14 @@
 //! Kalman update itself: its result less the encoders is the new bias, and its curvature the new
 //! information. A joint that the fit moves far outside the prior's spread, frame after frame, had
 //! its bias jump: it starts over from its initial uncertainty.
+//!
+//! An external camera's recorded pose has a constant error of the same kind (a calibration's):
+//! its 6 corrections (`crate::dense::CAMERA_PARAMETERS`) join the state after the joints, as
+//! "joints" whose reading is always 0, and are learned the same way.
 
 use nalgebra::{DMatrix, DVector};
 
-use crate::dense::{DenseResult, DenseStatus};
+use crate::dense::{CAMERA_PARAMETERS, DenseResult, DenseStatus};
 use crate::error::FitError;
 
 /// Settings of the bias filter.
@@ -40,6 +44,13 @@ pub struct BiasParams {
     /// `max_gap_s`) or at most this old (seconds): at a camera's rate, one rejected fit does not
     /// cost the next frame a fresh start, while a slow sequence's older pose is too far off.
     pub follow_within_s: f64,
+    /// An external camera's recorded pose: standard deviation of its error before any frame
+    /// (the calibration's), translation in metres and rotation in radians.
+    pub camera_initial_sigma_m: f64,
+    pub camera_initial_sigma_rad: f64,
+    /// Per-frame noise of the camera's pose (a fixed camera's mount, the model's linearisation).
+    pub camera_frame_noise_m: f64,
+    pub camera_frame_noise_rad: f64,
 }
 
 impl Default for BiasParams {
@@ -53,6 +64,10 @@ impl Default for BiasParams {
             restart_after: 8,
             max_gap_s: 0.5,
             follow_within_s: 0.15,
+            camera_initial_sigma_m: 0.01,
+            camera_initial_sigma_rad: 1f64.to_radians(),
+            camera_frame_noise_m: 0.0005,
+            camera_frame_noise_rad: 0.02f64.to_radians(),
         }
     }
 }
@@ -61,6 +76,11 @@ impl Default for BiasParams {
 #[derive(Debug, Clone)]
 pub struct BiasTracker {
     params: BiasParams,
+    /// Per state entry (the joints, then the camera's corrections): the initial variance, the
+    /// random walk's variance per second and the per-frame noise's variance.
+    initial_var: Vec<f64>,
+    drift_var: Vec<f64>,
+    noise_var: Vec<f64>,
     bias: Vec<f64>,
     /// The bias's covariance.
     cov: DMatrix<f64>,
@@ -85,9 +105,14 @@ pub struct BiasTracker {
 }
 
 impl BiasTracker {
-    /// A tracker for `n` actuated joints, every bias 0 with the initial uncertainty.
-    pub fn new(n: usize, params: BiasParams) -> Result<BiasTracker, FitError> {
+    /// A tracker for `joints` actuated joints and, with `camera`, an external camera's pose:
+    /// every bias 0 with the initial uncertainty.
+    pub fn new(joints: usize, camera: bool, params: BiasParams) -> Result<BiasTracker, FitError> {
         for (name, v) in [
+            ("camera_initial_sigma_m", params.camera_initial_sigma_m),
+            ("camera_initial_sigma_rad", params.camera_initial_sigma_rad),
+            ("camera_frame_noise_m", params.camera_frame_noise_m),
+            ("camera_frame_noise_rad", params.camera_frame_noise_rad),
             ("initial_sigma", params.initial_sigma),
             ("frame_noise", params.frame_noise),
             ("data_sigma_scale", params.data_sigma_scale),
@@ -111,10 +136,36 @@ impl BiasTracker {
                 ),
             });
         }
-        let v0 = params.initial_sigma * params.initial_sigma;
+        let sq = |v: f64| v * v;
+        let cam = if camera { CAMERA_PARAMETERS } else { 0 };
+        let n = joints + cam;
+        let per = |joint: f64, metres: f64, radians: f64| -> Vec<f64> {
+            (0..n)
+                .map(|k| match k {
+                    k if k < joints => joint,
+                    k if k < joints + 3 => metres,
+                    _ => radians,
+                })
+                .collect()
+        };
+        let initial_var = per(
+            sq(params.initial_sigma),
+            sq(params.camera_initial_sigma_m),
+            sq(params.camera_initial_sigma_rad),
+        );
+        // A fixed camera does not wander: its error is constant but for a rare jump (a bump).
+        let drift_var = per(sq(params.drift_per_sqrt_s), 0.0, 0.0);
+        let noise_var = per(
+            sq(params.frame_noise),
+            sq(params.camera_frame_noise_m),
+            sq(params.camera_frame_noise_rad),
+        );
         Ok(BiasTracker {
             bias: vec![0.0; n],
-            cov: DMatrix::from_diagonal_element(n, n, v0),
+            cov: DMatrix::from_diagonal(&DVector::from_vec(initial_var.clone())),
+            initial_var,
+            drift_var,
+            noise_var,
             prior_cov: DMatrix::zeros(n, n),
             prior_info: DMatrix::zeros(n, n),
             work: DMatrix::zeros(n, n),
@@ -135,17 +186,18 @@ impl BiasTracker {
 
     /// Forgets everything (a new sequence, or a robot re-calibrated).
     pub fn reset(&mut self) {
-        let v0 = self.params.initial_sigma * self.params.initial_sigma;
         self.bias.fill(0.0);
         self.cov.fill(0.0);
-        self.cov.fill_diagonal(v0);
+        for (k, &v) in self.initial_var.iter().enumerate() {
+            self.cov[(k, k)] = v;
+        }
         self.outliers.fill(0);
         self.last = None;
         self.last_pose.clear();
         self.pose_at = None;
     }
 
-    /// The current bias estimates (to add to the encoders).
+    /// The current bias estimates (to add to the encoders), then the camera's corrections.
     pub fn bias(&self) -> &[f64] {
         &self.bias
     }
@@ -170,10 +222,10 @@ impl BiasTracker {
         &self.prior_info
     }
 
-    /// Predicts to the frame `(seq, time_ns)`: fills the fit's prior (centre and sigma per joint;
-    /// its full information in [`BiasTracker::prior_information`]) from `encoders`, and returns
-    /// the last accepted pose when this frame follows it closely (the place to start the fit
-    /// from), `None` otherwise.
+    /// Predicts to the frame `(seq, time_ns)`: fills the fit's prior (centre and sigma per state
+    /// entry; its full information in [`BiasTracker::prior_information`]) from `encoders` (the
+    /// actuated joints; the camera's readings are 0), and returns the last accepted pose when
+    /// this frame follows it closely (the place to start the fit from), `None` otherwise.
     pub fn predict(
         &mut self,
         seq: u64,
@@ -185,16 +237,14 @@ impl BiasTracker {
         let dt = self
             .last
             .map_or(0.0, |(_, t)| time_ns.saturating_sub(t) as f64 * 1e-9);
-        let q = self.params.drift_per_sqrt_s * self.params.drift_per_sqrt_s * dt;
-        let noise2 = self.params.frame_noise * self.params.frame_noise;
         let n = self.bias.len();
         for k in 0..n {
-            self.cov[(k, k)] += q;
-            centre[k] = encoders[k] + self.bias[k];
+            self.cov[(k, k)] += self.drift_var[k] * dt;
+            centre[k] = encoders.get(k).copied().unwrap_or(0.0) + self.bias[k];
         }
         self.prior_cov.copy_from(&self.cov);
         for k in 0..n {
-            self.prior_cov[(k, k)] += noise2;
+            self.prior_cov[(k, k)] += self.noise_var[k];
             sigma[k] = self.prior_cov[(k, k)].sqrt();
         }
         invert_spd(
@@ -211,7 +261,7 @@ impl BiasTracker {
                     || age <= self.params.follow_within_s)
         });
         self.last = Some((seq, time_ns));
-        (follows && self.last_pose.len() == n).then_some(&self.last_pose[..])
+        (follows && self.last_pose.len() == encoders.len()).then_some(&self.last_pose[..])
     }
 
     /// Takes the frame's fit (made with the prior of [`BiasTracker::predict`] for the same frame
@@ -228,12 +278,21 @@ impl BiasTracker {
         if fit.status != DenseStatus::Accepted || fit.information.nrows() != n {
             return;
         }
+        let joints = fit.config.0.len();
+        let value = |k: usize| {
+            if k < joints {
+                fit.config.0[k]
+            } else {
+                fit.camera[k - joints]
+            }
+        };
+        let reading = |k: usize| encoders.get(k).copied().unwrap_or(0.0);
         let adjusted = |i: usize| fit.information[(i, i)] != 0.0;
         // A joint the image puts far outside the prior, frame after frame, was re-homed; a frame
         // that does so for any joint teaches nothing else (a fit in a wrong basin would).
         let mut gated = false;
         for k in 0..n {
-            let moved = fit.config.0[k] - prior_centre[k];
+            let moved = value(k) - prior_centre[k];
             if !adjusted(k) || moved.abs() <= self.params.gate_sigmas * prior_sigma[k] {
                 self.outliers[k] = 0;
                 continue;
@@ -241,12 +300,12 @@ impl BiasTracker {
             gated = true;
             self.outliers[k] += 1;
             if self.outliers[k] >= self.params.restart_after {
-                self.bias[k] = fit.config.0[k] - encoders[k];
+                self.bias[k] = value(k) - reading(k);
                 for j in 0..n {
                     self.cov[(k, j)] = 0.0;
                     self.cov[(j, k)] = 0.0;
                 }
-                self.cov[(k, k)] = self.params.initial_sigma * self.params.initial_sigma;
+                self.cov[(k, k)] = self.initial_var[k];
                 self.outliers[k] = 0;
                 self.restarts += 1;
             }
@@ -276,7 +335,7 @@ impl BiasTracker {
         for i in 0..n {
             let mut r = 0.0;
             for k in 0..n {
-                r += post(i, k) * (fit.config.0[k] - prior_centre[k]);
+                r += post(i, k) * (value(k) - prior_centre[k]);
             }
             self.rhs[i] = r * t;
         }
@@ -289,7 +348,7 @@ impl BiasTracker {
         );
         self.step.gemv(1.0, &self.cov, &self.rhs, 0.0);
         for k in 0..n {
-            self.bias[k] = prior_centre[k] + self.step[k] - encoders[k];
+            self.bias[k] = prior_centre[k] + self.step[k] - reading(k);
         }
         self.last_pose.clear();
         self.last_pose.extend_from_slice(&fit.config.0);

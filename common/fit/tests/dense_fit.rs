@@ -391,7 +391,7 @@ fn the_tracked_bias_converges_to_the_encoders_bias() {
             3.0
         });
     }
-    let mut tracker = BiasTracker::new(n, BiasParams::default()).unwrap();
+    let mut tracker = BiasTracker::new(n, false, BiasParams::default()).unwrap();
     let mut fit = DenseFit::new(&robot, DenseParams::default()).unwrap();
     let base = pose(&robot);
     let (mut centre, mut sigma) = (vec![0.0; n], vec![0.0; n]);

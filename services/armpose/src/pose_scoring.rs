@@ -46,6 +46,22 @@ pub struct PoseScoring {
     first_time_s: Option<f64>,
     /// Per frame, each method's pose: the lines of `poses.jsonl`.
     poses: Vec<serde_json::Value>,
+    /// Per method, an external camera's pose errors against the truth: translation (mm) and
+    /// rotation (degrees) per scored frame.
+    camera_errors: [(Vec<f64>, Vec<f64>); 4],
+}
+
+/// Adds an external camera's pose errors against `truth` (translation in mm, rotation in degrees).
+fn push_camera_error(
+    errors: &mut (Vec<f64>, Vec<f64>),
+    truth: &nalgebra::Isometry3<f64>,
+    camera: Option<&nalgebra::Isometry3<f64>>,
+) {
+    if let Some(c) = camera {
+        let e = truth.inverse() * c;
+        errors.0.push(e.translation.vector.norm() * 1e3);
+        errors.1.push(e.rotation.angle().to_degrees());
+    }
 }
 
 /// The `arm` joints (indices into `Robot::actuated`): `names` when given, else the description's
@@ -145,6 +161,7 @@ impl PoseScoring {
             tracked_frames: 0,
             first_time_s: None,
             poses: Vec::new(),
+            camera_errors: Default::default(),
         })
     }
 
@@ -206,19 +223,23 @@ impl PoseScoring {
         self.dense
             .estimate_into(robot, &input, &mut self.dense_estimate)?;
         self.t_dense.push(t0.elapsed().as_secs_f64() * 1e3);
-        let points = |q: &[f64]| {
+        let points = |q: &[f64], camera: Option<&nalgebra::Isometry3<f64>>| {
             armpose_robot::joint_positions_in_camera(
                 robot,
                 &armpose_robot::JointConfig(q.to_vec()),
-                camera.as_ref(),
+                camera,
             )
         };
+        let true_camera = armpose_stage::frames::isometry_of(&armpose_stage::frames::pose_array(
+            &truth.camera_pose,
+        ));
         let d = &self.dense_estimate;
         let dense_q = if d.dense_ran && d.dense.status == armpose_fit::DenseStatus::Accepted {
             d.dense.config.0.clone()
         } else {
             d.config.0.clone()
         };
+        let dense_camera = d.camera_pose;
         if let Some(why) = &d.dense_skipped {
             *self
                 .dense_verdicts
@@ -231,7 +252,10 @@ impl PoseScoring {
                 Some(i) => format!(
                     "{} ({})",
                     d.dense.status.as_str(),
-                    robot.joints[robot.actuated[i]].name
+                    robot
+                        .actuated
+                        .get(i)
+                        .map_or("the camera's pose", |&j| robot.joints[j].name.as_str())
                 ),
                 None => d.dense.status.as_str().to_string(),
             };
@@ -246,9 +270,14 @@ impl PoseScoring {
             encoders.clone()
         };
         let mut row = [None; 4];
-        for (m, q) in [(ENCODERS, &encoders), (VOTES, &votes_q), (DENSE, &dense_q)] {
+        for (m, q, c) in [
+            (ENCODERS, &encoders, camera.as_ref()),
+            (VOTES, &votes_q, camera.as_ref()),
+            (DENSE, &dense_q, dense_camera.as_ref()),
+        ] {
             self.errors
-                .add_method(m, q, &true_angles, &points(q)?, &true_points);
+                .add_method(m, q, &true_angles, &points(q, c)?, &true_points);
+            push_camera_error(&mut self.camera_errors[m], &true_camera, c);
             row[m] = self.arm_median_deg(q, &true_angles);
         }
         let mut line = serde_json::json!({
@@ -269,9 +298,22 @@ impl PoseScoring {
             line["tracked_source"] = self.tracked_estimate.source.as_str().into();
             line["bias"] = serde_json::json!(&self.tracked_estimate.bias);
             row[TRACKED] = self.arm_median_deg(&q, &true_angles);
+            let c = self.tracked_estimate.camera_pose;
+            if let Some(c) = &c {
+                line["tracked_camera_correction"] =
+                    serde_json::json!(&self.tracked_estimate.camera_correction);
+                let (t, r) = (c.translation.vector, c.rotation.coords);
+                line["tracked_camera"] = serde_json::json!([t.x, t.y, t.z, r.x, r.y, r.z, r.w]);
+            }
             if record.timestamp_s - first >= TRACKED_WARMUP_S {
-                self.errors
-                    .add_method(TRACKED, &q, &true_angles, &points(&q)?, &true_points);
+                self.errors.add_method(
+                    TRACKED,
+                    &q,
+                    &true_angles,
+                    &points(&q, c.as_ref())?,
+                    &true_points,
+                );
+                push_camera_error(&mut self.camera_errors[TRACKED], &true_camera, c.as_ref());
                 self.tracked_frames += 1;
             }
         }
@@ -367,6 +409,16 @@ impl PoseScoring {
             })
             .collect();
         out.insert("positions".into(), point_rows.into());
+        if robot.camera_link.is_none() {
+            let median = |v: &[f64]| armpose_metrics::pose_error::median(&mut v.to_vec());
+            out.insert(
+                "camera_pose_error".into(),
+                serde_json::json!({
+                    "translation_mm": by_method(&|m| median(&self.camera_errors[m].0)),
+                    "rotation_deg": by_method(&|m| median(&self.camera_errors[m].1)),
+                }),
+            );
+        }
         out.insert(
             "dense_rejected_fraction".into(),
             (self.dense_rejected as f64 / self.dense_runs.max(1) as f64).into(),

@@ -312,7 +312,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                             pose.bias[..n_act].copy_from_slice(&e.bias);
                             pose.bias_sigma[..n_act].copy_from_slice(&e.bias_sigma);
                             match armpose_robot::joint_positions_in_camera_into(
-                                &robot, &e.config, camera.as_ref(), &mut fk, &mut points,
+                                &robot, &e.config, e.camera_pose.as_ref().or(camera.as_ref()), &mut fk, &mut points,
                             ) {
                                 Ok(()) => {
                                     for (o, p) in pose.points.iter_mut().zip(&points) {

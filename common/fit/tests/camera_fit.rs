@@ -1,0 +1,248 @@
+//! The dense fit of a robot watched by an external camera whose recorded pose is off (a
+//! hand-eye calibration's error): the Panda rendered by the project's rasteriser (checked against
+//! pybullet's, benches/README.md), from a recorded camera pose 10 mm and 1 degree off and joints
+//! 2 degrees off, recovers both the camera pose and the joints.
+
+use armpose_fit::{
+    CAMERA_PARAMETERS, DenseFit, DenseParams, DenseResult, DenseStatus, DepthImage, FitFrame,
+    LabelGrid, Prior,
+};
+use armpose_render::{DepthCamera, Intrinsics, RenderScene, SensorModel};
+use armpose_robot::spatial::look_at;
+use armpose_robot::{JointConfig, JointObservation, Robot};
+use nalgebra::{Isometry3, Point3, UnitQuaternion, Vector3};
+
+fn panda() -> Robot {
+    let urdf = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../../shared/robots/franka_panda/panda.urdf");
+    Robot::load(&urdf).unwrap()
+}
+
+/// A bent arm, seen from the front right.
+fn scene(robot: &Robot) -> (JointConfig, Isometry3<f64>) {
+    let mut q = JointConfig::mid_range(robot);
+    for (name, deg) in [
+        ("panda_joint1", 20.0),
+        ("panda_joint2", 25.0),
+        ("panda_joint3", -15.0),
+        ("panda_joint4", -110.0),
+        ("panda_joint5", 30.0),
+        ("panda_joint6", 120.0),
+        ("panda_joint7", 40.0),
+    ] {
+        let i = robot.actuated_index[robot.joint(name).unwrap()].unwrap();
+        q.0[i] = f64::to_radians(deg);
+    }
+    let camera = look_at(
+        Point3::new(1.3, -0.5, 0.9),
+        Point3::new(0.1, 0.0, 0.35),
+        Vector3::z(),
+    );
+    (q, camera)
+}
+
+/// The calibration error: `recorded = truth * error`.
+fn calibration_error() -> Isometry3<f64> {
+    let t = Vector3::new(0.6, -0.5, 0.62).normalize() * 0.010;
+    let axis = Vector3::new(-0.3, 0.8, 0.52).normalize();
+    Isometry3::from_parts(
+        t.into(),
+        UnitQuaternion::from_scaled_axis(axis * 1f64.to_radians()),
+    )
+}
+
+struct Case {
+    robot: Robot,
+    truth: JointConfig,
+    camera: Isometry3<f64>,
+    recorded: Isometry3<f64>,
+    depth: Vec<u16>,
+    labels: Vec<u8>,
+    intr: Intrinsics,
+    estimates: Vec<Option<JointObservation>>,
+}
+
+fn case(sensor: SensorModel) -> Case {
+    let robot = panda();
+    let (truth, camera) = scene(&robot);
+    let intr = Intrinsics::xtion();
+    let rs = RenderScene::robot(&robot);
+    let fk = robot.forward(&truth).unwrap();
+    let img = DepthCamera::new(intr, sensor).capture(&rs, &rs.world_poses(&fk), &camera, 5, 0);
+    // The vote stage's estimates: in the true camera's frame (they come from its pixels), 2 cm off.
+    let estimates = armpose_robot::joint_positions_in_camera(&robot, &truth, Some(&camera))
+        .unwrap()
+        .iter()
+        .enumerate()
+        .map(|(k, p)| {
+            let a = k as f64 * 2.4;
+            Some(JointObservation {
+                position: [
+                    p[0] + 0.016 * a.cos(),
+                    p[1] + 0.016 * a.sin(),
+                    p[2] + if k % 2 == 0 { 0.012 } else { -0.012 },
+                ],
+                confidence: 1.0,
+            })
+        })
+        .collect();
+    Case {
+        recorded: camera * calibration_error(),
+        depth: img.depth_mm(),
+        labels: img.labels.clone(),
+        robot,
+        truth,
+        camera,
+        intr,
+        estimates,
+    }
+}
+
+/// Fits `c` from encoders 2 degrees off each, with the camera fitted (a calibration prior of
+/// 20 mm / 2 degrees) or taken as recorded.
+fn fit(c: &Case, free_camera: bool) -> DenseResult {
+    let robot = &c.robot;
+    let stride = 2;
+    let (gw, gh) = (c.intr.width / stride, c.intr.height / stride);
+    let grid: Vec<u8> = (0..gh)
+        .flat_map(|y| (0..gw).map(move |x| (x, y)))
+        .map(|(x, y)| c.labels[((y * stride) * c.intr.width + x * stride) as usize])
+        .collect();
+    let frame = FitFrame {
+        depth: DepthImage {
+            width: c.intr.width,
+            height: c.intr.height,
+            fx: c.intr.fx,
+            fy: c.intr.fy,
+            cx: c.intr.cx,
+            cy: c.intr.cy,
+            depth_mm: &c.depth,
+        },
+        labels: LabelGrid {
+            width: gw,
+            height: gh,
+            stride,
+            labels: &grid,
+        },
+        estimates: &c.estimates,
+        camera_pose: Some(&c.recorded),
+    };
+    let mut encoders = c.truth.clone();
+    for (k, v) in encoders.0.iter_mut().enumerate().take(7) {
+        *v += f64::to_radians(if k % 2 == 0 { 2.0 } else { -2.0 });
+    }
+    let mut centre = encoders.0.clone();
+    let mut sigma = vec![4f64.to_radians(); centre.len()];
+    if free_camera {
+        centre.extend([0.0; CAMERA_PARAMETERS]);
+        sigma.extend([0.02, 0.02, 0.02]);
+        sigma.extend([2f64.to_radians(); 3]);
+    }
+    let evals: u32 = std::env::var("FIT_EVALS")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(40);
+    let mut dense = DenseFit::new(
+        robot,
+        DenseParams {
+            evaluations: evals,
+            ..DenseParams::default()
+        },
+    )
+    .unwrap();
+    let mut out = DenseResult::default();
+    dense
+        .fit_into(
+            robot,
+            &frame,
+            &encoders,
+            &Prior {
+                centre: &centre,
+                sigma: &sigma,
+                information: None,
+            },
+            &mut out,
+        )
+        .unwrap();
+    out
+}
+
+/// Errors of a fit: the largest error of joints 2-7 (degrees), joint 1's (degrees), the largest
+/// joint position error in the camera frame (mm), and the camera pose's error (mm, degrees).
+struct Errors {
+    joints_2_7: f64,
+    joint_1: f64,
+    positions_mm: f64,
+    camera_mm: f64,
+    camera_deg: f64,
+}
+
+fn errors(c: &Case, out: &DenseResult) -> Errors {
+    let err = |i: usize| (out.config.0[i] - c.truth.0[i]).abs().to_degrees();
+    let cam = out.camera_pose.expect("an external camera's pose");
+    let truth =
+        armpose_robot::joint_positions_in_camera(&c.robot, &c.truth, Some(&c.camera)).unwrap();
+    let fitted =
+        armpose_robot::joint_positions_in_camera(&c.robot, &out.config, Some(&cam)).unwrap();
+    let e = c.camera.inverse() * cam;
+    Errors {
+        joints_2_7: (1..7).map(err).fold(0.0, f64::max),
+        joint_1: err(0),
+        positions_mm: truth
+            .iter()
+            .zip(&fitted)
+            .map(|(a, b)| {
+                let d = [a[0] - b[0], a[1] - b[1], a[2] - b[2]];
+                (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt() * 1e3
+            })
+            .fold(0.0, f64::max),
+        camera_mm: e.translation.vector.norm() * 1e3,
+        camera_deg: e.rotation.angle().to_degrees(),
+    }
+}
+
+/// One frame pins what the image sees: the arm's shape (joints 2-7) and where the joints are
+/// relative to the camera. What it cannot pin from the Panda's nearly round base is the camera's
+/// turn about the base's axis against joint 1 (and a sideways shift against a turn, at 1.5 m):
+/// those stay with the priors, for the tracked estimate to settle over frames.
+#[test]
+fn an_external_camera_off_by_10_mm_and_1_degree_is_fitted_with_the_joints() {
+    for (sensor, name, joint_tol, mm_tol) in [
+        (SensorModel::ideal(), "ideal", 0.2, 4.0),
+        (SensorModel::kinect(), "kinect", 1.5, 8.0),
+    ] {
+        let c = case(sensor);
+        let fixed = errors(&c, &fit(&c, false));
+        let out = fit(&c, true);
+        let free = errors(&c, &out);
+        eprintln!(
+            "{name}: camera as recorded: joints 2-7 {:.3} deg, joint 1 {:.3} deg, positions {:.1} mm; \
+             camera fitted: joints 2-7 {:.3} deg, joint 1 {:.3} deg, positions {:.1} mm, camera {:.1} mm {:.2} deg ({:?}, {} points)",
+            fixed.joints_2_7,
+            fixed.joint_1,
+            fixed.positions_mm,
+            free.joints_2_7,
+            free.joint_1,
+            free.positions_mm,
+            free.camera_mm,
+            free.camera_deg,
+            out.status,
+            out.points,
+        );
+        assert_eq!(out.status, DenseStatus::Accepted, "{name}");
+        assert!(
+            free.joints_2_7 <= joint_tol,
+            "{name}: joints 2-7 off by {:.3} deg",
+            free.joints_2_7
+        );
+        assert!(
+            free.positions_mm <= mm_tol,
+            "{name}: joint positions off by {:.1} mm",
+            free.positions_mm
+        );
+        assert!(
+            free.joints_2_7 < fixed.joints_2_7 / 4.0 && free.positions_mm < fixed.positions_mm,
+            "{name}: fitting the camera did not help"
+        );
+    }
+}
