@@ -138,18 +138,7 @@ fn fit(c: &Case, free_camera: bool) -> DenseResult {
         sigma.extend([0.02, 0.02, 0.02]);
         sigma.extend([2f64.to_radians(); 3]);
     }
-    let evals: u32 = std::env::var("FIT_EVALS")
-        .ok()
-        .and_then(|v| v.parse().ok())
-        .unwrap_or(40);
-    let mut dense = DenseFit::new(
-        robot,
-        DenseParams {
-            evaluations: evals,
-            ..DenseParams::default()
-        },
-    )
-    .unwrap();
+    let mut dense = DenseFit::new(robot, DenseParams::default()).unwrap();
     let mut out = DenseResult::default();
     dense
         .fit_into(
