@@ -10,20 +10,29 @@
 #   # occluders: boxes and cylinders in front of the arms, an object in the left hand
 #   OUT=/tmp/armpose-occluded EXTRA="--occluders 3 --held-object" SEEDS="101 102 103 104" \
 #     RESULT=benches/results/precision_occluded.json bash benches/precision.sh
+#   # the Panda with a fixed external camera whose recorded pose is 10 mm / 1 deg off
+#   ROBOT=../shared/robots/franka_panda/panda.urdf FOREST=/tmp/arm/panda.forest OUT=/tmp/armpose-panda \
+#     EXTRA="--camera look-at:1.3,-0.5,0.9:0.1,0,0.35 --camera-pose-error 10,1" \
+#     RESULT=benches/results/precision_panda.json bash benches/precision.sh
 set -euo pipefail
 cd "$(dirname "$0")/.."
 OUT=${OUT:-/tmp/armpose-precision}
 FRAMES=${FRAMES:-300}
 SEEDS=${SEEDS:-"101 102 103 104 105 106 107 108"}
 EXTRA=${EXTRA:-}
+ROBOT_ARGS=()
+[ -n "${ROBOT:-}" ] && ROBOT_ARGS=(--robot "$ROBOT")
+FOREST_ARGS=()
+[ -n "${FOREST:-}" ] && FOREST_ARGS=(--forest "$FOREST")
 cargo build --release -q -p armpose
 mkdir -p "$OUT"
 for s in $SEEDS; do
     if [ ! -f "$OUT/seq$s/manifest.json" ]; then
-        target/release/armpose synth --out "$OUT/seq$s" --frames "$FRAMES" --fps 30 --seed "$s" \
-            --encoder-bias-deg 3 --overwrite $EXTRA
+        target/release/armpose synth "${ROBOT_ARGS[@]}" --out "$OUT/seq$s" --frames "$FRAMES" \
+            --fps 30 --seed "$s" --encoder-bias-deg 3 --overwrite $EXTRA
     fi
-    target/release/armpose eval --data "$OUT/seq$s" --out "$OUT/eval$s" --stride 2 --sequence \
+    target/release/armpose eval "${ROBOT_ARGS[@]}" "${FOREST_ARGS[@]}" --data "$OUT/seq$s" \
+        --out "$OUT/eval$s" --stride 2 --sequence \
         --overlays 0 | grep -E "^median"
 done
 python3 benches/precision_table.py "$OUT" $SEEDS

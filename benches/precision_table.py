@@ -21,10 +21,12 @@ def main() -> int:
             pc = json.load(f)["pose_correction"]
         rows.append({"seed": int(s), "frames": pc["frames"],
                      "arm_angles_deg": pc["arm_angles_deg"],
-                     "wrist_position_m": pc["wrist_position_m"],
+                     "wrist_position_m": pc.get("wrist_position_m", {}),
                      "all_position_m": pc["all_position_m"],
                      "dense_rejected_fraction": pc["dense_rejected_fraction"],
                      "dense_ms": pc["dense_ms"], "tracked_ms": pc.get("tracked_ms")})
+        if "camera_pose_error" in pc:
+            rows[-1]["camera_pose_error"] = pc["camera_pose_error"]
         arm = set(pc["arm_joints"]["joints"])
         for r in pc["angles"]:
             if r["joint"] in arm or r["joint"].startswith("head"):
@@ -53,6 +55,13 @@ def main() -> int:
     print("| arm angles deg | " + " | ".join(f(summary[m]["arm_angles_deg_median_of_sequences"]) for m in METHODS) + " |")
     print("| wrist cm | " + " | ".join(f(summary[m]["wrist_position_m_median_of_sequences"], 100, 1) for m in METHODS) + " |")
     print("| sequences worse than encoders (arm angles) | " + " | ".join(str(summary[m]["sequences_worse_than_encoders"]) for m in METHODS) + " |")
+    cams = [r["camera_pose_error"] for r in rows if "camera_pose_error" in r]
+    if cams:
+        for key, unit in [("translation_mm", "mm"), ("rotation_deg", "deg")]:
+            vals = {m: med([c[key].get(m) for c in cams if c[key].get(m) is not None]) for m in METHODS}
+            for m in METHODS:
+                summary[m][f"camera_{key}_median_of_sequences"] = vals[m]
+            print(f"| camera pose {unit} | " + " | ".join(f(vals[m]) for m in METHODS) + " |")
     print()
     print("| joint (median of sequences, deg) | " + " | ".join(METHODS) + " |")
     print("|---|" + "---|" * len(METHODS))

@@ -91,6 +91,9 @@ pub struct DenseParams {
     /// is fitted: whatever their label (the classifier sees a static link as background), the
     /// pixels around where the base is seen, kept when near its surface.
     pub static_points: usize,
+    /// Of those, pixels lower than this above the static links' lowest point (metres, the
+    /// base frame's z up) are taken for what the robot stands on, and left out.
+    pub floor_clearance_m: f64,
     /// Expected error of a joint estimate, metres: the weak term that keeps the right basin.
     pub estimate_sigma_m: f64,
     /// Cauchy scale of the joint-estimate residuals, metres.
@@ -132,6 +135,7 @@ impl Default for DenseParams {
             surface_samples: 2000,
             depth_tolerance_m: 0.03,
             static_points: 300,
+            floor_clearance_m: 0.03,
             estimate_sigma_m: 0.05,
             estimate_robust_m: 0.05,
             min_points: 80,
@@ -152,6 +156,7 @@ impl DenseParams {
             ("huber_m", self.huber_m),
             ("max_step_rad", self.max_step_rad),
             ("max_step_m", self.max_step_m),
+            ("floor_clearance_m", self.floor_clearance_m),
             ("plausible_sigma_m", self.plausible_sigma_m),
             ("coarse_scale", self.coarse_scale),
             ("outlier_m", self.outlier_m),
@@ -1096,11 +1101,25 @@ impl DenseFit {
         robot.forward_into(start, &mut self.buf.fwd)?;
         let (d, l) = (&frame.depth, &frame.labels);
         let cam_inv = camera.inverse();
-        // The static links' bounding circles on the label grid.
+        // The static links' bounding circles on the label grid, and the height of their lowest
+        // point: what lies below it is what the robot stands on (a floor or a table top, which
+        // would pull the base onto it), not the robot.
         let mut boxes: Vec<(i64, i64, i64, i64)> = Vec::new();
+        let mut floor_z = f64::INFINITY;
+        let margin = self.params.grid.margin_m;
         for &link in &self.grid_links {
             if !self.static_links[link] {
                 continue;
+            }
+            let (lo, hi) = self.grids[link].as_ref().expect("grid link").bounds();
+            let (lo, hi) = (lo.add_scalar(margin), hi.add_scalar(-margin));
+            for k in 0..8 {
+                let corner = Point3::new(
+                    if k & 1 == 0 { lo.x } else { hi.x },
+                    if k & 2 == 0 { lo.y } else { hi.y },
+                    if k & 4 == 0 { lo.z } else { hi.z },
+                );
+                floor_z = floor_z.min((self.buf.fwd.links[link] * corner).z);
             }
             let (c, r2) = self.spheres[link];
             let y = cam_inv * (self.buf.fwd.links[link] * c);
@@ -1123,11 +1142,17 @@ impl DenseFit {
                 .iter()
                 .any(|&(x0, y0, x1, y1)| x >= x0 && x <= x1 && y >= y0 && y <= y1)
         };
+        let above_floor_z = floor_z + self.params.floor_clearance_m;
         let candidate = |g: usize| {
             let (x, y) = ((g as u32 % l.width) as i64, (g as u32 / l.width) as i64);
             let mm = d.depth_mm[(y as u32 * l.stride * d.width + x as u32 * l.stride) as usize];
-            (l.labels[g] < armpose_robot::label::FIRST_PART && mm > 0 && inside(x, y))
-                .then_some((x, y, mm))
+            if l.labels[g] >= armpose_robot::label::FIRST_PART || mm == 0 || !inside(x, y) {
+                return None;
+            }
+            let z = mm as f64 * 1e-3;
+            let (px, py) = ((x as u32 * l.stride) as f64, (y as u32 * l.stride) as f64);
+            let p = Vector3::new((px - d.cx) * z / d.fx, (py - d.cy) * z / d.fy, z);
+            ((camera * Point3::from(p)).z >= above_floor_z).then_some(p)
         };
         let count = (0..l.labels.len())
             .filter(|&g| candidate(g).is_some())
@@ -1138,19 +1163,16 @@ impl DenseFit {
         let every = count.div_ceil(budget).max(1);
         let mut seen = 0usize;
         for g in 0..l.labels.len() {
-            let Some((x, y, mm)) = candidate(g) else {
+            let Some(p) = candidate(g) else {
                 continue;
             };
             seen += 1;
             if seen % every != 0 {
                 continue;
             }
-            let z = mm as f64 * 1e-3;
-            let (px, py) = ((x as u32 * l.stride) as f64, (y as u32 * l.stride) as f64);
-            self.buf.points.push((
-                Vector3::new((px - d.cx) * z / d.fx, (py - d.cy) * z / d.fy, z),
-                armpose_robot::label::ROBOT_STATIC,
-            ));
+            self.buf
+                .points
+                .push((p, armpose_robot::label::ROBOT_STATIC));
         }
         Ok(())
     }
@@ -1400,6 +1422,12 @@ impl DenseFit {
             let (gw, gh) = (l.width as i64, l.height as i64);
             for s in 0..self.samples.len() {
                 let sample = self.samples[s];
+                // The labels do not show a static link (the classifier takes it for background):
+                // its silhouette cannot be told from free space (for an external camera, its
+                // pixels are observed points instead).
+                if self.static_links[sample.link] {
+                    continue;
+                }
                 let link_pose = self.buf.fwd.links[sample.link];
                 let x_root = link_pose * sample.point;
                 let y = cam_inv * x_root;

@@ -190,48 +190,59 @@ fn errors(c: &Case, out: &DenseResult) -> Errors {
     }
 }
 
-/// One frame pins what the image sees: the arm's shape (joints 2-7) and where the joints are
-/// relative to the camera. What it cannot pin from the Panda's nearly round base is the camera's
-/// turn about the base's axis against joint 1 (and a sideways shift against a turn, at 1.5 m):
-/// those stay with the priors, for the tracked estimate to settle over frames.
+/// One frame pins the arm's shape (joints 2-7), where the joints are relative to the camera, and,
+/// through the base's pixels (its rear is longer than its front), the camera's turn about the
+/// base's axis, which the arm alone cannot tell from joint 1's.
 #[test]
 fn an_external_camera_off_by_10_mm_and_1_degree_is_fitted_with_the_joints() {
-    for (sensor, name, joint_tol, mm_tol) in [
-        (SensorModel::ideal(), "ideal", 0.2, 4.0),
-        (SensorModel::kinect(), "kinect", 1.5, 8.0),
+    // sensor, its name; bounds: joints 2-7 and joint 1 (deg), joint positions (mm), camera (mm, deg)
+    for (sensor, name, joints_tol, joint1_tol, mm_tol, cam_mm_tol, cam_deg_tol) in [
+        (SensorModel::ideal(), "ideal", 0.2, 0.3, 1.0, 4.0, 0.15),
+        (SensorModel::kinect(), "kinect", 1.2, 1.2, 3.0, 8.0, 0.5),
     ] {
         let c = case(sensor);
         let fixed = errors(&c, &fit(&c, false));
         let out = fit(&c, true);
-        let free = errors(&c, &out);
+        let e = errors(&c, &out);
         eprintln!(
             "{name}: camera as recorded: joints 2-7 {:.3} deg, joint 1 {:.3} deg, positions {:.1} mm; \
              camera fitted: joints 2-7 {:.3} deg, joint 1 {:.3} deg, positions {:.1} mm, camera {:.1} mm {:.2} deg ({:?}, {} points)",
             fixed.joints_2_7,
             fixed.joint_1,
             fixed.positions_mm,
-            free.joints_2_7,
-            free.joint_1,
-            free.positions_mm,
-            free.camera_mm,
-            free.camera_deg,
+            e.joints_2_7,
+            e.joint_1,
+            e.positions_mm,
+            e.camera_mm,
+            e.camera_deg,
             out.status,
             out.points,
         );
         assert_eq!(out.status, DenseStatus::Accepted, "{name}");
         assert!(
-            free.joints_2_7 <= joint_tol,
+            e.joints_2_7 <= joints_tol,
             "{name}: joints 2-7 off by {:.3} deg",
-            free.joints_2_7
+            e.joints_2_7
         );
         assert!(
-            free.positions_mm <= mm_tol,
+            e.joint_1 <= joint1_tol,
+            "{name}: joint 1 off by {:.3} deg",
+            e.joint_1
+        );
+        assert!(
+            e.positions_mm <= mm_tol,
             "{name}: joint positions off by {:.1} mm",
-            free.positions_mm
+            e.positions_mm
         );
         assert!(
-            free.joints_2_7 < fixed.joints_2_7 / 4.0 && free.positions_mm < fixed.positions_mm,
-            "{name}: fitting the camera did not help"
+            e.camera_mm <= cam_mm_tol && e.camera_deg <= cam_deg_tol,
+            "{name}: camera off by {:.1} mm {:.2} deg",
+            e.camera_mm,
+            e.camera_deg
+        );
+        assert!(
+            fixed.joints_2_7 > 4.0 * e.joints_2_7,
+            "{name}: the recorded camera pose should have cost the joints more"
         );
     }
 }

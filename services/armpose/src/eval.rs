@@ -69,9 +69,9 @@ pub struct EvalArgs {
     /// Evaluate at most this many frames.
     #[arg(long)]
     frames: Option<usize>,
-    /// Diagnostic: the pixels vote with their true part labels instead of the forest's (the
-    /// leaves they reached and their votes unchanged), to bound what a better classification
-    /// alone could reach; the part scores stay the forest's.
+    /// Diagnostic: the pixels vote, and the dense fit chooses its pixels, with their true part
+    /// labels instead of the forest's (the leaves they reached and their votes unchanged), to
+    /// bound what a better classification alone could reach; the part scores stay the forest's.
     #[arg(long)]
     true_labels: bool,
     /// Evaluate the frames in order as one sequence and score the tracked estimate (the dense
@@ -225,7 +225,8 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
         t_class.push((t1 - t0).as_secs_f64() * 1e3);
         t_votes.push((t2 - t1).as_secs_f64() * 1e3);
         t_ms.push((t3 - t2).as_secs_f64() * 1e3);
-        if let Err(e) = scoring.frame(&robot, &f.record, truth, &camera, &f.depth_mm, &c, &est) {
+        if let Err(e) = scoring.frame(&robot, &f.record, truth, &camera, &f.depth_mm, voting, &est)
+        {
             skipped.push(format!("frame {i}: kinematic correction: {e:#}"));
         }
         for gy in 0..c.height {

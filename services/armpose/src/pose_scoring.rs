@@ -110,19 +110,6 @@ impl PoseScoring {
         sequence: bool,
         arm_names: Option<&[String]>,
     ) -> anyhow::Result<PoseScoring> {
-        let mut params = params.clone();
-        if let Some(v) = std::env::var("ARMPOSE_BIAS_SCALE")
-            .ok()
-            .and_then(|v| v.parse().ok())
-        {
-            params.bias.data_sigma_scale = v;
-        }
-        if let Some(v) = std::env::var("ARMPOSE_BIAS_NOISE")
-            .ok()
-            .and_then(|v: String| v.parse::<f64>().ok())
-        {
-            params.bias.frame_noise = v.to_radians();
-        }
         let with_mode = |mode| EstimatorParams {
             mode,
             ..params.clone()
