@@ -47,6 +47,7 @@ def main() -> int:
               f"{f((r['tracked_ms'] or {}).get('median'), p=1)} / {f((r['tracked_ms'] or {}).get('p99'), p=1)} |")
     summary = {m: {"arm_angles_deg_median_of_sequences": med([r["arm_angles_deg"].get(m) for r in rows if r["arm_angles_deg"].get(m) is not None]),
                    "wrist_position_m_median_of_sequences": med([r["wrist_position_m"].get(m) for r in rows if r["wrist_position_m"].get(m) is not None]),
+                   "all_position_m_median_of_sequences": med([r["all_position_m"].get(m) for r in rows if r["all_position_m"].get(m) is not None]),
                    "sequences_worse_than_encoders": sum(1 for r in rows if r["arm_angles_deg"].get(m) is not None and r["arm_angles_deg"][m] > r["arm_angles_deg"]["encoders"])}
                for m in METHODS}
     print()
@@ -54,6 +55,7 @@ def main() -> int:
     print("|---|" + "---|" * len(METHODS))
     print("| arm angles deg | " + " | ".join(f(summary[m]["arm_angles_deg_median_of_sequences"]) for m in METHODS) + " |")
     print("| wrist cm | " + " | ".join(f(summary[m]["wrist_position_m_median_of_sequences"], 100, 1) for m in METHODS) + " |")
+    print("| all joints cm | " + " | ".join(f(summary[m]["all_position_m_median_of_sequences"], 100, 1) for m in METHODS) + " |")
     print("| sequences worse than encoders (arm angles) | " + " | ".join(str(summary[m]["sequences_worse_than_encoders"]) for m in METHODS) + " |")
     cams = [r["camera_pose_error"] for r in rows if "camera_pose_error" in r]
     if cams:
