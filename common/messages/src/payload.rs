@@ -190,7 +190,9 @@ impl PoseStatus {
     }
 }
 
-/// The corrected pose of a frame: the pipeline's output.
+/// The corrected pose of a frame: the pipeline's output. For an external camera, its
+/// `meta.camera_pose` is the camera pose that goes with the corrected joints (fitted to the
+/// frame, or the recorded one with the error learned over frames), not the recorded one.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
 #[type_name("armpose::Pose")]
 #[repr(C)]

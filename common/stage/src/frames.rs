@@ -199,6 +199,12 @@ pub fn isometry_of(a: &[f64; 7]) -> nalgebra::Isometry3<f64> {
     )
 }
 
+/// An isometry as the 7 numbers of a camera pose (translation, quaternion xyzw).
+pub fn isometry_array(p: &nalgebra::Isometry3<f64>) -> [f64; 7] {
+    let (t, r) = (p.translation.vector, p.rotation.coords);
+    [t.x, t.y, t.z, r.x, r.y, r.z, r.w]
+}
+
 /// The joint estimates of a message as the correction takes them, written into `out` (one per
 /// estimated joint; `None` where the vote stage found none).
 pub fn joint_observations(

@@ -289,8 +289,8 @@ impl PoseScoring {
             if let Some(c) = &c {
                 line["tracked_camera_correction"] =
                     serde_json::json!(&self.tracked_estimate.camera_correction);
-                let (t, r) = (c.translation.vector, c.rotation.coords);
-                line["tracked_camera"] = serde_json::json!([t.x, t.y, t.z, r.x, r.y, r.z, r.w]);
+                line["tracked_camera"] =
+                    serde_json::json!(armpose_stage::frames::isometry_array(c));
             }
             if record.timestamp_s - first >= TRACKED_WARMUP_S {
                 self.errors.add_method(

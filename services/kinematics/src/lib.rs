@@ -309,6 +309,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                                 pose.dense_rms_m = e.dense.rms_m.min(f64::from(f32::MAX)) as f32;
                                 pose.dense_inliers = e.dense.inlier_fraction as f32;
                             }
+                            if let Some(c) = &e.camera_pose {
+                                pose.meta.camera_pose = armpose_stage::frames::isometry_array(c);
+                            }
                             pose.bias[..n_act].copy_from_slice(&e.bias);
                             pose.bias_sigma[..n_act].copy_from_slice(&e.bias_sigma);
                             match armpose_robot::joint_positions_in_camera_into(
