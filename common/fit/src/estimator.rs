@@ -75,6 +75,10 @@ pub struct EstimatorParams {
     /// Cost evaluations of a dense fit that starts from the previous frame's pose (tracked mode,
     /// consecutive frames): that start is close, and the budget bounds the stage's time.
     pub tracking_evaluations: u32,
+    /// Cost evaluations of a tracked fit that cannot start from a recent pose (it starts from
+    /// the votes' result, centred on the encoders plus the learned bias, which is close after the
+    /// first seconds): fewer than a per-frame fit's, which bounds the stage's worst frame.
+    pub fresh_evaluations: u32,
     /// The bias filter (tracked mode).
     pub bias: BiasParams,
 }
@@ -87,6 +91,7 @@ impl Default for EstimatorParams {
             max_votes_residual_m: 0.15,
             dense: DenseParams::default(),
             tracking_evaluations: 12,
+            fresh_evaluations: 24,
             bias: BiasParams::default(),
         }
     }
@@ -317,6 +322,8 @@ impl PoseEstimator {
             };
             let budget = if follows {
                 self.params.tracking_evaluations
+            } else if tracked {
+                self.params.fresh_evaluations
             } else {
                 self.params.dense.evaluations
             };

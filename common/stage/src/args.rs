@@ -108,3 +108,31 @@ pub fn pin_to_cpus(cpus: &[usize]) -> anyhow::Result<()> {
         .map_err(|e| ConfigError::new(format!("pinning to CPUs {cpus:?}: {e}")))?;
     Ok(())
 }
+
+/// The dense fit's budget on a command line: the kinematics stage's and `armpose eval`'s, so that
+/// both run the same fit.
+#[derive(Debug, Clone, clap::Args)]
+pub struct FitArgs {
+    /// Dense fit: cost evaluations per frame (its fixed budget).
+    #[arg(long, default_value_t = armpose_fit::DenseParams::default().evaluations)]
+    pub fit_evaluations: u32,
+    /// Dense fit: robot pixels used at most (an even subsample, an equal share per part).
+    #[arg(long, default_value_t = armpose_fit::DenseParams::default().max_points)]
+    pub fit_points: usize,
+    /// Dense fit: cost evaluations when it starts from the previous frame's pose (tracked).
+    #[arg(long, default_value_t = armpose_fit::EstimatorParams::default().tracking_evaluations)]
+    pub tracking_evaluations: u32,
+    /// Dense fit: cost evaluations of a tracked fit that cannot start from a recent pose.
+    #[arg(long, default_value_t = armpose_fit::EstimatorParams::default().fresh_evaluations)]
+    pub fresh_evaluations: u32,
+}
+
+impl FitArgs {
+    /// Writes the options into `params`.
+    pub fn apply(&self, params: &mut armpose_fit::EstimatorParams) {
+        params.dense.evaluations = self.fit_evaluations;
+        params.dense.max_points = self.fit_points;
+        params.tracking_evaluations = self.tracking_evaluations;
+        params.fresh_evaluations = self.fresh_evaluations;
+    }
+}

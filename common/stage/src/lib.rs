@@ -19,7 +19,7 @@ mod status;
 mod wakeup;
 
 pub use alloc::{AllocMeter, CountingAlloc, WARM_UP_FRAMES, allocations};
-pub use args::{StageArgs, StageStart, pin_to_cpus};
+pub use args::{FitArgs, StageArgs, StageStart, pin_to_cpus};
 pub use error::{ConfigError, exit, main_with};
 pub use ports::{Input, Output, Ports, SliceInput, SliceOutput, cleanup_dead_nodes};
 pub use realtime::{

@@ -82,15 +82,8 @@ pub struct EvalArgs {
     /// `arm` role, else every estimated revolute joint).
     #[arg(long, value_delimiter = ',')]
     arm_joints: Option<Vec<String>>,
-    /// Dense fit: cost evaluations per frame (its fixed budget).
-    #[arg(long, default_value_t = armpose_fit::DenseParams::default().evaluations)]
-    fit_evaluations: u32,
-    /// Dense fit: robot pixels used at most (an even subsample, an equal share per part).
-    #[arg(long, default_value_t = armpose_fit::DenseParams::default().max_points)]
-    fit_points: usize,
-    /// Dense fit: cost evaluations when it starts from the previous frame's pose (tracked).
-    #[arg(long, default_value_t = armpose_fit::EstimatorParams::default().tracking_evaluations)]
-    tracking_evaluations: u32,
+    #[command(flatten)]
+    fit: armpose_stage::FitArgs,
 }
 
 fn median(v: &mut [f64]) -> f64 {
@@ -160,21 +153,16 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
         (None, Some(_)) => "the forest",
         (None, None) => "the default",
     };
-    let estimator = armpose_fit::EstimatorParams {
+    let mut estimator = armpose_fit::EstimatorParams {
         votes: armpose_robot::CorrectParams {
             prior_sigma_rad: args.encoder_sigma_deg.to_radians(),
             position_sigma_m: position_sigma,
             robust_scale_m: args.robust_scale,
             ..Default::default()
         },
-        dense: armpose_fit::DenseParams {
-            evaluations: args.fit_evaluations,
-            max_points: args.fit_points,
-            ..Default::default()
-        },
-        tracking_evaluations: args.tracking_evaluations,
         ..Default::default()
     };
+    args.fit.apply(&mut estimator);
     let mut scoring = crate::pose_scoring::PoseScoring::new(
         &robot,
         &estimator,

@@ -20,7 +20,7 @@ use armpose_messages::{
     PoseStatus, Stage, now_ns, topics,
 };
 use armpose_robot::{CorrectParams, Forward, JointConfig};
-use armpose_stage::{ConfigError, Ports, StageArgs};
+use armpose_stage::{ConfigError, FitArgs, Ports, StageArgs};
 use nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion};
 
 use encoders::EncoderHistory;
@@ -69,15 +69,8 @@ pub struct Args {
     /// How far the correction goes.
     #[arg(long, value_enum, default_value_t = ModeArg::Tracked)]
     mode: ModeArg,
-    /// Dense fit: cost evaluations per frame (its fixed budget).
-    #[arg(long, default_value_t = armpose_fit::DenseParams::default().evaluations)]
-    fit_evaluations: u32,
-    /// Dense fit: robot pixels used at most (an even subsample, an equal share per part).
-    #[arg(long, default_value_t = armpose_fit::DenseParams::default().max_points)]
-    fit_points: usize,
-    /// Dense fit: cost evaluations when it starts from the previous frame's pose (tracked).
-    #[arg(long, default_value_t = EstimatorParams::default().tracking_evaluations)]
-    tracking_evaluations: u32,
+    #[command(flatten)]
+    fit: FitArgs,
 }
 
 /// The camera pose a frame states, if any.
@@ -116,7 +109,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         robot_id,
     } = args.stage.start()?;
     let mode: Mode = args.mode.into();
-    let params = EstimatorParams {
+    let mut params = EstimatorParams {
         mode,
         votes: CorrectParams {
             max_iterations: args.max_iterations,
@@ -124,14 +117,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             position_sigma_m: args.position_sigma,
             ..CorrectParams::default()
         },
-        dense: armpose_fit::DenseParams {
-            evaluations: args.fit_evaluations,
-            max_points: args.fit_points,
-            ..Default::default()
-        },
-        tracking_evaluations: args.tracking_evaluations,
         ..EstimatorParams::default()
     };
+    args.fit.apply(&mut params);
     // Subscribed first, so that frames published while the grids are built wait in the buffers.
     let ports = Ports::new("armpose-kinematics", &args.stage.namespace)?;
     let joints = ports.input::<JointEstimates>(topics::JOINTS, |m| m.meta.seq_key())?;
