@@ -281,10 +281,10 @@ fn restart_times(
             if let Some(i) = line.find("started ") {
                 let rest = &line[i + 8..];
                 let mut it = rest.split(" (pid ");
-                if let (Some(stage), Some(pid)) = (it.next(), it.next()) {
-                    if let Ok(pid) = pid.trim_end_matches(')').parse() {
-                        let _ = tx.send((stage.to_string(), pid));
-                    }
+                if let (Some(stage), Some(pid)) = (it.next(), it.next())
+                    && let Ok(pid) = pid.trim_end_matches(')').parse()
+                {
+                    let _ = tx.send((stage.to_string(), pid));
                 }
             }
         }

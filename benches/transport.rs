@@ -848,7 +848,7 @@ impl Pacer {
 }
 
 /// The sending side of one job (one at a time: the size of its variants does not matter).
-#[allow(clippy::large_enum_variant)]
+#[expect(clippy::large_enum_variant, reason = "one sender at a time")]
 enum Sender {
     Iox {
         publisher: Publisher<ipc::Service, [u16], HopHeader>,

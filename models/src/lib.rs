@@ -57,10 +57,11 @@ pub fn forest_for(path: Option<&Path>, robot: &Robot) -> Result<(Forest, String)
             if f.header.robot_name != robot.name || f.header.robot_hash != hash {
                 return Err(ForestError::WrongRobot {
                     path: Path::new(DEFAULT_FOREST_SOURCE).to_path_buf(),
-                    found: f.header.robot_name.clone(),
-                    found_hash: f.header.robot_hash.clone(),
-                    expected: robot.name.clone(),
-                    expected_hash: hash,
+                    found: armpose_forest::error::robot_label(
+                        &f.header.robot_name,
+                        &f.header.robot_hash,
+                    ),
+                    expected: armpose_forest::error::robot_label(&robot.name, &hash),
                 });
             }
             Ok((f, DEFAULT_FOREST_SOURCE.to_string()))

@@ -155,7 +155,7 @@ fn a_forest_for_a_simple_robot_labels_its_parts_and_finds_its_joints() {
     for r in &rows {
         let v: Vec<f64> = r[4..].iter().map(|x| x.parse().unwrap()).collect();
         let err = v[0];
-        assert!(r.len() == 14 && err >= 0.0 && err < 5.0, "{r:?}");
+        assert!(r.len() == 14 && (0.0..5.0).contains(&err), "{r:?}");
         // A mode holds at least one vote bin of at least one vote, and the joint's votes weigh
         // at least its confidence (the mode's weight, or less where the bones lowered it).
         let conf: f64 = r[3].parse().unwrap();

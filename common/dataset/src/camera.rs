@@ -63,7 +63,7 @@ impl Intrinsics {
     /// Whether the point (camera frame, metres) lies in front of the camera and projects inside
     /// the image.
     pub fn in_view(&self, p: [f64; 3]) -> bool {
-        if !(p[2] > 0.0) {
+        if p[2].is_nan() || p[2] <= 0.0 {
             return false;
         }
         let [u, v] = self.project(p);

@@ -1167,7 +1167,7 @@ impl DenseFit {
                 continue;
             };
             seen += 1;
-            if seen % every != 0 {
+            if !seen.is_multiple_of(every) {
                 continue;
             }
             self.buf
@@ -1321,6 +1321,10 @@ impl DenseFit {
 
     /// Evaluates the cost at `q` with the curvature and gradient of every term; with `associate`
     /// each point finds its link afresh, otherwise it keeps the last one.
+    #[expect(
+        clippy::too_many_arguments,
+        reason = "one evaluation's point (joints, camera), its inputs and its settings; the solver's state is self"
+    )]
     fn evaluate(
         &mut self,
         robot: &Robot,

@@ -184,7 +184,7 @@ impl SdfGrid {
                         continue;
                     }
                     k += 1;
-                    if k % every.max(1) != 0 {
+                    if !k.is_multiple_of(every.max(1)) {
                         continue;
                     }
                     let c = self.origin + Vector3::new(x as f64, y as f64, z as f64) * self.voxel;
@@ -220,7 +220,7 @@ enum Exact {
     },
     Mesh {
         inv: nalgebra::Isometry3<f64>,
-        mesh: parry3d::shape::TriMesh,
+        mesh: Box<parry3d::shape::TriMesh>,
         oriented: bool,
     },
 }
@@ -355,7 +355,7 @@ pub fn link_grid(
                 let (mesh, oriented) = parry_mesh(robot, &l.name, mesh)?;
                 Exact::Mesh {
                     inv,
-                    mesh,
+                    mesh: Box::new(mesh),
                     oriented,
                 }
             }

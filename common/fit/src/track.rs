@@ -237,15 +237,14 @@ impl BiasTracker {
         let dt = self
             .last
             .map_or(0.0, |(_, t)| time_ns.saturating_sub(t) as f64 * 1e-9);
-        let n = self.bias.len();
-        for k in 0..n {
+        for (k, c) in centre.iter_mut().enumerate().take(self.bias.len()) {
             self.cov[(k, k)] += self.drift_var[k] * dt;
-            centre[k] = encoders.get(k).copied().unwrap_or(0.0) + self.bias[k];
+            *c = encoders.get(k).copied().unwrap_or(0.0) + self.bias[k];
         }
         self.prior_cov.copy_from(&self.cov);
-        for k in 0..n {
+        for (k, s) in sigma.iter_mut().enumerate().take(self.bias.len()) {
             self.prior_cov[(k, k)] += self.noise_var[k];
-            sigma[k] = self.prior_cov[(k, k)].sqrt();
+            *s = self.prior_cov[(k, k)].sqrt();
         }
         invert_spd(
             &self.prior_cov,
@@ -333,10 +332,11 @@ impl BiasTracker {
             }
         }
         for i in 0..n {
-            let mut r = 0.0;
-            for k in 0..n {
-                r += post(i, k) * (value(k) - prior_centre[k]);
-            }
+            let r: f64 = prior_centre
+                .iter()
+                .enumerate()
+                .map(|(k, c)| post(i, k) * (value(k) - c))
+                .sum();
             self.rhs[i] = r * t;
         }
         self.tempered.copy_from(&self.work);
@@ -347,8 +347,8 @@ impl BiasTracker {
             &mut self.cov,
         );
         self.step.gemv(1.0, &self.cov, &self.rhs, 0.0);
-        for k in 0..n {
-            self.bias[k] = prior_centre[k] + self.step[k] - reading(k);
+        for (k, b) in self.bias.iter_mut().enumerate() {
+            *b = prior_centre[k] + self.step[k] - reading(k);
         }
         self.last_pose.clear();
         self.last_pose.extend_from_slice(&fit.config.0);

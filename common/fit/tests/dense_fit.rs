@@ -97,6 +97,10 @@ fn arm_joints(robot: &Robot) -> Vec<(String, usize)> {
         .collect()
 }
 
+#[expect(
+    clippy::too_many_arguments,
+    reason = "a test helper: the frame, the start and the prior spelled out"
+)]
 fn fit_frame(
     robot: &Robot,
     fit: &mut DenseFit,

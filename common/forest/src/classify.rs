@@ -332,7 +332,7 @@ struct Row<'a> {
 fn walk_lanes<const NORMALIZE: bool>(
     row: &Row,
     nodes: &[CNode],
-    raw: &[crate::model::Node],
+    raw: &[Node],
     on_leaf: &mut impl FnMut(usize, u32),
 ) {
     let (xs, st, y) = (row.xs, row.st, row.y);

@@ -22,15 +22,13 @@ pub enum ForestError {
     Truncated { path: PathBuf, what: String },
     #[error("{path}: corrupt: {what}")]
     Corrupt { path: PathBuf, what: String },
-    #[error(
-        "{path}: forest of robot '{found}' (table hash {found_hash:.12}…), expected '{expected}' ({expected_hash:.12}…)"
-    )]
+    #[error("{path}: forest of robot {found}, expected {expected}")]
     WrongRobot {
         path: PathBuf,
+        /// The forest's robot: its name and the start of its table hash.
         found: String,
-        found_hash: String,
+        /// The robot asked for, alike.
         expected: String,
-        expected_hash: String,
     },
     #[error("cannot write {path}: {message}")]
     Write { path: PathBuf, message: String },
@@ -42,4 +40,9 @@ pub enum ForestError {
     Dataset(#[from] armpose_dataset::DatasetError),
     #[error("frame of {got} pixels, the forest's classifier is set up for {width} x {height}")]
     FrameSize { width: u32, height: u32, got: usize },
+}
+
+/// A robot as a wrong-robot error names it: `'name' (table hash 0123456789ab…)`.
+pub fn robot_label(name: &str, hash: &str) -> String {
+    format!("'{name}' (table hash {:.12}…)", hash)
 }

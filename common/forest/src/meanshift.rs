@@ -103,15 +103,15 @@ fn voxel_centroids_into(
     bins.sorted.clear();
     out.clear();
     for (p, w) in points {
-        if !(w.is_finite() && w > 0.0) || !p.iter().all(|c| c.is_finite()) {
+        if !w.is_finite() || w <= 0.0 || !p.iter().all(|c| c.is_finite()) {
             continue;
         }
         let e = bins
             .sums
             .entry(cell_of(&p, cell))
             .or_insert(([0.0; 3], 0.0));
-        for k in 0..3 {
-            e.0[k] += p[k] as f64 * w as f64;
+        for (s, c) in e.0.iter_mut().zip(p) {
+            *s += c as f64 * w as f64;
         }
         e.1 += w as f64;
     }

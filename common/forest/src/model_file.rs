@@ -302,10 +302,8 @@ pub fn load_for_robot(path: &Path, name: &str, hash: &str) -> Result<Forest, For
     if forest.header.robot_name != name || !forest.header.robot_hash.eq_ignore_ascii_case(hash) {
         return Err(ForestError::WrongRobot {
             path: path.to_path_buf(),
-            found: forest.header.robot_name.clone(),
-            found_hash: forest.header.robot_hash.clone(),
-            expected: name.to_string(),
-            expected_hash: hash.to_string(),
+            found: crate::error::robot_label(&forest.header.robot_name, &forest.header.robot_hash),
+            expected: crate::error::robot_label(name, hash),
         });
     }
     Ok(forest)

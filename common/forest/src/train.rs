@@ -105,7 +105,7 @@ impl TrainParams {
         if self.max_depth > MAX_DEPTH {
             return bad(&format!("max_depth must be at most {MAX_DEPTH}"));
         }
-        if !(self.vote_bandwidth > 0.0) {
+        if self.vote_bandwidth.is_nan() || self.vote_bandwidth <= 0.0 {
             return bad("vote_bandwidth must be positive");
         }
         if !(self.offset_split_purity > 0.0 && self.offset_split_purity <= 1.0) {
@@ -478,7 +478,7 @@ fn decide(ctx: &Ctx, slice: &mut [Sample], depth: u32, r: &mut ChaCha8Rng) -> De
     let Some((gain, probe, threshold)) = best_candidate(&probes, eval.len(), score) else {
         return Decision::Leaf;
     };
-    if !(gain > p.min_gain) {
+    if gain.is_nan() || gain <= p.min_gain {
         return Decision::Leaf;
     }
     partition(ctx, slice, probe, threshold, min_leaf)
@@ -591,7 +591,7 @@ fn decide_by_offsets(
     let Some((gain, probe, threshold)) = best_candidate(&probes, eval.len(), score) else {
         return Decision::Leaf;
     };
-    if !(gain > 1e-6 * eval.len() as f64) {
+    if gain.is_nan() || gain <= 1e-6 * eval.len() as f64 {
         return Decision::Leaf;
     }
     partition(ctx, slice, probe, threshold, min_leaf)

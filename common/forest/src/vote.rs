@@ -256,9 +256,17 @@ pub fn estimate_joints(votes: &Votes, params: &VoteParams) -> Vec<Option<JointEs
     out
 }
 
+/// A worker thread's vote positions, weights, modes and mean-shift buffers.
+type EstimateScratch = (
+    Vec<[f32; 3]>,
+    Vec<f32>,
+    Vec<([f32; 3], f64)>,
+    MeanShiftScratch,
+);
+
 thread_local! {
     /// Per worker thread: vote bins and mean-shift buffers, kept between frames.
-    static ESTIMATE_SCRATCH: std::cell::RefCell<(Vec<[f32; 3]>, Vec<f32>, Vec<([f32; 3], f64)>, MeanShiftScratch)> =
+    static ESTIMATE_SCRATCH: std::cell::RefCell<EstimateScratch> =
         std::cell::RefCell::new(Default::default());
 }
 

@@ -37,7 +37,7 @@ impl DepthCamera {
     pub fn capture(
         &self,
         scene: &RenderScene,
-        poses: &[nalgebra::Isometry3<f64>],
+        poses: &[Isometry3<f64>],
         camera: &Isometry3<f64>,
         seed: u64,
         frame: u64,

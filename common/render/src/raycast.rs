@@ -113,11 +113,11 @@ pub fn render_reference(
                 let ray = Ray::new(Vector::ZERO, dir);
                 let mut best = f32::INFINITY;
                 for ((b, _), pose) in bodies.iter().zip(&poses) {
-                    if let Some(t) = b.shape.cast_ray(pose, &ray, best, true) {
-                        if t < best {
-                            best = t;
-                            lrow[u] = b.label;
-                        }
+                    if let Some(t) = b.shape.cast_ray(pose, &ray, best, true)
+                        && t < best
+                    {
+                        best = t;
+                        lrow[u] = b.label;
                     }
                 }
                 if best.is_finite() {

@@ -121,10 +121,10 @@ impl SensorModel {
         frame: u64,
     ) {
         let (w, h) = (img.width as usize, img.height as usize);
-        if self.shadows {
-            if let Some((pdepth, pintr)) = projector {
-                self.cast_shadows(img, pdepth, pintr, intr);
-            }
+        if self.shadows
+            && let Some((pdepth, pintr)) = projector
+        {
+            self.cast_shadows(img, pdepth, pintr, intr);
         }
         let fb = intr.fx * self.baseline_m.abs();
         let needs_disparity = self.quantization_px.is_some()

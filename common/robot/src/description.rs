@@ -319,11 +319,11 @@ fn apply(robot: &mut Robot, desc: &Description, path: &Path) -> Result<(), Robot
     // Neighbouring parts: a joint joins a link of one part to a link of another.
     let mut neighbours = vec![Vec::new(); parts.len()];
     for j in &robot.joints {
-        if let (Some(a), Some(b)) = (link_part[j.parent], link_part[j.child]) {
-            if a != b {
-                neighbours[a].push(b);
-                neighbours[b].push(a);
-            }
+        if let (Some(a), Some(b)) = (link_part[j.parent], link_part[j.child])
+            && a != b
+        {
+            neighbours[a].push(b);
+            neighbours[b].push(a);
         }
     }
     let mut table_parts = Vec::with_capacity(parts.len());
@@ -350,7 +350,7 @@ fn apply(robot: &mut Robot, desc: &Description, path: &Path) -> Result<(), Robot
                 .filter(|&j| joint_part[j].is_some_and(|q| q == p || neighbours[p].contains(&q)))
                 .collect(),
         };
-        table_parts.push(crate::description::Part {
+        table_parts.push(Part {
             name,
             links,
             votes_for,

@@ -319,7 +319,7 @@ mod tests {
         let mut jac = Matrix3xX::zeros(0);
         let mut values = Vec::new();
         let frames: Vec<Option<LinkId>> = std::iter::once(None)
-            .chain([robot.camera_link, Some(robot.links.len() - 1)].into_iter())
+            .chain([robot.camera_link, Some(robot.links.len() - 1)])
             .collect();
         for k in 0..4 {
             let q = config(&robot, k);

@@ -95,7 +95,7 @@ pub(crate) fn parse_urdf(
             }
         };
         let axis = Vector3::from(j.axis.xyz.0);
-        if kind != JointKind::Fixed && !(axis.norm() > 1e-9) {
+        if kind != JointKind::Fixed && (axis.norm().is_nan() || axis.norm() <= 1e-9) {
             return Err(RobotError::ZeroAxis {
                 path: path.to_path_buf(),
                 joint: j.name.clone(),
@@ -111,7 +111,7 @@ pub(crate) fn parse_urdf(
             JointKind::Fixed => (0.0, 0.0),
             JointKind::Revolute | JointKind::Prismatic => {
                 let (lo, hi) = (j.limit.lower, j.limit.upper);
-                if !(lo <= hi) {
+                if lo.is_nan() || hi.is_nan() || lo > hi {
                     return Err(RobotError::BadLimits {
                         path: path.to_path_buf(),
                         joint: j.name.clone(),
@@ -257,13 +257,13 @@ pub(crate) fn parse_urdf(
                     Shape::Mesh { mesh, source: file }
                 }
             };
-            if let Shape::Box { size } = &shape {
-                if size.iter().any(|s| !(*s >= 0.0)) {
-                    return Err(RobotError::Urdf {
-                        path: path.to_path_buf(),
-                        message: format!("link '{}': box with size {size:?}", l.name),
-                    });
-                }
+            if let Shape::Box { size } = &shape
+                && size.iter().any(|s| s.is_nan() || *s < 0.0)
+            {
+                return Err(RobotError::Urdf {
+                    path: path.to_path_buf(),
+                    message: format!("link '{}': box with size {size:?}", l.name),
+                });
             }
             visuals.push(Visual {
                 origin: pose_from_xyz_rpy(v.origin.xyz.0, v.origin.rpy.0),

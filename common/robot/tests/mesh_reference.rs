@@ -133,7 +133,10 @@ fn compare(what: &str, got: &TriMesh, want: &[Tri]) -> Result<(), String> {
 
 /// For each link of the URDF, in order, its visuals' mesh filename and scale (the reference's own
 /// reading of the URDF, with roxmltree; None for a non-mesh visual).
-fn urdf_visual_meshes(urdf: &Path) -> Vec<(String, Vec<Option<(String, [f64; 3])>>)> {
+/// A link's name and, per visual, its mesh file and scale (None: not a mesh).
+type LinkMeshes = (String, Vec<Option<(String, [f64; 3])>>);
+
+fn urdf_visual_meshes(urdf: &Path) -> Vec<LinkMeshes> {
     let text = std::fs::read_to_string(urdf).unwrap();
     let doc = roxmltree::Document::parse(&text).unwrap();
     doc.root_element()

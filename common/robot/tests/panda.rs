@@ -88,9 +88,11 @@ fn panda_joints() {
     assert!(!actuated.contains(&"panda_finger_joint2"));
     assert_eq!(actuated[7], "panda_finger_joint1");
     // Limits straight from the file.
+    #[expect(clippy::approx_constant, reason = "the URDF's own limit, not pi")]
+    let joint4_lower = -3.1416;
     assert_eq!(
         robot.joints[robot.joint("panda_joint4").unwrap()].limits,
-        (-3.1416, 0.0)
+        (joint4_lower, 0.0)
     );
     assert_eq!(
         robot.joints[robot.joint("panda_finger_joint1").unwrap()].limits,

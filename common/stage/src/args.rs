@@ -83,7 +83,7 @@ impl StageArgs {
             match set_realtime_priority(p) {
                 Ok(()) => tracing::info!("running under real-time scheduling (SCHED_FIFO {p})"),
                 Err(e @ RealtimeError::Priority { .. }) => {
-                    return Err(ConfigError::new(format!("--rt-priority: {e}")).into());
+                    return Err(ConfigError::new(format!("--rt-priority: {e}")));
                 }
                 Err(e) => tracing::warn!("{e}; running with ordinary scheduling"),
             }

@@ -19,6 +19,10 @@ pub struct ConfigError(pub String);
 
 impl ConfigError {
     /// A configuration error with this message, as an `anyhow::Error`.
+    #[expect(
+        clippy::new_ret_no_self,
+        reason = "every caller wants the anyhow::Error that main_with reads the exit code from"
+    )]
     pub fn new(msg: impl Into<String>) -> anyhow::Error {
         anyhow::Error::new(ConfigError(msg.into()))
     }

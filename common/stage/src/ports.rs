@@ -279,27 +279,6 @@ impl SeqTracker {
     }
 }
 
-#[cfg(test)]
-mod tests {
-    use super::SeqTracker;
-
-    #[test]
-    fn gaps_count_as_skipped_unless_the_upstream_skipped_them() {
-        let t = SeqTracker::default();
-        t.see((0, 0));
-        t.see((1, 0));
-        t.see((4, 0)); // 2 and 3 lost here
-        assert_eq!(t.skipped.get(), 2);
-        t.see((7, 2)); // 5 and 6 skipped upstream
-        assert_eq!(t.skipped.get(), 2);
-        t.see((9, 2)); // 8 lost here
-        assert_eq!(t.skipped.get(), 3);
-        t.see((0, 0)); // the source restarted
-        assert_eq!(t.skipped.get(), 3);
-        assert_eq!(t.received.get(), 6);
-    }
-}
-
 /// A subscription to a fixed-size topic, with its wake-up listener.
 pub struct Input<T: Debug + ZeroCopySend + Copy + 'static> {
     topic: Topic,
@@ -523,5 +502,26 @@ impl<T: Debug + ZeroCopySend + Copy + 'static, H: Debug + ZeroCopySend + Default
         *h = header;
         stamp(h);
         self.publish(sample).context("publishing a frame")
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::SeqTracker;
+
+    #[test]
+    fn gaps_count_as_skipped_unless_the_upstream_skipped_them() {
+        let t = SeqTracker::default();
+        t.see((0, 0));
+        t.see((1, 0));
+        t.see((4, 0)); // 2 and 3 lost here
+        assert_eq!(t.skipped.get(), 2);
+        t.see((7, 2)); // 5 and 6 skipped upstream
+        assert_eq!(t.skipped.get(), 2);
+        t.see((9, 2)); // 8 lost here
+        assert_eq!(t.skipped.get(), 3);
+        t.see((0, 0)); // the source restarted
+        assert_eq!(t.skipped.get(), 3);
+        assert_eq!(t.received.get(), 6);
     }
 }

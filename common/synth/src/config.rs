@@ -169,15 +169,17 @@ impl SynthConfig {
         }
         if self.intrinsics.width == 0
             || self.intrinsics.height == 0
-            || !(self.intrinsics.fx > 0.0)
-            || !(self.intrinsics.fy > 0.0)
+            || self.intrinsics.fx.is_nan()
+            || self.intrinsics.fx <= 0.0
+            || self.intrinsics.fy.is_nan()
+            || self.intrinsics.fy <= 0.0
         {
             return bad("camera intrinsics must have a positive size and focal length");
         }
-        if let Some((near, far)) = self.sensor.range_m {
-            if !(near > 0.0 && far > near) {
-                return bad("sensor range must satisfy 0 < near < far");
-            }
+        if let Some((near, far)) = self.sensor.range_m
+            && !(near > 0.0 && far > near)
+        {
+            return bad("sensor range must satisfy 0 < near < far");
         }
         for (name, v) in [
             ("encoder bias sigma", self.encoders.bias_sigma_deg),
@@ -206,10 +208,10 @@ impl SynthConfig {
                 "motion frequencies must satisfy 0 < low <= high, with at least one component",
             );
         }
-        if let CameraSpec::Orbit { distance_m, .. } = &self.camera {
-            if !(distance_m[0] > 0.0 && distance_m[1] >= distance_m[0]) {
-                return bad("orbit distance must satisfy 0 < min <= max");
-            }
+        if let CameraSpec::Orbit { distance_m, .. } = &self.camera
+            && !(distance_m[0] > 0.0 && distance_m[1] >= distance_m[0])
+        {
+            return bad("orbit distance must satisfy 0 < min <= max");
         }
         Ok(())
     }

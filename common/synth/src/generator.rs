@@ -163,12 +163,11 @@ impl<'a> Generator<'a> {
         let parts = &robot.parts;
         let mut part_pixels = vec![0u32; parts.parts.len()];
         for &l in &image.labels {
-            if l >= armpose_robot::label::FIRST_PART {
-                if let Some(c) =
+            if l >= armpose_robot::label::FIRST_PART
+                && let Some(c) =
                     part_pixels.get_mut((l - armpose_robot::label::FIRST_PART) as usize)
-                {
-                    *c += 1;
-                }
+            {
+                *c += 1;
             }
         }
         let mut joint_positions = Vec::with_capacity(parts.estimated.len());

@@ -96,7 +96,7 @@ fn median(v: &mut [f64]) -> f64 {
 
 /// Runs `armpose eval`.
 pub fn run(args: EvalArgs) -> anyhow::Result<()> {
-    if args.max_vote_offset.is_some_and(|m| !(m > 0.0)) {
+    if args.max_vote_offset.is_some_and(|m| m.is_nan() || m <= 0.0) {
         bail!("--max-vote-offset must be a positive length in metres");
     }
     let crate::robot_arg::Scoring {
@@ -401,7 +401,7 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
 
     let part_names: Vec<String> = scores.iter().map(|s| s.name.clone()).collect();
     armpose_metrics::plots::bar_chart(
-        &args.out.join("part_f1.png"),
+        args.out.join("part_f1.png"),
         "Per-part F1",
         "F1",
         &part_names,
@@ -409,7 +409,7 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
         (0.0, 1.0),
     )?;
     armpose_metrics::plots::bar_chart(
-        &args.out.join("joint_ap.png"),
+        args.out.join("joint_ap.png"),
         "Per-joint AP at 0.05 m",
         "AP",
         &classes.joint_names,
@@ -421,7 +421,7 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
         .filter_map(|(t, m)| m.map(|m| (*t, m)))
         .collect();
     armpose_metrics::plots::line_chart(
-        &args.out.join("map_curve.png"),
+        args.out.join("map_curve.png"),
         "Mean AP vs distance threshold",
         "threshold (m)",
         "mAP",

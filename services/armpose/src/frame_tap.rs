@@ -66,7 +66,7 @@ impl FrameTap {
                         return;
                     };
                     seen += 1;
-                    if seen % every != 0 {
+                    if !seen.is_multiple_of(every) {
                         return;
                     }
                     let mut estimates = vec![None; n_estimated];

@@ -90,14 +90,13 @@ fn main() -> std::process::ExitCode {
             }
         };
     }
-    if let Some(n) = cli.threads {
-        if let Err(e) = rayon::ThreadPoolBuilder::new()
+    if let Some(n) = cli.threads
+        && let Err(e) = rayon::ThreadPoolBuilder::new()
             .num_threads(n)
             .build_global()
-        {
-            eprintln!("error: cannot set up {n} threads: {e}");
-            return std::process::ExitCode::from(2);
-        }
+    {
+        eprintln!("error: cannot set up {n} threads: {e}");
+        return std::process::ExitCode::from(2);
     }
     let result = match cli.command {
         Command::Synth(args) => synth::run(args),

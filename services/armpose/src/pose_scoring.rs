@@ -154,7 +154,10 @@ impl PoseScoring {
 
     /// Runs the estimators on one frame and adds their errors. `None` when the frame lacks
     /// encoders or truth for the robot's joints.
-    #[allow(clippy::too_many_arguments)]
+    #[expect(
+        clippy::too_many_arguments,
+        reason = "one frame's record, truth, images and the stages' outputs"
+    )]
     pub fn frame(
         &mut self,
         robot: &Robot,

@@ -109,13 +109,12 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
         .and_then(|s| s.get("range_m"))
         .and_then(|r| r.get(1))
         .and_then(|v| v.as_f64())
+        && (args.d_max_mm as f64) < far * 1000.0 - 0.5
     {
-        if (args.d_max_mm as f64) < far * 1000.0 - 0.5 {
-            bail!(
-                "--d-max-mm {} is nearer than the sensor's far range {far} m: invalid pixels would read as real depth",
-                args.d_max_mm
-            );
-        }
+        bail!(
+            "--d-max-mm {} is nearer than the sensor's far range {far} m: invalid pixels would read as real depth",
+            args.d_max_mm
+        );
     }
     drop(first);
     let params = TrainParams {

@@ -52,7 +52,7 @@ pub struct TuneArgs {
 
 /// Runs `armpose tune-votes`.
 pub fn run(args: TuneArgs) -> anyhow::Result<()> {
-    if args.lengths.is_empty() || args.lengths.iter().any(|l| !(*l > 0.0)) {
+    if args.lengths.is_empty() || args.lengths.iter().any(|l| l.is_nan() || *l <= 0.0) {
         bail!("--lengths must be positive lengths in metres");
     }
     if !(args.source_min_gain.is_finite() && args.source_min_gain >= 0.0) {

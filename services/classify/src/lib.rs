@@ -64,7 +64,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         ));
     }
     let limits = stride_limits(&args)?;
-    if args.max_vote_offset.is_some_and(|m| !(m > 0.0)) {
+    if args.max_vote_offset.is_some_and(|m| m.is_nan() || m <= 0.0) {
         return Err(ConfigError::new(
             "--max-vote-offset must be a positive length in metres",
         ));

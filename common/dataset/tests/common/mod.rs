@@ -1,5 +1,8 @@
 //! Shared test data: a small deterministic dataset with truth and labels.
-#![allow(dead_code)]
+#![allow(
+    dead_code,
+    reason = "each test binary uses its own share of the helpers"
+)]
 
 use std::collections::BTreeMap;
 use std::path::Path;

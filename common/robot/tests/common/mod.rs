@@ -1,5 +1,8 @@
 //! Helpers shared by the integration tests (not a test binary itself).
-#![allow(dead_code)]
+#![allow(
+    dead_code,
+    reason = "each test binary uses its own share of the helpers"
+)]
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};

@@ -113,10 +113,10 @@ impl PipelineConfig {
             toml::from_str(&text).with_context(|| format!("parsing {name}"))?;
         if let Some(base) = base {
             let fix = |p: &mut Option<PathBuf>| {
-                if let Some(q) = p.as_mut() {
-                    if q.is_relative() {
-                        *q = base.join(&*q);
-                    }
+                if let Some(q) = p.as_mut()
+                    && q.is_relative()
+                {
+                    *q = base.join(&*q);
                 }
             };
             fix(&mut cfg.robot);
@@ -146,10 +146,10 @@ impl PipelineConfig {
             "replay" => bail!("source kind \"replay\" needs `data = \"DIR\"`"),
             k => bail!("source kind must be \"synthetic\" or \"replay\", got {k:?}"),
         }
-        if let Some(r) = self.source.rate_hz {
-            if !(r.is_finite() && r > 0.0) {
-                bail!("source rate_hz must be positive, got {r}");
-            }
+        if let Some(r) = self.source.rate_hz
+            && !(r.is_finite() && r > 0.0)
+        {
+            bail!("source rate_hz must be positive, got {r}");
         }
         if let Some(p) = self.realtime_priority {
             armpose_stage::check_realtime_priority(p)
