@@ -16,7 +16,7 @@ use std::sync::mpsc;
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, bail};
-use armpose_messages::{Pose, Stage, now_ns, topics};
+use armpose_messages::{Pose, StageId, now_ns, topics};
 use armpose_stage::{Ports, Shutdown};
 use nix::sys::signal::{Signal, kill};
 use nix::unistd::Pid;
@@ -193,7 +193,7 @@ fn write_config(
     if !adaptive_stride {
         let args = cfg
             .get_mut("stages")
-            .and_then(|s| s.get_mut("classify"))
+            .and_then(|s| s.get_mut(StageId::Classify.name()))
             .and_then(|c| c.get_mut("args"))
             .and_then(|a| a.as_array_mut())
             .context("the default config has no classify args")?;
@@ -297,11 +297,9 @@ fn restart_times(
         let mut out = serde_json::Map::new();
         // Wait for the first poses.
         wait_pose(&ports, &shutdown, &pose, Duration::from_secs(60), |_| true)?;
-        for (stage, slot) in [
-            ("classify", Stage::Classify),
-            ("vote", Stage::Vote),
-            ("kinematics", Stage::Kinematics),
-        ] {
+        for (stage, slot) in
+            [StageId::Classify, StageId::Vote, StageId::Kinematics].map(|s| (s.name(), s))
+        {
             let mut times = Vec::new();
             for _ in 0..rounds {
                 while let Ok((s, p)) = rx.try_recv() {
@@ -374,9 +372,9 @@ fn plots(out: &Path, r30: &serde_json::Value, rlock: &serde_json::Value) -> anyh
         "fraction of frames",
         &[("30 Hz".into(), cdf(r30)), ("lockstep".into(), cdf(rlock))],
     )?;
-    let names: Vec<String> = ["capture", "classify", "vote", "kinematics"]
+    let names: Vec<String> = StageId::ALL
         .iter()
-        .map(|s| s.to_string())
+        .map(|s| s.name().to_string())
         .chain(
             [
                 "capture->classify",

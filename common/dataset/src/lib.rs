@@ -25,10 +25,7 @@ pub use error::DatasetError;
 pub use frame::{
     Frame, FrameRecord, PoseRecord, Truth, depth_rel_path, frame_file_stem, labels_rel_path,
 };
-pub use manifest::{
-    FORMAT, FORMAT_VERSION, LABEL_BACKGROUND, LABEL_FIRST_PART, LABEL_NO_RETURN, LABEL_STATIC_BODY,
-    MAX_PARTS, Manifest, RobotRef,
-};
+pub use manifest::{FORMAT, FORMAT_VERSION, MAX_PARTS, Manifest, RobotRef};
 pub use reader::Dataset;
 pub use writer::{DatasetWriter, EncodedFrame, encode_frame};
 

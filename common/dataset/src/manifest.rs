@@ -10,16 +10,8 @@ use crate::camera::Intrinsics;
 pub const FORMAT: &str = "armpose-dataset";
 /// The format version this build writes and the newest it reads.
 pub const FORMAT_VERSION: u32 = 1;
-/// The label value of pixels with no depth return.
-pub const LABEL_NO_RETURN: u8 = 0;
-/// The label value of background pixels (anything that is not the robot).
-pub const LABEL_BACKGROUND: u8 = 1;
-/// The label value of the robot's static body (links that never move relative to the base).
-pub const LABEL_STATIC_BODY: u8 = 2;
-/// The label value of part 0; part k has label `LABEL_FIRST_PART + k`.
-pub const LABEL_FIRST_PART: u8 = 3;
-/// The most part names a manifest can have (labels are 8-bit).
-pub const MAX_PARTS: usize = (u8::MAX - LABEL_FIRST_PART) as usize + 1;
+use armpose_robot::label::FIRST_PART;
+pub use armpose_robot::label::MAX_PARTS;
 
 /// The dataset's header: what it shows, how it was made, how many frames it holds.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -83,9 +75,7 @@ impl Manifest {
 
     /// The label value of part `k` (3 + k), if it fits in 8 bits.
     pub fn part_label(k: usize) -> Option<u8> {
-        u8::try_from(k)
-            .ok()
-            .and_then(|k| k.checked_add(LABEL_FIRST_PART))
+        u8::try_from(k).ok().and_then(|k| k.checked_add(FIRST_PART))
     }
 
     /// Checks the values a reader relies on; the message says what is wrong.
@@ -133,7 +123,7 @@ impl Manifest {
 
     /// The largest valid label value under this manifest.
     pub(crate) fn max_label(&self) -> usize {
-        usize::from(LABEL_FIRST_PART) + self.label_names.len() - 1
+        usize::from(FIRST_PART) + self.label_names.len() - 1
     }
 }
 

@@ -3,7 +3,8 @@
 //! compact model file, per-pixel inference, and mean-shift pooling of the votes into joint estimates.
 //!
 //! Classes: class 0 is background; class k + 1 is part k of the robot's part table. Label images use
-//! the dataset's values (0 no return, 1 background, 2 static robot body, 3 + k part k).
+//! the values of `armpose_robot::label` (0 no return, 1 background, 2 static robot body, 3 + k
+//! part k).
 
 pub mod classify;
 pub mod depth;
@@ -34,8 +35,9 @@ pub const BACKGROUND: usize = 0;
 /// class 0, part k is class k + 1.
 #[inline]
 pub fn class_of_label(label: u8) -> usize {
-    if label >= 3 {
-        (label - 2) as usize
+    use armpose_robot::label::FIRST_PART;
+    if label >= FIRST_PART {
+        (label - FIRST_PART) as usize + 1
     } else {
         BACKGROUND
     }
@@ -44,9 +46,10 @@ pub fn class_of_label(label: u8) -> usize {
 /// The dataset label value of a class (background is 1).
 #[inline]
 pub fn label_of_class(class: usize) -> u8 {
+    use armpose_robot::label;
     if class == BACKGROUND {
-        1
+        label::BACKGROUND
     } else {
-        (class + 2) as u8
+        (class - 1) as u8 + label::FIRST_PART
     }
 }

@@ -13,12 +13,12 @@ mod meta;
 mod payload;
 mod topic;
 
-pub use meta::{FrameMeta, Stage, Trace, flags, now_ns, robot_hash_u64};
+pub use meta::{FrameMeta, StageId, Trace, flags, now_ns, robot_hash_u64};
 pub use payload::{
     DepthHeader, EncoderReading, JointEstimate, JointEstimates, LabelHeader, LabelPixel, Pose,
     PoseStatus, Truth, Vote, VotesHeader,
 };
-pub use topic::{Topic, TopicKind, topics};
+pub use topic::{DEFAULT_NAMESPACE, Topic, TopicKind, topics};
 
 /// Version of the message layouts; a consumer refuses messages of another version.
 pub const FORMAT_VERSION: u32 = 2;

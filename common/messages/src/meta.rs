@@ -5,35 +5,35 @@ use iceoryx2::prelude::ZeroCopySend;
 /// The pipeline's stages, in frame order; indexes into [`Trace`] and [`FrameMeta::skipped`].
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 #[repr(usize)]
-pub enum Stage {
+pub enum StageId {
     Capture = 0,
     Classify = 1,
     Vote = 2,
     Kinematics = 3,
 }
 
-impl Stage {
+impl StageId {
     /// All stages in frame order.
-    pub const ALL: [Stage; 4] = [
-        Stage::Capture,
-        Stage::Classify,
-        Stage::Vote,
-        Stage::Kinematics,
+    pub const ALL: [StageId; 4] = [
+        StageId::Capture,
+        StageId::Classify,
+        StageId::Vote,
+        StageId::Kinematics,
     ];
 
     /// The stage's name as used in configs, logs and tables.
     pub fn name(self) -> &'static str {
         match self {
-            Stage::Capture => "capture",
-            Stage::Classify => "classify",
-            Stage::Vote => "vote",
-            Stage::Kinematics => "kinematics",
+            StageId::Capture => "capture",
+            StageId::Classify => "classify",
+            StageId::Vote => "vote",
+            StageId::Kinematics => "kinematics",
         }
     }
 
     /// The stage of a name.
-    pub fn from_name(name: &str) -> Option<Stage> {
-        Stage::ALL.into_iter().find(|s| s.name() == name)
+    pub fn from_name(name: &str) -> Option<StageId> {
+        StageId::ALL.into_iter().find(|s| s.name() == name)
     }
 }
 
@@ -49,7 +49,7 @@ pub struct Trace {
 
 impl Trace {
     /// Time spent inside `stage` (publish minus receive), if it passed it.
-    pub fn stage_ns(&self, stage: Stage) -> Option<u64> {
+    pub fn stage_ns(&self, stage: StageId) -> Option<u64> {
         let (r, p) = (
             self.received_ns[stage as usize],
             self.published_ns[stage as usize],
@@ -58,7 +58,7 @@ impl Trace {
     }
 
     /// Time from `stage`'s publish to the next stage's receive (the transport hop).
-    pub fn hop_ns(&self, from: Stage) -> Option<u64> {
+    pub fn hop_ns(&self, from: StageId) -> Option<u64> {
         let i = from as usize;
         if i + 1 >= 4 {
             return None;
@@ -130,7 +130,7 @@ impl FrameMeta {
     /// capture stamp; the sensor time for a source that does not stamp its trace): where the
     /// pipeline's latency starts.
     pub fn published_at_source_ns(&self) -> u64 {
-        match self.trace.received_ns[Stage::Capture as usize] {
+        match self.trace.received_ns[StageId::Capture as usize] {
             0 => self.capture_time_ns,
             t => t,
         }
@@ -173,14 +173,14 @@ mod tests {
     #[test]
     fn trace_spans_need_both_ends() {
         let mut t = Trace::default();
-        assert_eq!(t.stage_ns(Stage::Classify), None);
+        assert_eq!(t.stage_ns(StageId::Classify), None);
         t.received_ns[1] = 100;
         t.published_ns[1] = 350;
         t.published_ns[0] = 90;
-        assert_eq!(t.stage_ns(Stage::Classify), Some(250));
-        assert_eq!(t.hop_ns(Stage::Capture), Some(10));
-        assert_eq!(t.hop_ns(Stage::Classify), None);
-        assert_eq!(t.hop_ns(Stage::Kinematics), None);
-        assert_eq!(Stage::from_name("vote"), Some(Stage::Vote));
+        assert_eq!(t.stage_ns(StageId::Classify), Some(250));
+        assert_eq!(t.hop_ns(StageId::Capture), Some(10));
+        assert_eq!(t.hop_ns(StageId::Classify), None);
+        assert_eq!(t.hop_ns(StageId::Kinematics), None);
+        assert_eq!(StageId::from_name("vote"), Some(StageId::Vote));
     }
 }

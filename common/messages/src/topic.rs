@@ -1,5 +1,8 @@
 //! The topics: their names and the limits each service is created with.
 
+/// The namespace of the pipeline's topics unless one is given (`--namespace`, `ARMPOSE_NAMESPACE`).
+pub const DEFAULT_NAMESPACE: &str = "armpose";
+
 /// What a topic carries.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum TopicKind {

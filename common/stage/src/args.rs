@@ -15,7 +15,7 @@ use crate::run::Shutdown;
 #[derive(Debug, Clone, clap::Args)]
 pub struct StageArgs {
     /// Namespace of the pipeline's topics (services are `<namespace>/<topic>`).
-    #[arg(long, env = "ARMPOSE_NAMESPACE", default_value = "armpose")]
+    #[arg(long, env = "ARMPOSE_NAMESPACE", default_value = armpose_messages::DEFAULT_NAMESPACE)]
     pub namespace: String,
     /// The robot (URDF, armpose.toml or a directory); default: the project's default robot.
     #[arg(long)]

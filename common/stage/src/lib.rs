@@ -15,6 +15,7 @@ mod ports;
 mod realtime;
 mod run;
 mod skips;
+mod stage;
 mod status;
 mod wakeup;
 
@@ -28,6 +29,7 @@ pub use realtime::{
 };
 pub use run::{Shutdown, Wake};
 pub use skips::SkipLog;
+pub use stage::{Frame, HasMeta, Outcome, Paced, Runner, Stage};
 pub use status::StageStatus;
 pub use wakeup::{CPU_DMA_LATENCY, WakeupError, WakeupHold};
 

@@ -8,7 +8,7 @@ use std::path::PathBuf;
 use std::time::Duration;
 
 use anyhow::bail;
-use armpose_messages::{Pose, Stage, Truth};
+use armpose_messages::{Pose, StageId, Truth};
 use armpose_metrics::PoseErrors;
 use armpose_robot::{JointConfig, Robot};
 use clap::Args;
@@ -282,7 +282,7 @@ impl Report {
         ));
         lines.push(row("capture -> pose", &s.latency_us));
         let mut json_stages = serde_json::Map::new();
-        for st in Stage::ALL {
+        for st in StageId::ALL {
             lines.push(row(st.name(), &s.stage_us[st as usize]));
             json_stages.insert(st.name().into(), serde_json::json!({"p50_ms": ms(&s.stage_us[st as usize], 0.5), "p99_ms": ms(&s.stage_us[st as usize], 0.99)}));
         }

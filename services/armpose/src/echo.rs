@@ -16,7 +16,7 @@ pub struct EchoArgs {
     /// The topic: depth, encoders, labels, votes, joints, pose or truth.
     topic: String,
     /// Namespace of the pipeline.
-    #[arg(long, env = "ARMPOSE_NAMESPACE", default_value = "armpose")]
+    #[arg(long, env = "ARMPOSE_NAMESPACE", default_value = armpose_messages::DEFAULT_NAMESPACE)]
     namespace: String,
     /// End after this many messages.
     #[arg(long)]

@@ -86,12 +86,9 @@ pub struct EvalArgs {
     fit: armpose_stage::FitArgs,
 }
 
+/// The median (0 for no values): the one the pose errors use.
 fn median(v: &mut [f64]) -> f64 {
-    if v.is_empty() {
-        return 0.0;
-    }
-    v.sort_by(f64::total_cmp);
-    v[v.len() / 2]
+    armpose_metrics::pose_error::median(v).unwrap_or(0.0)
 }
 
 /// Runs `armpose eval`.

@@ -18,7 +18,7 @@ pub struct RecordArgs {
     #[arg(long)]
     out: PathBuf,
     /// Namespace of the pipeline.
-    #[arg(long, env = "ARMPOSE_NAMESPACE", default_value = "armpose")]
+    #[arg(long, env = "ARMPOSE_NAMESPACE", default_value = armpose_messages::DEFAULT_NAMESPACE)]
     namespace: String,
     /// The robot of the pipeline (default: the default robot).
     #[arg(long)]

@@ -13,7 +13,7 @@ use std::time::{Duration, Instant};
 
 use anyhow::Context;
 use armpose_messages::{
-    DepthHeader, EncoderReading, FrameMeta, Pose, Stage, Truth, flags, now_ns, topics,
+    DepthHeader, EncoderReading, FrameMeta, Pose, StageId, Truth, flags, now_ns, topics,
 };
 use armpose_stage::{ConfigError, Ports, StageArgs, frames};
 
@@ -122,7 +122,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let publish = |p: &Produced, seq: u64, stamp: u64| -> anyhow::Result<()> {
         let captured = now_ns();
         let mut meta = FrameMeta::new(seq, stamp, hash);
-        meta.trace.received_ns[Stage::Capture as usize] = captured;
+        meta.trace.received_ns[StageId::Capture as usize] = captured;
         if args.lockstep {
             meta.flags |= flags::LOCKSTEP;
         }
@@ -146,7 +146,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             cy: camera.cy,
         };
         depth.send_copy(header, &p.depth_mm[..], |h| {
-            h.meta.trace.published_ns[Stage::Capture as usize] = now_ns()
+            h.meta.trace.published_ns[StageId::Capture as usize] = now_ns()
         })
     };
 

@@ -2,15 +2,17 @@
 //! workers) and publishes the label image and the joint votes (at most K per joint).
 
 use std::path::PathBuf;
-use std::time::{Duration, Instant};
+use std::time::Instant;
 
 use armpose_forest::Classification;
 use armpose_forest::vote::{VoteParams, Votes, cast_votes_into};
 use armpose_forest::{Classifier, Forest};
-use armpose_messages::{
-    DepthHeader, FORMAT_VERSION, LabelHeader, LabelPixel, Stage, Vote, VotesHeader, now_ns, topics,
+use armpose_messages::{DepthHeader, LabelHeader, LabelPixel, StageId, Vote, VotesHeader, topics};
+use armpose_stage::iceoryx2::prelude::ipc;
+use armpose_stage::iceoryx2::sample::Sample;
+use armpose_stage::{
+    ConfigError, Frame, Outcome, Ports, Runner, SliceInput, SliceOutput, Stage, StageArgs, frames,
 };
-use armpose_stage::{ConfigError, Ports, StageArgs, StageStatus, frames};
 
 pub mod stride;
 
@@ -91,7 +93,6 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         },
         args.stage.threads
     );
-    let mut control = StrideControl::new(limits);
     let params = VoteParams {
         max_votes_per_joint: args.votes_per_joint,
         ..VoteParams::default()
@@ -101,144 +102,174 @@ pub fn run(args: Args) -> anyhow::Result<()> {
 
     let ports = Ports::new("armpose-classify", &args.stage.namespace)?;
     let depth = ports.slice_input::<u16, DepthHeader>(topics::DEPTH, |h| h.meta.seq_key())?;
-    // Room for the largest grid: a VGA frame at this stride.
-    let labels = ports.slice_output::<LabelPixel, LabelHeader>(
-        topics::LABELS,
-        (640u32.div_ceil(args.stride) * 480u32.div_ceil(args.stride)) as usize,
-    )?;
-    let votes = ports.slice_output::<Vote, VotesHeader>(topics::VOTES, n_joints * k)?;
+    let mut stage = ClassifyStage {
+        // Room for the largest grid: a VGA frame at this stride.
+        labels: ports.slice_output::<LabelPixel, LabelHeader>(
+            topics::LABELS,
+            (640u32.div_ceil(args.stride) * 480u32.div_ceil(args.stride)) as usize,
+        )?,
+        votes: ports.slice_output::<Vote, VotesHeader>(topics::VOTES, n_joints * k)?,
+        classifier: None,
+        classification: Classification::default(),
+        cast: Votes::default(),
+        forest,
+        control: StrideControl::new(limits),
+        limits,
+        params,
+        k,
+        n_joints,
+        cleanup: !args.no_cleanup,
+    };
+    Runner {
+        ports: &ports,
+        shutdown: &shutdown,
+        robot_id: &robot_id,
+        status_every: args.stage.status_every,
+        also_wake_on: Vec::new(),
+    }
+    .run(&depth, &mut stage)
+}
 
-    let mut classifier: Option<Classifier> = None;
+/// The classify stage: a frame's labels and joint votes.
+struct ClassifyStage {
+    labels: SliceOutput<LabelPixel, LabelHeader>,
+    votes: SliceOutput<Vote, VotesHeader>,
+    /// Compiled for the frames' size at the first frame (and again if it changes).
+    classifier: Option<Classifier>,
     // Reused every frame: no allocation in the steady state.
-    let mut classification = Classification::default();
-    let mut cast = Votes::default();
-    let forest_for_size = forest;
-    let mut status = StageStatus::new("classified", args.stage.status_every);
-    let mut foreign = armpose_stage::SkipLog::default();
-    ports.run(
-        &shutdown,
-        &[depth.listener()],
-        Duration::from_millis(200),
-        |_wake| {
-            if let Some(sample) = depth.newest()? {
-                let received = now_ns();
-                let t0 = Instant::now();
-                let h = *sample.user_header();
-                if let Err(e) = robot_id.check("the depth frame", h.meta.robot_hash) {
-                    foreign.skip(format_args!("frame {}: {e}", h.meta.seq));
-                    return Ok(true);
-                }
-                let px = sample.payload();
-                if h.meta.version != FORMAT_VERSION {
-                    tracing::error!(
-                        "frame {}: message format {} (expected {FORMAT_VERSION}); skipped",
-                        h.meta.seq,
-                        h.meta.version
-                    );
-                    return Ok(true);
-                }
-                if px.len() != (h.width as usize) * (h.height as usize) || h.width == 0 {
-                    tracing::error!(
-                        "frame {}: {} depth values for a {}x{} frame; skipped",
-                        h.meta.seq,
-                        px.len(),
-                        h.width,
-                        h.height
-                    );
-                    return Ok(true);
-                }
-                let step = control.stride();
-                let c = classifier.get_or_insert_with(|| {
-                    make_classifier(&forest_for_size, h.width, h.height, step, !args.no_cleanup)
-                });
-                if c.size() != (h.width, h.height) {
-                    *c = make_classifier(&forest_for_size, h.width, h.height, step, !args.no_cleanup);
-                }
-                if let Err(e) = c.classify_into(px, &mut classification) {
-                    tracing::error!("frame {}: {e}; skipped", h.meta.seq);
-                    return Ok(true);
-                }
-                let camera = frames::camera_of(&h);
-                cast_votes_into(&c.forest, &classification, px, &camera, &params, &mut cast);
-                let mut meta = h.meta;
-                meta.trace.received_ns[Stage::Classify as usize] = received;
-                meta.skipped[Stage::Classify as usize] = depth.counts().1 as u32;
-                drop(sample);
-                let stamp = |m: &mut armpose_messages::FrameMeta| {
-                    m.trace.published_ns[Stage::Classify as usize] = now_ns()
-                };
-                // The labels first: the kinematics stage fits them when the frame's joint
-                // estimates arrive, a stage later, so they must be out before the votes are.
-                let grid = &classification;
-                if grid.labels.len() > labels.max_len() {
-                    tracing::error!(
-                        "frame {}: a {}x{} label grid exceeds the labels topic's capacity ({}); labels not published",
-                        meta.seq, grid.width, grid.height, labels.max_len()
-                    );
-                } else {
-                    labels.send_from_fn(
-                        LabelHeader {
-                            meta,
-                            width: grid.width,
-                            height: grid.height,
-                            stride: grid.stride,
-                            n_trees: grid.n_trees as u32,
-                        },
-                        grid.labels.len(),
-                        |i| LabelPixel {
-                            label: grid.labels[i],
-                            confidence: grid.confidence[i],
-                        },
-                        |h| stamp(&mut h.meta),
-                    )?;
-                }
-                // Then the votes, which the next stage waits for.
-                let mut header = VotesHeader {
+    classification: Classification,
+    cast: Votes,
+    forest: Forest,
+    control: StrideControl,
+    limits: StrideLimits,
+    params: VoteParams,
+    k: usize,
+    n_joints: usize,
+    cleanup: bool,
+}
+
+impl Stage for ClassifyStage {
+    const ID: StageId = StageId::Classify;
+    const VERB: &'static str = "classified";
+    const INPUT: &'static str = "the depth frame";
+    type Input = SliceInput<u16, DepthHeader>;
+
+    fn process(
+        &mut self,
+        sample: &Sample<ipc::Service, [u16], DepthHeader>,
+        frame: &Frame,
+    ) -> anyhow::Result<Outcome> {
+        let t0 = Instant::now();
+        let h = *sample.user_header();
+        let px = sample.payload();
+        if px.len() != (h.width as usize) * (h.height as usize) || h.width == 0 {
+            return Ok(Outcome::Skipped(format!(
+                "{} depth values for a {}x{} frame",
+                px.len(),
+                h.width,
+                h.height
+            )));
+        }
+        let step = self.control.stride();
+        let (forest, cleanup) = (&self.forest, self.cleanup);
+        let c = self
+            .classifier
+            .get_or_insert_with(|| make_classifier(forest, h.width, h.height, step, cleanup));
+        if c.size() != (h.width, h.height) {
+            *c = make_classifier(forest, h.width, h.height, step, cleanup);
+        }
+        if let Err(e) = c.classify_into(px, &mut self.classification) {
+            return Ok(Outcome::Skipped(e.to_string()));
+        }
+        let camera = frames::camera_of(&h);
+        cast_votes_into(
+            &c.forest,
+            &self.classification,
+            px,
+            &camera,
+            &self.params,
+            &mut self.cast,
+        );
+        let meta = frame.meta;
+        // The labels first: the kinematics stage fits them when the frame's joint estimates
+        // arrive, a stage later, so they must be out before the votes are.
+        let grid = &self.classification;
+        if grid.labels.len() > self.labels.max_len() {
+            tracing::error!(
+                "frame {}: a {}x{} label grid exceeds the labels topic's capacity ({}); labels not published",
+                meta.seq,
+                grid.width,
+                grid.height,
+                self.labels.max_len()
+            );
+        } else {
+            self.labels.send_from_fn(
+                LabelHeader {
                     meta,
-                    n_joints: n_joints as u32,
-                    per_joint: k as u32,
-                    ..Default::default()
-                };
-                for (j, v) in cast.per_joint.iter().enumerate() {
-                    header.counts[j] = v.len().min(k) as u32;
-                }
-                votes.send_from_fn(
-                    header,
-                    n_joints * k,
-                    |i| {
-                        let (j, n) = (i / k, i % k);
-                        match cast.per_joint[j].get(n) {
-                            Some(v) => Vote {
-                                point: v.point,
-                                weight: v.weight,
-                            },
-                            None => Vote::default(),
-                        }
+                    width: grid.width,
+                    height: grid.height,
+                    stride: grid.stride,
+                    n_trees: grid.n_trees as u32,
+                },
+                grid.labels.len(),
+                |i| LabelPixel {
+                    label: grid.labels[i],
+                    confidence: grid.confidence[i],
+                },
+                |h| frame.stamp(&mut h.meta),
+            )?;
+        }
+        // Then the votes, which the next stage waits for.
+        let (k, n_joints) = (self.k, self.n_joints);
+        let mut header = VotesHeader {
+            meta,
+            n_joints: n_joints as u32,
+            per_joint: k as u32,
+            ..Default::default()
+        };
+        for (j, v) in self.cast.per_joint.iter().enumerate() {
+            header.counts[j] = v.len().min(k) as u32;
+        }
+        let cast = &self.cast;
+        self.votes.send_from_fn(
+            header,
+            n_joints * k,
+            |i| {
+                let (j, n) = (i / k, i % k);
+                match cast.per_joint[j].get(n) {
+                    Some(v) => Vote {
+                        point: v.point,
+                        weight: v.weight,
                     },
-                    |h| stamp(&mut h.meta),
-                )?;
-                status.frame_done(t0);
-                if let Some(ch) = control.record(t0.elapsed().as_secs_f64() * 1e3) {
-                    c.set_stride(ch.to);
-                    // Coarser is a loss of detail the operator should hear of; finer is the
-                    // config's own step coming back.
-                    if ch.to > ch.from {
-                        tracing::warn!(
-                            "stride {} -> {}: a frame took {:.1} ms (median) against a budget of {} ms",
-                            ch.from, ch.to, ch.median_ms, limits.budget_ms
-                        );
-                    } else {
-                        tracing::info!(
-                            "stride {} -> {}: a frame took {:.1} ms (median), the finer step fits the budget of {} ms",
-                            ch.from, ch.to, ch.median_ms, limits.budget_ms
-                        );
-                    }
+                    None => Vote::default(),
                 }
+            },
+            |h| frame.stamp(&mut h.meta),
+        )?;
+        if let Some(ch) = self.control.record(t0.elapsed().as_secs_f64() * 1e3) {
+            c.set_stride(ch.to);
+            // Coarser is a loss of detail the operator should hear of; finer is the config's own
+            // step coming back.
+            if ch.to > ch.from {
+                tracing::warn!(
+                    "stride {} -> {}: a frame took {:.1} ms (median) against a budget of {} ms",
+                    ch.from,
+                    ch.to,
+                    ch.median_ms,
+                    self.limits.budget_ms
+                );
+            } else {
+                tracing::info!(
+                    "stride {} -> {}: a frame took {:.1} ms (median), the finer step fits the budget of {} ms",
+                    ch.from,
+                    ch.to,
+                    ch.median_ms,
+                    self.limits.budget_ms
+                );
             }
-            status.maybe_log(depth.counts());
-            Ok(true)
-        },
-    )
+        }
+        Ok(Outcome::Done)
+    }
 }
 
 /// The stride's limits from the arguments; a budget and a coarsest step come together.

@@ -1,5 +1,5 @@
-//! `armpose-kinematics`: corrects the encoder pose of each frame with the image (DESIGN.md steps
-//! 6-6c): the joint-estimate correction from the encoders, then the dense fit of the robot model
+//! `armpose-kinematics`: corrects the encoder pose of each frame with the image: the
+//! joint-estimate correction from the encoders, then the dense fit of the robot model
 //! to the frame's depth pixels, then, over frames, the encoders' bias ([`armpose_fit`], the code
 //! `armpose eval` scores). It publishes the corrected angles, the encoder angles, the corrected
 //! pose's joint positions in the camera frame, the learned bias and a status that says which step
@@ -10,17 +10,22 @@
 mod encoders;
 mod frames;
 
-use std::time::{Duration, Instant};
+use std::time::Instant;
 
 use armpose_fit::{
     DepthImage, EstimatorParams, FrameInput, LabelGrid, Mode, PoseEstimator, Source,
 };
 use armpose_messages::{
     DepthHeader, EncoderReading, FORMAT_VERSION, JointEstimates, LabelHeader, LabelPixel, Pose,
-    PoseStatus, Stage, now_ns, topics,
+    PoseStatus, StageId, topics,
 };
 use armpose_robot::{CorrectParams, Forward, JointConfig};
-use armpose_stage::{ConfigError, FitArgs, Ports, StageArgs};
+use armpose_stage::iceoryx2::prelude::ipc;
+use armpose_stage::iceoryx2::sample::Sample;
+use armpose_stage::{
+    ConfigError, FitArgs, Frame, Input, Outcome, Output, Ports, Runner, SkipLog, SliceInput, Stage,
+    StageArgs,
+};
 use nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion};
 
 use encoders::EncoderHistory;
@@ -133,7 +138,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         .transpose()?;
     let output = ports.output::<Pose>(topics::POSE)?;
     let t_setup = Instant::now();
-    let mut estimator = PoseEstimator::new(&robot, params).map_err(|e| {
+    let estimator = PoseEstimator::new(&robot, params).map_err(|e| {
         ConfigError::new(format!(
             "setting up the kinematics of '{}': {e}",
             robot.name
@@ -147,50 +152,110 @@ pub fn run(args: Args) -> anyhow::Result<()> {
 
     let n_act = robot.actuated.len();
     let n_est = robot.parts.estimated.len();
-    let mut history = EncoderHistory::new(512, (args.max_encoder_gap * 1e9) as u64);
-    // Buffers kept across frames, so that a frame does not allocate.
-    let mut depths: FrameRing<u16> = FrameRing::new(4);
-    let mut label_grids: FrameRing<u8> = FrameRing::new(4);
-    let mut encoders = vec![0.0; n_act];
-    let mut theta0 = JointConfig(Vec::with_capacity(n_act));
-    let mut estimate = PoseEstimator::empty_estimate(&robot);
-    let mut fk = Forward::for_robot(&robot);
-    let mut points: Vec<[f64; 3]> = Vec::with_capacity(n_est);
-    // The last corrected angles (empty before the first correction).
-    let mut last_corrected: Vec<f64> = Vec::with_capacity(n_act);
-    let mut observations = vec![None; n_est];
-    let mut status = armpose_stage::StageStatus::new("corrected", args.stage.status_every);
-    let mut errors_logged = 0u32;
-    let (mut foreign, mut foreign_encoders, mut bad_depth, mut missing) = (
-        armpose_stage::SkipLog::default(),
-        armpose_stage::SkipLog::default(),
-        armpose_stage::SkipLog::default(),
-        armpose_stage::SkipLog::default(),
-    );
-    let mut listeners = vec![joints.listener(), enc_in.listener()];
+    let mut also_wake_on = vec![enc_in.listener()];
     if let (Some(d), Some(l)) = (&depth_in, &labels_in) {
-        listeners.push(d.listener());
-        listeners.push(l.listener());
+        also_wake_on.push(d.listener());
+        also_wake_on.push(l.listener());
     }
-    ports.run(&shutdown, &listeners, Duration::from_millis(200), |_| {
-        enc_in.drain(|e| {
+    let mut stage = KinematicsStage {
+        robot_id: &robot_id,
+        enc_in: &enc_in,
+        depth_in: depth_in.as_ref(),
+        labels_in: labels_in.as_ref(),
+        output,
+        estimator,
+        dense,
+        max_encoder_gap: args.max_encoder_gap,
+        history: EncoderHistory::new(512, (args.max_encoder_gap * 1e9) as u64),
+        // Buffers kept across frames, so that a frame does not allocate.
+        depths: FrameRing::new(4),
+        label_grids: FrameRing::new(4),
+        encoders: vec![0.0; n_act],
+        theta0: JointConfig(Vec::with_capacity(n_act)),
+        estimate: PoseEstimator::empty_estimate(&robot),
+        fk: Forward::for_robot(&robot),
+        points: Vec::with_capacity(n_est),
+        last_corrected: Vec::with_capacity(n_act),
+        observations: vec![None; n_est],
+        errors_logged: 0,
+        foreign_encoders: SkipLog::default(),
+        bad_depth: SkipLog::default(),
+        missing: SkipLog::default(),
+        robot,
+    };
+    Runner {
+        ports: &ports,
+        shutdown: &shutdown,
+        robot_id: &robot_id,
+        status_every: args.stage.status_every,
+        also_wake_on,
+    }
+    .run(&joints, &mut stage)
+}
+
+/// The kinematics stage: a frame's corrected pose from its joint estimates, the encoder
+/// readings around its capture time, and its depth and labels.
+struct KinematicsStage<'a> {
+    robot: armpose_robot::Robot,
+    robot_id: &'a armpose_stage::frames::RobotId,
+    enc_in: &'a Input<EncoderReading>,
+    depth_in: Option<&'a SliceInput<u16, DepthHeader>>,
+    labels_in: Option<&'a SliceInput<LabelPixel, LabelHeader>>,
+    output: Output<Pose>,
+    estimator: PoseEstimator,
+    dense: bool,
+    max_encoder_gap: f64,
+    history: EncoderHistory,
+    depths: FrameRing<u16>,
+    label_grids: FrameRing<u8>,
+    encoders: Vec<f64>,
+    theta0: JointConfig,
+    estimate: armpose_fit::Estimate,
+    fk: Forward,
+    points: Vec<[f64; 3]>,
+    /// The last corrected angles (empty before the first correction).
+    last_corrected: Vec<f64>,
+    observations: Vec<Option<armpose_robot::JointObservation>>,
+    errors_logged: u32,
+    foreign_encoders: SkipLog,
+    bad_depth: SkipLog,
+    missing: SkipLog,
+}
+
+impl Stage for KinematicsStage<'_> {
+    const ID: StageId = StageId::Kinematics;
+    const VERB: &'static str = "corrected";
+    const INPUT: &'static str = "the joint estimates";
+    type Input = Input<JointEstimates>;
+
+    /// Keeps every encoder reading, and the depth frames and label grids the next joint
+    /// estimates will be matched to.
+    fn on_wake(&mut self) -> anyhow::Result<()> {
+        let n_act = self.robot.actuated.len();
+        let (robot_id, history, foreign) =
+            (self.robot_id, &mut self.history, &mut self.foreign_encoders);
+        self.enc_in.drain(|e| {
             if let Err(err) = robot_id.check("an encoder reading", e.robot_hash) {
-                foreign_encoders.skip(err);
+                foreign.skip(err);
             } else if e.version == FORMAT_VERSION && e.n_joints as usize == n_act {
                 history.push(e.time_ns, &e.angles[..n_act]);
             }
         })?;
-        if let Some(d) = &depth_in {
+        if let Some(d) = self.depth_in {
+            let (bad, depths) = (&mut self.bad_depth, &mut self.depths);
             d.drain(|h, values| {
                 if let Err(e) = robot_id.check("the depth frame", h.meta.robot_hash) {
-                    bad_depth.skip(format_args!("frame {}: {e}", h.meta.seq));
+                    bad.skip(format_args!("frame {}: {e}", h.meta.seq));
                 } else if h.meta.version != FORMAT_VERSION {
-                    bad_depth.skip(format_args!(
+                    bad.skip(format_args!(
                         "frame {}: message format {} (expected {FORMAT_VERSION})",
                         h.meta.seq, h.meta.version
                     ));
                 } else if let Err(e) = plausible_depth(h, values.len()) {
-                    bad_depth.skip(format_args!("frame {}: {e}; no dense fit for it", h.meta.seq));
+                    bad.skip(format_args!(
+                        "frame {}: {e}; no dense fit for it",
+                        h.meta.seq
+                    ));
                 } else {
                     depths.keep(
                         h.meta.seq,
@@ -202,13 +267,14 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 }
             })?;
         }
-        if let Some(l) = &labels_in {
+        if let Some(l) = self.labels_in {
+            let grids = &mut self.label_grids;
             l.drain(|h, values| {
                 if h.meta.version == FORMAT_VERSION
                     && h.stride > 0
                     && (h.width as usize * h.height as usize) == values.len()
                 {
-                    label_grids.keep(
+                    grids.keep(
                         h.meta.seq,
                         h.width,
                         h.height,
@@ -218,136 +284,146 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 }
             })?;
         }
-        if let Some(sample) = joints.newest()? {
-            let received = now_ns();
-            let t0 = Instant::now();
-            let est = *sample.payload();
-            drop(sample);
-            if let Err(e) = robot_id.check("the joint estimates", est.meta.robot_hash) {
-                foreign.skip(format_args!("frame {}: {e}", est.meta.seq));
-                return Ok(true);
-            }
-            if est.meta.version != FORMAT_VERSION || est.n_joints as usize != n_est {
-                tracing::error!(
-                    "frame {}: joint estimates (format {}, {} joints) do not fit robot '{}' ({n_est}); skipped",
-                    est.meta.seq, est.meta.version, est.n_joints, robot.name
-                );
-                return Ok(true);
-            }
-            armpose_stage::frames::joint_observations(&est, &mut observations);
-            let mut pose = Pose {
-                meta: est.meta,
-                n_joints: n_act as u32,
-                n_points: n_est as u32,
-                ..Default::default()
-            };
-            let camera = camera_of(&est.meta);
-            match history.at_into(est.meta.capture_time_ns, &mut theta0) {
-                Some(time) => {
-                    pose.encoder_time_ns = time;
-                    pose.encoders[..n_act].copy_from_slice(&theta0.0);
-                    encoders.copy_from_slice(&theta0.0);
-                    let seq = est.meta.seq;
-                    let depth = depths.get(seq).map(|d| DepthImage {
-                        width: d.width,
-                        height: d.height,
-                        fx: d.params[0],
-                        fy: d.params[1],
-                        cx: d.params[2],
-                        cy: d.params[3],
-                        depth_mm: &d.values,
-                    });
-                    let labels = label_grids.get(seq).map(|l| LabelGrid {
-                        width: l.width,
-                        height: l.height,
-                        stride: l.params[0] as u32,
-                        labels: &l.values,
-                    });
-                    if dense && (depth.is_none() || labels.is_none()) {
-                        missing.skip(format_args!(
-                            "frame {seq}: its {} had not arrived with its joint estimates: no dense fit for it",
-                            if depth.is_none() { "depth" } else { "labels" }
-                        ));
-                    }
-                    let input = FrameInput {
-                        seq,
-                        time_ns: est.meta.capture_time_ns,
-                        encoders: &encoders,
-                        estimates: &observations,
-                        depth,
-                        labels,
-                        camera_pose: camera.as_ref(),
-                    };
-                    match estimator.estimate_into(&robot, &input, &mut estimate) {
-                        Ok(()) => {
-                            let e = &estimate;
-                            if let Some(why) = &e.dense_skipped {
-                                bad_depth.skip(format_args!("frame {}: no dense fit: {why}", est.meta.seq));
-                            }
-                            pose.corrected[..n_act].copy_from_slice(&e.config.0);
-                            pose.residual_m = e.votes.residual_m as f32;
-                            pose.iterations = e.votes.iterations;
-                            pose.used = e.votes.used as u32;
-                            pose.status = match e.source {
-                                Source::Dense => PoseStatus::Converged,
-                                Source::Votes => PoseStatus::EstimatesOnly,
-                                Source::Encoders => PoseStatus::Encoders,
-                            } as u32;
-                            if e.dense_ran {
-                                pose.dense_rms_m = e.dense.rms_m.min(f64::from(f32::MAX)) as f32;
-                                pose.dense_inliers = e.dense.inlier_fraction as f32;
-                            }
-                            if let Some(c) = &e.camera_pose {
-                                pose.meta.camera_pose = armpose_stage::frames::isometry_array(c);
-                            }
-                            pose.bias[..n_act].copy_from_slice(&e.bias);
-                            pose.bias_sigma[..n_act].copy_from_slice(&e.bias_sigma);
-                            match armpose_robot::joint_positions_in_camera_into(
-                                &robot, &e.config, e.camera_pose.as_ref().or(camera.as_ref()), &mut fk, &mut points,
-                            ) {
-                                Ok(()) => {
-                                    for (o, p) in pose.points.iter_mut().zip(&points) {
-                                        *o = [p[0] as f32, p[1] as f32, p[2] as f32];
-                                    }
-                                }
-                                Err(e) => tracing::warn!("frame {}: joint positions: {e}", est.meta.seq),
-                            }
-                            last_corrected.clear();
-                            last_corrected.extend_from_slice(&e.config.0);
-                        }
-                        Err(e) => {
-                            if errors_logged < 10 {
-                                tracing::error!("frame {}: correction failed: {e}", est.meta.seq);
-                                errors_logged += 1;
-                            }
-                            pose.corrected[..n_act].copy_from_slice(&theta0.0);
-                            pose.status = PoseStatus::Encoders as u32;
-                        }
-                    }
-                }
-                None => {
-                    if errors_logged < 10 {
-                        tracing::warn!(
-                            "frame {}: no encoder reading within {} s of its capture time",
-                            est.meta.seq, args.max_encoder_gap
-                        );
-                        errors_logged += 1;
-                    }
-                    if last_corrected.len() == n_act {
-                        pose.corrected[..n_act].copy_from_slice(&last_corrected);
-                    }
-                    pose.status = PoseStatus::NoEncoders as u32;
-                }
-            }
-            pose.meta.trace.received_ns[Stage::Kinematics as usize] = received;
-            pose.meta.skipped[Stage::Kinematics as usize] = joints.counts().1 as u32;
-            pose.meta.trace.published_ns[Stage::Kinematics as usize] = now_ns();
-            output.send(&pose)?;
-            status.frame_done(t0);
+        Ok(())
+    }
+
+    fn process(
+        &mut self,
+        sample: &Sample<ipc::Service, JointEstimates, ()>,
+        frame: &Frame,
+    ) -> anyhow::Result<Outcome> {
+        let est = *sample.payload();
+        let robot = &self.robot;
+        let (n_act, n_est) = (robot.actuated.len(), robot.parts.estimated.len());
+        if est.n_joints as usize != n_est {
+            return Ok(Outcome::Skipped(format!(
+                "joint estimates of {} joints do not fit robot '{}' ({n_est})",
+                est.n_joints, robot.name
+            )));
         }
-        status.maybe_log(joints.counts());
-        Ok(true)
-    })
+        armpose_stage::frames::joint_observations(&est, &mut self.observations);
+        let mut pose = Pose {
+            meta: frame.meta,
+            n_joints: n_act as u32,
+            n_points: n_est as u32,
+            ..Default::default()
+        };
+        let camera = camera_of(&est.meta);
+        match self
+            .history
+            .at_into(est.meta.capture_time_ns, &mut self.theta0)
+        {
+            Some(time) => {
+                pose.encoder_time_ns = time;
+                pose.encoders[..n_act].copy_from_slice(&self.theta0.0);
+                self.encoders.copy_from_slice(&self.theta0.0);
+                let seq = est.meta.seq;
+                let depth = self.depths.get(seq).map(|d| DepthImage {
+                    width: d.width,
+                    height: d.height,
+                    fx: d.params[0],
+                    fy: d.params[1],
+                    cx: d.params[2],
+                    cy: d.params[3],
+                    depth_mm: &d.values,
+                });
+                let labels = self.label_grids.get(seq).map(|l| LabelGrid {
+                    width: l.width,
+                    height: l.height,
+                    stride: l.params[0] as u32,
+                    labels: &l.values,
+                });
+                if self.dense && (depth.is_none() || labels.is_none()) {
+                    self.missing.skip(format_args!(
+                        "frame {seq}: its {} had not arrived with its joint estimates: no dense fit for it",
+                        if depth.is_none() { "depth" } else { "labels" }
+                    ));
+                }
+                let input = FrameInput {
+                    seq,
+                    time_ns: est.meta.capture_time_ns,
+                    encoders: &self.encoders,
+                    estimates: &self.observations,
+                    depth,
+                    labels,
+                    camera_pose: camera.as_ref(),
+                };
+                match self
+                    .estimator
+                    .estimate_into(robot, &input, &mut self.estimate)
+                {
+                    Ok(()) => {
+                        let e = &self.estimate;
+                        if let Some(why) = &e.dense_skipped {
+                            self.bad_depth
+                                .skip(format_args!("frame {}: no dense fit: {why}", est.meta.seq));
+                        }
+                        pose.corrected[..n_act].copy_from_slice(&e.config.0);
+                        pose.residual_m = e.votes.residual_m as f32;
+                        pose.iterations = e.votes.iterations;
+                        pose.used = e.votes.used as u32;
+                        pose.status = match e.source {
+                            Source::Dense => PoseStatus::Converged,
+                            Source::Votes => PoseStatus::EstimatesOnly,
+                            Source::Encoders => PoseStatus::Encoders,
+                        } as u32;
+                        if e.dense_ran {
+                            pose.dense_rms_m = e.dense.rms_m.min(f64::from(f32::MAX)) as f32;
+                            pose.dense_inliers = e.dense.inlier_fraction as f32;
+                        }
+                        if let Some(c) = &e.camera_pose {
+                            pose.meta.camera_pose = armpose_stage::frames::isometry_array(c);
+                        }
+                        pose.bias[..n_act].copy_from_slice(&e.bias);
+                        pose.bias_sigma[..n_act].copy_from_slice(&e.bias_sigma);
+                        match armpose_robot::joint_positions_in_camera_into(
+                            robot,
+                            &e.config,
+                            e.camera_pose.as_ref().or(camera.as_ref()),
+                            &mut self.fk,
+                            &mut self.points,
+                        ) {
+                            Ok(()) => {
+                                for (o, p) in pose.points.iter_mut().zip(&self.points) {
+                                    *o = [p[0] as f32, p[1] as f32, p[2] as f32];
+                                }
+                            }
+                            Err(e) => {
+                                tracing::warn!("frame {}: joint positions: {e}", est.meta.seq)
+                            }
+                        }
+                        self.last_corrected.clear();
+                        self.last_corrected.extend_from_slice(&e.config.0);
+                    }
+                    Err(e) => {
+                        if self.errors_logged < 10 {
+                            tracing::error!("frame {}: correction failed: {e}", est.meta.seq);
+                            self.errors_logged += 1;
+                        }
+                        pose.corrected[..n_act].copy_from_slice(&self.theta0.0);
+                        pose.status = PoseStatus::Encoders as u32;
+                    }
+                }
+            }
+            None => {
+                if self.errors_logged < 10 {
+                    tracing::warn!(
+                        "frame {}: no encoder reading within {} s of its capture time",
+                        est.meta.seq,
+                        self.max_encoder_gap
+                    );
+                    self.errors_logged += 1;
+                }
+                if self.last_corrected.len() == n_act {
+                    pose.corrected[..n_act].copy_from_slice(&self.last_corrected);
+                }
+                pose.status = PoseStatus::NoEncoders as u32;
+            }
+        }
+        frame.stamp(&mut pose.meta);
+        self.output.send(&pose)?;
+        Ok(Outcome::Done)
+    }
 }
 
 #[cfg(test)]

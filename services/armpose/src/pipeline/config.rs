@@ -5,6 +5,7 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, bail};
+use armpose_messages::StageId;
 use serde::{Deserialize, Serialize};
 
 /// The default config (models/pipeline.toml): the live synthetic source on the default robot.
@@ -85,15 +86,12 @@ pub struct StageConfig {
 }
 
 fn default_namespace() -> String {
-    "armpose".into()
+    armpose_messages::DEFAULT_NAMESPACE.into()
 }
 
 fn default_status() -> f64 {
     5.0
 }
-
-/// The stages in frame order.
-pub const STAGES: [&str; 4] = ["capture", "classify", "vote", "kinematics"];
 
 impl PipelineConfig {
     /// The config in `path`, or the default config. Relative paths in a file are taken from its
@@ -133,10 +131,11 @@ impl PipelineConfig {
     /// Checks names and values before anything starts.
     pub fn validate(&self) -> anyhow::Result<()> {
         for k in self.stages.keys() {
-            if !STAGES.contains(&k.as_str()) {
+            if StageId::from_name(k).is_none() {
+                let names: Vec<&str> = StageId::ALL.iter().map(|s| s.name()).collect();
                 bail!(
                     "unknown stage [stages.{k}]; the stages are {}",
-                    STAGES.join(", ")
+                    names.join(", ")
                 );
             }
         }
@@ -177,13 +176,13 @@ impl PipelineConfig {
     /// The command line of a stage: its executable and arguments. By default a stage runs as
     /// `<armpose> stage <name>` (`armpose` being `launcher`, the running executable, so that the
     /// stages always match it); `exec` names another binary taking the same options.
-    pub fn command(&self, stage: &str, launcher: &Path) -> (PathBuf, Vec<String>) {
-        let sc = self.stages.get(stage).cloned().unwrap_or_default();
+    pub fn command(&self, stage: StageId, launcher: &Path) -> (PathBuf, Vec<String>) {
+        let sc = self.stages.get(stage.name()).cloned().unwrap_or_default();
         let (exe, mut args) = match &sc.exec {
             Some(e) => (e.clone(), Vec::new()),
             None => (
                 launcher.to_path_buf(),
-                vec!["stage".to_string(), stage.to_string()],
+                vec!["stage".to_string(), stage.name().to_string()],
             ),
         };
         args.extend([
@@ -205,7 +204,7 @@ impl PipelineConfig {
             args.extend(["--cpus".into(), cpus.join(",")]);
         }
         match stage {
-            "capture" => {
+            StageId::Capture => {
                 let s = &self.source;
                 args.extend(["--source".into(), s.kind.clone()]);
                 if let Some(d) = &s.data {
@@ -227,7 +226,7 @@ impl PipelineConfig {
                     args.extend(["--seed".into(), seed.to_string()]);
                 }
             }
-            "classify" => {
+            StageId::Classify => {
                 if let Some(f) = &self.forest {
                     args.extend(["--forest".into(), f.display().to_string()]);
                 }
@@ -235,12 +234,12 @@ impl PipelineConfig {
             // The correction's position scale that `armpose tune-votes` fitted to the forest (a
             // forest that cannot be read is classify's error to report; the stage's own `args`
             // come after and win).
-            "kinematics" => {
+            StageId::Kinematics => {
                 if let Some(s) = self.forest_position_sigma() {
                     args.extend(["--position-sigma".into(), s.to_string()]);
                 }
             }
-            _ => {}
+            StageId::Vote => {}
         }
         args.extend(sc.args.iter().cloned());
         (exe, args)
@@ -267,7 +266,7 @@ mod tests {
                 .to_string()
                 .contains("cpu_wakeup_latency_us")
         );
-        let (exe, args) = cfg.command("classify", Path::new("/bin/armpose"));
+        let (exe, args) = cfg.command(StageId::Classify, Path::new("/bin/armpose"));
         assert_eq!(exe, Path::new("/bin/armpose"));
         assert_eq!(&args[..2], ["stage", "classify"]);
         assert!(
@@ -276,7 +275,7 @@ mod tests {
         );
         // Real-time scheduling reaches the stages as the standard option.
         cfg.realtime_priority = Some(7);
-        let (_, args) = cfg.command("kinematics", Path::new("/bin/armpose"));
+        let (_, args) = cfg.command(StageId::Kinematics, Path::new("/bin/armpose"));
         assert!(
             args.windows(2)
                 .any(|w| w[0] == "--rt-priority" && w[1] == "7")
@@ -289,10 +288,10 @@ mod tests {
                 .contains("realtime_priority")
         );
         cfg.realtime_priority = None;
-        let (_, args) = cfg.command("kinematics", Path::new("/bin/armpose"));
+        let (_, args) = cfg.command(StageId::Kinematics, Path::new("/bin/armpose"));
         assert!(!args.iter().any(|a| a == "--rt-priority"));
         cfg.stages.get_mut("vote").unwrap().exec = Some("/opt/my-vote".into());
-        let (exe, args) = cfg.command("vote", Path::new("/bin/armpose"));
+        let (exe, args) = cfg.command(StageId::Vote, Path::new("/bin/armpose"));
         assert_eq!(exe, Path::new("/opt/my-vote"));
         assert_eq!(args[0], "--namespace");
     }
@@ -321,14 +320,14 @@ mod tests {
         cfg.forest = Some(path);
         cfg.stages.get_mut("kinematics").unwrap().args =
             vec!["--position-sigma".into(), "0.04".into()];
-        let (_, args) = cfg.command("kinematics", Path::new("/bin/armpose"));
+        let (_, args) = cfg.command(StageId::Kinematics, Path::new("/bin/armpose"));
         let at = args.iter().position(|a| a == "--position-sigma").unwrap();
         assert_eq!(args[at + 1], "0.025");
         // The stage's own options follow, so that they win (the stage takes the last).
         assert_eq!(&args[args.len() - 2..], ["--position-sigma", "0.04"]);
         // No scale from a forest that cannot be read: classify names the forest's error.
         cfg.forest = Some(dir.join("missing.forest"));
-        let (_, args) = cfg.command("kinematics", Path::new("/bin/armpose"));
+        let (_, args) = cfg.command(StageId::Kinematics, Path::new("/bin/armpose"));
         assert_eq!(args.iter().filter(|a| *a == "--position-sigma").count(), 1);
         std::fs::remove_dir_all(&dir).unwrap();
     }

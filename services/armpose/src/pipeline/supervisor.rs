@@ -10,7 +10,8 @@ use armpose_stage::exit;
 use nix::sys::signal::{Signal, kill};
 use nix::unistd::Pid;
 
-use super::config::{PipelineConfig, STAGES};
+use super::config::PipelineConfig;
+use armpose_messages::StageId;
 
 /// What a stage is doing.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -78,8 +79,9 @@ impl Supervisor {
         env: &[(&str, &str)],
     ) -> anyhow::Result<(Supervisor, Vec<StageEvent>)> {
         let mut stages = Vec::new();
-        for &name in STAGES.iter().rev() {
-            let (exe, args) = cfg.command(name, launcher);
+        for &id in StageId::ALL.iter().rev() {
+            let name = id.name();
+            let (exe, args) = cfg.command(id, launcher);
             if !exe.is_file() {
                 bail!(
                     "stage {name}: executable {} not found (check [stages.{name}] exec)",

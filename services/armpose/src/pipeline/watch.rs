@@ -1,7 +1,7 @@
 //! A consumer of the pose topic that measures the pipeline from the traces in the messages:
 //! frames per second, capture-to-pose latency, time per stage and per hop, skipped frames.
 
-use armpose_messages::{Pose, Stage};
+use armpose_messages::{Pose, StageId};
 use hdrhistogram::Histogram;
 
 /// Latency figures of the poses seen so far.
@@ -65,7 +65,7 @@ impl PoseStats {
         if received_ns > start && start > 0 {
             let _ = self.latency_us.record(us(received_ns - start));
         }
-        for s in Stage::ALL {
+        for s in StageId::ALL {
             if let Some(ns) = t.stage_ns(s) {
                 let _ = self.stage_us[s as usize].record(us(ns));
             }
@@ -73,7 +73,7 @@ impl PoseStats {
                 let _ = self.hop_us[s as usize].record(us(ns));
             }
         }
-        let kp = t.published_ns[Stage::Kinematics as usize];
+        let kp = t.published_ns[StageId::Kinematics as usize];
         if kp > 0 && received_ns >= kp {
             let _ = self.hop_us[3].record(us(received_ns - kp));
         }
@@ -94,7 +94,7 @@ impl PoseStats {
             return "no pose yet".into();
         }
         let ms = |h: &Histogram<u64>, q: f64| h.value_at_quantile(q) as f64 / 1000.0;
-        let stages: Vec<String> = Stage::ALL
+        let stages: Vec<String> = StageId::ALL
             .iter()
             .map(|&s| format!("{} {:.1}", s.name(), ms(&self.stage_us[s as usize], 0.5)))
             .collect();

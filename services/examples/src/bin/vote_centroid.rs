@@ -1,20 +1,20 @@
 //! An alternative vote stage to copy: instead of mean-shift, each joint's estimate is the weighted
-//! centroid of its votes in the heaviest voxel neighbourhood. Built on the project's stage library,
-//! so it takes the standard stage options and can replace `armpose-vote` through the pipeline
-//! config:
+//! centroid of its votes in the heaviest voxel neighbourhood. Built on the project's `Stage` trait,
+//! so it is only what it computes, takes the standard stage options and can replace
+//! `armpose-vote` through the pipeline config:
 //!
 //! ```toml
 //! [stages.vote]
 //! exec = "target/release/armpose-vote-centroid"
 //! ```
 
-use std::time::Duration;
-
 use armpose_forest::meanshift::voxel_centroids;
-use armpose_messages::{
-    FORMAT_VERSION, JointEstimate, JointEstimates, Stage, Vote, VotesHeader, now_ns, topics,
+use armpose_messages::{JointEstimate, JointEstimates, StageId, Vote, VotesHeader, topics};
+use armpose_stage::iceoryx2::prelude::ipc;
+use armpose_stage::iceoryx2::sample::Sample;
+use armpose_stage::{
+    Frame, Outcome, Output, Ports, Runner, SliceInput, Stage, StageArgs, main_with,
 };
-use armpose_stage::{Ports, StageArgs, main_with};
 use clap::Parser;
 
 /// Joint estimates as vote centroids.
@@ -26,6 +26,57 @@ struct Args {
     /// Voxel size of the vote histogram, metres.
     #[arg(long, default_value_t = 0.1)]
     voxel: f32,
+}
+
+/// The stage: what it keeps between frames.
+struct Centroids {
+    voxel: f32,
+    n_est: usize,
+    output: Output<JointEstimates>,
+}
+
+impl Stage for Centroids {
+    // It takes the vote stage's place in the frames' trace.
+    const ID: StageId = StageId::Vote;
+    const VERB: &'static str = "estimated";
+    const INPUT: &'static str = "the votes message";
+    type Input = SliceInput<Vote, VotesHeader>;
+
+    /// One frame: the robot, the message format, the stamps and the skip counts are the runner's.
+    fn process(
+        &mut self,
+        sample: &Sample<ipc::Service, [Vote], VotesHeader>,
+        frame: &Frame,
+    ) -> anyhow::Result<Outcome> {
+        let h = sample.user_header();
+        let (nj, k) = (h.n_joints as usize, h.per_joint as usize);
+        if nj != self.n_est || sample.payload().len() != nj * k {
+            return Ok(Outcome::Skipped(
+                "the votes message does not fit the robot".into(),
+            ));
+        }
+        let mut msg = JointEstimates {
+            meta: frame.meta,
+            n_joints: nj as u32,
+            ..Default::default()
+        };
+        for j in 0..nj {
+            let n = (h.counts[j] as usize).min(k);
+            let votes = &sample.payload()[j * k..j * k + n];
+            let bins = voxel_centroids(votes.iter().map(|v| (v.point, v.weight)), self.voxel);
+            if let Some((p, w)) = bins.into_iter().max_by(|a, b| a.1.total_cmp(&b.1)) {
+                msg.joints[j] = JointEstimate {
+                    position: p,
+                    confidence: w as f32,
+                    support: 1,
+                    valid: 1,
+                };
+            }
+        }
+        frame.stamp(&mut msg.meta);
+        self.output.send(&msg)?;
+        Ok(Outcome::Done)
+    }
 }
 
 fn main() -> std::process::ExitCode {
@@ -40,55 +91,17 @@ fn run(args: Args) -> anyhow::Result<()> {
     } = args.stage.start()?;
     let ports = Ports::new("armpose-vote-centroid", &args.stage.namespace)?;
     let input = ports.slice_input::<Vote, VotesHeader>(topics::VOTES, |h| h.meta.seq_key())?;
-    let output = ports.output::<JointEstimates>(topics::JOINTS)?;
-    let n_est = robot.parts.estimated.len();
-    let mut foreign = armpose_stage::SkipLog::default();
-    ports.run(
-        &shutdown,
-        &[input.listener()],
-        Duration::from_millis(200),
-        |_| {
-            let Some(sample) = input.newest()? else {
-                return Ok(true);
-            };
-            let received = now_ns();
-            let h = *sample.user_header();
-            if let Err(e) = robot_id.check("the votes message", h.meta.robot_hash) {
-                foreign.skip(format_args!("frame {}: {e}", h.meta.seq));
-                return Ok(true);
-            }
-            let (nj, k) = (h.n_joints as usize, h.per_joint as usize);
-            if h.meta.version != FORMAT_VERSION || nj != n_est || sample.payload().len() != nj * k {
-                tracing::error!(
-                    "frame {}: votes message does not fit the robot; skipped",
-                    h.meta.seq
-                );
-                return Ok(true);
-            }
-            let mut msg = JointEstimates {
-                meta: h.meta,
-                n_joints: nj as u32,
-                ..Default::default()
-            };
-            for j in 0..nj {
-                let n = (h.counts[j] as usize).min(k);
-                let votes = &sample.payload()[j * k..j * k + n];
-                let bins = voxel_centroids(votes.iter().map(|v| (v.point, v.weight)), args.voxel);
-                if let Some((p, w)) = bins.into_iter().max_by(|a, b| a.1.total_cmp(&b.1)) {
-                    msg.joints[j] = JointEstimate {
-                        position: p,
-                        confidence: w as f32,
-                        support: 1,
-                        valid: 1,
-                    };
-                }
-            }
-            drop(sample);
-            msg.meta.trace.received_ns[Stage::Vote as usize] = received;
-            msg.meta.skipped[Stage::Vote as usize] = input.counts().1 as u32;
-            msg.meta.trace.published_ns[Stage::Vote as usize] = now_ns();
-            output.send(&msg)?;
-            Ok(true)
-        },
-    )
+    let mut stage = Centroids {
+        voxel: args.voxel,
+        n_est: robot.parts.estimated.len(),
+        output: ports.output::<JointEstimates>(topics::JOINTS)?,
+    };
+    Runner {
+        ports: &ports,
+        shutdown: &shutdown,
+        robot_id: &robot_id,
+        status_every: args.stage.status_every,
+        also_wake_on: Vec::new(),
+    }
+    .run(&input, &mut stage)
 }
