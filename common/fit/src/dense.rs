@@ -1643,6 +1643,68 @@ mod tests {
         Robot::load(&dir).unwrap()
     }
 
+    /// An ideal render of `robot` at `q` from `cam`, with its label grid at stride 2.
+    struct Rendered {
+        intr: Intrinsics,
+        depth: Vec<u16>,
+        labels: Vec<u8>,
+        grid: (u32, u32, u32),
+    }
+
+    impl Rendered {
+        fn new(robot: &Robot, q: &JointConfig, cam: &Isometry3<f64>) -> Rendered {
+            let intr = Intrinsics::xtion();
+            let scene = RenderScene::robot(robot);
+            let fk = robot.forward(q).unwrap();
+            let img = DepthCamera::new(intr, SensorModel::ideal()).capture(
+                &scene,
+                &scene.world_poses(&fk),
+                cam,
+                1,
+                0,
+            );
+            let stride = 2u32;
+            let (gw, gh) = (intr.width / stride, intr.height / stride);
+            let labels = (0..gh)
+                .flat_map(|y| (0..gw).map(move |x| (x, y)))
+                .map(|(x, y)| img.labels[((y * stride) * intr.width + x * stride) as usize])
+                .collect();
+            Rendered {
+                intr,
+                depth: img.depth_mm(),
+                labels,
+                grid: (gw, gh, stride),
+            }
+        }
+
+        fn frame<'a>(
+            &'a self,
+            estimates: &'a [Option<JointObservation>],
+            camera_pose: Option<&'a Isometry3<f64>>,
+        ) -> FitFrame<'a> {
+            let (intr, (width, height, stride)) = (&self.intr, self.grid);
+            FitFrame {
+                depth: DepthImage {
+                    width: intr.width,
+                    height: intr.height,
+                    fx: intr.fx,
+                    fy: intr.fy,
+                    cx: intr.cx,
+                    cy: intr.cy,
+                    depth_mm: &self.depth,
+                },
+                labels: LabelGrid {
+                    width,
+                    height,
+                    stride,
+                    labels: &self.labels,
+                },
+                estimates,
+                camera_pose,
+            }
+        }
+    }
+
     /// The analytic gradient of the cost equals its finite differences.
     #[test]
     fn the_gradient_matches_finite_differences() {
@@ -1672,44 +1734,11 @@ mod tests {
         for (name, deg) in angles {
             q.0[robot.actuated_index[robot.joint(name).unwrap()].unwrap()] = f64::to_radians(deg);
         }
-        let intr = Intrinsics::xtion();
-        let scene = RenderScene::robot(&robot);
         let fk = robot.forward(&q).unwrap();
         let cam = fk.links[robot.camera_link.unwrap()];
-        let img = DepthCamera::new(intr, SensorModel::ideal()).capture(
-            &scene,
-            &scene.world_poses(&fk),
-            &cam,
-            1,
-            0,
-        );
-        let depth = img.depth_mm();
-        let stride = 2u32;
-        let (gw, gh) = (intr.width / stride, intr.height / stride);
-        let labels: Vec<u8> = (0..gh)
-            .flat_map(|y| (0..gw).map(move |x| (x, y)))
-            .map(|(x, y)| img.labels[((y * stride) * intr.width + x * stride) as usize])
-            .collect();
+        let r = Rendered::new(&robot, &q, &cam);
         let est = vec![None; robot.parts.estimated.len()];
-        let frame = FitFrame {
-            depth: DepthImage {
-                width: intr.width,
-                height: intr.height,
-                fx: intr.fx,
-                fy: intr.fy,
-                cx: intr.cx,
-                cy: intr.cy,
-                depth_mm: &depth,
-            },
-            labels: LabelGrid {
-                width: gw,
-                height: gh,
-                stride,
-                labels: &labels,
-            },
-            estimates: &est,
-            camera_pose: None,
-        };
+        let frame = r.frame(&est, None);
         let mut fit = DenseFit::new(
             &robot,
             DenseParams {
@@ -1821,48 +1850,14 @@ mod tests {
             Point3::new(0.1, 0.0, 0.35),
             Vector3::z(),
         );
-        let intr = Intrinsics::xtion();
-        let scene = RenderScene::robot(&robot);
-        let fk = robot.forward(&q).unwrap();
-        let img = DepthCamera::new(intr, SensorModel::ideal()).capture(
-            &scene,
-            &scene.world_poses(&fk),
-            &cam,
-            1,
-            0,
-        );
-        let depth = img.depth_mm();
-        let stride = 2u32;
-        let (gw, gh) = (intr.width / stride, intr.height / stride);
-        let labels: Vec<u8> = (0..gh)
-            .flat_map(|y| (0..gw).map(move |x| (x, y)))
-            .map(|(x, y)| img.labels[((y * stride) * intr.width + x * stride) as usize])
-            .collect();
+        let r = Rendered::new(&robot, &q, &cam);
         let est: Vec<Option<JointObservation>> = positions(&robot, &q, &cam);
         let recorded = cam
             * Isometry3::from_parts(
                 Vector3::new(0.004, -0.003, 0.002).into(),
                 UnitQuaternion::from_scaled_axis(Vector3::new(0.004, 0.006, -0.003)),
             );
-        let frame = FitFrame {
-            depth: DepthImage {
-                width: intr.width,
-                height: intr.height,
-                fx: intr.fx,
-                fy: intr.fy,
-                cx: intr.cx,
-                cy: intr.cy,
-                depth_mm: &depth,
-            },
-            labels: LabelGrid {
-                width: gw,
-                height: gh,
-                stride,
-                labels: &labels,
-            },
-            estimates: &est,
-            camera_pose: Some(&recorded),
-        };
+        let frame = r.frame(&est, Some(&recorded));
         // Without the free-space term, as above: its Gauss-Newton direction leaves out how the
         // residual's metres-per-pixel change with depth.
         let mut fit = DenseFit::new(
