@@ -635,43 +635,23 @@ impl Setup {
     }
 }
 
-/// Solves `a x = b` for symmetric positive definite `a`, in place: `a` is overwritten by its
-/// Cholesky factor (lower triangle), `b` by `x`. False when `a` is not positive definite.
+/// Solves `a x = b` for symmetric positive definite `a` with nalgebra's Cholesky: `b` becomes
+/// `x`, and `a` keeps its storage (overwritten by the factor) so that a frame does not allocate.
+/// False when `a` is not positive definite (then `a` is reallocated, zeroed).
 fn cholesky_solve(a: &mut DMatrix<f64>, b: &mut DVector<f64>) -> bool {
     let n = a.nrows();
-    for j in 0..n {
-        let mut d = a[(j, j)];
-        for k in 0..j {
-            d -= a[(j, k)] * a[(j, k)];
+    let m = std::mem::replace(a, DMatrix::zeros(0, 0));
+    match nalgebra::Cholesky::new(m) {
+        Some(chol) => {
+            chol.solve_mut(b);
+            *a = chol.unpack_dirty();
+            b.iter().all(|v| v.is_finite())
         }
-        if !(d > 0.0 && d.is_finite()) {
-            return false;
-        }
-        let d = d.sqrt();
-        a[(j, j)] = d;
-        for i in j + 1..n {
-            let mut s = a[(i, j)];
-            for k in 0..j {
-                s -= a[(i, k)] * a[(j, k)];
-            }
-            a[(i, j)] = s / d;
+        None => {
+            *a = DMatrix::zeros(n, n);
+            false
         }
     }
-    for i in 0..n {
-        let mut s = b[i];
-        for k in 0..i {
-            s -= a[(i, k)] * b[k];
-        }
-        b[i] = s / a[(i, i)];
-    }
-    for i in (0..n).rev() {
-        let mut s = b[i];
-        for k in i + 1..n {
-            s -= a[(k, i)] * b[k];
-        }
-        b[i] = s / a[(i, i)];
-    }
-    true
 }
 
 #[cfg(test)]
