@@ -37,7 +37,7 @@ pub fn run(args: DemoArgs) -> anyhow::Result<()> {
     eprintln!(
         "armpose demo: {:.0} s of the service set ({} source, robot '{}', forest {}); stage logs at warn level",
         args.seconds,
-        cfg.source.kind,
+        cfg.source.kind.as_str(),
         robot.name,
         cfg.forest
             .as_ref()

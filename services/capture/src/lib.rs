@@ -20,14 +20,36 @@ use armpose_stage::{ConfigError, Ports, StageArgs, frames};
 use producer::{Produced, Source};
 
 /// Publishes depth frames, encoder readings and truth from a recording or a live renderer.
+/// Where a capture stage's frames come from (`--source`; `kind` in a pipeline config's `[source]`).
+#[derive(
+    clap::ValueEnum, serde::Serialize, serde::Deserialize, Debug, Clone, Copy, PartialEq, Eq,
+)]
+#[serde(rename_all = "lowercase")]
+pub enum SourceKind {
+    /// The robot rendered live along a trajectory, with simulated encoders.
+    Synthetic,
+    /// A dataset directory (`--data`).
+    Replay,
+}
+
+impl SourceKind {
+    /// The kind's name, as options and configs spell it.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            SourceKind::Synthetic => "synthetic",
+            SourceKind::Replay => "replay",
+        }
+    }
+}
+
 #[derive(clap::Parser, Debug)]
 #[command(name = "armpose-capture", version)]
 pub struct Args {
     #[command(flatten)]
     stage: StageArgs,
-    /// Where frames come from: `synthetic` (render live) or `replay` (a dataset directory).
-    #[arg(long, default_value = "synthetic")]
-    source: String,
+    /// Where frames come from.
+    #[arg(long, value_enum, default_value_t = SourceKind::Synthetic)]
+    source: SourceKind,
     /// The dataset directory to replay.
     #[arg(long)]
     data: Option<PathBuf>,

@@ -11,7 +11,7 @@ use armpose_robot::Robot;
 use armpose_stage::ConfigError;
 use armpose_synth::{Background, Generator, SynthConfig};
 
-use crate::Args;
+use crate::{Args, SourceKind};
 
 /// A frame ready to publish (shared, so that a preloaded frame is handed out again without a copy
 /// or an allocation).
@@ -32,8 +32,8 @@ pub enum Source {
 impl Source {
     /// The source the options ask for, checked against the robot.
     pub fn from_args(args: &Args, robot: &Robot) -> anyhow::Result<Source> {
-        match args.source.as_str() {
-            "replay" => {
+        match args.source {
+            SourceKind::Replay => {
                 let dir = args
                     .data
                     .as_ref()
@@ -48,7 +48,7 @@ impl Source {
                 }
                 Ok(Source::Replay { dataset })
             }
-            "synthetic" => {
+            SourceKind::Synthetic => {
                 let mut cfg = SynthConfig::defaults_for(robot);
                 cfg.seed = args.seed;
                 cfg.fps = args.rate.unwrap_or(5.0);
@@ -70,9 +70,6 @@ impl Source {
                     .map_err(|e| ConfigError::new(e.to_string()))?;
                 Ok(Source::Synthetic { cfg })
             }
-            other => Err(ConfigError::new(format!(
-                "--source must be synthetic or replay, got {other:?}"
-            ))),
         }
     }
 

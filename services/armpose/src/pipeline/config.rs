@@ -5,6 +5,7 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, bail};
+use armpose_capture::SourceKind;
 use armpose_messages::StageId;
 use serde::{Deserialize, Serialize};
 
@@ -46,7 +47,7 @@ pub struct PipelineConfig {
 #[serde(deny_unknown_fields)]
 pub struct SourceConfig {
     /// `synthetic` (render the robot live) or `replay` (a dataset directory).
-    pub kind: String,
+    pub kind: SourceKind,
     /// Frames per second (replay default: the recorded rate).
     #[serde(default)]
     pub rate_hz: Option<f64>,
@@ -139,11 +140,10 @@ impl PipelineConfig {
                 );
             }
         }
-        match self.source.kind.as_str() {
-            "synthetic" => {}
-            "replay" if self.source.data.is_some() => {}
-            "replay" => bail!("source kind \"replay\" needs `data = \"DIR\"`"),
-            k => bail!("source kind must be \"synthetic\" or \"replay\", got {k:?}"),
+        match self.source.kind {
+            SourceKind::Synthetic => {}
+            SourceKind::Replay if self.source.data.is_some() => {}
+            SourceKind::Replay => bail!("source kind \"replay\" needs `data = \"DIR\"`"),
         }
         if let Some(r) = self.source.rate_hz
             && !(r.is_finite() && r > 0.0)
@@ -206,7 +206,7 @@ impl PipelineConfig {
         match stage {
             StageId::Capture => {
                 let s = &self.source;
-                args.extend(["--source".into(), s.kind.clone()]);
+                args.extend(["--source".into(), s.kind.as_str().into()]);
                 if let Some(d) = &s.data {
                     args.extend(["--data".into(), d.display().to_string()]);
                 }
@@ -253,7 +253,7 @@ mod tests {
     #[test]
     fn default_config_parses_and_names_every_stage() {
         let mut cfg = PipelineConfig::load(None).unwrap();
-        assert_eq!(cfg.source.kind, "synthetic");
+        assert_eq!(cfg.source.kind, SourceKind::Synthetic);
         // The default set keeps idle CPUs polling; a config without the key leaves them alone.
         assert_eq!(cfg.cpu_wakeup_latency_us, Some(0));
         let bare: PipelineConfig = toml::from_str("[source]\nkind = \"synthetic\"\n").unwrap();
@@ -338,7 +338,7 @@ mod tests {
         cfg.stages.insert("clasify".into(), StageConfig::default());
         assert!(cfg.validate().unwrap_err().to_string().contains("clasify"));
         let mut cfg = PipelineConfig::load(None).unwrap();
-        cfg.source.kind = "replay".into();
+        cfg.source.kind = SourceKind::Replay;
         assert!(cfg.validate().unwrap_err().to_string().contains("data"));
     }
 }
