@@ -1386,3 +1386,60 @@ fn classify_refuses_stride_limits_that_do_not_go_together() {
         assert!(c.err_has(named), "{args:?}: no '{named}'\n{}", c.tail());
     }
 }
+
+#[test]
+fn frames_larger_than_vga_are_classified_and_their_labels_published_whole() {
+    let ns = Namespace::new("bigframes");
+    let ns = ns.as_str();
+    let dir = tempfile::tempdir().unwrap();
+    let big = dir.path().join("big");
+    let made = armpose(&[
+        "synth",
+        "--frames",
+        "3",
+        "--fps",
+        "5",
+        "--size",
+        "1280",
+        "960",
+        "--out",
+        big.to_str().unwrap(),
+    ]);
+    assert_success(&made, "armpose synth --size 1280 960");
+    let mut labels = echo(ns, "labels", &["--seconds", "240"]);
+    let data = big.to_str().unwrap();
+    let mut capture = stage(
+        ns,
+        "capture",
+        &[
+            "--source", "replay", "--data", data, "--rate", "2", "--loop",
+        ],
+    );
+    // Every pixel: a 1280 x 960 grid is four times what the labels topic is first made for.
+    let mut classify = stage(ns, "classify", &["--stride", "1", "--threads", "2"]);
+    let whole = |p: &Proc| {
+        p.out()
+            .iter()
+            .filter(|l| l.starts_with("labels seq ") && l.contains(" 1280x960 stride 1 "))
+            .count()
+    };
+    let ok = labels.wait_for(Duration::from_secs(120), |p| whole(p) >= 3);
+    let context = || {
+        [&labels, &capture, &classify]
+            .iter()
+            .map(|p| p.tail())
+            .collect::<String>()
+    };
+    assert!(
+        ok,
+        "no 3 whole 1280x960 label grids within 120 s\n{}",
+        context()
+    );
+    for p in [&mut capture, &mut classify] {
+        assert!(p.running(), "{} ended\n{}", p.what(), p.tail());
+    }
+    for mut p in [capture, classify] {
+        let s = p.stop(Duration::from_secs(10));
+        assert!(s.success(), "{} ended with {s}\n{}", p.what(), p.tail());
+    }
+}

@@ -213,7 +213,8 @@ impl Ports {
         })
     }
 
-    /// Publishes on a slice topic with a user header, with room for `max_len` elements.
+    /// Publishes on a slice topic with a user header, with room for `max_len` elements at first;
+    /// a larger message grows the publisher's shared memory (to the next power of two).
     pub fn slice_output<
         T: Debug + ZeroCopySend + Copy + 'static,
         H: Debug + ZeroCopySend + Default + 'static,
@@ -234,6 +235,7 @@ impl Ports {
         let publisher = svc
             .publisher_builder()
             .initial_max_slice_len(max_len.max(1))
+            .allocation_strategy(AllocationStrategy::PowerOfTwo)
             .max_loaned_samples(2)
             .create()
             .map_err(|e| anyhow!("publishing on {}: {e:?}", name.as_str()))?;
@@ -242,7 +244,6 @@ impl Ports {
             topic,
             publisher,
             notifier,
-            max_len: max_len.max(1),
         })
     }
 }
@@ -428,17 +429,11 @@ pub struct SliceOutput<
     topic: Topic,
     publisher: Publisher<ipc::Service, [T], H>,
     notifier: Notifier<ipc::Service>,
-    max_len: usize,
 }
 
 impl<T: Debug + ZeroCopySend + Copy + 'static, H: Debug + ZeroCopySend + Default + 'static>
     SliceOutput<T, H>
 {
-    /// The largest slice this output was set up for.
-    pub fn max_len(&self) -> usize {
-        self.max_len
-    }
-
     /// Publishes `header` with `len` elements made by `element(i)`, written straight into shared
     /// memory, and wakes the subscribers. `stamp` edits the header after the payload is written,
     /// just before the send (the place for a publish time).
@@ -463,13 +458,6 @@ impl<T: Debug + ZeroCopySend + Copy + 'static, H: Debug + ZeroCopySend + Default
     ) -> anyhow::Result<
         iceoryx2::sample_mut_uninit::SampleMutUninit<ipc::Service, [MaybeUninit<T>], H>,
     > {
-        if len > self.max_len {
-            return Err(anyhow!(
-                "{}: message of {len} elements exceeds the capacity {}",
-                self.topic.name,
-                self.max_len
-            ));
-        }
         self.publisher
             .loan_slice_uninit(len)
             .map_err(|e| anyhow!("loaning a sample on {}: {e:?}", self.topic.name))

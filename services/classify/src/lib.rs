@@ -103,7 +103,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let ports = Ports::new("armpose-classify", &args.stage.namespace)?;
     let depth = ports.slice_input::<u16, DepthHeader>(topics::DEPTH, |h| h.meta.seq_key())?;
     let mut stage = ClassifyStage {
-        // Room for the largest grid: a VGA frame at this stride.
+        // Room for a VGA frame's grid at this stride at first; a larger frame's grid grows it.
         labels: ports.slice_output::<LabelPixel, LabelHeader>(
             topics::LABELS,
             (640u32.div_ceil(args.stride) * 480u32.div_ceil(args.stride)) as usize,
@@ -194,31 +194,21 @@ impl Stage for ClassifyStage {
         // The labels first: the kinematics stage fits them when the frame's joint estimates
         // arrive, a stage later, so they must be out before the votes are.
         let grid = &self.classification;
-        if grid.labels.len() > self.labels.max_len() {
-            tracing::error!(
-                "frame {}: a {}x{} label grid exceeds the labels topic's capacity ({}); labels not published",
-                meta.seq,
-                grid.width,
-                grid.height,
-                self.labels.max_len()
-            );
-        } else {
-            self.labels.send_from_fn(
-                LabelHeader {
-                    meta,
-                    width: grid.width,
-                    height: grid.height,
-                    stride: grid.stride,
-                    n_trees: grid.n_trees as u32,
-                },
-                grid.labels.len(),
-                |i| LabelPixel {
-                    label: grid.labels[i],
-                    confidence: grid.confidence[i],
-                },
-                |h| frame.stamp(&mut h.meta),
-            )?;
-        }
+        self.labels.send_from_fn(
+            LabelHeader {
+                meta,
+                width: grid.width,
+                height: grid.height,
+                stride: grid.stride,
+                n_trees: grid.n_trees as u32,
+            },
+            grid.labels.len(),
+            |i| LabelPixel {
+                label: grid.labels[i],
+                confidence: grid.confidence[i],
+            },
+            |h| frame.stamp(&mut h.meta),
+        )?;
         // Then the votes, which the next stage waits for.
         let (k, n_joints) = (self.k, self.n_joints);
         let mut header = VotesHeader {
