@@ -1443,3 +1443,62 @@ fn frames_larger_than_vga_are_classified_and_their_labels_published_whole() {
         assert!(s.success(), "{} ended with {s}\n{}", p.what(), p.tail());
     }
 }
+
+#[test]
+fn a_namespace_has_one_launcher_and_its_stages_die_with_it_even_on_sigkill() {
+    let ns = Namespace::new("owner");
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = write_config(
+        dir.path(),
+        "loop.toml",
+        ns.as_str(),
+        &format!(
+            "[source]\nkind = \"replay\"\ndata = {}\nrate_hz = 10.0\nloop = true\n",
+            q(dataset())
+        ),
+    );
+    let cfg = cfg.to_str().unwrap();
+    let mut up = Proc::armpose("armpose up", &["up", "--config", cfg]);
+    let all_started = |u: &Proc| {
+        ["capture", "classify", "vote", "kinematics"]
+            .iter()
+            .all(|s| !started_pids(&u.err(), s).is_empty())
+    };
+    assert!(
+        up.wait_for(Duration::from_secs(60), all_started),
+        "the set did not start\n{}",
+        up.tail()
+    );
+    let stages: Vec<i32> = ["capture", "classify", "vote", "kinematics"]
+        .iter()
+        .flat_map(|s| started_pids(&up.err(), s))
+        .collect();
+    // A second launcher in the namespace is refused at once, naming it and the owner.
+    let second = armpose(&["up", "--config", cfg, "--seconds", "5"]);
+    let err = String::from_utf8_lossy(&second.stderr);
+    assert_eq!(second.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains(ns.as_str()) && err.contains(&up.pid().to_string()),
+        "{err}"
+    );
+    assert!(
+        stages.iter().all(|&p| alive(p)),
+        "the refused launcher touched the set"
+    );
+    // The owner killed with SIGKILL: its stages go with it.
+    up.signal(Signal::SIGKILL);
+    let gone = Instant::now();
+    while stages.iter().any(|&p| alive(p)) && gone.elapsed() < Duration::from_secs(10) {
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    let orphans: Vec<i32> = stages.iter().copied().filter(|&p| alive(p)).collect();
+    assert!(
+        orphans.is_empty(),
+        "stages outlived their launcher: {orphans:?}"
+    );
+    assert!(namespace_pids(ns.as_str()).is_empty());
+    // And the namespace is free again.
+    let third = armpose(&["up", "--config", cfg, "--seconds", "3"]);
+    let err = String::from_utf8_lossy(&third.stderr);
+    assert!(third.status.success(), "{err}");
+}

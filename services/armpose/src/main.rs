@@ -113,7 +113,16 @@ fn main() -> std::process::ExitCode {
         Ok(()) => std::process::ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("error: {e:#}");
-            std::process::ExitCode::FAILURE
+            // A configuration error (a namespace in use, a bad option a stage refused) is 2, as
+            // for the stages; anything else 1.
+            let config = e
+                .chain()
+                .any(|c| c.downcast_ref::<armpose_stage::ConfigError>().is_some());
+            std::process::ExitCode::from(if config {
+                armpose_stage::exit::CONFIG
+            } else {
+                armpose_stage::exit::RUNTIME
+            })
         }
     }
 }

@@ -140,6 +140,13 @@ impl PipelineConfig {
                 );
             }
         }
+        // A day at most: longer is no status at all, which 0 says.
+        if !(self.status_every.is_finite() && (0.0..=86_400.0).contains(&self.status_every)) {
+            bail!(
+                "status_every must be seconds between 0 (no status line) and 86400, got {}",
+                self.status_every
+            );
+        }
         match self.source.kind {
             SourceKind::Synthetic => {}
             SourceKind::Replay if self.source.data.is_some() => {}
@@ -340,5 +347,18 @@ mod tests {
         let mut cfg = PipelineConfig::load(None).unwrap();
         cfg.source.kind = SourceKind::Replay;
         assert!(cfg.validate().unwrap_err().to_string().contains("data"));
+    }
+
+    #[test]
+    fn a_status_interval_that_is_no_time_is_refused() {
+        for bad in [f64::NAN, f64::INFINITY, -1.0, 1e20] {
+            let mut cfg = PipelineConfig::load(None).unwrap();
+            cfg.status_every = bad;
+            let e = cfg.validate().unwrap_err().to_string();
+            assert!(e.contains("status_every"), "{bad}: {e}");
+        }
+        let mut cfg = PipelineConfig::load(None).unwrap();
+        cfg.status_every = 0.0;
+        cfg.validate().unwrap();
     }
 }

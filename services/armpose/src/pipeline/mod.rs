@@ -2,7 +2,8 @@
 //! stage processes.
 
 pub mod config;
-pub mod supervisor;
+mod owner;
+mod supervisor;
 pub mod watch;
 
 pub use config::PipelineConfig;
@@ -46,6 +47,12 @@ pub fn serve(
     mut on_pose: impl FnMut(&Pose, &Supervisor),
     mut on_truth: impl FnMut(&Truth),
 ) -> anyhow::Result<ServeSummary> {
+    let owner = owner::NamespaceOwner::take(&cfg.namespace)?;
+    tracing::debug!(
+        "namespace {} taken (lock {})",
+        cfg.namespace,
+        owner.path().display()
+    );
     let shutdown = Shutdown::install()?;
     // Held until the set ends; a machine that does not allow it runs the set as it is.
     let _wakeup = cfg

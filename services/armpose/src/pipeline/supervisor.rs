@@ -13,6 +13,26 @@ use nix::unistd::Pid;
 use super::config::PipelineConfig;
 use armpose_messages::StageId;
 
+/// Makes the child die with the launcher, also when the launcher is killed with SIGKILL: the
+/// kernel sends it SIGKILL when the launcher's thread goes (`PR_SET_PDEATHSIG`), and a child whose
+/// launcher died between the fork and that request ends at once.
+fn die_with_launcher(cmd: &mut Command) {
+    use std::os::unix::process::CommandExt;
+    let launcher = nix::unistd::getpid().as_raw();
+    // SAFETY: only async-signal-safe calls (prctl, getppid, _exit) between fork and exec.
+    unsafe {
+        cmd.pre_exec(move || {
+            if nix::libc::prctl(nix::libc::PR_SET_PDEATHSIG, nix::libc::SIGKILL) != 0 {
+                return Err(std::io::Error::last_os_error());
+            }
+            if nix::libc::getppid() != launcher {
+                nix::libc::_exit(1);
+            }
+            Ok(())
+        });
+    }
+}
+
 /// What a stage is doing.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub enum StageState {
@@ -142,6 +162,7 @@ impl Supervisor {
             {
                 let mut cmd = Command::new(&s.exe);
                 cmd.args(&s.args);
+                die_with_launcher(&mut cmd);
                 for (k, v) in &env {
                     cmd.env(k, v);
                 }
