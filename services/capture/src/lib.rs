@@ -20,6 +20,9 @@ use armpose_stage::{ConfigError, Ports, StageArgs, frames};
 use producer::{Produced, Source};
 
 /// Publishes depth frames, encoder readings and truth from a recording or a live renderer.
+/// The frame rates a source can keep (a frame period from 0.1 ms to 100 s).
+pub const RATE_HZ: std::ops::RangeInclusive<f64> = 0.01..=10_000.0;
+
 /// Where a capture stage's frames come from (`--source`; `kind` in a pipeline config's `[source]`).
 #[derive(
     clap::ValueEnum, serde::Serialize, serde::Deserialize, Debug, Clone, Copy, PartialEq, Eq,
@@ -94,9 +97,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let source = Source::from_args(&args, &robot)?;
     let source_is_replay = matches!(source, Source::Replay { .. });
     let rate = args.rate.unwrap_or(source.default_rate());
-    if !(rate.is_finite() && rate > 0.0) {
+    if !(RATE_HZ.contains(&rate)) {
         return Err(ConfigError::new(format!(
-            "--rate must be positive, got {rate}"
+            "--rate must be {} to {} frames per second, got {rate:?}",
+            RATE_HZ.start(),
+            RATE_HZ.end()
         )));
     }
     let camera = source.camera();

@@ -153,9 +153,13 @@ impl PipelineConfig {
             SourceKind::Replay => bail!("source kind \"replay\" needs `data = \"DIR\"`"),
         }
         if let Some(r) = self.source.rate_hz
-            && !(r.is_finite() && r > 0.0)
+            && !armpose_capture::RATE_HZ.contains(&r)
         {
-            bail!("source rate_hz must be positive, got {r}");
+            bail!(
+                "source rate_hz must be {} to {} frames per second, got {r:?}",
+                armpose_capture::RATE_HZ.start(),
+                armpose_capture::RATE_HZ.end()
+            );
         }
         if let Some(p) = self.realtime_priority {
             armpose_stage::check_realtime_priority(p)
@@ -350,7 +354,7 @@ mod tests {
     }
 
     #[test]
-    fn a_status_interval_that_is_no_time_is_refused() {
+    fn a_status_interval_or_a_rate_that_no_clock_keeps_is_refused() {
         for bad in [f64::NAN, f64::INFINITY, -1.0, 1e20] {
             let mut cfg = PipelineConfig::load(None).unwrap();
             cfg.status_every = bad;
@@ -360,5 +364,12 @@ mod tests {
         let mut cfg = PipelineConfig::load(None).unwrap();
         cfg.status_every = 0.0;
         cfg.validate().unwrap();
+        // A rate whose period no clock can keep (1e-300 Hz panicked capture, again and again).
+        for bad in [1e-300, 0.0, f64::NAN, 1e9] {
+            let mut cfg = PipelineConfig::load(None).unwrap();
+            cfg.source.rate_hz = Some(bad);
+            let e = cfg.validate().unwrap_err().to_string();
+            assert!(e.contains("rate_hz"), "{bad}: {e}");
+        }
     }
 }
