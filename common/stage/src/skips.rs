@@ -18,21 +18,37 @@ pub struct SkipLog {
 impl SkipLog {
     /// Counts a skipped frame and logs `why` as an error when it is due.
     pub fn skip(&mut self, why: impl std::fmt::Display) {
+        if let Some(more) = self.due() {
+            if more > 0 {
+                tracing::error!("{why}; skipped ({more} more like it since the last line)");
+            } else {
+                tracing::error!("{why}; skipped");
+            }
+        }
+    }
+
+    /// Counts a frame that went on in a lesser way (no encoder reading, a failed correction) and
+    /// logs `what` as a warning when it is due.
+    pub fn degraded(&mut self, what: impl std::fmt::Display) {
+        if let Some(more) = self.due() {
+            if more > 0 {
+                tracing::warn!("{what} ({more} more like it since the last line)");
+            } else {
+                tracing::warn!("{what}");
+            }
+        }
+    }
+
+    /// Counts one; `Some(n)` when a line is due, `n` the ones held back since the last.
+    fn due(&mut self) -> Option<u64> {
         self.total += 1;
         if self.last.is_some_and(|t| t.elapsed() < EVERY) {
             self.unlogged += 1;
-            return;
+            return None;
         }
-        if self.unlogged > 0 {
-            tracing::error!(
-                "{why}; skipped ({} more like it since the last line)",
-                self.unlogged
-            );
-        } else {
-            tracing::error!("{why}; skipped");
-        }
-        self.unlogged = 0;
+        let held = std::mem::take(&mut self.unlogged);
         self.last = Some(Instant::now());
+        Some(held)
     }
 
     /// Frames skipped so far.
@@ -54,5 +70,15 @@ mod tests {
         assert_eq!(log.total(), 5);
         // The first was logged; the four after it within the interval wait for the next line.
         assert_eq!(log.unlogged, 4);
+    }
+
+    #[test]
+    fn a_degraded_frame_is_counted_and_held_back_like_a_skip() {
+        let mut log = SkipLog::default();
+        log.degraded("frame 1: no encoder reading");
+        log.skip("frame 2: of another robot");
+        log.degraded("frame 3: no encoder reading");
+        assert_eq!(log.total(), 3);
+        assert_eq!(log.unlogged, 2);
     }
 }

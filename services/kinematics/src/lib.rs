@@ -177,7 +177,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         points: Vec::with_capacity(n_est),
         last_corrected: Vec::with_capacity(n_act),
         observations: vec![None; n_est],
-        errors_logged: 0,
+        failed: SkipLog::default(),
+        no_reading: SkipLog::default(),
+        bad_encoders: SkipLog::default(),
         foreign_encoders: SkipLog::default(),
         bad_depth: SkipLog::default(),
         missing: SkipLog::default(),
@@ -216,7 +218,11 @@ struct KinematicsStage<'a> {
     /// The last corrected angles (empty before the first correction).
     last_corrected: Vec<f64>,
     observations: Vec<Option<armpose_robot::JointObservation>>,
-    errors_logged: u32,
+    /// Rate-limited logs, one per kind: a kind that keeps coming back is still seen, and a new
+    /// kind is not drowned by an old one.
+    failed: SkipLog,
+    no_reading: SkipLog,
+    bad_encoders: SkipLog,
     foreign_encoders: SkipLog,
     bad_depth: SkipLog,
     missing: SkipLog,
@@ -232,12 +238,28 @@ impl Stage for KinematicsStage<'_> {
     /// estimates will be matched to.
     fn on_wake(&mut self) -> anyhow::Result<()> {
         let n_act = self.robot.actuated.len();
-        let (robot_id, history, foreign) =
-            (self.robot_id, &mut self.history, &mut self.foreign_encoders);
+        let (robot_id, history, foreign, bad) = (
+            self.robot_id,
+            &mut self.history,
+            &mut self.foreign_encoders,
+            &mut self.bad_encoders,
+        );
+        let robot = &self.robot;
         self.enc_in.drain(|e| {
             if let Err(err) = robot_id.check("an encoder reading", e.robot_hash) {
                 foreign.skip(err);
-            } else if e.version == FORMAT_VERSION && e.n_joints as usize == n_act {
+            } else if e.version != FORMAT_VERSION || e.n_joints as usize != n_act {
+                bad.skip(format_args!(
+                    "encoder reading {} (format {}, {} joints) does not fit robot '{}' ({n_act} actuated joints)",
+                    e.seq, e.version, e.n_joints, robot.name
+                ));
+            } else if let Some(i) = e.angles[..n_act].iter().position(|v| !v.is_finite()) {
+                // Not kept: a reading that is not a number would reach the pose.
+                bad.skip(format_args!(
+                    "encoder reading {}: joint '{}' is {}",
+                    e.seq, robot.joints[robot.actuated[i]].name, e.angles[i]
+                ));
+            } else {
                 history.push(e.time_ns, &e.angles[..n_act]);
             }
         })?;
@@ -396,24 +418,20 @@ impl Stage for KinematicsStage<'_> {
                         self.last_corrected.extend_from_slice(&e.config.0);
                     }
                     Err(e) => {
-                        if self.errors_logged < 10 {
-                            tracing::error!("frame {}: correction failed: {e}", est.meta.seq);
-                            self.errors_logged += 1;
-                        }
+                        self.failed.degraded(format_args!(
+                            "frame {}: correction failed: {e}; the encoders' pose published",
+                            est.meta.seq
+                        ));
                         pose.corrected[..n_act].copy_from_slice(&self.theta0.0);
                         pose.status = PoseStatus::Encoders as u32;
                     }
                 }
             }
             None => {
-                if self.errors_logged < 10 {
-                    tracing::warn!(
-                        "frame {}: no encoder reading within {} s of its capture time",
-                        est.meta.seq,
-                        self.max_encoder_gap
-                    );
-                    self.errors_logged += 1;
-                }
+                self.no_reading.degraded(format_args!(
+                    "frame {}: no encoder reading within {} s of its capture time; the last corrected pose published",
+                    est.meta.seq, self.max_encoder_gap
+                ));
                 if self.last_corrected.len() == n_act {
                     pose.corrected[..n_act].copy_from_slice(&self.last_corrected);
                 }
