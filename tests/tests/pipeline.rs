@@ -1298,6 +1298,17 @@ fn a_stage_refuses_a_real_time_priority_out_of_range() {
 }
 
 /// The strides of `armpose echo labels` lines ("labels seq N WxH stride S ...").
+/// Every process still runs, and each ends cleanly on SIGTERM.
+fn still_running_then_stopped_cleanly(mut procs: Vec<Proc>) {
+    for p in &mut procs {
+        assert!(p.running(), "{} ended\n{}", p.what(), p.tail());
+    }
+    for mut p in procs {
+        let s = p.stop(Duration::from_secs(10));
+        assert!(s.success(), "{} ended with {s}\n{}", p.what(), p.tail());
+    }
+}
+
 fn label_strides(lines: &[String]) -> Vec<u32> {
     lines
         .iter()
@@ -1318,9 +1329,9 @@ fn classify_coarsens_its_stride_while_frames_take_longer_than_the_budget() {
     let ns = Namespace::new("stride");
     let ns = ns.as_str();
     let mut labels = echo(ns, "labels", &["--seconds", "240"]);
-    let mut capture = replay_capture(ns, &["--rate", "10", "--loop"]);
+    let capture = replay_capture(ns, &["--rate", "10", "--loop"]);
     // No frame fits in 10 us: the step grows one at a time to the coarsest and stays there.
-    let mut classify = stage(
+    let classify = stage(
         ns,
         "classify",
         &["--stride", "1", "--max-stride", "3", "--budget-ms", "0.01"],
@@ -1351,13 +1362,7 @@ fn classify_coarsens_its_stride_while_frames_take_longer_than_the_budget() {
         "{}",
         classify.tail()
     );
-    for p in [&mut capture, &mut classify] {
-        assert!(p.running(), "{} ended\n{}", p.what(), p.tail());
-    }
-    for mut p in [capture, classify] {
-        let s = p.stop(Duration::from_secs(10));
-        assert!(s.success(), "{} ended with {s}\n{}", p.what(), p.tail());
-    }
+    still_running_then_stopped_cleanly(vec![capture, classify]);
 }
 
 #[test]
@@ -1408,7 +1413,7 @@ fn frames_larger_than_vga_are_classified_and_their_labels_published_whole() {
     assert_success(&made, "armpose synth --size 1280 960");
     let mut labels = echo(ns, "labels", &["--seconds", "240"]);
     let data = big.to_str().unwrap();
-    let mut capture = stage(
+    let capture = stage(
         ns,
         "capture",
         &[
@@ -1416,7 +1421,7 @@ fn frames_larger_than_vga_are_classified_and_their_labels_published_whole() {
         ],
     );
     // Every pixel: a 1280 x 960 grid is four times what the labels topic is first made for.
-    let mut classify = stage(ns, "classify", &["--stride", "1", "--threads", "2"]);
+    let classify = stage(ns, "classify", &["--stride", "1", "--threads", "2"]);
     let whole = |p: &Proc| {
         p.out()
             .iter()
@@ -1435,13 +1440,7 @@ fn frames_larger_than_vga_are_classified_and_their_labels_published_whole() {
         "no 3 whole 1280x960 label grids within 120 s\n{}",
         context()
     );
-    for p in [&mut capture, &mut classify] {
-        assert!(p.running(), "{} ended\n{}", p.what(), p.tail());
-    }
-    for mut p in [capture, classify] {
-        let s = p.stop(Duration::from_secs(10));
-        assert!(s.success(), "{} ended with {s}\n{}", p.what(), p.tail());
-    }
+    still_running_then_stopped_cleanly(vec![capture, classify]);
 }
 
 #[test]
