@@ -136,18 +136,11 @@ fn main() -> anyhow::Result<()> {
     Ok(())
 }
 
+/// The machine, as pipeline.json describes it: CPU model and cores.
 fn machine() -> serde_json::Value {
-    let cpu = std::fs::read_to_string("/proc/cpuinfo")
-        .ok()
-        .and_then(|c| {
-            c.lines()
-                .find(|l| l.starts_with("model name"))
-                .map(|l| l.split(':').nth(1).unwrap_or("").trim().to_string())
-        })
-        .unwrap_or_default();
     serde_json::json!({
-        "cpu": cpu,
-        "cores": std::thread::available_parallelism().map(|n| n.get()).unwrap_or(0),
+        "cpu": armpose_benches::machine::cpu_model(),
+        "cores": armpose_benches::machine::nproc(),
     })
 }
 
