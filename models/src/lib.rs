@@ -42,6 +42,22 @@ pub fn default_forest_header() -> Result<armpose_forest::ForestHeader, ForestErr
     )
 }
 
+/// The header of the forest in `path`, or of the shipped forest when there is none.
+pub fn forest_header(path: Option<&Path>) -> Result<armpose_forest::ForestHeader, ForestError> {
+    match path {
+        Some(p) => armpose_forest::model_file::read_header(p),
+        None => default_forest_header(),
+    }
+}
+
+/// The position scale of a joint estimate stored in the forest of `path` (or the shipped one)
+/// by `armpose tune-votes`, else the correction's default.
+pub fn position_sigma(path: Option<&Path>) -> Result<f64, ForestError> {
+    Ok(forest_header(path)?
+        .position_sigma_m
+        .unwrap_or(armpose_robot::CorrectParams::default().position_sigma_m))
+}
+
 /// The forest in `path`, or the shipped forest when there is none; either must have been trained
 /// for `robot` (same name and table hash), else [`ForestError::WrongRobot`]. Returns the forest and
 /// where it came from, for messages.

@@ -1126,8 +1126,10 @@ fn another_robots_frames_are_skipped_and_the_stages_go_on() {
     }
 }
 
+/// `up` checks the robot and the forest before it starts any stage: a forest of another robot
+/// is a configuration error (exit 2) naming the forest and both robots, and nothing starts.
 #[test]
-fn a_forest_of_another_robot_stops_classify_only_and_for_good() {
+fn a_forest_of_another_robot_is_refused_before_any_stage_starts() {
     let ns = Namespace::new("forest");
     let dir = tempfile::tempdir().unwrap();
     let p = |name: &str| dir.path().join(name).to_str().unwrap().to_string();
@@ -1163,45 +1165,100 @@ fn a_forest_of_another_robot_stops_classify_only_and_for_good() {
         ),
     );
     let mut up = Proc::armpose("armpose up", &["up", "--config", cfg.to_str().unwrap()]);
-    let reported = up.wait_for(Duration::from_secs(60), |u| u.err_has("not restarted"));
-    assert!(reported, "no configuration error reported\n{}", up.tail());
-    // Restarts come within 200 ms (backoff); a few seconds show there is none.
-    std::thread::sleep(Duration::from_secs(4));
+    let status = up.wait_exit(Duration::from_secs(30));
     let err = up.err();
     let context = up.tail();
+    assert_eq!(status.and_then(|s| s.code()), Some(2), "{context}");
     assert!(
-        err.iter().any(|l| l.contains("classify")
-            && l.contains(&p("simple.forest"))
+        err.iter().any(|l| l.contains(&p("simple.forest"))
             && l.contains("simple_arm")
             && l.contains("dual_wam")),
         "the forest problem is not named\n{context}"
     );
+    for s in ["capture", "classify", "vote", "kinematics"] {
+        assert!(started_pids(&err, s).is_empty(), "{s} started\n{context}");
+    }
+}
+
+/// A stage that keeps failing at once is restarted with backoff, then given up after five
+/// failures: the launcher says so with the stage's last lines, stops the other stages and exits
+/// with 1.
+#[test]
+fn a_stage_that_keeps_failing_is_given_up_and_stops_the_set() {
+    let ns = Namespace::new("giveup");
+    let dir = tempfile::tempdir().unwrap();
+    write_executable(
+        &dir.path().join("abort.sh"),
+        "#!/bin/sh\necho \"vote: the camera fell off the table\" >&2\nkill -ABRT $$\n",
+    );
+    let cfg = write_config(
+        dir.path(),
+        "giveup.toml",
+        ns.as_str(),
+        "[source]\nkind = \"synthetic\"\n\n[stages.vote]\nexec = \"abort.sh\"\n",
+    );
+    let mut up = Proc::armpose("armpose up", &["up", "--config", cfg.to_str().unwrap()]);
+    let status = up.wait_exit(Duration::from_secs(60));
+    let err = up.err();
+    let context = up.tail();
+    assert_eq!(status.and_then(|s| s.code()), Some(1), "{context}");
+    assert_eq!(started_pids(&err, "vote").len(), 5, "{context}");
+    let at = err
+        .iter()
+        .position(|l| l.contains("vote ended") && l.contains("given up"))
+        .unwrap_or_else(|| panic!("no give-up reported\n{context}"));
     assert!(
-        err.iter().any(
-            |l| l.contains("classify stopped with a configuration error")
-                && l.contains("not restarted")
-        ),
-        "{context}"
+        err[at + 1..]
+            .iter()
+            .take(6)
+            .any(|l| l.trim() == "vote: the camera fell off the table"),
+        "the stage's last lines are not shown\n{context}"
     );
-    assert_eq!(
-        started_pids(&err, "classify").len(),
-        1,
-        "classify restarted\n{context}"
-    );
-    for s in ["capture", "vote", "kinematics"] {
+    assert!(up.err_has("given up"), "{context}");
+    for s in ["capture", "classify", "kinematics"] {
         let pids = started_pids(&err, s);
         assert_eq!(pids.len(), 1, "{s}\n{context}");
-        assert!(alive(pids[0]), "{s} (pid {}) ended\n{context}", pids[0]);
+        assert!(
+            !alive(pids[0]),
+            "{s} (pid {}) still runs\n{context}",
+            pids[0]
+        );
     }
-    assert!(up.running(), "the launcher ended\n{context}");
-    let status = up.stop(Duration::from_secs(30));
-    // The launcher ends with an error naming the stage that could not run.
-    assert!(!status.success(), "{}", up.tail());
+}
+
+/// A stage that exits with a configuration error at run time stops the whole set: `up` ends
+/// within 5 s of it with exit code 2, and no stage is left running.
+#[test]
+fn a_stage_configuration_error_stops_the_set_with_exit_2() {
+    let ns = Namespace::new("cfgstop");
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = write_config(
+        dir.path(),
+        "cfgstop.toml",
+        ns.as_str(),
+        "[source]\nkind = \"synthetic\"\n\n[stages.classify]\nargs = [\"--max-vote-offset=0\"]\n",
+    );
+    let mut up = Proc::armpose("armpose up", &["up", "--config", cfg.to_str().unwrap()]);
     assert!(
-        up.err_has("stage(s) classify stopped with a configuration error"),
+        up.wait_for(Duration::from_secs(60), |u| u
+            .err_has("classify stopped with a configuration error")),
         "{}",
         up.tail()
     );
+    let status = up.wait_exit(Duration::from_secs(5));
+    let err = up.err();
+    let context = up.tail();
+    assert_eq!(status.and_then(|s| s.code()), Some(2), "{context}");
+    assert!(
+        err.iter().any(|l| l.contains("--max-vote-offset")),
+        "{context}"
+    );
+    assert_eq!(started_pids(&err, "classify").len(), 1, "{context}");
+    for s in ["capture", "vote", "kinematics"] {
+        for pid in started_pids(&err, s) {
+            assert!(!alive(pid), "{s} (pid {pid}) still runs\n{context}");
+        }
+    }
 }
 
 /// `armpose record` turns what a pipeline's capture publishes into a dataset the replay reads:

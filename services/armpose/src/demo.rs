@@ -7,7 +7,6 @@ use std::collections::BTreeMap;
 use std::path::PathBuf;
 use std::time::Duration;
 
-use anyhow::bail;
 use armpose_messages::{Pose, StageId, Truth};
 use armpose_metrics::PoseErrors;
 use armpose_robot::{JointConfig, Robot};
@@ -66,12 +65,7 @@ pub fn run(args: DemoArgs) -> anyhow::Result<()> {
             }
         },
     )?;
-    if !summary.config_errors.is_empty() {
-        bail!(
-            "stage(s) {} stopped with a configuration error",
-            summary.config_errors.join(", ")
-        );
-    }
+    summary.check()?;
     let errors = pose_errors(&robot, &poses, &truths)?;
     let kept = tap.finish()?;
     let methods = method_errors(&robot, &cfg, &poses, &truths, &kept)?;
@@ -174,12 +168,11 @@ fn method_errors(
     if kept.is_empty() {
         return Ok(errors);
     }
+    let position_sigma_m = armpose_models::position_sigma(cfg.forest.as_deref())?;
     let params = |mode| EstimatorParams {
         mode,
         votes: armpose_robot::CorrectParams {
-            position_sigma_m: cfg
-                .forest_position_sigma()
-                .unwrap_or(armpose_robot::CorrectParams::default().position_sigma_m),
+            position_sigma_m,
             ..Default::default()
         },
         ..Default::default()

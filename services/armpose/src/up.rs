@@ -39,11 +39,6 @@ pub fn run(args: UpArgs) -> anyhow::Result<()> {
     for (stage, n) in summary.restarts.iter().filter(|(_, n)| *n > 0) {
         eprintln!("{stage} was restarted {n} time(s)");
     }
-    if !summary.config_errors.is_empty() {
-        anyhow::bail!(
-            "stage(s) {} stopped with a configuration error",
-            summary.config_errors.join(", ")
-        );
-    }
+    summary.check()?;
     Ok(())
 }

@@ -10,6 +10,7 @@
 mod encoders;
 mod frames;
 
+use std::path::PathBuf;
 use std::time::Instant;
 
 use armpose_fit::{
@@ -64,10 +65,14 @@ pub struct Args {
     /// Prior on the encoders' error, degrees (smaller trusts the encoders more).
     #[arg(long, default_value_t = CorrectParams::default().prior_sigma_rad.to_degrees())]
     encoder_sigma_deg: f64,
+    /// The pipeline's forest (default: the shipped forest), read for the position scale that
+    /// `armpose tune-votes` stored in it.
+    #[arg(long)]
+    forest: Option<PathBuf>,
     /// Expected error of a joint estimate, metres (the estimates' weight against the encoders;
-    /// the launcher passes the one stored in the pipeline's forest; given twice, the last wins).
-    #[arg(long, default_value_t = CorrectParams::default().position_sigma_m, overrides_with = "position_sigma")]
-    position_sigma: f64,
+    /// default: the one stored in the forest, else the correction's default; given twice, the last wins).
+    #[arg(long, overrides_with = "position_sigma", value_parser = positive_metres)]
+    position_sigma: Option<f64>,
     /// Use an encoder reading at most this far (seconds) from the frame's capture time.
     #[arg(long, default_value_t = 0.25)]
     max_encoder_gap: f64,
@@ -76,6 +81,23 @@ pub struct Args {
     mode: ModeArg,
     #[command(flatten)]
     fit: FitArgs,
+}
+
+/// A length in metres above zero.
+fn positive_metres(s: &str) -> Result<f64, String> {
+    match s.parse::<f64>() {
+        Ok(v) if v.is_finite() && v > 0.0 => Ok(v),
+        _ => Err(format!("{s:?} is no length above 0 m")),
+    }
+}
+
+/// The position scale: `--position-sigma`, else the forest's, else the default.
+fn position_sigma(args: &Args) -> anyhow::Result<f64> {
+    if let Some(s) = args.position_sigma {
+        return Ok(s);
+    }
+    armpose_models::position_sigma(args.forest.as_deref())
+        .map_err(|e| ConfigError::new(format!("reading the forest's position scale: {e}")))
 }
 
 /// The camera pose a frame states, if any.
@@ -119,7 +141,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         votes: CorrectParams {
             max_iterations: args.max_iterations,
             prior_sigma_rad: args.encoder_sigma_deg.to_radians(),
-            position_sigma_m: args.position_sigma,
+            position_sigma_m: position_sigma(&args)?,
             ..CorrectParams::default()
         },
         ..EstimatorParams::default()
@@ -450,7 +472,7 @@ mod tests {
     use clap::Parser;
 
     #[test]
-    fn the_last_position_scale_given_wins() {
+    fn the_last_position_scale_given_wins_over_the_forests() {
         let a = Args::try_parse_from([
             "armpose-kinematics",
             "--position-sigma",
@@ -459,8 +481,61 @@ mod tests {
             "0.04",
         ])
         .unwrap();
-        assert_eq!(a.position_sigma, 0.04);
+        assert_eq!(position_sigma(&a).unwrap(), 0.04);
         let a = Args::try_parse_from(["armpose-kinematics"]).unwrap();
-        assert_eq!(a.position_sigma, CorrectParams::default().position_sigma_m);
+        let shipped = armpose_models::default_forest_header().unwrap();
+        assert_eq!(
+            position_sigma(&a).unwrap(),
+            shipped
+                .position_sigma_m
+                .unwrap_or(CorrectParams::default().position_sigma_m)
+        );
+        for bad in ["0", "-0.1", "nan", "inf", "5cm"] {
+            let e =
+                Args::try_parse_from(["armpose-kinematics", &format!("--position-sigma={bad}")])
+                    .unwrap_err()
+                    .to_string();
+            assert!(e.contains("--position-sigma"), "{bad}: {e}");
+        }
+    }
+
+    #[test]
+    fn the_position_scale_comes_from_the_forest_named() {
+        use armpose_forest::model::Node;
+        use armpose_forest::{Forest, Tree, model_file};
+        let dir = tempfile::tempdir().unwrap();
+        let mut header = armpose_models::default_forest_header().unwrap();
+        header.position_sigma_m = Some(0.025);
+        let nc = header.classes.n_classes();
+        let forest = Forest {
+            header,
+            trees: vec![Tree {
+                nodes: vec![Node::leaf(0)],
+                leaf_hist: vec![0; nc],
+                vote_start: vec![0, 0],
+                votes: Vec::new(),
+            }],
+        };
+        let path = dir.path().join("scaled.forest");
+        model_file::save(&forest, &path).unwrap();
+        let p = path.to_str().unwrap();
+        let a = Args::try_parse_from(["armpose-kinematics", "--forest", p]).unwrap();
+        assert_eq!(position_sigma(&a).unwrap(), 0.025);
+        let a = Args::try_parse_from([
+            "armpose-kinematics",
+            "--forest",
+            p,
+            "--position-sigma",
+            "0.04",
+        ])
+        .unwrap();
+        assert_eq!(position_sigma(&a).unwrap(), 0.04);
+        // A forest that cannot be read is a configuration error naming it.
+        let missing = dir.path().join("missing.forest");
+        let a = Args::try_parse_from(["armpose-kinematics", "--forest", missing.to_str().unwrap()])
+            .unwrap();
+        let e = position_sigma(&a).unwrap_err();
+        assert!(e.downcast_ref::<ConfigError>().is_some());
+        assert!(format!("{e:#}").contains("missing.forest"), "{e:#}");
     }
 }

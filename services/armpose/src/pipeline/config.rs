@@ -101,7 +101,14 @@ impl PipelineConfig {
         let (text, base) = match path {
             Some(p) => (
                 std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?,
-                p.parent().map(Path::to_path_buf),
+                // "./x" rather than "x": a bare name would be looked up on PATH when run.
+                p.parent().map(|d| {
+                    if d.as_os_str().is_empty() {
+                        PathBuf::from(".")
+                    } else {
+                        d.to_path_buf()
+                    }
+                }),
             ),
             None => (DEFAULT_CONFIG.to_string(), None),
         };
@@ -174,14 +181,37 @@ impl PipelineConfig {
         Ok(())
     }
 
-    /// The position scale stored in the config's forest (or the shipped one), if it has one and
-    /// can be read.
-    pub fn forest_position_sigma(&self) -> Option<f64> {
-        let header = match &self.forest {
-            Some(f) => armpose_forest::model_file::read_header(f),
-            None => armpose_models::default_forest_header(),
+    /// Checks what the stages will load before any starts: the robot loads, the forest is
+    /// readable and made for that robot, the dataset to replay is there.
+    pub fn preflight(&self) -> anyhow::Result<()> {
+        let robot = match &self.robot {
+            Some(p) => armpose_robot::Robot::load(p)
+                .map_err(|e| anyhow::anyhow!("loading robot from {}: {e}", p.display()))?,
+            None => armpose_models::default_robot()
+                .map_err(|e| anyhow::anyhow!("loading the default robot: {e}"))?,
         };
-        header.ok()?.position_sigma_m
+        let header = armpose_models::forest_header(self.forest.as_deref())?;
+        let forest = self
+            .forest
+            .as_ref()
+            .map_or(armpose_models::DEFAULT_FOREST_SOURCE.to_string(), |f| {
+                f.display().to_string()
+            });
+        let hash = robot.table_hash();
+        if header.robot_name != robot.name || !header.robot_hash.eq_ignore_ascii_case(&hash) {
+            bail!(
+                "forest {forest} was trained for robot {}, this pipeline runs {}",
+                armpose_forest::error::robot_label(&header.robot_name, &header.robot_hash),
+                armpose_forest::error::robot_label(&robot.name, &hash)
+            );
+        }
+        if let Some(d) = &self.source.data
+            && self.source.kind == SourceKind::Replay
+            && !d.is_dir()
+        {
+            bail!("source data {} is no dataset folder", d.display());
+        }
+        Ok(())
     }
 
     /// The command line of a stage: its executable and arguments. By default a stage runs as
@@ -237,17 +267,10 @@ impl PipelineConfig {
                     args.extend(["--seed".into(), seed.to_string()]);
                 }
             }
-            StageId::Classify => {
+            // Classify reads the forest's trees, kinematics the position scale stored with them.
+            StageId::Classify | StageId::Kinematics => {
                 if let Some(f) = &self.forest {
                     args.extend(["--forest".into(), f.display().to_string()]);
-                }
-            }
-            // The correction's position scale that `armpose tune-votes` fitted to the forest (a
-            // forest that cannot be read is classify's error to report; the stage's own `args`
-            // come after and win).
-            StageId::Kinematics => {
-                if let Some(s) = self.forest_position_sigma() {
-                    args.extend(["--position-sigma".into(), s.to_string()]);
                 }
             }
             StageId::Vote => {}
@@ -308,39 +331,39 @@ mod tests {
     }
 
     #[test]
-    fn the_forests_position_scale_reaches_the_kinematics_stage_and_its_args_come_after() {
-        use armpose_forest::model::Node;
-        use armpose_forest::{Forest, Tree, model_file};
-        let dir = std::env::temp_dir().join(format!("armpose-config-{}", std::process::id()));
-        std::fs::create_dir_all(&dir).unwrap();
-        let mut header = armpose_models::default_forest_header().unwrap();
-        header.position_sigma_m = Some(0.025);
-        let nc = header.classes.n_classes();
-        let forest = Forest {
-            header,
-            trees: vec![Tree {
-                nodes: vec![Node::leaf(0)],
-                leaf_hist: vec![0; nc],
-                vote_start: vec![0, 0],
-                votes: Vec::new(),
-            }],
-        };
-        let path = dir.join("scaled.forest");
-        model_file::save(&forest, &path).unwrap();
+    fn the_forest_reaches_classify_and_kinematics_and_a_stages_args_come_last() {
         let mut cfg = PipelineConfig::load(None).unwrap();
-        cfg.forest = Some(path);
+        cfg.forest = Some("/data/scaled.forest".into());
         cfg.stages.get_mut("kinematics").unwrap().args =
             vec!["--position-sigma".into(), "0.04".into()];
+        for id in [StageId::Classify, StageId::Kinematics] {
+            let (_, args) = cfg.command(id, Path::new("/bin/armpose"));
+            assert!(
+                args.windows(2)
+                    .any(|w| w[0] == "--forest" && w[1] == "/data/scaled.forest"),
+                "{id:?}: {args:?}"
+            );
+        }
         let (_, args) = cfg.command(StageId::Kinematics, Path::new("/bin/armpose"));
-        let at = args.iter().position(|a| a == "--position-sigma").unwrap();
-        assert_eq!(args[at + 1], "0.025");
         // The stage's own options follow, so that they win (the stage takes the last).
         assert_eq!(&args[args.len() - 2..], ["--position-sigma", "0.04"]);
-        // No scale from a forest that cannot be read: classify names the forest's error.
-        cfg.forest = Some(dir.join("missing.forest"));
-        let (_, args) = cfg.command(StageId::Kinematics, Path::new("/bin/armpose"));
-        assert_eq!(args.iter().filter(|a| *a == "--position-sigma").count(), 1);
-        std::fs::remove_dir_all(&dir).unwrap();
+        let (_, args) = cfg.command(StageId::Vote, Path::new("/bin/armpose"));
+        assert!(!args.iter().any(|a| a == "--forest"));
+    }
+
+    #[test]
+    fn preflight_names_a_forest_of_another_robot_and_a_missing_dataset() {
+        let dir = tempfile::tempdir().unwrap();
+        let mut cfg = PipelineConfig::load(None).unwrap();
+        cfg.preflight().unwrap();
+        cfg.forest = Some(dir.path().join("missing.forest"));
+        let e = format!("{:#}", cfg.preflight().unwrap_err());
+        assert!(e.contains("missing.forest"), "{e}");
+        cfg.forest = None;
+        cfg.source.kind = SourceKind::Replay;
+        cfg.source.data = Some(dir.path().join("nowhere"));
+        let e = format!("{:#}", cfg.preflight().unwrap_err());
+        assert!(e.contains("nowhere"), "{e}");
     }
 
     #[test]

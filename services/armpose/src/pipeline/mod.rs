@@ -12,7 +12,7 @@ pub use supervisor::Supervisor;
 use std::time::{Duration, Instant};
 
 use armpose_messages::{Pose, Truth, now_ns, topics};
-use armpose_stage::{Ports, Shutdown, WakeupHold};
+use armpose_stage::{ConfigError, Ports, Shutdown, WakeupHold};
 
 use supervisor::{StageEvent, StageState, log_event};
 use watch::PoseStats;
@@ -34,8 +34,32 @@ pub struct ServeSummary {
     pub stats: PoseStats,
     /// Stages that stopped with a configuration error.
     pub config_errors: Vec<String>,
+    /// Stages that failed too often and were given up.
+    pub given_up: Vec<String>,
     /// Restarts per stage.
     pub restarts: Vec<(String, u32)>,
+}
+
+impl ServeSummary {
+    /// Ok when no stage stopped the set; else the error to end with: a [`ConfigError`] (exit 2)
+    /// for a stage's configuration error, a plain error (exit 1) for a stage given up.
+    pub fn check(&self) -> anyhow::Result<()> {
+        if !self.config_errors.is_empty() {
+            return Err(ConfigError::new(format!(
+                "stage(s) {} stopped with a configuration error",
+                self.config_errors.join(", ")
+            )));
+        }
+        if !self.given_up.is_empty() {
+            anyhow::bail!(
+                "stage(s) {} failed {} times within {} s and were given up",
+                self.given_up.join(", "),
+                supervisor::RESTART_BUDGET,
+                supervisor::RESTART_WINDOW.as_secs()
+            );
+        }
+        Ok(())
+    }
 }
 
 /// Starts the service set of `cfg`, watches the pose (and truth) topics while it runs, prints
@@ -47,6 +71,8 @@ pub fn serve(
     mut on_pose: impl FnMut(&Pose, &Supervisor),
     mut on_truth: impl FnMut(&Truth),
 ) -> anyhow::Result<ServeSummary> {
+    cfg.preflight()
+        .map_err(|e| ConfigError::new(format!("the pipeline cannot start: {e:#}")))?;
     let owner = owner::NamespaceOwner::take(&cfg.namespace)?;
     tracing::debug!(
         "namespace {} taken (lock {})",
@@ -103,16 +129,18 @@ pub fn serve(
         .map(|(k, v)| (k.as_str(), v.as_str()))
         .collect();
     let (mut sup, events) = Supervisor::start(cfg, &supervisor::launcher_exe()?, &env)?;
-    let mut config_errors = Vec::new();
-    let handle = |events: Vec<StageEvent>, config_errors: &mut Vec<String>| {
+    let (mut config_errors, mut given_up) = (Vec::new(), Vec::new());
+    let mut handle = |events: Vec<StageEvent>| {
         for e in events {
             log_event(&e);
-            if let StageEvent::ConfigError { stage } = &e {
-                config_errors.push(stage.clone());
+            match e {
+                StageEvent::ConfigError { stage } => config_errors.push(stage),
+                StageEvent::GivenUp { stage, .. } => given_up.push(stage),
+                _ => {}
             }
         }
     };
-    handle(events, &mut config_errors);
+    handle(events);
     let start = Instant::now();
     let mut stats = PoseStats::default();
     let mut last_status = Instant::now();
@@ -122,7 +150,15 @@ pub fn serve(
         &[pose.listener(), truth.listener()],
         Duration::from_millis(50),
         |_| {
-            handle(sup.poll(), &mut config_errors);
+            handle(sup.poll());
+            // A stage that cannot run stops the set: its poses would never come.
+            if sup
+                .stages()
+                .iter()
+                .any(|s| matches!(s.state, StageState::ConfigError | StageState::GivenUp))
+            {
+                return Ok(false);
+            }
             truth.drain(&mut on_truth)?;
             pose.drain(|p| {
                 stats.add(p, now_ns());
@@ -163,6 +199,7 @@ pub fn serve(
     Ok(ServeSummary {
         stats,
         config_errors,
+        given_up,
         restarts,
     })
 }

@@ -1,8 +1,13 @@
 //! Starts each stage as a child process, reaps it when it ends, restarts a crashed one with
-//! backoff (not one that exited with a configuration error), and ends them all cleanly.
+//! backoff within a budget (not one that exited with a configuration error), and ends them all
+//! cleanly.
 
+use std::collections::VecDeque;
+use std::io::{BufRead, BufReader};
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, ExitStatus};
+use std::process::{Child, Command, ExitStatus, Stdio};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use anyhow::bail;
@@ -33,6 +38,15 @@ fn die_with_launcher(cmd: &mut Command) {
     }
 }
 
+/// A stage that fails this many times within [`RESTART_WINDOW`] is given up.
+pub const RESTART_BUDGET: usize = 5;
+
+/// The window of [`RESTART_BUDGET`].
+pub const RESTART_WINDOW: Duration = Duration::from_secs(30);
+
+/// How many of a stage's last stderr lines a give-up reports.
+const TAIL_LINES: usize = 6;
+
 /// What a stage is doing.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub enum StageState {
@@ -41,8 +55,69 @@ pub enum StageState {
     Restarting,
     /// Exited with a configuration error: not restarted.
     ConfigError,
+    /// Failed [`RESTART_BUDGET`] times within [`RESTART_WINDOW`]: not restarted.
+    GivenUp,
     /// Ended by itself with success (a finite source).
     Finished,
+}
+
+/// The last lines a stage wrote to stderr (which is passed on to the launcher's stderr as it
+/// comes).
+#[derive(Clone, Default)]
+struct StderrTail(Arc<(Mutex<VecDeque<String>>, AtomicBool)>);
+
+impl StderrTail {
+    /// Passes the child's stderr on, line by line, keeping the last [`TAIL_LINES`].
+    fn follow(&self, child: &mut Child) {
+        let Some(stderr) = child.stderr.take() else {
+            return;
+        };
+        let tail = self.clone();
+        // The lines of this run only.
+        tail.0.0.lock().unwrap_or_else(|e| e.into_inner()).clear();
+        tail.0.1.store(false, Ordering::SeqCst);
+        std::thread::spawn(move || {
+            for line in BufReader::new(stderr).lines() {
+                let Ok(line) = line else { break };
+                eprintln!("{line}");
+                let mut t = tail.0.0.lock().unwrap_or_else(|e| e.into_inner());
+                if t.len() == TAIL_LINES {
+                    t.pop_front();
+                }
+                t.push_back(strip_ansi(&line));
+            }
+            tail.0.1.store(true, Ordering::SeqCst);
+        });
+    }
+
+    /// The kept lines, oldest first, once the stream ended (or after half a second: a process
+    /// the stage started may hold it open).
+    fn last_lines(&self) -> Vec<String> {
+        let deadline = Instant::now() + Duration::from_millis(500);
+        while !self.0.1.load(Ordering::SeqCst) && Instant::now() < deadline {
+            std::thread::sleep(Duration::from_millis(5));
+        }
+        let t = self.0.0.lock().unwrap_or_else(|e| e.into_inner());
+        t.iter().cloned().collect()
+    }
+}
+
+/// `line` without terminal colour codes (ESC `[` ... letter).
+fn strip_ansi(line: &str) -> String {
+    let mut out = String::with_capacity(line.len());
+    let mut chars = line.chars();
+    while let Some(c) = chars.next() {
+        if c == '\u{1b}' {
+            for d in chars.by_ref() {
+                if d.is_ascii_alphabetic() {
+                    break;
+                }
+            }
+        } else {
+            out.push(c);
+        }
+    }
+    out
 }
 
 /// One supervised stage.
@@ -56,6 +131,9 @@ pub struct Supervised {
     started: Instant,
     restart_at: Option<Instant>,
     backoff: Duration,
+    /// When it failed, within the last [`RESTART_WINDOW`].
+    failures: VecDeque<Instant>,
+    stderr: StderrTail,
 }
 
 /// Something that happened to a stage.
@@ -72,6 +150,13 @@ pub enum StageEvent {
     },
     ConfigError {
         stage: String,
+    },
+    /// Failed too often: not restarted.
+    GivenUp {
+        stage: String,
+        status: String,
+        /// Its last stderr lines.
+        last_lines: Vec<String>,
     },
     Finished {
         stage: String,
@@ -118,6 +203,8 @@ impl Supervisor {
                 started: Instant::now(),
                 restart_at: Some(Instant::now()),
                 backoff: Duration::from_millis(200),
+                failures: VecDeque::new(),
+                stderr: StderrTail::default(),
             });
         }
         let mut sup = Supervisor {
@@ -161,13 +248,14 @@ impl Supervisor {
                 && s.restart_at.is_some_and(|t| Instant::now() >= t)
             {
                 let mut cmd = Command::new(&s.exe);
-                cmd.args(&s.args);
+                cmd.args(&s.args).stderr(Stdio::piped());
                 die_with_launcher(&mut cmd);
                 for (k, v) in &env {
                     cmd.env(k, v);
                 }
                 match cmd.spawn() {
-                    Ok(child) => {
+                    Ok(mut child) => {
+                        s.stderr.follow(&mut child);
                         events.push(StageEvent::Started {
                             stage: s.stage.clone(),
                             pid: child.id(),
@@ -255,6 +343,23 @@ impl Supervised {
                 }
             }
             _ => {
+                let now = Instant::now();
+                self.failures.push_back(now);
+                while self
+                    .failures
+                    .front()
+                    .is_some_and(|&t| now.duration_since(t) > RESTART_WINDOW)
+                {
+                    self.failures.pop_front();
+                }
+                if self.failures.len() >= RESTART_BUDGET {
+                    self.state = StageState::GivenUp;
+                    return StageEvent::GivenUp {
+                        stage: self.stage.clone(),
+                        status: text,
+                        last_lines: self.stderr.last_lines(),
+                    };
+                }
                 // Backoff grows while a stage keeps crashing soon after its start.
                 if self.started.elapsed() > Duration::from_secs(5) {
                     self.backoff = Duration::from_millis(200);
@@ -297,7 +402,21 @@ pub fn log_event(e: &StageEvent) {
         ),
         StageEvent::ConfigError { stage } => tracing::error!(
             "{stage} stopped with a configuration error (see its message above); not restarted, \
-             the other stages keep running"
+             the set stops"
+        ),
+        StageEvent::GivenUp {
+            stage,
+            status,
+            last_lines,
+        } => tracing::error!(
+            "{stage} ended ({status}) {RESTART_BUDGET} times within {} s: given up, the set \
+             stops; its last lines:\n    {}",
+            RESTART_WINDOW.as_secs(),
+            if last_lines.is_empty() {
+                "(none)".to_string()
+            } else {
+                last_lines.join("\n    ")
+            }
         ),
         StageEvent::Finished { stage } => tracing::info!("{stage} finished"),
     }
