@@ -604,6 +604,66 @@ fn echo_json_on_a_topic_other_than_pose_is_a_clear_error() {
     );
 }
 
+/// While a stage is stopped (SIGSTOP), the launcher and `armpose echo` say that poses stopped,
+/// the launcher naming the stopped stage; both say when poses come again after SIGCONT.
+#[test]
+fn a_stopped_stage_is_reported_as_a_stall_and_its_end_too() {
+    let ns = Namespace::new("stall");
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = write_config(
+        dir.path(),
+        "stall.toml",
+        ns.as_str(),
+        &format!(
+            "[source]\nkind = \"replay\"\ndata = {}\nrate_hz = 10.0\nloop = true\n",
+            q(dataset())
+        ),
+    );
+    let mut poses = echo(ns.as_str(), "pose", &["--seconds", "240"]);
+    let mut up = Proc::armpose("armpose up", &["up", "--config", cfg.to_str().unwrap()]);
+    let ctx = |up: &Proc, poses: &Proc| format!("{}{}", up.tail(), poses.tail());
+    assert!(
+        poses.wait_for(Duration::from_secs(60), |p| pose_seqs(&p.out()).len() >= 5),
+        "no poses\n{}",
+        ctx(&up, &poses)
+    );
+    let classify = started_pids(&up.err(), "classify")[0];
+    kill(Pid::from_raw(classify), Signal::SIGSTOP).unwrap();
+    let stalled = up.wait_for(Duration::from_secs(20), |u| {
+        u.err().iter().any(|l| {
+            l.contains("stalled: no pose for") && l.contains(&format!("classify (pid {classify})"))
+        })
+    });
+    // The status line (every second here) says it too, in front of the figures since start.
+    let status = up.wait_for(Duration::from_secs(20), |u| {
+        u.err()
+            .iter()
+            .any(|l| l.contains("s] stalled: no pose for") && l.contains("fps"))
+    });
+    let echoed = poses.wait_for(Duration::from_secs(20), |p| {
+        p.err_has("stalled: no message on")
+    });
+    kill(Pid::from_raw(classify), Signal::SIGCONT).unwrap();
+    assert!(stalled, "no stall reported\n{}", ctx(&up, &poses));
+    assert!(
+        status,
+        "the status line does not say it\n{}",
+        ctx(&up, &poses)
+    );
+    assert!(echoed, "echo did not say it\n{}", ctx(&up, &poses));
+    assert!(
+        up.wait_for(Duration::from_secs(20), |u| u.err_has("poses again after")),
+        "{}",
+        ctx(&up, &poses)
+    );
+    assert!(
+        poses.wait_for(Duration::from_secs(20), |p| p.err_has("again after")),
+        "{}",
+        ctx(&up, &poses)
+    );
+    still_running_then_stopped_cleanly(vec![up, poses]);
+}
+
 // ---------------------------------------------------------------------------------------------
 // 2. A stage killed with SIGKILL
 

@@ -8,6 +8,8 @@ use armpose_messages::{
     TopicKind, Truth, Vote, VotesHeader, now_ns, topics,
 };
 use armpose_stage::{Ports, Shutdown};
+
+use crate::pipeline::watch::StallWatch;
 use clap::Args;
 
 /// Arguments of `armpose echo`.
@@ -82,7 +84,25 @@ pub fn run(args: EchoArgs) -> anyhow::Result<()> {
                 .seconds
                 .is_some_and(|s| start.elapsed().as_secs_f64() >= s)
     };
-    eprintln!("listening on {}", topic.service_name(&args.namespace));
+    let service = topic.service_name(&args.namespace);
+    eprintln!("listening on {service}");
+    let mut stall = StallWatch::new(Duration::from_secs(1));
+    // Says on stderr when messages stop for more than a second, and when they come again.
+    let mut watch = |got: bool| {
+        if got {
+            if let Some(gap) = stall.arrived() {
+                eprintln!(
+                    "messages on {service} again after {:.1} s",
+                    gap.as_secs_f64()
+                );
+            }
+        } else if let Some(gap) = stall.stall_began() {
+            eprintln!(
+                "stalled: no message on {service} for {:.1} s",
+                gap.as_secs_f64()
+            );
+        }
+    };
     macro_rules! fixed {
         ($t:ty, $key:expr, $line:expr) => {{
             let input = ports.input::<$t>(topic, $key)?;
@@ -91,12 +111,13 @@ pub fn run(args: EchoArgs) -> anyhow::Result<()> {
                 &[input.listener()],
                 Duration::from_millis(100),
                 |_| {
-                    input.drain(|m| {
+                    let got = input.drain(|m| {
                         if !done(n) {
                             println!("{}", $line(m));
                             n += 1;
                         }
                     })?;
+                    watch(got > 0);
                     Ok(!done(n))
                 },
             )?;
@@ -110,10 +131,12 @@ pub fn run(args: EchoArgs) -> anyhow::Result<()> {
                 &[input.listener()],
                 Duration::from_millis(100),
                 |_| {
-                    if let Some(s) = input.newest()? {
+                    let newest = input.newest()?;
+                    if let Some(s) = &newest {
                         println!("{}", $line(s.user_header(), s.payload()));
                         n += 1;
                     }
+                    watch(newest.is_some());
                     Ok(!done(n))
                 },
             )?;

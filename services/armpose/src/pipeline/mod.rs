@@ -15,7 +15,7 @@ use armpose_messages::{Pose, Truth, now_ns, topics};
 use armpose_stage::{ConfigError, Ports, Shutdown, WakeupHold};
 
 use supervisor::{StageEvent, StageState, log_event};
-use watch::PoseStats;
+use watch::{PoseStats, StallWatch, is_stopped};
 
 /// How [`serve`] runs the set.
 pub struct ServeOptions {
@@ -143,6 +143,7 @@ pub fn serve(
     handle(events);
     let start = Instant::now();
     let mut stats = PoseStats::default();
+    let mut stall = StallWatch::new(Duration::from_secs(1));
     let mut last_status = Instant::now();
     let status_every = Duration::from_secs_f64(cfg.status_every.max(0.5));
     let result = ports.run(
@@ -160,10 +161,18 @@ pub fn serve(
                 return Ok(false);
             }
             truth.drain(&mut on_truth)?;
+            let mut resumed = None;
             pose.drain(|p| {
                 stats.add(p, now_ns());
+                resumed = resumed.or(stall.arrived());
                 on_pose(p, &sup);
             })?;
+            if let Some(gap) = resumed {
+                tracing::info!("poses again after {:.1} s", gap.as_secs_f64());
+            }
+            if let Some(gap) = stall.stall_began() {
+                tracing::warn!("{}", stall_line(&sup, gap));
+            }
             if opts.status && cfg.status_every > 0.0 && last_status.elapsed() >= status_every {
                 let down: Vec<String> = sup
                     .stages()
@@ -172,8 +181,11 @@ pub fn serve(
                     .map(|s| format!("{} {:?}", s.stage, s.state))
                     .collect();
                 eprintln!(
-                    "[{:5.1} s] {}{}",
+                    "[{:5.1} s] {}{}{}",
                     start.elapsed().as_secs_f64(),
+                    stall
+                        .stalled_for()
+                        .map_or(String::new(), |gap| format!("{} | ", stall_line(&sup, gap))),
                     stats.line(),
                     if down.is_empty() {
                         String::new()
@@ -202,4 +214,25 @@ pub fn serve(
         given_up,
         restarts,
     })
+}
+
+/// "stalled: no pose for 4.8 s", with the stages whose process is stopped.
+fn stall_line(sup: &Supervisor, gap: Duration) -> String {
+    let stopped: Vec<String> = sup
+        .stages()
+        .iter()
+        .filter_map(|s| {
+            let pid = s.pid()?;
+            is_stopped(pid).then(|| format!("{} (pid {pid})", s.stage))
+        })
+        .collect();
+    format!(
+        "stalled: no pose for {:.1} s{}",
+        gap.as_secs_f64(),
+        if stopped.is_empty() {
+            String::new()
+        } else {
+            format!(", stopped: {}", stopped.join(", "))
+        }
+    )
 }

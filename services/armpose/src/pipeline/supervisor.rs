@@ -326,6 +326,11 @@ impl Drop for Supervisor {
 }
 
 impl Supervised {
+    /// The running process's id.
+    pub fn pid(&self) -> Option<u32> {
+        self.child.as_ref().map(Child::id)
+    }
+
     /// Handles the stage's exit: decides whether it restarts.
     fn ended(&mut self, status: ExitStatus) -> StageEvent {
         let text = describe(status);

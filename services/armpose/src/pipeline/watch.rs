@@ -1,6 +1,8 @@
 //! A consumer of the pose topic that measures the pipeline from the traces in the messages:
 //! frames per second, capture-to-pose latency, time per stage and per hop, skipped frames.
 
+use std::time::{Duration, Instant};
+
 use armpose_messages::{Pose, StageId};
 use hdrhistogram::Histogram;
 
@@ -109,5 +111,102 @@ impl PoseStats {
             self.skipped[2],
             self.skipped[3]
         )
+    }
+}
+
+/// Notices when messages stop coming: no message for more than a threshold is a stall.
+pub struct StallWatch {
+    threshold: Duration,
+    /// The last message, or the start while none came.
+    last: Instant,
+    seen: bool,
+    stalled: bool,
+}
+
+impl StallWatch {
+    /// A watch that calls a gap longer than `threshold` a stall.
+    pub fn new(threshold: Duration) -> StallWatch {
+        StallWatch {
+            threshold,
+            last: Instant::now(),
+            seen: false,
+            stalled: false,
+        }
+    }
+
+    /// Notes a message; returns the gap it ended when that was a stall.
+    pub fn arrived(&mut self) -> Option<Duration> {
+        let gap = self.last.elapsed();
+        self.last = Instant::now();
+        self.seen = true;
+        std::mem::replace(&mut self.stalled, false).then_some(gap)
+    }
+
+    /// The time without a message, when it is longer than the threshold (after a first
+    /// message: before one, the set may still be starting).
+    pub fn stalled_for(&self) -> Option<Duration> {
+        let gap = self.last.elapsed();
+        (self.seen && gap > self.threshold).then_some(gap)
+    }
+
+    /// Like [`StallWatch::stalled_for`], but only the first time for each stall.
+    pub fn stall_began(&mut self) -> Option<Duration> {
+        let gap = self.stalled_for()?;
+        (!std::mem::replace(&mut self.stalled, true)).then_some(gap)
+    }
+}
+
+/// Whether process `pid` is stopped (SIGSTOP, a debugger): its state in /proc is `T` or `t`.
+pub fn is_stopped(pid: u32) -> bool {
+    let Ok(stat) = std::fs::read_to_string(format!("/proc/{pid}/stat")) else {
+        return false;
+    };
+    // "pid (comm) S ...": the command may hold spaces and parentheses.
+    stat.rfind(')')
+        .and_then(|i| stat[i + 1..].trim_start().chars().next())
+        .is_some_and(|s| s == 'T' || s == 't')
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_gap_after_a_message_is_a_stall_reported_once_and_ended_by_the_next() {
+        let mut w = StallWatch::new(Duration::from_millis(30));
+        std::thread::sleep(Duration::from_millis(40));
+        // Before the first message the set may still be starting.
+        assert_eq!(w.stalled_for(), None);
+        assert_eq!(w.arrived(), None);
+        assert_eq!(w.stall_began(), None);
+        std::thread::sleep(Duration::from_millis(40));
+        let gap = w.stall_began().expect("a stall");
+        assert!(gap >= Duration::from_millis(40), "{gap:?}");
+        assert_eq!(w.stall_began(), None, "reported twice");
+        assert!(w.stalled_for().is_some());
+        let ended = w.arrived().expect("the stall's end");
+        assert!(ended >= gap);
+        assert_eq!(w.stalled_for(), None);
+    }
+
+    #[test]
+    fn a_stopped_process_is_told_from_a_running_one() {
+        use nix::sys::signal::{Signal, kill};
+        use nix::unistd::Pid;
+        let mut child = std::process::Command::new("sleep")
+            .arg("30")
+            .spawn()
+            .unwrap();
+        let pid = child.id();
+        assert!(!is_stopped(pid));
+        kill(Pid::from_raw(pid as i32), Signal::SIGSTOP).unwrap();
+        let deadline = Instant::now() + Duration::from_secs(5);
+        while !is_stopped(pid) && Instant::now() < deadline {
+            std::thread::sleep(Duration::from_millis(10));
+        }
+        assert!(is_stopped(pid));
+        let _ = child.kill();
+        let _ = child.wait();
+        assert!(!is_stopped(pid));
     }
 }
