@@ -20,14 +20,14 @@ pub struct StageArgs {
     /// The robot (URDF, armpose.toml or a directory); default: the project's default robot.
     #[arg(long)]
     pub robot: Option<PathBuf>,
-    /// Worker threads of this stage (default: 1).
-    #[arg(long, default_value_t = 1)]
+    /// Worker threads of this stage, 1-1024 (default: 1).
+    #[arg(long, default_value_t = 1, value_parser = crate::values::count(1, 1024))]
     pub threads: usize,
     /// CPUs to pin this stage's threads to, e.g. `0,1` (default: not pinned).
     #[arg(long, value_delimiter = ',')]
     pub cpus: Vec<usize>,
-    /// Seconds between status lines in the log (0: none).
-    #[arg(long, default_value_t = 10.0)]
+    /// Seconds between status lines in the log, 0.1-86400 (0: none).
+    #[arg(long, default_value_t = 10.0, value_parser = crate::values::status_interval)]
     pub status_every: f64,
     /// Run this stage under real-time scheduling (SCHED_FIFO) at this priority, 1-99, so that it
     /// runs the moment its input arrives (default: the scheduling it was started with). Needs
@@ -114,16 +114,20 @@ pub fn pin_to_cpus(cpus: &[usize]) -> anyhow::Result<()> {
 #[derive(Debug, Clone, clap::Args)]
 pub struct FitArgs {
     /// Dense fit: cost evaluations per frame (its fixed budget).
-    #[arg(long, default_value_t = armpose_fit::DenseParams::default().evaluations)]
+    #[arg(long, default_value_t = armpose_fit::DenseParams::default().evaluations,
+          value_parser = clap::value_parser!(u32).range(1..=100_000))]
     pub fit_evaluations: u32,
     /// Dense fit: robot pixels used at most (an even subsample, an equal share per part).
-    #[arg(long, default_value_t = armpose_fit::DenseParams::default().max_points)]
+    #[arg(long, default_value_t = armpose_fit::DenseParams::default().max_points,
+          value_parser = crate::values::count(1, 10_000_000))]
     pub fit_points: usize,
     /// Dense fit: cost evaluations when it starts from the previous frame's pose (tracked).
-    #[arg(long, default_value_t = armpose_fit::EstimatorParams::default().tracking_evaluations)]
+    #[arg(long, default_value_t = armpose_fit::EstimatorParams::default().tracking_evaluations,
+          value_parser = clap::value_parser!(u32).range(1..=100_000))]
     pub tracking_evaluations: u32,
     /// Dense fit: cost evaluations of a tracked fit that cannot start from a recent pose.
-    #[arg(long, default_value_t = armpose_fit::EstimatorParams::default().fresh_evaluations)]
+    #[arg(long, default_value_t = armpose_fit::EstimatorParams::default().fresh_evaluations,
+          value_parser = clap::value_parser!(u32).range(1..=100_000))]
     pub fresh_evaluations: u32,
 }
 

@@ -17,6 +17,7 @@ mod run;
 mod skips;
 mod stage;
 mod status;
+pub mod values;
 mod wakeup;
 
 pub use alloc::{AllocMeter, CountingAlloc, WARM_UP_FRAMES, allocations};

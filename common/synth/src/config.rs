@@ -4,7 +4,7 @@ use armpose_render::{Intrinsics, SensorModel};
 use serde::{Deserialize, Serialize};
 
 /// What surrounds the robot.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default, clap::ValueEnum)]
 #[serde(rename_all = "snake_case")]
 pub enum Background {
     /// A room (floor, walls) with two chairs, a table, a closet and a shelf, placed at random.

@@ -9,14 +9,6 @@ use armpose_synth::{Background, CameraSpec, SynthConfig};
 use clap::{Args, ValueEnum};
 
 #[derive(Clone, Copy, ValueEnum)]
-enum BackgroundArg {
-    /// A room with furniture placed at random.
-    Room,
-    /// The isolated robot.
-    None,
-}
-
-#[derive(Clone, Copy, ValueEnum)]
 enum SensorArg {
     /// The structured-light (Kinect / Xtion) model.
     Kinect,
@@ -42,7 +34,7 @@ pub struct SynthArgs {
     seed: u64,
     /// What surrounds the robot [default: room].
     #[arg(long, value_enum)]
-    background: Option<BackgroundArg>,
+    background: Option<Background>,
     /// Sensor model [default: kinect].
     #[arg(long, value_enum)]
     sensor: Option<SensorArg>,
@@ -175,10 +167,8 @@ pub fn run(args: SynthArgs) -> anyhow::Result<()> {
     };
     cfg.frames = args.frames;
     cfg.seed = args.seed;
-    match args.background {
-        Some(BackgroundArg::Room) => cfg.background = Background::Room,
-        Some(BackgroundArg::None) => cfg.background = Background::None,
-        None => {}
+    if let Some(b) = args.background {
+        cfg.background = b;
     }
     match args.sensor {
         Some(SensorArg::Kinect) => cfg.sensor = SensorModel::kinect(),

@@ -16,6 +16,7 @@ use armpose_messages::{
     DepthHeader, EncoderReading, FrameMeta, Pose, StageId, Truth, flags, now_ns, topics,
 };
 use armpose_stage::{ConfigError, Ports, StageArgs, frames};
+use armpose_synth::Background;
 
 use producer::{Produced, Source};
 
@@ -57,7 +58,7 @@ pub struct Args {
     #[arg(long)]
     data: Option<PathBuf>,
     /// Frames per second (default: the dataset's recorded rate; 5 for the live renderer).
-    #[arg(long)]
+    #[arg(long, value_parser = armpose_stage::values::within(*RATE_HZ.start(), *RATE_HZ.end()))]
     rate: Option<f64>,
     /// Replay: start again at the end.
     #[arg(long = "loop")]
@@ -69,16 +70,16 @@ pub struct Args {
     #[arg(long)]
     lockstep: bool,
     /// Lockstep: send the next frame anyway after this many seconds without a pose.
-    #[arg(long, default_value_t = 5.0)]
+    #[arg(long, default_value_t = 5.0, value_parser = armpose_stage::values::within(0.01, 3600.0))]
     lockstep_timeout: f64,
     /// Live renderer: the synthetic sequence's seed.
     #[arg(long, default_value_t = 7)]
     seed: u64,
-    /// Live renderer: `room` or `none`.
-    #[arg(long, default_value = "room")]
-    background: String,
-    /// Frames decoded or rendered ahead of time.
-    #[arg(long, default_value_t = 8)]
+    /// Live renderer: what surrounds the robot.
+    #[arg(long, value_enum, default_value_t = Background::Room)]
+    background: Background,
+    /// Frames decoded or rendered ahead of time, 1-1024.
+    #[arg(long, default_value_t = 8, value_parser = armpose_stage::values::count(1, 1024))]
     ahead: usize,
     /// Replay: decode the whole dataset at start-up when its depth fits in this many MiB, and
     /// publish from memory (no decoding and no allocation per frame); larger ones stream (0: always
@@ -96,10 +97,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     } = args.stage.start()?;
     let source = Source::from_args(&args, &robot)?;
     let source_is_replay = matches!(source, Source::Replay { .. });
+    // A given --rate is checked as it is parsed; a dataset's recorded rate here.
     let rate = args.rate.unwrap_or(source.default_rate());
     if !(RATE_HZ.contains(&rate)) {
         return Err(ConfigError::new(format!(
-            "--rate must be {} to {} frames per second, got {rate:?}",
+            "the recorded rate {rate:?} Hz is not {} to {} frames per second; give --rate",
             RATE_HZ.start(),
             RATE_HZ.end()
         )));
@@ -110,7 +112,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let rx = producer::start(
         source,
         robot.clone(),
-        args.ahead.max(1),
+        args.ahead,
         args.looping,
         args.preload_mb.saturating_mul(1 << 20),
     )?;
@@ -133,7 +135,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let mut last_sent: Option<(Produced, u64)> = None;
     let mut pipeline_up = false;
     let mut late = 0u64;
-    let lockstep_timeout = Duration::from_secs_f64(args.lockstep_timeout.max(0.01));
+    let lockstep_timeout = Duration::from_secs_f64(args.lockstep_timeout);
     let tick = if args.lockstep {
         Duration::from_millis(20)
     } else {

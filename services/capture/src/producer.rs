@@ -9,7 +9,7 @@ use anyhow::anyhow;
 use armpose_dataset::{Dataset, FrameRecord, Intrinsics};
 use armpose_robot::Robot;
 use armpose_stage::ConfigError;
-use armpose_synth::{Background, Generator, SynthConfig};
+use armpose_synth::{Generator, SynthConfig};
 
 use crate::{Args, SourceKind};
 
@@ -57,15 +57,7 @@ impl Source {
                 } else {
                     u32::MAX as u64
                 };
-                cfg.background = match args.background.as_str() {
-                    "room" => Background::Room,
-                    "none" => Background::None,
-                    other => {
-                        return Err(ConfigError::new(format!(
-                            "--background must be room or none, got {other:?}"
-                        )));
-                    }
-                };
+                cfg.background = args.background;
                 cfg.validate()
                     .map_err(|e| ConfigError::new(e.to_string()))?;
                 Ok(Source::Synthetic { cfg })

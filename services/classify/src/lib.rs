@@ -28,22 +28,23 @@ pub struct Args {
     #[arg(long)]
     forest: Option<PathBuf>,
     /// Classify every n-th pixel in x and y (the finest step, with `--max-stride`).
-    #[arg(long, default_value_t = 1)]
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..=64))]
     stride: u32,
     /// The coarsest step when frames take longer than `--budget-ms` (default: `--stride`, a
     /// fixed step).
-    #[arg(long)]
+    #[arg(long, value_parser = clap::value_parser!(u32).range(1..=64))]
     max_stride: Option<u32>,
     /// The time a frame may take, milliseconds (classify, votes, publishing): while frames take
     /// longer the step grows, up to `--max-stride`, and once the finer step fits again it shrinks.
-    #[arg(long)]
+    #[arg(long, value_parser = armpose_stage::values::positive)]
     budget_ms: Option<f64>,
     /// Votes per joint at most (K): the votes message's capacity.
-    #[arg(long, default_value_t = armpose_messages::DEFAULT_VOTES_PER_JOINT)]
+    #[arg(long, default_value_t = armpose_messages::DEFAULT_VOTES_PER_JOINT,
+          value_parser = armpose_stage::values::count(1, 1 << 20))]
     votes_per_joint: usize,
     /// Leaf votes longer than this are not cast, metres, for every joint (default: the forest's
     /// per-joint lengths from `armpose tune-votes`, else 0.12 m).
-    #[arg(long)]
+    #[arg(long, value_parser = armpose_stage::values::positive_f32)]
     max_vote_offset: Option<f32>,
     /// Publish the forest's labels as they are: no clean-up by connected pieces (specks to
     /// background, left/right consistency).
@@ -60,17 +61,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     } = args.stage.start()?;
     let (forest, source) = armpose_models::forest_for(args.forest.as_deref(), &robot)
         .map_err(|e| ConfigError::new(format!("the forest does not fit this pipeline: {e}")))?;
-    if args.stride == 0 || args.votes_per_joint == 0 {
-        return Err(ConfigError::new(
-            "--stride and --votes-per-joint must be at least 1",
-        ));
-    }
     let limits = stride_limits(&args)?;
-    if args.max_vote_offset.is_some_and(|m| m.is_nan() || m <= 0.0) {
-        return Err(ConfigError::new(
-            "--max-vote-offset must be a positive length in metres",
-        ));
-    }
     let n_joints = forest.header.classes.n_joints();
     if n_joints != robot.parts.estimated.len() {
         return Err(ConfigError::new(format!(
@@ -272,11 +263,6 @@ fn stride_limits(args: &Args) -> anyhow::Result<StrideLimits> {
         )));
     }
     let budget_ms = match args.budget_ms {
-        Some(b) if !(b.is_finite() && b > 0.0) => {
-            return Err(ConfigError::new(format!(
-                "--budget-ms {b}: a frame's budget must be a positive time in milliseconds"
-            )));
-        }
         Some(_) if max == min => {
             return Err(ConfigError::new(format!(
                 "--budget-ms needs a --max-stride coarser than --stride {min}"

@@ -23,6 +23,7 @@ use armpose_messages::{
 use armpose_robot::{CorrectParams, Forward, JointConfig};
 use armpose_stage::iceoryx2::prelude::ipc;
 use armpose_stage::iceoryx2::sample::Sample;
+use armpose_stage::values::positive;
 use armpose_stage::{
     ConfigError, FitArgs, Frame, Input, Outcome, Output, Ports, Runner, SkipLog, SliceInput, Stage,
     StageArgs,
@@ -60,10 +61,11 @@ pub struct Args {
     #[command(flatten)]
     stage: StageArgs,
     /// Iterations of the joint-estimate correction at most.
-    #[arg(long, default_value_t = 30)]
+    #[arg(long, default_value_t = 30, value_parser = clap::value_parser!(u32).range(1..=10_000))]
     max_iterations: u32,
     /// Prior on the encoders' error, degrees (smaller trusts the encoders more).
-    #[arg(long, default_value_t = CorrectParams::default().prior_sigma_rad.to_degrees())]
+    #[arg(long, default_value_t = CorrectParams::default().prior_sigma_rad.to_degrees(),
+          value_parser = positive)]
     encoder_sigma_deg: f64,
     /// The pipeline's forest (default: the shipped forest), read for the position scale that
     /// `armpose tune-votes` stored in it.
@@ -71,24 +73,16 @@ pub struct Args {
     forest: Option<PathBuf>,
     /// Expected error of a joint estimate, metres (the estimates' weight against the encoders;
     /// default: the one stored in the forest, else the correction's default; given twice, the last wins).
-    #[arg(long, overrides_with = "position_sigma", value_parser = positive_metres)]
+    #[arg(long, overrides_with = "position_sigma", value_parser = positive)]
     position_sigma: Option<f64>,
     /// Use an encoder reading at most this far (seconds) from the frame's capture time.
-    #[arg(long, default_value_t = 0.25)]
+    #[arg(long, default_value_t = 0.25, value_parser = positive)]
     max_encoder_gap: f64,
     /// How far the correction goes.
     #[arg(long, value_enum, default_value_t = ModeArg::Tracked)]
     mode: ModeArg,
     #[command(flatten)]
     fit: FitArgs,
-}
-
-/// A length in metres above zero.
-fn positive_metres(s: &str) -> Result<f64, String> {
-    match s.parse::<f64>() {
-        Ok(v) if v.is_finite() && v > 0.0 => Ok(v),
-        _ => Err(format!("{s:?} is no length above 0 m")),
-    }
 }
 
 /// The position scale: `--position-sigma`, else the forest's, else the default.

@@ -10,9 +10,7 @@ use armpose_messages::{
 };
 use armpose_stage::iceoryx2::prelude::ipc;
 use armpose_stage::iceoryx2::sample::Sample;
-use armpose_stage::{
-    ConfigError, Frame, Outcome, Output, Ports, Runner, SliceInput, Stage, StageArgs,
-};
+use armpose_stage::{Frame, Outcome, Output, Ports, Runner, SliceInput, Stage, StageArgs};
 
 /// Turns joint votes into joint estimates.
 #[derive(clap::Parser, Debug)]
@@ -21,7 +19,7 @@ pub struct Args {
     #[command(flatten)]
     stage: StageArgs,
     /// Mean-shift bandwidth b, metres.
-    #[arg(long, default_value_t = 0.07)]
+    #[arg(long, default_value_t = 0.07, value_parser = armpose_stage::values::positive_f32)]
     bandwidth: f32,
     /// Each joint's strongest mode as its estimate, the bones not considered (the paper's).
     #[arg(long)]
@@ -104,12 +102,6 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         robot,
         robot_id,
     } = args.stage.start()?;
-    if !(args.bandwidth > 0.0 && args.bandwidth.is_finite()) {
-        return Err(ConfigError::new(format!(
-            "--bandwidth must be positive, got {}",
-            args.bandwidth
-        )));
-    }
     let ports = Ports::new("armpose-vote", &args.stage.namespace)?;
     let input = ports.slice_input::<Vote, VotesHeader>(topics::VOTES, |h| h.meta.seq_key())?;
     let n_est = robot.parts.estimated.len();

@@ -7,6 +7,7 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, bail};
 use armpose_capture::SourceKind;
 use armpose_messages::StageId;
+use armpose_stage::ConfigError;
 use serde::{Deserialize, Serialize};
 
 /// The default config (models/pipeline.toml): the live synthetic source on the default robot.
@@ -96,8 +97,12 @@ fn default_status() -> f64 {
 
 impl PipelineConfig {
     /// The config in `path`, or the default config. Relative paths in a file are taken from its
-    /// folder.
+    /// folder. Every failure is a [`ConfigError`] naming the file.
     pub fn load(path: Option<&Path>) -> anyhow::Result<PipelineConfig> {
+        Self::read(path).map_err(|e| ConfigError::new(format!("{e:#}")))
+    }
+
+    fn read(path: Option<&Path>) -> anyhow::Result<PipelineConfig> {
         let (text, base) = match path {
             Some(p) => (
                 std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?,
@@ -148,11 +153,23 @@ impl PipelineConfig {
             }
         }
         // A day at most: longer is no status at all, which 0 says.
-        if !(self.status_every.is_finite() && (0.0..=86_400.0).contains(&self.status_every)) {
+        if !armpose_stage::values::is_status_interval(self.status_every) {
             bail!(
-                "status_every must be seconds between 0 (no status line) and 86400, got {}",
+                "status_every must be 0 (no status line) or 0.1 to 86400 seconds, got {}",
                 self.status_every
             );
+        }
+        let allowed = nix::sched::sched_getaffinity(nix::unistd::Pid::from_raw(0)).ok();
+        let may_run_on = |c: usize| allowed.is_none_or(|set| set.is_set(c).unwrap_or(false));
+        for (name, s) in &self.stages {
+            if let Some(t) = s.threads
+                && !(1..=1024).contains(&t)
+            {
+                bail!("stages.{name}.threads must be 1 to 1024, got {t}");
+            }
+            if let Some(c) = s.cpus.iter().find(|&&c| !may_run_on(c)) {
+                bail!("stages.{name}.cpus: CPU {c} is not one this machine lets the set run on");
+            }
         }
         match self.source.kind {
             SourceKind::Synthetic => {}
@@ -394,5 +411,14 @@ mod tests {
             let e = cfg.validate().unwrap_err().to_string();
             assert!(e.contains("rate_hz"), "{bad}: {e}");
         }
+        // Thread counts and CPUs a stage cannot have.
+        let mut cfg = PipelineConfig::load(None).unwrap();
+        cfg.stages.get_mut("classify").unwrap().threads = Some(0);
+        let e = cfg.validate().unwrap_err().to_string();
+        assert!(e.contains("stages.classify.threads"), "{e}");
+        let mut cfg = PipelineConfig::load(None).unwrap();
+        cfg.stages.get_mut("vote").unwrap().cpus = vec![0, 100_000];
+        let e = cfg.validate().unwrap_err().to_string();
+        assert!(e.contains("stages.vote.cpus") && e.contains("100000"), "{e}");
     }
 }
