@@ -2,6 +2,10 @@
 
 use std::path::PathBuf;
 
+/// The environment variable that lets mesh paths lead out of the robot's folders with `..`
+/// (`armpose --allow-outside-meshes` sets it for itself and the stages it starts).
+pub const ALLOW_OUTSIDE_MESHES_ENV: &str = "ARMPOSE_ALLOW_OUTSIDE_MESHES";
+
 /// Why a robot could not be loaded. Every variant names the file and the element at fault.
 #[derive(Debug, thiserror::Error)]
 pub enum RobotError {
@@ -12,6 +16,29 @@ pub enum RobotError {
     },
     #[error("{path}: not a valid URDF: {message}")]
     Urdf { path: PathBuf, message: String },
+    #[error("{path}: {element}: {value} is not a finite number")]
+    NotFinite {
+        path: PathBuf,
+        element: String,
+        value: f64,
+    },
+    #[error("{path}: {what} ({found}) is more than this loader takes ({limit})")]
+    TooLarge {
+        path: PathBuf,
+        what: &'static str,
+        found: u64,
+        limit: u64,
+    },
+    #[error(
+        "{urdf}: link '{link}': mesh '{uri}' leads out of {root} (with `..`); allow it with \
+         --allow-outside-meshes (or {ALLOW_OUTSIDE_MESHES_ENV}=1) if it is meant"
+    )]
+    MeshOutside {
+        urdf: PathBuf,
+        link: String,
+        uri: String,
+        root: PathBuf,
+    },
     #[error(
         "{path}: joint '{joint}' has unknown type '{kind}' (expected revolute, continuous, prismatic or fixed)"
     )]

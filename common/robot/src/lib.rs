@@ -23,8 +23,9 @@ pub use correct::{
     joint_positions_in_camera, joint_positions_in_camera_into,
 };
 pub use description::{Description, Part, PartTable, label};
-pub use error::RobotError;
+pub use error::{ALLOW_OUTSIDE_MESHES_ENV, RobotError};
 pub use geometry::{Shape, TriMesh, Visual};
 pub use kinematics::{Forward, JointConfig};
 pub use model::{Joint, JointId, JointKind, Link, LinkId, Mimic, Robot};
 pub use skeleton::Bone;
+pub use urdf::{MAX_LINKS, MAX_URDF_BYTES, MAX_XML_DEPTH, MAX_XML_NODES};

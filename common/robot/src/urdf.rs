@@ -1,7 +1,7 @@
 //! URDF parsing into a [`Robot`], with mesh files resolved and loaded.
 
 use std::collections::{HashMap, VecDeque};
-use std::path::{Path, PathBuf};
+use std::path::{Component, Path, PathBuf};
 use std::sync::Arc;
 
 use nalgebra::{Unit, Vector3};
@@ -11,16 +11,36 @@ use crate::geometry::{Shape, TriMesh, Visual, load_mesh};
 use crate::model::{Joint, JointKind, Link, Mimic, Robot};
 use crate::spatial::pose_from_xyz_rpy;
 
+/// The largest URDF file the loader reads, bytes.
+pub const MAX_URDF_BYTES: u64 = 32 << 20;
+/// The most XML nodes (elements, text, comments) a URDF may hold.
+pub const MAX_XML_NODES: u32 = 2_000_000;
+/// The deepest nesting of XML elements in a URDF (a URDF needs 5: robot, link, visual,
+/// geometry, mesh).
+pub const MAX_XML_DEPTH: u64 = 64;
+/// The most links (and so joints) of a robot.
+pub const MAX_LINKS: u64 = 4096;
+
 /// Reads and checks a URDF file. Mesh paths resolve against `package_dirs`
 /// (package name to directory), `ROS_PACKAGE_PATH`, and the URDF's own folder and its parents.
 pub(crate) fn load_urdf(
     path: &Path,
     package_dirs: &HashMap<String, PathBuf>,
 ) -> Result<Robot, RobotError> {
-    let text = std::fs::read_to_string(path).map_err(|source| RobotError::Io {
+    let io = |source| RobotError::Io {
         path: path.to_path_buf(),
         source,
-    })?;
+    };
+    let size = std::fs::metadata(path).map_err(io)?.len();
+    if size > MAX_URDF_BYTES {
+        return Err(RobotError::TooLarge {
+            path: path.to_path_buf(),
+            what: "file size in bytes",
+            found: size,
+            limit: MAX_URDF_BYTES,
+        });
+    }
+    let text = std::fs::read_to_string(path).map_err(io)?;
     parse_urdf(path, &text, package_dirs)
 }
 
@@ -30,11 +50,12 @@ pub(crate) fn parse_urdf(
     text: &str,
     package_dirs: &HashMap<String, PathBuf>,
 ) -> Result<Robot, RobotError> {
-    check_joint_types(path, text)?;
+    check_document(path, text)?;
     let urdf = urdf_rs::read_from_string(text).map_err(|e| RobotError::Urdf {
         path: path.to_path_buf(),
         message: e.to_string(),
     })?;
+    check_numbers(path, &urdf)?;
 
     let mut link_index = HashMap::new();
     for (i, l) in urdf.links.iter().enumerate() {
@@ -287,12 +308,131 @@ pub(crate) fn parse_urdf(
     ))
 }
 
-/// Names the joint element whose `type` attribute is unknown, before serde's less specific error.
-fn check_joint_types(path: &Path, text: &str) -> Result<(), RobotError> {
-    let doc = roxmltree::Document::parse(text).map_err(|e| RobotError::Urdf {
+/// Checks the XML before serde reads it: its size (nodes, nesting, links and joints, within the
+/// limits above, so that no file exhausts the stack or memory) and each joint's `type`, named
+/// more clearly than serde would.
+fn check_document(path: &Path, text: &str) -> Result<(), RobotError> {
+    let too_large = |what, found, limit| RobotError::TooLarge {
         path: path.to_path_buf(),
-        message: e.to_string(),
+        what,
+        found,
+        limit,
+    };
+    if text.len() as u64 > MAX_URDF_BYTES {
+        return Err(too_large(
+            "size in bytes",
+            text.len() as u64,
+            MAX_URDF_BYTES,
+        ));
+    }
+    check_nesting(path, text)?;
+    let options = roxmltree::ParsingOptions {
+        nodes_limit: MAX_XML_NODES,
+        ..roxmltree::ParsingOptions::default()
+    };
+    let doc = roxmltree::Document::parse_with_options(text, options).map_err(|e| match e {
+        roxmltree::Error::NodesLimitReached => too_large(
+            "number of XML nodes",
+            u64::from(MAX_XML_NODES) + 1,
+            u64::from(MAX_XML_NODES),
+        ),
+        e => RobotError::Urdf {
+            path: path.to_path_buf(),
+            message: e.to_string(),
+        },
     })?;
+    let robot = doc.root_element();
+    for tag in ["link", "joint"] {
+        let n = robot.children().filter(|c| c.has_tag_name(tag)).count() as u64;
+        if n > MAX_LINKS {
+            return Err(too_large(
+                if tag == "link" {
+                    "number of links"
+                } else {
+                    "number of joints"
+                },
+                n,
+                MAX_LINKS,
+            ));
+        }
+    }
+    check_joint_types(path, &doc)
+}
+
+/// Refuses elements nested deeper than [`MAX_XML_DEPTH`], with a streaming reader that does not
+/// recurse (the tree parser and serde recurse per level and would overflow the stack). Malformed
+/// XML is left to the tree parser to describe.
+fn check_nesting(path: &Path, text: &str) -> Result<(), RobotError> {
+    use quick_xml::events::Event;
+    let mut reader = quick_xml::Reader::from_str(text);
+    let mut depth = 0u64;
+    loop {
+        match reader.read_event() {
+            Ok(Event::Start(_)) => {
+                depth += 1;
+                if depth > MAX_XML_DEPTH {
+                    return Err(RobotError::TooLarge {
+                        path: path.to_path_buf(),
+                        what: "XML nesting depth",
+                        found: depth,
+                        limit: MAX_XML_DEPTH,
+                    });
+                }
+            }
+            Ok(Event::End(_)) => depth = depth.saturating_sub(1),
+            Ok(Event::Eof) | Err(_) => return Ok(()),
+            Ok(_) => {}
+        }
+    }
+}
+
+/// Refuses a number that is not finite (NaN, inf) wherever the loader uses one: origins, axes,
+/// mimic factors, visual geometry. Joint limits are checked where they are read.
+fn check_numbers(path: &Path, urdf: &urdf_rs::Robot) -> Result<(), RobotError> {
+    let check =
+        |element: &dyn Fn() -> String, values: &[f64]| match values.iter().find(|v| !v.is_finite())
+        {
+            Some(&value) => Err(RobotError::NotFinite {
+                path: path.to_path_buf(),
+                element: element(),
+                value,
+            }),
+            None => Ok(()),
+        };
+    for j in &urdf.joints {
+        let at = |what: &str| format!("joint '{}' {what}", j.name);
+        check(&|| at("<origin xyz>"), &j.origin.xyz.0)?;
+        check(&|| at("<origin rpy>"), &j.origin.rpy.0)?;
+        check(&|| at("<axis xyz>"), &j.axis.xyz.0)?;
+        if let Some(m) = &j.mimic {
+            check(
+                &|| at("<mimic multiplier/offset>"),
+                &[m.multiplier.unwrap_or(1.0), m.offset.unwrap_or(0.0)],
+            )?;
+        }
+    }
+    for l in &urdf.links {
+        for v in &l.visual {
+            let at = |what: &str| format!("link '{}' <visual> {what}", l.name);
+            check(&|| at("<origin xyz>"), &v.origin.xyz.0)?;
+            check(&|| at("<origin rpy>"), &v.origin.rpy.0)?;
+            let dims: Vec<f64> = match &v.geometry {
+                urdf_rs::Geometry::Box { size } => size.0.to_vec(),
+                urdf_rs::Geometry::Cylinder { radius, length }
+                | urdf_rs::Geometry::Capsule { radius, length } => vec![*radius, *length],
+                urdf_rs::Geometry::Sphere { radius } => vec![*radius],
+                urdf_rs::Geometry::Mesh { scale, .. } => {
+                    scale.as_ref().map_or(Vec::new(), |s| s.0.to_vec())
+                }
+            };
+            check(&|| at("<geometry>"), &dims)?;
+        }
+    }
+    Ok(())
+}
+
+/// Names the joint element whose `type` attribute is unknown, before serde's less specific error.
+fn check_joint_types(path: &Path, doc: &roxmltree::Document) -> Result<(), RobotError> {
     if doc.root_element().tag_name().name() != "robot" {
         return Err(RobotError::Urdf {
             path: path.to_path_buf(),
@@ -339,8 +479,18 @@ fn resolve_uri(
     package_dirs: &HashMap<String, PathBuf>,
 ) -> Result<PathBuf, RobotError> {
     let mut tried = Vec::new();
+    let outside = |root: PathBuf| RobotError::MeshOutside {
+        urdf: urdf.to_path_buf(),
+        link: link.to_string(),
+        uri: uri.to_string(),
+        root,
+    };
+    let allowed = outside_meshes_allowed();
     if let Some(rest) = uri.strip_prefix("package://") {
         let (pkg, sub) = rest.split_once('/').unwrap_or((rest, ""));
+        if !allowed && climbs(Path::new(sub)) > 0 {
+            return Err(outside(PathBuf::from(format!("package://{pkg}"))));
+        }
         let mut candidates = Vec::new();
         if let Some(dir) = package_dirs.get(pkg) {
             candidates.push(dir.join(sub));
@@ -369,8 +519,21 @@ fn resolve_uri(
         let p = uri.strip_prefix("file://").unwrap_or(uri);
         let p = Path::new(p);
         let c = if p.is_absolute() {
+            if !allowed && p.components().any(|c| c == Component::ParentDir) {
+                let before: PathBuf = p
+                    .components()
+                    .take_while(|c| *c != Component::ParentDir)
+                    .collect();
+                return Err(outside(before));
+            }
             p.to_path_buf()
         } else {
+            // The URDF's folder and its parent: the package folder of the ROS layout, with the
+            // URDF in urdf/ beside meshes/.
+            let root = base_dir.parent().unwrap_or(base_dir);
+            if !allowed && climbs(p) > 1 {
+                return Err(outside(root.to_path_buf()));
+            }
             base_dir.join(p)
         };
         if c.is_file() {
@@ -385,4 +548,24 @@ fn resolve_uri(
         uri: uri.to_string(),
         tried,
     })
+}
+
+/// Whether mesh paths may lead out of the robot's folders (see [`crate::ALLOW_OUTSIDE_MESHES_ENV`]).
+fn outside_meshes_allowed() -> bool {
+    std::env::var_os(crate::error::ALLOW_OUTSIDE_MESHES_ENV).is_some_and(|v| v == "1")
+}
+
+/// How many folders `path` climbs above where it starts with `..`, at its highest point (an
+/// absolute path starts at its root).
+fn climbs(path: &Path) -> usize {
+    let (mut depth, mut lowest) = (0isize, 0isize);
+    for c in path.components() {
+        match c {
+            Component::ParentDir => depth -= 1,
+            Component::Normal(_) => depth += 1,
+            _ => {}
+        }
+        lowest = lowest.min(depth);
+    }
+    lowest.unsigned_abs()
 }

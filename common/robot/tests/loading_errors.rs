@@ -400,3 +400,131 @@ fn missing_file_and_empty_directory() {
     let (e, _) = load_err(dir.path());
     assert!(matches!(&e, RobotError::Io { .. }), "{e:?}");
 }
+
+#[test]
+fn a_number_that_is_not_finite_is_refused_naming_the_element() {
+    let dir = tempfile::tempdir().unwrap();
+    let link = |n: &str| format!(r#"<link name="{n}"/>"#);
+    let cases = [
+        (
+            "origin.urdf",
+            format!(
+                r#"{}{}<joint name="j1" type="revolute"><parent link="a"/><child link="b"/><origin xyz="0 NaN 0"/><axis xyz="0 0 1"/>{LIMIT}</joint>"#,
+                link("a"),
+                link("b")
+            ),
+            "joint 'j1' <origin xyz>",
+        ),
+        (
+            "rpy.urdf",
+            format!(
+                r#"{}{}<joint name="j1" type="fixed"><parent link="a"/><child link="b"/><origin rpy="inf 0 0"/></joint>"#,
+                link("a"),
+                link("b")
+            ),
+            "joint 'j1' <origin rpy>",
+        ),
+        (
+            "box.urdf",
+            r#"<link name="a"><visual><geometry><box size="0.1 inf 0.1"/></geometry></visual></link>"#
+                .to_string(),
+            "link 'a' <visual> <geometry>",
+        ),
+        (
+            "visual.urdf",
+            r#"<link name="a"><visual><origin xyz="nan 0 0"/><geometry><sphere radius="0.1"/></geometry></visual></link>"#
+                .to_string(),
+            "link 'a' <visual> <origin xyz>",
+        ),
+    ];
+    for (name, body, element) in cases {
+        let path = write_urdf(dir.path(), name, &body);
+        let (e, msg) = load_err(&path);
+        assert!(
+            matches!(&e, RobotError::NotFinite { element: el, .. } if el == element),
+            "{name}: {e:?}"
+        );
+        assert!(msg.contains(element), "{name}: {msg}");
+    }
+}
+
+/// Files that would exhaust the stack or the memory are refused with the limit they pass.
+#[test]
+fn a_urdf_too_deep_too_long_or_too_large_is_refused_not_a_crash() {
+    let dir = tempfile::tempdir().unwrap();
+    // 3 MB of nested elements (a stack overflow in a recursive reader).
+    let n = 300_000;
+    let deep = format!(
+        r#"<link name="a">{}{}</link>"#,
+        "<link>".repeat(n),
+        "</link>".repeat(n)
+    );
+    let path = write_urdf(dir.path(), "deep.urdf", &deep);
+    let (e, msg) = load_err(&path);
+    assert!(
+        matches!(e, RobotError::TooLarge { what, .. } if what.contains("nesting")),
+        "{msg}"
+    );
+    // A chain of 40 000 joints.
+    let mut chain = String::from(r#"<link name="l0"/>"#);
+    for i in 1..=40_000 {
+        chain += &format!(r#"<link name="l{i}"/>"#);
+        chain += &revolute(&format!("j{i}"), &format!("l{}", i - 1), &format!("l{i}"));
+    }
+    let path = write_urdf(dir.path(), "chain.urdf", &chain);
+    let (e, msg) = load_err(&path);
+    assert!(
+        matches!(e, RobotError::TooLarge { what, found: 40_001, .. } if what.contains("links")),
+        "{msg}"
+    );
+    // More bytes than any robot needs.
+    let padding = " ".repeat(armpose_robot::MAX_URDF_BYTES as usize + 1);
+    let path = write_urdf(
+        dir.path(),
+        "large.urdf",
+        &format!(r#"<link name="a"/>{padding}"#),
+    );
+    let (e, msg) = load_err(&path);
+    assert!(
+        matches!(e, RobotError::TooLarge { what, .. } if what.contains("bytes")),
+        "{msg}"
+    );
+}
+
+/// A mesh path that leads out of the robot's folders with `..` is refused; the ROS layout's
+/// `../meshes` beside `urdf/` is not.
+#[test]
+fn a_mesh_path_leading_out_of_the_robots_folders_is_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let robot_dir = dir.path().join("my_robot");
+    std::fs::create_dir_all(robot_dir.join("urdf")).unwrap();
+    std::fs::create_dir_all(robot_dir.join("meshes")).unwrap();
+    // A one-triangle ASCII STL, written here (not by the loader's own code).
+    let stl = "solid t\nfacet normal 0 0 1\nouter loop\nvertex 0 0 0\nvertex 0.1 0 0\nvertex 0 0.1 0\nendloop\nendfacet\nendsolid t\n";
+    std::fs::write(robot_dir.join("meshes/a.stl"), stl).unwrap();
+    std::fs::write(dir.path().join("secret.stl"), stl).unwrap();
+    let mesh = |uri: &str| {
+        format!(
+            r#"<link name="base"><visual><geometry><mesh filename="{uri}"/></geometry></visual></link>"#
+        )
+    };
+    let urdf_dir = robot_dir.join("urdf");
+    let ok = write_urdf(&urdf_dir, "ok.urdf", &mesh("../meshes/a.stl"));
+    Robot::load(&ok).unwrap_or_else(|e| panic!("the ROS layout is refused: {e}"));
+    for (name, uri) in [
+        ("up2.urdf", "../../secret.stl".to_string()),
+        ("pkg.urdf", "package://my_robot/../secret.stl".to_string()),
+        (
+            "abs.urdf",
+            format!("file://{}/../secret.stl", robot_dir.display()),
+        ),
+    ] {
+        let path = write_urdf(&urdf_dir, name, &mesh(&uri));
+        let (e, msg) = load_err(&path);
+        assert!(
+            matches!(&e, RobotError::MeshOutside { uri: u, .. } if *u == uri),
+            "{name}: {e:?}"
+        );
+        assert!(msg.contains("--allow-outside-meshes"), "{msg}");
+    }
+}

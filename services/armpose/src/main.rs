@@ -27,6 +27,10 @@ struct Cli {
     /// Worker threads for parallel work (default: all cores).
     #[arg(long, global = true)]
     threads: Option<usize>,
+    /// Let a robot's mesh paths lead out of its folders with `..` (refused by default, so that a
+    /// description cannot open files elsewhere); the stages started from here inherit it.
+    #[arg(long, global = true)]
+    allow_outside_meshes: bool,
     #[command(subcommand)]
     command: Command,
 }
@@ -76,6 +80,10 @@ fn main() -> std::process::ExitCode {
         .with_writer(std::io::stderr)
         .init();
     let cli = Cli::parse();
+    if cli.allow_outside_meshes {
+        // SAFETY: no other thread runs yet (logging set-up starts none).
+        unsafe { std::env::set_var(armpose_robot::ALLOW_OUTSIDE_MESHES_ENV, "1") };
+    }
     if let Command::Stage(stage) = cli.command {
         return match stage {
             StageCommand::Capture(a) => {

@@ -419,6 +419,9 @@ mod tests {
         let mut cfg = PipelineConfig::load(None).unwrap();
         cfg.stages.get_mut("vote").unwrap().cpus = vec![0, 100_000];
         let e = cfg.validate().unwrap_err().to_string();
-        assert!(e.contains("stages.vote.cpus") && e.contains("100000"), "{e}");
+        assert!(
+            e.contains("stages.vote.cpus") && e.contains("100000"),
+            "{e}"
+        );
     }
 }
