@@ -1321,6 +1321,77 @@ fn a_stage_configuration_error_stops_the_set_with_exit_2() {
     }
 }
 
+/// Depth frames that are no camera's (one row of 307200 pixels, intrinsics that are not numbers,
+/// a frame that its values do not fill) are skipped by classify with one line per kind of
+/// problem, even when they come one after another; the stage goes on and labels the good frame
+/// that follows.
+#[test]
+fn implausible_depth_frames_are_skipped_with_a_line_per_kind_of_problem() {
+    use armpose_messages::{DepthHeader, FrameMeta, topics};
+    let ns = Namespace::new("baddepth");
+    let mut classify = stage(ns.as_str(), "classify", &[]);
+    let mut labels = echo(ns.as_str(), "labels", &["--seconds", "120"]);
+    let robot = armpose_models::default_robot().unwrap();
+    let hash = armpose_stage::frames::robot_hash(&robot);
+    let ports = armpose_stage::Ports::new("armpose-test-publisher", ns.as_str()).unwrap();
+    let out = ports
+        .slice_output::<u16, DepthHeader>(topics::DEPTH, 640 * 480)
+        .unwrap();
+    assert!(
+        classify.wait_for(Duration::from_secs(60), |c| c.err_has("forest")),
+        "classify did not start\n{}",
+        classify.tail()
+    );
+    std::thread::sleep(Duration::from_millis(500));
+    let header = |seq, width, height, fx: f64| DepthHeader {
+        meta: FrameMeta::new(seq, armpose_messages::now_ns(), hash),
+        width,
+        height,
+        fx,
+        fy: 570.3,
+        cx: 319.5,
+        cy: 239.5,
+    };
+    let wall = vec![1500u16; 640 * 480];
+    let frames = [
+        (header(1, 307_200, 1, 570.3), 640 * 480),
+        (header(2, 640, 480, f64::NAN), 640 * 480),
+        (header(3, 640, 480, 570.3), 1000),
+        (header(4, 640, 480, 570.3), 640 * 480),
+    ];
+    for (h, n) in frames {
+        out.send_copy(h, &wall[..n], |_| {}).unwrap();
+        std::thread::sleep(Duration::from_millis(400));
+    }
+    let labelled = labels.wait_for(Duration::from_secs(30), |l| {
+        l.out()
+            .iter()
+            .any(|x| x.starts_with("labels seq 4 640x480"))
+    });
+    let context = format!("{}{}", classify.tail(), labels.tail());
+    assert!(labelled, "the good frame was not labelled\n{context}");
+    let err = classify.err();
+    for needle in [
+        "frame 1: a 307200x1 frame is no camera image",
+        "frame 2: implausible intrinsics fx NaN",
+        "frame 3: 1000 depth values for a 640x480 frame",
+    ] {
+        assert!(
+            err.iter()
+                .any(|l| l.contains(needle) && l.contains("skipped")),
+            "no line for {needle:?}\n{context}"
+        );
+    }
+    assert!(
+        !labels.out().iter().any(|l| l.starts_with("labels seq 1 ")
+            || l.starts_with("labels seq 2 ")
+            || l.starts_with("labels seq 3 ")),
+        "a bad frame was labelled\n{context}"
+    );
+    drop(out);
+    still_running_then_stopped_cleanly(vec![classify, labels]);
+}
+
 /// `armpose record` turns what a pipeline's capture publishes into a dataset the replay reads:
 /// each recorded frame is a source frame, bit for bit, in order, with its truth and timing.
 #[test]

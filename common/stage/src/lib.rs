@@ -9,6 +9,7 @@
 
 mod alloc;
 mod args;
+pub mod checks;
 mod error;
 pub mod frames;
 mod ports;

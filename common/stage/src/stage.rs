@@ -1,7 +1,8 @@
 //! One shape for every stage that a message paces: the stage says what it computes from a frame's
-//! message ([`Stage::process`]); [`run_stage`] owns the rest (the wait set, the robot and format
+//! message ([`Stage::process`]); [`Runner::run`] owns the rest (the wait set, the robot and format
 //! checks, the trace stamps and skip counts, the status line, shutdown).
 
+use std::collections::BTreeMap;
 use std::fmt::Debug;
 use std::time::{Duration, Instant};
 
@@ -94,8 +95,19 @@ has_meta!(
 pub enum Outcome {
     /// Processed and published.
     Done,
-    /// Left out, with the reason (logged, rate-limited, and counted).
-    Skipped(String),
+    /// Left out: the kind of problem (each kind is counted and logged, rate-limited, on its own,
+    /// so that a new kind is heard however often an old one repeats) and the reason.
+    Skipped { kind: &'static str, why: String },
+}
+
+impl Outcome {
+    /// A frame left out for a problem of `kind`, because `why`.
+    pub fn skipped(kind: &'static str, why: impl std::fmt::Display) -> Outcome {
+        Outcome::Skipped {
+            kind,
+            why: why.to_string(),
+        }
+    }
 }
 
 /// The frame being processed: its header as the stage's outputs carry it on (this stage's
@@ -154,7 +166,7 @@ impl Runner<'_> {
         let mut listeners = vec![input.wake_listener()];
         listeners.extend(self.also_wake_on.iter().copied());
         let mut status = StageStatus::new(S::VERB, self.status_every);
-        let (mut foreign, mut bad) = (SkipLog::default(), SkipLog::default());
+        let mut skips: BTreeMap<&'static str, SkipLog> = BTreeMap::new();
         let robot_id = self.robot_id;
         self.ports.run(
             self.shutdown,
@@ -167,9 +179,11 @@ impl Runner<'_> {
                     let t0 = Instant::now();
                     let meta = *S::Input::meta(&sample);
                     if let Err(e) = robot_id.check(S::INPUT, meta.robot_hash) {
-                        foreign.skip(format_args!("frame {}: {e}", meta.seq));
+                        let log = skips.entry("another robot").or_default();
+                        log.skip(format_args!("frame {}: {e}", meta.seq));
                     } else if meta.version != FORMAT_VERSION {
-                        bad.skip(format_args!(
+                        let log = skips.entry("message format").or_default();
+                        log.skip(format_args!(
                             "frame {}: {} of message format {} (expected {FORMAT_VERSION})",
                             meta.seq,
                             S::INPUT,
@@ -181,8 +195,9 @@ impl Runner<'_> {
                         frame.meta.skipped[S::ID as usize] = input.received_skipped().1 as u32;
                         match stage.process(&sample, &frame)? {
                             Outcome::Done => status.frame_done(t0),
-                            Outcome::Skipped(why) => {
-                                bad.skip(format_args!("frame {}: {why}", meta.seq))
+                            Outcome::Skipped { kind, why } => {
+                                let log = skips.entry(kind).or_default();
+                                log.skip(format_args!("frame {}: {why}", meta.seq))
                             }
                         }
                     }

@@ -8,6 +8,7 @@ use armpose_forest::Classification;
 use armpose_forest::vote::{VoteParams, Votes, cast_votes_into};
 use armpose_forest::{Classifier, Forest};
 use armpose_messages::{DepthHeader, LabelHeader, LabelPixel, StageId, Vote, VotesHeader, topics};
+use armpose_stage::checks::check_depth;
 use armpose_stage::iceoryx2::prelude::ipc;
 use armpose_stage::iceoryx2::sample::Sample;
 use armpose_stage::{
@@ -153,13 +154,8 @@ impl Stage for ClassifyStage {
         let t0 = Instant::now();
         let h = *sample.user_header();
         let px = sample.payload();
-        if px.len() != (h.width as usize) * (h.height as usize) || h.width == 0 {
-            return Ok(Outcome::Skipped(format!(
-                "{} depth values for a {}x{} frame",
-                px.len(),
-                h.width,
-                h.height
-            )));
+        if let Err(e) = check_depth(&h, px.len()) {
+            return Ok(Outcome::skipped(e.kind(), e));
         }
         let step = self.control.stride();
         let (forest, cleanup) = (&self.forest, self.cleanup);
@@ -170,7 +166,7 @@ impl Stage for ClassifyStage {
             *c = make_classifier(forest, h.width, h.height, step, cleanup);
         }
         if let Err(e) = c.classify_into(px, &mut self.classification) {
-            return Ok(Outcome::Skipped(e.to_string()));
+            return Ok(Outcome::skipped("classification", e));
         }
         let camera = frames::camera_of(&h);
         cast_votes_into(

@@ -10,6 +10,7 @@
 mod encoders;
 mod frames;
 
+use std::collections::BTreeMap;
 use std::path::PathBuf;
 use std::time::Instant;
 
@@ -104,24 +105,6 @@ fn camera_of(meta: &armpose_messages::FrameMeta) -> Option<Isometry3<f64>> {
     })
 }
 
-/// A depth header whose size and intrinsics a frame can be fitted with.
-fn plausible_depth(h: &DepthHeader, len: usize) -> Result<(), String> {
-    if h.width == 0 || h.height == 0 || (h.width as usize * h.height as usize) != len {
-        return Err(format!(
-            "{len} depth values for a {}x{} frame",
-            h.width, h.height
-        ));
-    }
-    let k = [h.fx, h.fy, h.cx, h.cy];
-    if !k.iter().all(|v| v.is_finite()) || h.fx <= 0.0 || h.fy <= 0.0 {
-        return Err(format!(
-            "implausible intrinsics fx {} fy {} cx {} cy {}",
-            h.fx, h.fy, h.cx, h.cy
-        ));
-    }
-    Ok(())
-}
-
 /// Runs the stage until Ctrl-C, SIGTERM or (for a finite source) its end.
 pub fn run(args: Args) -> anyhow::Result<()> {
     let armpose_stage::StageStart {
@@ -197,7 +180,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         no_reading: SkipLog::default(),
         bad_encoders: SkipLog::default(),
         foreign_encoders: SkipLog::default(),
-        bad_depth: SkipLog::default(),
+        bad_depth: BTreeMap::new(),
         missing: SkipLog::default(),
         robot,
     };
@@ -240,7 +223,8 @@ struct KinematicsStage<'a> {
     no_reading: SkipLog,
     bad_encoders: SkipLog,
     foreign_encoders: SkipLog,
-    bad_depth: SkipLog,
+    /// Per kind of problem with a depth frame.
+    bad_depth: BTreeMap<&'static str, SkipLog>,
     missing: SkipLog,
 }
 
@@ -283,14 +267,17 @@ impl Stage for KinematicsStage<'_> {
             let (bad, depths) = (&mut self.bad_depth, &mut self.depths);
             d.drain(|h, values| {
                 if let Err(e) = robot_id.check("the depth frame", h.meta.robot_hash) {
-                    bad.skip(format_args!("frame {}: {e}", h.meta.seq));
+                    let log = bad.entry("another robot").or_default();
+                    log.skip(format_args!("frame {}: {e}", h.meta.seq));
                 } else if h.meta.version != FORMAT_VERSION {
-                    bad.skip(format_args!(
+                    let log = bad.entry("message format").or_default();
+                    log.skip(format_args!(
                         "frame {}: message format {} (expected {FORMAT_VERSION})",
                         h.meta.seq, h.meta.version
                     ));
-                } else if let Err(e) = plausible_depth(h, values.len()) {
-                    bad.skip(format_args!(
+                } else if let Err(e) = armpose_stage::checks::check_depth(h, values.len()) {
+                    let log = bad.entry(e.kind()).or_default();
+                    log.skip(format_args!(
                         "frame {}: {e}; no dense fit for it",
                         h.meta.seq
                     ));
@@ -334,10 +321,13 @@ impl Stage for KinematicsStage<'_> {
         let robot = &self.robot;
         let (n_act, n_est) = (robot.actuated.len(), robot.parts.estimated.len());
         if est.n_joints as usize != n_est {
-            return Ok(Outcome::Skipped(format!(
-                "joint estimates of {} joints do not fit robot '{}' ({n_est})",
-                est.n_joints, robot.name
-            )));
+            return Ok(Outcome::skipped(
+                "estimates size",
+                format_args!(
+                    "joint estimates of {} joints do not fit robot '{}' ({n_est})",
+                    est.n_joints, robot.name
+                ),
+            ));
         }
         armpose_stage::frames::joint_observations(&est, &mut self.observations);
         let mut pose = Pose {
@@ -393,8 +383,8 @@ impl Stage for KinematicsStage<'_> {
                     Ok(()) => {
                         let e = &self.estimate;
                         if let Some(why) = &e.dense_skipped {
-                            self.bad_depth
-                                .skip(format_args!("frame {}: no dense fit: {why}", est.meta.seq));
+                            let log = self.bad_depth.entry("dense fit").or_default();
+                            log.skip(format_args!("frame {}: no dense fit: {why}", est.meta.seq));
                         }
                         pose.corrected[..n_act].copy_from_slice(&e.config.0);
                         pose.residual_m = e.votes.residual_m as f32;

@@ -51,12 +51,15 @@ impl Stage for VoteStage {
         let h = sample.user_header();
         let (nj, k) = (h.n_joints as usize, h.per_joint as usize);
         if nj != self.n_est || nj > MAX_ESTIMATED || sample.payload().len() != nj * k {
-            return Ok(Outcome::Skipped(format!(
-                "votes message ({nj} joints x {k}, {} votes) does not fit robot '{}' ({} estimated joints)",
-                sample.payload().len(),
-                self.robot_name,
-                self.n_est
-            )));
+            return Ok(Outcome::skipped(
+                "votes size",
+                format_args!(
+                    "votes message ({nj} joints x {k}, {} votes) does not fit robot '{}' ({} estimated joints)",
+                    sample.payload().len(),
+                    self.robot_name,
+                    self.n_est
+                ),
+            ));
         }
         let all = sample.payload();
         for (j, out) in self.votes.per_joint.iter_mut().enumerate() {

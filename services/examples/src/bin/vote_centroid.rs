@@ -51,8 +51,9 @@ impl Stage for Centroids {
         let h = sample.user_header();
         let (nj, k) = (h.n_joints as usize, h.per_joint as usize);
         if nj != self.n_est || sample.payload().len() != nj * k {
-            return Ok(Outcome::Skipped(
-                "the votes message does not fit the robot".into(),
+            return Ok(Outcome::skipped(
+                "votes size",
+                "the votes message does not fit the robot",
             ));
         }
         let mut msg = JointEstimates {
