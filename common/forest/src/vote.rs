@@ -10,6 +10,9 @@ use crate::meanshift::{
 };
 use crate::model::Forest;
 use armpose_dataset::Intrinsics;
+// A vote and a joint's estimate are the messages' (the classify and vote stages send them as they
+// are); re-exported so that the forest's users need not name the messages crate.
+pub use armpose_messages::{JointEstimate, Vote};
 
 /// Voting parameters.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -68,13 +71,6 @@ impl VoteParams {
     }
 }
 
-/// One vote: a 3D point in the camera frame and its weight.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-pub struct Vote {
-    pub point: [f32; 3],
-    pub weight: f32,
-}
-
 /// The votes of a frame, per joint.
 #[derive(Debug, Clone, Default)]
 pub struct Votes {
@@ -97,16 +93,6 @@ impl Votes {
             caps_mm2: Vec::new(),
         }
     }
-}
-
-/// A joint's estimate: a mode of its votes (the strongest, unless the bones chose another) and
-/// its confidence (the mode's weight, unless the bones lowered it).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-pub struct JointEstimate {
-    pub position: [f32; 3],
-    pub confidence: f32,
-    /// Vote bins (voxels of half the bandwidth) in the mode.
-    pub support: u32,
 }
 
 /// Casts the votes of the pixels classified as robot parts. Each class's pixels are sub-sampled
@@ -305,11 +291,13 @@ pub fn joint_modes_into(
         });
 }
 
+/// The estimate of a mode: its position, weight and vote bins (voxels of half the bandwidth).
 fn estimate_of(m: &crate::meanshift::Mode) -> JointEstimate {
     JointEstimate {
         position: m.position,
         confidence: m.weight,
         support: m.count,
+        valid: 1,
     }
 }
 

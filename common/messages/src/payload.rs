@@ -103,16 +103,21 @@ impl Default for VotesHeader {
     }
 }
 
-/// One vote for a joint: a 3D point in the camera frame (metres) and its weight.
+/// One vote for a joint: a 3D point in the camera frame (metres) and its weight. The forest casts
+/// them (`armpose_forest::vote`) and the votes message carries them as they are.
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
 #[type_name("armpose::Vote")]
 #[repr(C)]
 pub struct Vote {
+    /// The voted joint position: the pixel's 3D point plus the leaf's offset, metres.
     pub point: [f32; 3],
+    /// The leaf's vote weight (times the pixel's depth squared when so weighted).
     pub weight: f32,
 }
 
-/// A joint's estimate from its votes.
+/// A joint's estimate from its votes: a mode of them (the strongest, unless the bones chose
+/// another). The forest's mean-shift makes them (with `valid` 1) and the joint-estimates message
+/// carries them as they are.
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
 #[type_name("armpose::JointEstimate")]
 #[repr(C)]
@@ -122,7 +127,7 @@ pub struct JointEstimate {
     /// The chosen mode's weight, lowered where it misfits the robot's bones (0 when there is no
     /// estimate); only ratios between a frame's estimates, and between frames, mean anything.
     pub confidence: f32,
-    /// Vote bins in the mode.
+    /// Vote bins (voxels of half the mean-shift bandwidth) in the mode.
     pub support: u32,
     /// 1 when the joint has an estimate.
     pub valid: u32,

@@ -213,13 +213,7 @@ impl Stage for ClassifyStage {
             n_joints * k,
             |i| {
                 let (j, n) = (i / k, i % k);
-                match cast.per_joint[j].get(n) {
-                    Some(v) => Vote {
-                        point: v.point,
-                        weight: v.weight,
-                    },
-                    None => Vote::default(),
-                }
+                cast.per_joint[j].get(n).copied().unwrap_or_default()
             },
             |h| frame.stamp(&mut h.meta),
         )?;

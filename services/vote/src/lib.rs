@@ -4,7 +4,7 @@
 //! best fits the robot's bones (`--no-skeleton`: each joint's strongest mode, the paper's).
 
 use armpose_forest::SkeletonEstimator;
-use armpose_forest::vote::{self, VoteParams, Votes};
+use armpose_forest::vote::{VoteParams, Votes};
 use armpose_messages::{
     JointEstimate, JointEstimates, MAX_ESTIMATED, StageId, Vote, VotesHeader, topics,
 };
@@ -31,7 +31,7 @@ struct VoteStage {
     params: VoteParams,
     skeleton: SkeletonEstimator,
     votes: Votes,
-    estimates: Vec<Option<vote::JointEstimate>>,
+    estimates: Vec<Option<JointEstimate>>,
     n_est: usize,
     robot_name: String,
     output: Output<JointEstimates>,
@@ -68,11 +68,7 @@ impl Stage for VoteStage {
             out.extend(
                 all[j * k..j * k + n]
                     .iter()
-                    .filter(|v| v.weight.is_finite() && v.point.iter().all(|c| c.is_finite()))
-                    .map(|v| vote::Vote {
-                        point: v.point,
-                        weight: v.weight,
-                    }),
+                    .filter(|v| v.weight.is_finite() && v.point.iter().all(|c| c.is_finite())),
             );
         }
         self.skeleton
@@ -82,15 +78,9 @@ impl Stage for VoteStage {
             n_joints: nj as u32,
             ..Default::default()
         };
-        for (j, e) in self.estimates.iter().enumerate() {
-            if let Some(e) = e {
-                msg.joints[j] = JointEstimate {
-                    position: e.position,
-                    confidence: e.confidence,
-                    support: e.support,
-                    valid: 1,
-                };
-            }
+        // A joint without an estimate is sent as the default: `valid` 0.
+        for (slot, e) in msg.joints.iter_mut().zip(&self.estimates) {
+            *slot = e.unwrap_or_default();
         }
         frame.stamp(&mut msg.meta);
         self.output.send(&msg)?;
