@@ -12,7 +12,6 @@
 //! byte-identical for identical input: maps are `BTreeMap`s, PNG settings are fixed, nothing
 //! records a wall-clock time.
 
-pub mod camera;
 pub mod error;
 pub mod frame;
 pub mod manifest;
@@ -20,7 +19,8 @@ mod png_io;
 pub mod reader;
 pub mod writer;
 
-pub use camera::Intrinsics;
+/// The camera a manifest records (defined once, in the robot crate, which the renderer shares).
+pub use armpose_robot::Intrinsics;
 pub use error::DatasetError;
 pub use frame::{
     Frame, FrameRecord, PoseRecord, Truth, depth_rel_path, frame_file_stem, labels_rel_path,

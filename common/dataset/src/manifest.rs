@@ -4,7 +4,7 @@ use std::collections::BTreeSet;
 
 use serde::{Deserialize, Serialize};
 
-use crate::camera::Intrinsics;
+use armpose_robot::Intrinsics;
 
 /// The `format` string every manifest carries.
 pub const FORMAT: &str = "armpose-dataset";

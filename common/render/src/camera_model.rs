@@ -5,7 +5,7 @@ use nalgebra::{Isometry3, Translation3};
 use crate::raster::{DepthImage, Rasterizer};
 use crate::scene::RenderScene;
 use crate::sensor::SensorModel;
-use armpose_dataset::Intrinsics;
+use armpose_robot::Intrinsics;
 
 /// Renders what a structured-light camera would return.
 #[derive(Debug, Clone)]

@@ -18,7 +18,8 @@ pub mod scene;
 pub mod sensor;
 pub mod tessellate;
 
-pub use armpose_dataset::Intrinsics;
+/// The camera the renderer images with (defined in the robot crate, shared with the dataset).
+pub use armpose_robot::Intrinsics;
 pub use camera_model::DepthCamera;
 pub use raster::{DepthImage, Rasterizer};
 pub use scene::{Body, Owner, RenderScene};

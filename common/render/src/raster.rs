@@ -4,7 +4,7 @@ use nalgebra::{Isometry3, Matrix3, Vector3};
 use rayon::prelude::*;
 
 use crate::scene::RenderScene;
-use armpose_dataset::Intrinsics;
+use armpose_robot::Intrinsics;
 
 /// A rendered image: depth as z along the optical axis in metres (0 = nothing), and labels.
 #[derive(Debug, Clone, PartialEq)]

@@ -9,7 +9,7 @@ use parry3d::shape::{Ball, Capsule, Cuboid, Cylinder, TriMesh};
 use rayon::prelude::*;
 
 use crate::raster::DepthImage;
-use armpose_dataset::Intrinsics;
+use armpose_robot::Intrinsics;
 
 /// A shape that parry can cast rays against, with the label it gives.
 pub struct RayBody {

@@ -10,7 +10,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::noise::{gaussian, hash3, unit};
 use crate::raster::DepthImage;
-use armpose_dataset::Intrinsics;
+use armpose_robot::Intrinsics;
 
 /// Block-matching validity: a pixel is kept when more than `min_fraction` of the dots of the
 /// projected pattern in its window see a consistent disparity; its disparity becomes their mean.

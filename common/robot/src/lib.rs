@@ -1,4 +1,5 @@
-//! The robot: its URDF model, geometry, part table, forward kinematics and Jacobians.
+//! The robot: its URDF model, geometry, part table, forward kinematics and Jacobians; and the depth
+//! camera's intrinsics ([`Intrinsics`]), which the dataset and the renderer share.
 //!
 //! Conventions used across armpose (written down once, here):
 //! - A pose is the child frame expressed in the parent frame (`T_parent_child`), so
@@ -12,6 +13,7 @@ pub mod description;
 pub mod error;
 pub mod geometry;
 pub mod hash;
+pub mod intrinsics;
 pub mod kinematics;
 pub mod model;
 pub mod skeleton;
@@ -25,6 +27,7 @@ pub use correct::{
 pub use description::{Description, Part, PartTable, label};
 pub use error::{ALLOW_OUTSIDE_MESHES_ENV, RobotError};
 pub use geometry::{Shape, TriMesh, Visual};
+pub use intrinsics::Intrinsics;
 pub use kinematics::{Forward, JointConfig};
 pub use model::{Joint, JointId, JointKind, Link, LinkId, Mimic, Robot};
 pub use skeleton::Bone;

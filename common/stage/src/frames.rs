@@ -3,11 +3,11 @@
 
 use std::collections::BTreeMap;
 
-use armpose_dataset::{Intrinsics, PoseRecord, Truth as TruthRecord};
+use armpose_dataset::{PoseRecord, Truth as TruthRecord};
 use armpose_messages::{
     DepthHeader, EncoderReading, FrameMeta, MAX_ESTIMATED, MAX_JOINTS, Truth, flags,
 };
-use armpose_robot::{JointConfig, Robot};
+use armpose_robot::{Intrinsics, JointConfig, Robot};
 
 use crate::error::ConfigError;
 
@@ -177,7 +177,7 @@ pub fn named_joints(robot: &Robot, values: &[f64; MAX_JOINTS]) -> BTreeMap<Strin
         .collect()
 }
 
-/// The camera of a depth frame's header.
+/// The camera of a depth frame's header (the header carries the intrinsics as plain fields).
 pub fn camera_of(h: &DepthHeader) -> Intrinsics {
     Intrinsics {
         width: h.width,
@@ -186,6 +186,19 @@ pub fn camera_of(h: &DepthHeader) -> Intrinsics {
         fy: h.fy,
         cx: h.cx,
         cy: h.cy,
+    }
+}
+
+/// The header of a depth frame taken with `camera`: [`camera_of`]'s inverse.
+pub fn depth_header(meta: FrameMeta, camera: &Intrinsics) -> DepthHeader {
+    DepthHeader {
+        meta,
+        width: camera.width,
+        height: camera.height,
+        fx: camera.fx,
+        fy: camera.fy,
+        cx: camera.cx,
+        cy: camera.cy,
     }
 }
 

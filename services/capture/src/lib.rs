@@ -165,16 +165,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 Err(e) => tracing::warn!("frame {}: truth not published: {e}", p.name),
             }
         }
-        let header = DepthHeader {
-            meta,
-            width,
-            height,
-            fx: camera.fx,
-            fy: camera.fy,
-            cx: camera.cx,
-            cy: camera.cy,
-        };
-        depth.send_copy(header, &p.depth_mm[..], |h| {
+        depth.send_copy(frames::depth_header(meta, &camera), &p.depth_mm[..], |h| {
             h.meta.trace.published_ns[StageId::Capture as usize] = now_ns()
         })
     };

@@ -1,5 +1,6 @@
 //! The depth camera's pinhole intrinsics and image size: what a dataset records, what the renderer
-//! images with and what the classifier back-projects with.
+//! images with and what the classifier back-projects with. Here, below both the dataset and the
+//! renderer, so that each uses the one definition without depending on the other.
 
 use serde::{Deserialize, Serialize};
 
@@ -91,6 +92,15 @@ mod tests {
         );
         assert_eq!(Intrinsics::xtion_scaled(320, 240).fx, 290.0);
         assert_eq!(c.pixel_count(), 640 * 480);
+    }
+
+    #[test]
+    fn a_camera_reads_and_writes_with_the_field_names_of_dataset_manifests() {
+        // The field names and order dataset manifests have always had.
+        let json = r#"{"width":640,"height":480,"fx":580.0,"fy":580.0,"cx":320.0,"cy":240.0}"#;
+        let c: Intrinsics = serde_json::from_str(json).unwrap();
+        assert_eq!(c, Intrinsics::xtion());
+        assert_eq!(serde_json::to_string(&c).unwrap(), json);
     }
 
     #[test]
