@@ -1565,7 +1565,7 @@ fn classify_refuses_stride_limits_that_do_not_go_together() {
         (&["--budget-ms", "25"][..], "needs a --max-stride"),
         (
             &["--max-stride", "3", "--budget-ms=-1"][..],
-            "--budget-ms -1",
+            "invalid value '-1' for '--budget-ms",
         ),
     ] {
         let mut c = stage(ns.as_str(), "classify", args);

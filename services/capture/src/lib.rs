@@ -6,9 +6,9 @@
 //! the pose of frame n has arrived.
 
 mod clock;
+mod options;
 mod producer;
 
-use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
 use anyhow::Context;
@@ -20,61 +20,19 @@ use armpose_synth::Background;
 
 use producer::{Produced, Source};
 
+pub use options::{DEFAULT_SEED, RATE_HZ, SourceKind, SourceOptions};
+
 /// Publishes depth frames, encoder readings and truth from a recording or a live renderer.
-/// The frame rates a source can keep (a frame period from 0.1 ms to 100 s).
-pub const RATE_HZ: std::ops::RangeInclusive<f64> = 0.01..=10_000.0;
-
-/// Where a capture stage's frames come from (`--source`; `kind` in a pipeline config's `[source]`).
-#[derive(
-    clap::ValueEnum, serde::Serialize, serde::Deserialize, Debug, Clone, Copy, PartialEq, Eq,
-)]
-#[serde(rename_all = "lowercase")]
-pub enum SourceKind {
-    /// The robot rendered live along a trajectory, with simulated encoders.
-    Synthetic,
-    /// A dataset directory (`--data`).
-    Replay,
-}
-
-impl SourceKind {
-    /// The kind's name, as options and configs spell it.
-    pub fn as_str(self) -> &'static str {
-        match self {
-            SourceKind::Synthetic => "synthetic",
-            SourceKind::Replay => "replay",
-        }
-    }
-}
-
 #[derive(clap::Parser, Debug)]
 #[command(name = "armpose-capture", version)]
 pub struct Args {
     #[command(flatten)]
     stage: StageArgs,
-    /// Where frames come from.
-    #[arg(long, value_enum, default_value_t = SourceKind::Synthetic)]
-    source: SourceKind,
-    /// The dataset directory to replay.
-    #[arg(long)]
-    data: Option<PathBuf>,
-    /// Frames per second (default: the dataset's recorded rate; 5 for the live renderer).
-    #[arg(long, value_parser = armpose_stage::values::within(*RATE_HZ.start(), *RATE_HZ.end()))]
-    rate: Option<f64>,
-    /// Replay: start again at the end.
-    #[arg(long = "loop")]
-    looping: bool,
-    /// Stop after this many frames (0: the dataset once, or endless when looping or live).
-    #[arg(long, default_value_t = 0)]
-    frames: u64,
-    /// Send frame n+1 only once the pose of frame n has arrived (tests and benchmarks only).
-    #[arg(long)]
-    lockstep: bool,
+    #[command(flatten)]
+    source: SourceOptions,
     /// Lockstep: send the next frame anyway after this many seconds without a pose.
     #[arg(long, default_value_t = 5.0, value_parser = armpose_stage::values::within(0.01, 3600.0))]
     lockstep_timeout: f64,
-    /// Live renderer: the synthetic sequence's seed.
-    #[arg(long, default_value_t = 7)]
-    seed: u64,
     /// Live renderer: what surrounds the robot.
     #[arg(long, value_enum, default_value_t = Background::Room)]
     background: Background,
@@ -98,7 +56,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let source = Source::from_args(&args, &robot)?;
     let source_is_replay = matches!(source, Source::Replay { .. });
     // A given --rate is checked as it is parsed; a dataset's recorded rate here.
-    let rate = args.rate.unwrap_or(source.default_rate());
+    let rate = args.source.rate_hz.unwrap_or(source.default_rate());
     if !(RATE_HZ.contains(&rate)) {
         return Err(ConfigError::new(format!(
             "the recorded rate {rate:?} Hz is not {} to {} frames per second; give --rate",
@@ -108,12 +66,12 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     }
     let camera = source.camera();
     let (width, height) = (camera.width, camera.height);
-    let frames_limit = source.frame_limit(args.frames, args.looping);
+    let frames_limit = source.frame_limit(args.source.frames, args.source.looping);
     let rx = producer::start(
         source,
         robot.clone(),
         args.ahead,
-        args.looping,
+        args.source.looping,
         args.preload_mb.saturating_mul(1 << 20),
     )?;
 
@@ -125,7 +83,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let hash = robot_id.hash;
     tracing::info!(
         "publishing {width}x{height} depth at {rate} Hz{} on {}/*",
-        if args.lockstep { " in lockstep" } else { "" },
+        if args.source.lockstep {
+            " in lockstep"
+        } else {
+            ""
+        },
         ports.namespace()
     );
 
@@ -136,7 +98,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let mut pipeline_up = false;
     let mut late = 0u64;
     let lockstep_timeout = Duration::from_secs_f64(args.lockstep_timeout);
-    let tick = if args.lockstep {
+    let tick = if args.source.lockstep {
         Duration::from_millis(20)
     } else {
         Duration::from_secs_f64(1.0 / rate)
@@ -152,7 +114,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         let captured = now_ns();
         let mut meta = FrameMeta::new(seq, stamp, hash);
         meta.trace.received_ns[StageId::Capture as usize] = captured;
-        if args.lockstep {
+        if args.source.lockstep {
             meta.flags |= flags::LOCKSTEP;
         }
         frames::set_camera_pose(&mut meta, p.record.camera_pose.as_ref());
@@ -186,7 +148,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             tracing::info!("source ended after {seq} frames");
             return Ok(false);
         }
-        let send_now = if args.lockstep {
+        let send_now = if args.source.lockstep {
             let mut arrived = false;
             pose.drain(|p| {
                 if waiting_for.is_some_and(|(s, _)| p.meta.seq >= s) {
@@ -219,11 +181,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             wake.tick
         };
         if send_now {
-            match next_frame(&rx, args.lockstep)? {
+            match next_frame(&rx, args.source.lockstep)? {
                 Some(p) => {
                     let stamp = clock.stamp(p.record.timestamp_s, now_ns());
                     publish(&p, seq, stamp)?;
-                    if args.lockstep {
+                    if args.source.lockstep {
                         waiting_for = Some((seq, Instant::now()));
                         last_sent = Some((p, stamp));
                     }

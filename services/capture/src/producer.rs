@@ -32,9 +32,10 @@ pub enum Source {
 impl Source {
     /// The source the options ask for, checked against the robot.
     pub fn from_args(args: &Args, robot: &Robot) -> anyhow::Result<Source> {
-        match args.source {
+        match args.source.kind {
             SourceKind::Replay => {
                 let dir = args
+                    .source
                     .data
                     .as_ref()
                     .ok_or_else(|| ConfigError::new("--source replay needs --data DIR"))?;
@@ -50,10 +51,10 @@ impl Source {
             }
             SourceKind::Synthetic => {
                 let mut cfg = SynthConfig::defaults_for(robot);
-                cfg.seed = args.seed;
-                cfg.fps = args.rate.unwrap_or(5.0);
-                cfg.frames = if args.frames > 0 {
-                    args.frames
+                cfg.seed = args.source.seed;
+                cfg.fps = args.source.rate_hz.unwrap_or(5.0);
+                cfg.frames = if args.source.frames > 0 {
+                    args.source.frames
                 } else {
                     u32::MAX as u64
                 };

@@ -5,7 +5,7 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, bail};
-use armpose_capture::SourceKind;
+use armpose_capture::{SourceKind, SourceOptions};
 use armpose_messages::StageId;
 use armpose_stage::ConfigError;
 use serde::{Deserialize, Serialize};
@@ -37,36 +37,10 @@ pub struct PipelineConfig {
     /// priority (1-99). Empty: ordinary scheduling.
     #[serde(default)]
     pub realtime_priority: Option<i32>,
-    pub source: SourceConfig,
+    pub source: SourceOptions,
     /// Per stage (capture, classify, vote, kinematics): how to run it.
     #[serde(default)]
     pub stages: BTreeMap<String, StageConfig>,
-}
-
-/// Where frames come from.
-#[derive(Debug, Clone, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct SourceConfig {
-    /// `synthetic` (render the robot live) or `replay` (a dataset directory).
-    pub kind: SourceKind,
-    /// Frames per second (replay default: the recorded rate).
-    #[serde(default)]
-    pub rate_hz: Option<f64>,
-    /// The dataset to replay.
-    #[serde(default)]
-    pub data: Option<PathBuf>,
-    /// Replay: start again at the end.
-    #[serde(default, rename = "loop")]
-    pub looping: bool,
-    /// Stop after this many frames (0: the dataset once, or endless).
-    #[serde(default)]
-    pub frames: u64,
-    /// Frame n+1 only after the pose of frame n (tests and benchmarks).
-    #[serde(default)]
-    pub lockstep: bool,
-    /// Synthetic: the sequence's seed.
-    #[serde(default)]
-    pub seed: Option<u64>,
 }
 
 /// How one stage runs.
@@ -171,20 +145,9 @@ impl PipelineConfig {
                 bail!("stages.{name}.cpus: CPU {c} is not one this machine lets the set run on");
             }
         }
-        match self.source.kind {
-            SourceKind::Synthetic => {}
-            SourceKind::Replay if self.source.data.is_some() => {}
-            SourceKind::Replay => bail!("source kind \"replay\" needs `data = \"DIR\"`"),
-        }
-        if let Some(r) = self.source.rate_hz
-            && !armpose_capture::RATE_HZ.contains(&r)
-        {
-            bail!(
-                "source rate_hz must be {} to {} frames per second, got {r:?}",
-                armpose_capture::RATE_HZ.start(),
-                armpose_capture::RATE_HZ.end()
-            );
-        }
+        self.source
+            .validate()
+            .map_err(|e| anyhow::anyhow!("[source]: {e}"))?;
         if let Some(p) = self.realtime_priority {
             armpose_stage::check_realtime_priority(p)
                 .map_err(|e| anyhow::anyhow!("realtime_priority: {e}"))?;
@@ -262,28 +225,7 @@ impl PipelineConfig {
             args.extend(["--cpus".into(), cpus.join(",")]);
         }
         match stage {
-            StageId::Capture => {
-                let s = &self.source;
-                args.extend(["--source".into(), s.kind.as_str().into()]);
-                if let Some(d) = &s.data {
-                    args.extend(["--data".into(), d.display().to_string()]);
-                }
-                if let Some(r) = s.rate_hz {
-                    args.extend(["--rate".into(), r.to_string()]);
-                }
-                if s.looping {
-                    args.push("--loop".into());
-                }
-                if s.frames > 0 {
-                    args.extend(["--frames".into(), s.frames.to_string()]);
-                }
-                if s.lockstep {
-                    args.push("--lockstep".into());
-                }
-                if let Some(seed) = s.seed {
-                    args.extend(["--seed".into(), seed.to_string()]);
-                }
-            }
+            StageId::Capture => args.extend(self.source.to_args()),
             // Classify reads the forest's trees, kinematics the position scale stored with them.
             StageId::Classify | StageId::Kinematics => {
                 if let Some(f) = &self.forest {

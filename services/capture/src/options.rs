@@ -1,0 +1,148 @@
+//! What a source is: its kind, data, rate and looping, in one place for both of its spellings,
+//! the capture stage's options (`--source replay --data DIR --rate 30`) and a pipeline config's
+//! `[source]` table (`kind = "replay"`, `data = "DIR"`, `rate_hz = 30`), so that the launcher
+//! hands a config's source to the stage without spelling its options again.
+
+use std::path::PathBuf;
+
+/// The frame rates a source can keep (a frame period from 0.1 ms to 100 s).
+pub const RATE_HZ: std::ops::RangeInclusive<f64> = 0.01..=10_000.0;
+
+/// The live renderer's default seed.
+pub const DEFAULT_SEED: u64 = 7;
+
+/// Where a capture stage's frames come from (`--source`; `kind` in a pipeline config's `[source]`).
+#[derive(
+    clap::ValueEnum, serde::Serialize, serde::Deserialize, Debug, Clone, Copy, PartialEq, Eq,
+)]
+#[serde(rename_all = "lowercase")]
+pub enum SourceKind {
+    /// The robot rendered live along a trajectory, with simulated encoders.
+    Synthetic,
+    /// A dataset directory (`--data`).
+    Replay,
+}
+
+impl SourceKind {
+    /// The kind's name, as options and configs spell it.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            SourceKind::Synthetic => "synthetic",
+            SourceKind::Replay => "replay",
+        }
+    }
+}
+
+/// A source: the capture stage's options and a pipeline config's `[source]` table.
+#[derive(clap::Args, serde::Serialize, serde::Deserialize, Debug, Clone, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct SourceOptions {
+    /// Where frames come from.
+    #[arg(long = "source", value_enum, default_value_t = SourceKind::Synthetic)]
+    pub kind: SourceKind,
+    /// The dataset directory to replay.
+    #[arg(long)]
+    #[serde(default)]
+    pub data: Option<PathBuf>,
+    /// Frames per second (default: the dataset's recorded rate; 5 for the live renderer).
+    #[arg(long = "rate", value_parser = armpose_stage::values::within(*RATE_HZ.start(), *RATE_HZ.end()))]
+    #[serde(default)]
+    pub rate_hz: Option<f64>,
+    /// Replay: start again at the end.
+    #[arg(long = "loop")]
+    #[serde(default, rename = "loop")]
+    pub looping: bool,
+    /// Stop after this many frames (0: the dataset once, or endless when looping or live).
+    #[arg(long, default_value_t = 0)]
+    #[serde(default)]
+    pub frames: u64,
+    /// Send frame n+1 only once the pose of frame n has arrived (tests and benchmarks only).
+    #[arg(long)]
+    #[serde(default)]
+    pub lockstep: bool,
+    /// Live renderer: the synthetic sequence's seed.
+    #[arg(long, default_value_t = DEFAULT_SEED)]
+    #[serde(default = "default_seed")]
+    pub seed: u64,
+}
+
+fn default_seed() -> u64 {
+    DEFAULT_SEED
+}
+
+impl SourceOptions {
+    /// Checks what parsing alone does not: a replay names its data, a rate is one a clock keeps.
+    pub fn validate(&self) -> Result<(), String> {
+        if self.kind == SourceKind::Replay && self.data.is_none() {
+            return Err("a replay source needs its data (--data DIR; `data = \"DIR\"`)".into());
+        }
+        if let Some(r) = self.rate_hz
+            && !RATE_HZ.contains(&r)
+        {
+            return Err(format!(
+                "a source's rate (--rate; `rate_hz`) must be {} to {} frames per second, got {r:?}",
+                RATE_HZ.start(),
+                RATE_HZ.end()
+            ));
+        }
+        Ok(())
+    }
+
+    /// The capture stage's command-line options that give this source.
+    pub fn to_args(&self) -> Vec<String> {
+        let mut args = vec!["--source".to_string(), self.kind.as_str().to_string()];
+        if let Some(d) = &self.data {
+            args.extend(["--data".into(), d.display().to_string()]);
+        }
+        if let Some(r) = self.rate_hz {
+            args.extend(["--rate".into(), r.to_string()]);
+        }
+        if self.looping {
+            args.push("--loop".into());
+        }
+        if self.frames > 0 {
+            args.extend(["--frames".into(), self.frames.to_string()]);
+        }
+        if self.lockstep {
+            args.push("--lockstep".into());
+        }
+        args.extend(["--seed".into(), self.seed.to_string()]);
+        args
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use clap::Parser;
+
+    #[derive(clap::Parser)]
+    struct Cli {
+        #[command(flatten)]
+        source: SourceOptions,
+    }
+
+    /// A config's source reaches the stage as the same source.
+    #[test]
+    fn a_configs_source_passed_as_options_is_the_same_source() {
+        for text in [
+            "kind = \"synthetic\"\n",
+            "kind = \"synthetic\"\nseed = 11\nrate_hz = 12.5\nframes = 40\nlockstep = true\n",
+            "kind = \"replay\"\ndata = \"/data/a b\"\nloop = true\nrate_hz = 0.01\n",
+        ] {
+            let from_config: SourceOptions = toml::from_str(text).unwrap();
+            let argv = std::iter::once("capture".to_string()).chain(from_config.to_args());
+            let from_options = Cli::try_parse_from(argv).unwrap().source;
+            assert_eq!(from_options, from_config, "{text}");
+        }
+    }
+
+    #[test]
+    fn a_replay_without_data_or_a_rate_no_clock_keeps_is_refused() {
+        let replay: SourceOptions = toml::from_str("kind = \"replay\"\n").unwrap();
+        assert!(replay.validate().unwrap_err().contains("data"));
+        let fast: SourceOptions = toml::from_str("kind = \"synthetic\"\nrate_hz = 1e9\n").unwrap();
+        assert!(fast.validate().unwrap_err().contains("rate"));
+        assert!(toml::from_str::<SourceOptions>("kind = \"synthetic\"\nrate = 5\n").is_err());
+    }
+}
