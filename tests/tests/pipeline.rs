@@ -1392,6 +1392,80 @@ fn implausible_depth_frames_are_skipped_with_a_line_per_kind_of_problem() {
     still_running_then_stopped_cleanly(vec![classify, labels]);
 }
 
+/// An encoder reading with a value that is not a number is refused naming the joint, and never
+/// reaches a pose: the kinematics stage corrects the frame from the last good reading or says it
+/// has none.
+#[test]
+fn an_encoder_reading_that_is_not_a_number_is_refused_by_joint_name() {
+    use armpose_messages::{EncoderReading, FrameMeta, JointEstimates, topics};
+    let ns = Namespace::new("nanenc");
+    let mut kinematics = stage(ns.as_str(), "kinematics", &["--mode", "votes"]);
+    let mut poses = echo(ns.as_str(), "pose", &["--json", "--seconds", "120"]);
+    let robot = armpose_models::default_robot().unwrap();
+    let hash = armpose_stage::frames::robot_hash(&robot);
+    let ports = armpose_stage::Ports::new("armpose-test-publisher", ns.as_str()).unwrap();
+    let encoders = ports.output::<EncoderReading>(topics::ENCODERS).unwrap();
+    let joints = ports.output::<JointEstimates>(topics::JOINTS).unwrap();
+    assert!(
+        kinematics.wait_for(Duration::from_secs(60), |k| k.err_has("correction")),
+        "kinematics did not start\n{}",
+        kinematics.tail()
+    );
+    std::thread::sleep(Duration::from_millis(500));
+    let n = robot.actuated.len();
+    let first = robot.joints[robot.actuated[0]].name.clone();
+    for seq in 0..3u64 {
+        let t = armpose_messages::now_ns();
+        let mut reading = EncoderReading {
+            version: armpose_messages::FORMAT_VERSION,
+            n_joints: n as u32,
+            seq,
+            time_ns: t,
+            robot_hash: hash,
+            ..Default::default()
+        };
+        reading.angles[0] = f64::NAN;
+        encoders.send(&reading).unwrap();
+        std::thread::sleep(Duration::from_millis(50));
+        let est = JointEstimates {
+            meta: FrameMeta::new(seq, t, hash),
+            n_joints: robot.parts.estimated.len() as u32,
+            ..Default::default()
+        };
+        joints.send(&est).unwrap();
+        std::thread::sleep(Duration::from_millis(300));
+    }
+    let got = poses.wait_for(Duration::from_secs(30), |p| {
+        p.out().iter().filter(|l| l.starts_with('{')).count() >= 3
+    });
+    let context = format!("{}{}", kinematics.tail(), poses.tail());
+    assert!(got, "no poses for the frames\n{context}");
+    for line in poses.out().iter().filter(|l| l.starts_with('{')) {
+        let v: serde_json::Value = serde_json::from_str(line).unwrap();
+        // JSON has no NaN: a value that is not a number would be null here.
+        for key in ["corrected", "encoders"] {
+            let values = v[key].as_array().unwrap();
+            assert!(
+                values
+                    .iter()
+                    .all(|x| x.as_f64().is_some_and(f64::is_finite)),
+                "{key} carries a value that is not a number: {line}\n{context}"
+            );
+        }
+        assert_eq!(v["status"], "no_encoders", "{line}\n{context}");
+    }
+    assert!(
+        kinematics
+            .err()
+            .iter()
+            .any(|l| l.contains("encoder reading 0")
+                && l.contains(&format!("joint '{first}' is NaN"))),
+        "the joint is not named\n{context}"
+    );
+    drop((encoders, joints));
+    still_running_then_stopped_cleanly(vec![kinematics, poses]);
+}
+
 /// `armpose record` turns what a pipeline's capture publishes into a dataset the replay reads:
 /// each recorded frame is a source frame, bit for bit, in order, with its truth and timing.
 #[test]
