@@ -31,7 +31,7 @@ pub use realtime::{
 };
 pub use run::{Shutdown, Wake};
 pub use skips::SkipLog;
-pub use stage::{Frame, HasMeta, Outcome, Paced, Runner, Stage};
+pub use stage::{Frame, HasMeta, Outcome, Paced, Runner, Source, Stage, Step};
 pub use status::StageStatus;
 pub use wakeup::{CPU_DMA_LATENCY, WakeupError, WakeupHold};
 

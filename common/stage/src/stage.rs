@@ -13,7 +13,7 @@ use iceoryx2::sample::Sample;
 
 use crate::frames::RobotId;
 use crate::ports::{Input, Ports, SliceInput};
-use crate::run::Shutdown;
+use crate::run::{Shutdown, Wake};
 use crate::skips::SkipLog;
 use crate::status::StageStatus;
 
@@ -206,5 +206,57 @@ impl Runner<'_> {
                 Ok(true)
             },
         )
+    }
+}
+
+/// What a source did on one wake.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Step {
+    /// Published a frame.
+    Sent,
+    /// Nothing was due, or the frame was not ready.
+    Idle,
+    /// The source has ended (a finite replay, the frame limit): the stage ends cleanly.
+    Ended,
+}
+
+/// A stage that a clock paces rather than a message: the pipeline's source. It says what it
+/// sends on a wake ([`Source::step`]); [`Runner::run_source`] owns the rest (the wait set and
+/// the tick, the status line, shutdown).
+pub trait Source {
+    /// What the status line calls a sent frame, e.g. "published".
+    const VERB: &'static str;
+
+    /// The time between ticks (the frame period, or how often to look again in lockstep).
+    fn tick(&self) -> Duration;
+
+    /// Sends what is due: on a tick (`wake.tick`) or a message of an input given in
+    /// [`Runner::also_wake_on`].
+    fn step(&mut self, wake: &Wake) -> anyhow::Result<Step>;
+
+    /// What the status line adds after the frame count.
+    fn status(&self) -> String {
+        String::new()
+    }
+}
+
+impl Runner<'_> {
+    /// Runs `source` until it ends, Ctrl-C, SIGTERM or an error.
+    pub fn run_source<S: Source>(self, source: &mut S) -> anyhow::Result<()> {
+        let every = (self.status_every > 0.0).then(|| Duration::from_secs_f64(self.status_every));
+        let (mut sent, mut last_status) = (0u64, Instant::now());
+        self.ports
+            .run(self.shutdown, &self.also_wake_on, source.tick(), |wake| {
+                match source.step(wake)? {
+                    Step::Sent => sent += 1,
+                    Step::Idle => {}
+                    Step::Ended => return Ok(false),
+                }
+                if every.is_some_and(|e| last_status.elapsed() >= e) {
+                    tracing::info!("{} {sent} frames{}", S::VERB, source.status());
+                    last_status = Instant::now();
+                }
+                Ok(true)
+            })
     }
 }

@@ -15,7 +15,10 @@ use anyhow::Context;
 use armpose_messages::{
     DepthHeader, EncoderReading, FrameMeta, Pose, StageId, Truth, flags, now_ns, topics,
 };
-use armpose_stage::{ConfigError, Ports, StageArgs, frames};
+use armpose_robot::{Intrinsics, Robot};
+use armpose_stage::{
+    ConfigError, Input, Output, Ports, Runner, SliceOutput, StageArgs, Step, Wake, frames,
+};
 use armpose_synth::Background;
 
 use producer::{Produced, Source};
@@ -76,143 +79,210 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     )?;
 
     let ports = Ports::new("armpose-capture", &args.stage.namespace)?;
-    let depth = ports.slice_output::<u16, DepthHeader>(topics::DEPTH, (width * height) as usize)?;
-    let encoders = ports.output::<EncoderReading>(topics::ENCODERS)?;
-    let truth = ports.output::<Truth>(topics::TRUTH)?;
     let pose = ports.input::<Pose>(topics::POSE, |p| p.meta.seq_key())?;
-    let hash = robot_id.hash;
+    let lockstep = args.source.lockstep;
     tracing::info!(
         "publishing {width}x{height} depth at {rate} Hz{} on {}/*",
-        if args.source.lockstep {
-            " in lockstep"
-        } else {
-            ""
-        },
+        if lockstep { " in lockstep" } else { "" },
         ports.namespace()
     );
-
-    let mut seq = 0u64;
-    let mut waiting_for: Option<(u64, Instant)> = None;
-    // Lockstep: the frame last sent (sent again while the stages start) and whether any pose came.
-    let mut last_sent: Option<(Produced, u64)> = None;
-    let mut pipeline_up = false;
-    let mut late = 0u64;
-    let lockstep_timeout = Duration::from_secs_f64(args.lockstep_timeout);
-    let tick = if args.source.lockstep {
-        Duration::from_millis(20)
-    } else {
-        Duration::from_secs_f64(1.0 / rate)
+    let mut capture = Capture {
+        depth: ports.slice_output::<u16, DepthHeader>(topics::DEPTH, (width * height) as usize)?,
+        encoders: ports.output::<EncoderReading>(topics::ENCODERS)?,
+        truth: ports.output::<Truth>(topics::TRUTH)?,
+        pose: &pose,
+        rx,
+        robot: &robot,
+        hash: robot_id.hash,
+        camera,
+        lockstep,
+        lockstep_timeout: Duration::from_secs_f64(args.lockstep_timeout),
+        rate,
+        frames_limit,
+        clock: clock::SensorClock::new(source_is_replay, rate),
+        seq: 0,
+        waiting_for: None,
+        last_sent: None,
+        pipeline_up: false,
+        late: 0,
+        ended: false,
+        allocs: armpose_stage::AllocMeter::default(),
     };
-    let mut last_status = Instant::now();
-    let status_every = Duration::from_secs_f64(args.stage.status_every.max(0.1));
-    let mut ended = false;
-    let mut allocs = armpose_stage::AllocMeter::default();
+    Runner {
+        ports: &ports,
+        shutdown: &shutdown,
+        robot_id: &robot_id,
+        status_every: args.stage.status_every,
+        also_wake_on: vec![pose.listener()],
+    }
+    .run_source(&mut capture)
+}
 
-    let mut clock = clock::SensorClock::new(source_is_replay, rate);
-    // `stamp` is the frame's sensor time (the recorded one for a replay), `trace` the wall clock.
-    let publish = |p: &Produced, seq: u64, stamp: u64| -> anyhow::Result<()> {
-        let captured = now_ns();
+/// The capture stage as a [`armpose_stage::Source`]: frames from the producer, published on the
+/// source's clock or, in lockstep, once the pose of the last one has arrived.
+struct Capture<'a> {
+    depth: SliceOutput<u16, DepthHeader>,
+    encoders: Output<EncoderReading>,
+    truth: Output<Truth>,
+    pose: &'a Input<Pose>,
+    rx: producer::Frames,
+    robot: &'a Robot,
+    hash: u64,
+    camera: Intrinsics,
+    lockstep: bool,
+    lockstep_timeout: Duration,
+    rate: f64,
+    frames_limit: Option<u64>,
+    clock: clock::SensorClock,
+    seq: u64,
+    /// Lockstep: the frame whose pose is awaited, since when.
+    waiting_for: Option<(u64, Instant)>,
+    /// Lockstep: the frame last sent (sent again while the stages start) and its stamp.
+    last_sent: Option<(Produced, u64)>,
+    /// Lockstep: whether any pose came.
+    pipeline_up: bool,
+    /// Ticks without a frame ready.
+    late: u64,
+    ended: bool,
+    allocs: armpose_stage::AllocMeter,
+}
+
+impl Capture<'_> {
+    /// Publishes frame `p` as `seq`; `stamp` is its sensor time (the recorded one for a replay),
+    /// the trace the wall clock.
+    fn publish(&self, p: &Produced, seq: u64, stamp: u64) -> anyhow::Result<()> {
+        let (robot, hash) = (self.robot, self.hash);
         let mut meta = FrameMeta::new(seq, stamp, hash);
-        meta.trace.received_ns[StageId::Capture as usize] = captured;
-        if args.source.lockstep {
+        meta.trace.received_ns[StageId::Capture as usize] = now_ns();
+        if self.lockstep {
             meta.flags |= flags::LOCKSTEP;
         }
         frames::set_camera_pose(&mut meta, p.record.camera_pose.as_ref());
-        let enc = frames::encoder_message(&robot, hash, seq, stamp, &p.record.encoders)
+        let enc = frames::encoder_message(robot, hash, seq, stamp, &p.record.encoders)
             .map_err(|e| anyhow::anyhow!("frame {}: {e}", p.name))?;
-        encoders.send(&enc)?;
+        self.encoders.send(&enc)?;
         if let Some(t) = &p.record.truth {
-            match frames::truth_message(&robot, meta, t) {
-                Ok(msg) => truth.send(&msg)?,
+            match frames::truth_message(robot, meta, t) {
+                Ok(msg) => self.truth.send(&msg)?,
                 Err(e) => tracing::warn!("frame {}: truth not published: {e}", p.name),
             }
         }
-        depth.send_copy(frames::depth_header(meta, &camera), &p.depth_mm[..], |h| {
-            h.meta.trace.published_ns[StageId::Capture as usize] = now_ns()
-        })
-    };
+        self.depth.send_copy(
+            frames::depth_header(meta, &self.camera),
+            &p.depth_mm[..],
+            |h| h.meta.trace.published_ns[StageId::Capture as usize] = now_ns(),
+        )
+    }
 
-    ports.run(&shutdown, &[pose.listener()], tick, |wake| {
-        if frames_limit.is_some_and(|n| seq >= n) || ended {
-            // Lockstep: wait for the last pose (or the time-out) before ending.
-            if let Some((s, t)) = waiting_for {
-                let _ = pose.drain(|p| {
-                    if p.meta.seq >= s {
-                        waiting_for = None;
-                    }
-                });
-                if waiting_for.is_some() && t.elapsed() < lockstep_timeout {
-                    return Ok(true);
-                }
+    /// Lockstep: whether the next frame is due (the awaited pose came, or its time ran out).
+    fn lockstep_due(&mut self) -> anyhow::Result<bool> {
+        let mut arrived = false;
+        let waiting_for = self.waiting_for;
+        self.pose.drain(|p| {
+            if waiting_for.is_some_and(|(s, _)| p.meta.seq >= s) {
+                arrived = true;
             }
-            tracing::info!("source ended after {seq} frames");
-            return Ok(false);
+        })?;
+        if arrived {
+            self.pipeline_up = true;
         }
-        let send_now = if args.source.lockstep {
-            let mut arrived = false;
-            pose.drain(|p| {
-                if waiting_for.is_some_and(|(s, _)| p.meta.seq >= s) {
-                    arrived = true;
+        Ok(match self.waiting_for {
+            None => true,
+            Some(_) if arrived => true,
+            // Until the first pose, the stages may still be starting and subscribing: the
+            // frame is sent again (same sequence number) every second, so none is lost.
+            Some((s, t)) if !self.pipeline_up && t.elapsed() >= Duration::from_secs(1) => {
+                if let Some((p, stamp)) = &self.last_sent {
+                    tracing::info!("lockstep: no pose for frame {s} yet; sending it again");
+                    self.publish(p, s, *stamp)?;
                 }
-            })?;
-            if arrived {
-                pipeline_up = true;
+                self.waiting_for = Some((s, Instant::now()));
+                false
             }
-            match waiting_for {
-                None => true,
-                Some(_) if arrived => true,
-                // Until the first pose, the stages may still be starting and subscribing: the
-                // frame is sent again (same sequence number) every second, so none is lost.
-                Some((s, t)) if !pipeline_up && t.elapsed() >= Duration::from_secs(1) => {
-                    if let Some((p, stamp)) = &last_sent {
-                        tracing::info!("lockstep: no pose for frame {s} yet; sending it again");
-                        publish(p, s, *stamp)?;
-                    }
-                    waiting_for = Some((s, Instant::now()));
-                    false
-                }
-                Some((s, t)) if t.elapsed() >= lockstep_timeout => {
-                    tracing::warn!("lockstep: no pose for frame {s} within {lockstep_timeout:?}; sending the next");
-                    true
-                }
-                Some(_) => false,
+            Some((s, t)) if t.elapsed() >= self.lockstep_timeout => {
+                tracing::warn!(
+                    "lockstep: no pose for frame {s} within {:?}; sending the next",
+                    self.lockstep_timeout
+                );
+                true
             }
+            Some(_) => false,
+        })
+    }
+}
+
+impl armpose_stage::Source for Capture<'_> {
+    const VERB: &'static str = "published";
+
+    fn tick(&self) -> Duration {
+        if self.lockstep {
+            Duration::from_millis(20)
+        } else {
+            Duration::from_secs_f64(1.0 / self.rate)
+        }
+    }
+
+    fn step(&mut self, wake: &Wake) -> anyhow::Result<Step> {
+        if self.frames_limit.is_some_and(|n| self.seq >= n) || self.ended {
+            // Lockstep: wait for the last pose (or the time-out) before ending.
+            if let Some((s, t)) = self.waiting_for {
+                let mut arrived = false;
+                let _ = self.pose.drain(|p| arrived |= p.meta.seq >= s);
+                if arrived {
+                    self.waiting_for = None;
+                }
+                if self.waiting_for.is_some() && t.elapsed() < self.lockstep_timeout {
+                    return Ok(Step::Idle);
+                }
+            }
+            tracing::info!("source ended after {} frames", self.seq);
+            return Ok(Step::Ended);
+        }
+        let send_now = if self.lockstep {
+            self.lockstep_due()?
         } else {
             wake.tick
         };
-        if send_now {
-            match next_frame(&rx, args.source.lockstep)? {
-                Some(p) => {
-                    let stamp = clock.stamp(p.record.timestamp_s, now_ns());
-                    publish(&p, seq, stamp)?;
-                    if args.source.lockstep {
-                        waiting_for = Some((seq, Instant::now()));
-                        last_sent = Some((p, stamp));
-                    }
-                    seq += 1;
-                    allocs.frame_done(seq);
+        if !send_now {
+            return Ok(Step::Idle);
+        }
+        match next_frame(&self.rx, self.lockstep)? {
+            Some(p) => {
+                let stamp = self.clock.stamp(p.record.timestamp_s, now_ns());
+                self.publish(&p, self.seq, stamp)?;
+                if self.lockstep {
+                    self.waiting_for = Some((self.seq, Instant::now()));
+                    self.last_sent = Some((p, stamp));
                 }
-                None if rx_done(&rx) => ended = true,
-                None => late += 1,
+                self.seq += 1;
+                self.allocs.frame_done(self.seq);
+                Ok(Step::Sent)
+            }
+            None if rx_done(&self.rx) => {
+                self.ended = true;
+                Ok(Step::Idle)
+            }
+            None => {
+                self.late += 1;
+                Ok(Step::Idle)
             }
         }
-        if last_status.elapsed() >= status_every && args.stage.status_every > 0.0 {
-            tracing::info!(
-                "published {seq} frames; {late} ticks without a frame ready; allocations per frame {}{}",
-                allocs
-                    .per_frame(seq)
-                    .map_or("(warming up)".to_string(), |a| format!("{a:.1}")),
-                if rx.preloaded() {
-                    ""
-                } else {
-                    " (frames decoded or rendered as they go)"
-                }
-            );
-            last_status = Instant::now();
-        }
-        Ok(true)
-    })?;
-    Ok(())
+    }
+
+    fn status(&self) -> String {
+        format!(
+            "; {} ticks without a frame ready; allocations per frame {}{}",
+            self.late,
+            self.allocs
+                .per_frame(self.seq)
+                .map_or("(warming up)".to_string(), |a| format!("{a:.1}")),
+            if self.rx.preloaded() {
+                ""
+            } else {
+                " (frames decoded or rendered as they go)"
+            }
+        )
+    }
 }
 
 /// The next produced frame: waits for it in lockstep, takes it if ready otherwise.
