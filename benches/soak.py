@@ -2,8 +2,9 @@
 """Soak benchmark: the default service set at 30 Hz for a long time, with a pose consumer and a
 depth consumer attached, while downstream stages (classify, vote, kinematics) are killed with
 SIGKILL at random every 20-60 s. Reports each process's RSS after the first minute and at the end,
-the restarts survived, depth frames lost at the source (sequence gaps seen by the depth consumer)
-and the longest gap between poses (overall and after each kill).
+the restarts survived, the source's ticks without a frame ready (frames it could not send on
+time, from its status line), the depth sequence gaps a newest-frame consumer saw, and the longest
+gap between poses (overall and after each kill).
 
 Usage: python3 benches/soak.py [--minutes 30] [--out benches/results/soak.json]
 (builds the release binaries first; makes a 300-frame replay dataset in $TMPDIR once).
@@ -147,7 +148,10 @@ def main():
         k["pose_gap_s"] = round(after[0] - before[-1], 3) if after and before else None
         del k["t"]
     seqs = [int(line.split()[2]) for _, line in depths.snapshot()]
-    lost = sum(b - a - 1 for a, b in zip(seqs, seqs[1:]) if b > a + 1)
+    # `echo depth` takes the newest frame on each wake, so a gap may be its own skip.
+    gaps_seen = sum(b - a - 1 for a, b in zip(seqs, seqs[1:]) if b > a + 1)
+    late = [int(m.group(1)) for _, l in log.snapshot()
+            for m in [re.search(r"(\d+) ticks without a frame ready", l)] if m]
     restarts = {s: sum(1 for _, l in log.snapshot() if f"started {s} (pid" in l) - 1 for s in STAGES}
     growth = {}
     for name, start in (rss_start or {}).items():
@@ -161,7 +165,8 @@ def main():
         "restarts": restarts,
         "longest_pose_gap_s": round(max(gaps), 3) if gaps else None,
         "longest_gap_after_a_kill_s": max((k["pose_gap_s"] or 0) for k in kills) if kills else None,
-        "depth_frames_lost_at_source": lost,
+        "capture_ticks_without_a_frame": late[-1] if late else None,
+        "depth_seq_gaps_seen_by_echo": gaps_seen,
         "depth_frames_seen": len(seqs),
         "rss_kib_after_1_min": rss_start,
         "rss_kib_at_end": rss_end,
@@ -173,7 +178,8 @@ def main():
         json.dump(report, f, indent=2)
     print(json.dumps({k: report[k] for k in ("poses", "restarts", "longest_pose_gap_s",
                                               "longest_gap_after_a_kill_s",
-                                              "depth_frames_lost_at_source", "rss_growth_pct")},
+                                              "capture_ticks_without_a_frame",
+                                              "depth_seq_gaps_seen_by_echo", "rss_growth_pct")},
                      indent=2))
     print(f"wrote {args.out}")
 

@@ -41,6 +41,7 @@
 
 use std::sync::Arc;
 
+use armpose_robot::Intrinsics;
 use armpose_robot::{Forward, JointConfig, JointId, JointKind, JointObservation, LinkId, Robot};
 use nalgebra::{DMatrix, DVector, Isometry3, Matrix3, Point3, UnitQuaternion, Vector3};
 
@@ -226,12 +227,7 @@ impl DenseParams {
 /// centres at integer coordinates).
 #[derive(Debug, Clone, Copy)]
 pub struct DepthImage<'a> {
-    pub width: u32,
-    pub height: u32,
-    pub fx: f64,
-    pub fy: f64,
-    pub cx: f64,
-    pub cy: f64,
+    pub camera: Intrinsics,
     pub depth_mm: &'a [u16],
 }
 
@@ -896,26 +892,29 @@ impl DenseFit {
             });
         }
         let d = &frame.depth;
-        if d.width == 0 || d.height == 0 || d.depth_mm.len() != (d.width * d.height) as usize {
+        if d.camera.width == 0
+            || d.camera.height == 0
+            || d.depth_mm.len() != (d.camera.width * d.camera.height) as usize
+        {
             return Err(FitError::Input(format!(
                 "{} depth values for a {}x{} frame",
                 d.depth_mm.len(),
-                d.width,
-                d.height
+                d.camera.width,
+                d.camera.height
             )));
         }
-        let intrinsics = [d.fx, d.fy, d.cx, d.cy];
-        if !intrinsics.iter().all(|v| v.is_finite()) || d.fx <= 0.0 || d.fy <= 0.0 {
+        let intrinsics = [d.camera.fx, d.camera.fy, d.camera.cx, d.camera.cy];
+        if !intrinsics.iter().all(|v| v.is_finite()) || d.camera.fx <= 0.0 || d.camera.fy <= 0.0 {
             return Err(FitError::Input(format!(
                 "implausible intrinsics fx {} fy {} cx {} cy {}",
-                d.fx, d.fy, d.cx, d.cy
+                d.camera.fx, d.camera.fy, d.camera.cx, d.camera.cy
             )));
         }
         let l = &frame.labels;
         if l.stride == 0
             || l.labels.len() != (l.width * l.height) as usize
-            || l.width.saturating_sub(1) * l.stride >= d.width
-            || l.height.saturating_sub(1) * l.stride >= d.height
+            || l.width.saturating_sub(1) * l.stride >= d.camera.width
+            || l.height.saturating_sub(1) * l.stride >= d.camera.height
         {
             return Err(FitError::Input(format!(
                 "a {}x{} label grid at stride {} ({} labels) does not fit a {}x{} frame",
@@ -923,8 +922,8 @@ impl DenseFit {
                 l.height,
                 l.stride,
                 l.labels.len(),
-                d.width,
-                d.height
+                d.camera.width,
+                d.camera.height
             )));
         }
         if frame.estimates.len() != robot.parts.estimated.len() {
@@ -1016,7 +1015,7 @@ impl DenseFit {
                 (g as u32 % l.width) * l.stride,
                 (g as u32 / l.width) * l.stride,
             );
-            (gx, gy, d.depth_mm[(gy * d.width + gx) as usize])
+            (gx, gy, d.depth_mm[(gy * d.camera.width + gx) as usize])
         };
         // A pixel whose label few of its 8 neighbours share is speckle (a part border, or an
         // object the forest does not know taken for a mix of parts), not a surface of the robot.
@@ -1075,8 +1074,8 @@ impl DenseFit {
             let z = mm as f64 * 1e-3;
             points.push((
                 Vector3::new(
-                    (x as f64 - d.cx) * z / d.fx,
-                    (y as f64 - d.cy) * z / d.fy,
+                    (x as f64 - d.camera.cx) * z / d.camera.fx,
+                    (y as f64 - d.camera.cy) * z / d.camera.fy,
                     z,
                 ),
                 lab,
@@ -1128,8 +1127,11 @@ impl DenseFit {
                 continue;
             }
             let s = l.stride as f64;
-            let (u, v) = ((d.fx * y.x / y.z + d.cx) / s, (d.fy * y.y / y.z + d.cy) / s);
-            let rad = r * d.fx.max(d.fy) / (y.z - r) / s;
+            let (u, v) = (
+                (d.camera.fx * y.x / y.z + d.camera.cx) / s,
+                (d.camera.fy * y.y / y.z + d.camera.cy) / s,
+            );
+            let rad = r * d.camera.fx.max(d.camera.fy) / (y.z - r) / s;
             boxes.push((
                 (u - rad).floor().max(0.0) as i64,
                 (v - rad).floor().max(0.0) as i64,
@@ -1145,13 +1147,18 @@ impl DenseFit {
         let above_floor_z = floor_z + self.params.floor_clearance_m;
         let candidate = |g: usize| {
             let (x, y) = ((g as u32 % l.width) as i64, (g as u32 / l.width) as i64);
-            let mm = d.depth_mm[(y as u32 * l.stride * d.width + x as u32 * l.stride) as usize];
+            let mm =
+                d.depth_mm[(y as u32 * l.stride * d.camera.width + x as u32 * l.stride) as usize];
             if l.labels[g] >= armpose_robot::label::FIRST_PART || mm == 0 || !inside(x, y) {
                 return None;
             }
             let z = mm as f64 * 1e-3;
             let (px, py) = ((x as u32 * l.stride) as f64, (y as u32 * l.stride) as f64);
-            let p = Vector3::new((px - d.cx) * z / d.fx, (py - d.cy) * z / d.fy, z);
+            let p = Vector3::new(
+                (px - d.camera.cx) * z / d.camera.fx,
+                (py - d.camera.cy) * z / d.camera.fy,
+                z,
+            );
             ((camera * Point3::from(p)).z >= above_floor_z).then_some(p)
         };
         let count = (0..l.labels.len())
@@ -1442,8 +1449,8 @@ impl DenseFit {
                 if n_cam.dot(&y.coords) >= 0.0 {
                     continue;
                 }
-                let u = d.fx * y.x / y.z + d.cx;
-                let v = d.fy * y.y / y.z + d.cy;
+                let u = d.camera.fx * y.x / y.z + d.camera.cx;
+                let v = d.camera.fy * y.y / y.z + d.camera.cy;
                 let (gx, gy) = (
                     (u / l.stride as f64).round() as i64,
                     (v / l.stride as f64).round() as i64,
@@ -1452,7 +1459,7 @@ impl DenseFit {
                     continue;
                 }
                 let (px, py) = (gx as u32 * l.stride, gy as u32 * l.stride);
-                let mm = d.depth_mm[(py * d.width + px) as usize];
+                let mm = d.depth_mm[(py * d.camera.width + px) as usize];
                 // No return: nothing within range, or a projector shadow (which lies beside the
                 // robot, where the distance to its pixels is small anyway).
                 let z_obs = if mm == 0 {
@@ -1472,7 +1479,7 @@ impl DenseFit {
                 let gu = 0.5 * (self.buf.dt[gi + 1] - self.buf.dt[gi - 1]) as f64;
                 let gv =
                     0.5 * (self.buf.dt[gi + gw as usize] - self.buf.dt[gi - gw as usize]) as f64;
-                let f = 0.5 * (d.fx + d.fy);
+                let f = 0.5 * (d.camera.fx + d.camera.fy);
                 let r = dist_px * l.stride as f64 * y.z / f;
                 e.free_space_hits += 1;
                 let (rho, w) = huber(r);
@@ -1685,12 +1692,7 @@ mod tests {
             let (intr, (width, height, stride)) = (&self.intr, self.grid);
             FitFrame {
                 depth: DepthImage {
-                    width: intr.width,
-                    height: intr.height,
-                    fx: intr.fx,
-                    fy: intr.fy,
-                    cx: intr.cx,
-                    cy: intr.cy,
+                    camera: *intr,
                     depth_mm: &self.depth,
                 },
                 labels: LabelGrid {

@@ -110,12 +110,7 @@ fn fit(c: &Case, free_camera: bool) -> DenseResult {
         .collect();
     let frame = FitFrame {
         depth: DepthImage {
-            width: c.intr.width,
-            height: c.intr.height,
-            fx: c.intr.fx,
-            fy: c.intr.fy,
-            cx: c.intr.cx,
-            cy: c.intr.cy,
+            camera: c.intr,
             depth_mm: &c.depth,
         },
         labels: LabelGrid {

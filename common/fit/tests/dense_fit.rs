@@ -117,12 +117,7 @@ fn fit_frame(
     let (g, gw, gh) = grid(labels, intr, stride);
     let frame = FitFrame {
         depth: DepthImage {
-            width: intr.width,
-            height: intr.height,
-            fx: intr.fx,
-            fy: intr.fy,
-            cx: intr.cx,
-            cy: intr.cy,
+            camera: *intr,
             depth_mm: depth,
         },
         labels: LabelGrid {
@@ -344,12 +339,7 @@ fn garbage_depth_is_rejected_and_the_start_returned() {
     let est = vec![None; robot.parts.estimated.len()];
     let frame = FitFrame {
         depth: DepthImage {
-            width: intr.width,
-            height: intr.height,
-            fx: intr.fx,
-            fy: intr.fy,
-            cx: intr.cx,
-            cy: intr.cy,
+            camera: intr,
             depth_mm: &short,
         },
         labels: LabelGrid {

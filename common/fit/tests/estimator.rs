@@ -23,12 +23,14 @@ fn frame<'a>(
         encoders,
         estimates,
         depth: Some(DepthImage {
-            width: 640,
-            height: 480,
-            fx: 580.0,
-            fy: 580.0,
-            cx: 320.0,
-            cy: 240.0,
+            camera: armpose_robot::Intrinsics {
+                width: 640,
+                height: 480,
+                fx: 580.0,
+                fy: 580.0,
+                cx: 320.0,
+                cy: 240.0,
+            },
             depth_mm: depth,
         }),
         labels: Some(LabelGrid {

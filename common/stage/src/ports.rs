@@ -82,7 +82,7 @@ impl Ports {
             .name(&node_name)
             .signal_handling_mode(SignalHandlingMode::Disabled)
             .create::<ipc::Service>()
-            .map_err(|e| anyhow!("creating the iceoryx2 node {name}: {e:?}"))?;
+            .map_err(|e| anyhow!("creating the iceoryx2 node {name}: {e:?}{}", access_hint()))?;
         Ok(Ports {
             node,
             namespace: namespace.to_string(),
@@ -491,6 +491,30 @@ impl<T: Debug + ZeroCopySend + Copy + 'static, H: Debug + ZeroCopySend + Default
         stamp(h);
         self.publish(sample).context("publishing a frame")
     }
+}
+
+/// Why a node may not be created: iceoryx2's folder belongs to another user (its files are
+/// private to the user whose pipeline made them), or cannot be written.
+fn access_hint() -> String {
+    use std::os::unix::fs::MetadataExt;
+    // iceoryx2's default root folder.
+    let root = std::path::Path::new("/tmp/iceoryx2");
+    let Ok(meta) = std::fs::metadata(root) else {
+        return String::new();
+    };
+    let me = nix::unistd::geteuid().as_raw();
+    if meta.uid() != me {
+        return format!(
+            " ({} belongs to user {}, not to this user {me}: a pipeline's shared memory is \
+             private to the user who runs it; run this as that user)",
+            root.display(),
+            meta.uid()
+        );
+    }
+    if nix::unistd::access(root, nix::unistd::AccessFlags::W_OK).is_err() {
+        return format!(" ({} is not writable by this user)", root.display());
+    }
+    String::new()
 }
 
 #[cfg(test)]

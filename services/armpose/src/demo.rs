@@ -200,12 +200,7 @@ fn method_errors(
             encoders: &encoders,
             estimates: &f.estimates,
             depth: Some(DepthImage {
-                width: f.depth.width,
-                height: f.depth.height,
-                fx: f.depth.fx,
-                fy: f.depth.fy,
-                cx: f.depth.cx,
-                cy: f.depth.cy,
+                camera: armpose_stage::frames::camera_of(&f.depth),
                 depth_mm: &f.depth_mm,
             }),
             labels: Some(LabelGrid {

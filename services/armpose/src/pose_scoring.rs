@@ -192,12 +192,7 @@ impl PoseScoring {
             encoders: &encoders,
             estimates: &obs,
             depth: Some(DepthImage {
-                width: intrinsics.width,
-                height: intrinsics.height,
-                fx: intrinsics.fx,
-                fy: intrinsics.fy,
-                cx: intrinsics.cx,
-                cy: intrinsics.cy,
+                camera: *intrinsics,
                 depth_mm,
             }),
             labels: Some(LabelGrid {

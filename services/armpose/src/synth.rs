@@ -41,12 +41,12 @@ pub struct SynthArgs {
     /// Frame rate of the sequence (the motion's time base): lower it for more varied poses per
     /// frame. At 10 Hz and more the frames form a sequence that moves smoothly, as a real arm
     /// does: the per-frame joint perturbation and camera jitter are off unless --perturb-pct.
-    #[arg(long)]
+    #[arg(long, value_parser = armpose_stage::values::positive)]
     fps: Option<f64>,
     /// Per-frame Gaussian perturbation of the joints, percent of each joint's range, and the
     /// camera's per-frame jitter with it (1 degree per 2 percent) [default: 2 below 10 Hz, 0 from
     /// 10 Hz on].
-    #[arg(long)]
+    #[arg(long, value_parser = armpose_stage::values::within(0.0, 50.0))]
     perturb_pct: Option<f64>,
     /// Image width and height in pixels (focal length scales with the width).
     #[arg(long, num_args = 2, value_names = ["W", "H"])]
@@ -182,11 +182,6 @@ pub fn run(args: SynthArgs) -> anyhow::Result<()> {
         .perturb_pct
         .or_else(|| args.fps.is_some_and(|f| f >= 10.0).then_some(0.0));
     if let Some(pct) = perturb {
-        if !(pct.is_finite() && (0.0..=50.0).contains(&pct)) {
-            anyhow::bail!(
-                "--perturb-pct must be within 0..50 (percent of a joint's range), got {pct}"
-            );
-        }
         cfg.motion.perturbation = pct / 100.0;
         cfg.camera_jitter_deg = pct / 2.0;
     }

@@ -26,7 +26,8 @@ pub struct TuneArgs {
     #[arg(
         long,
         value_delimiter = ',',
-        default_value = "0.04,0.06,0.08,0.1,0.12,0.15,0.2,0.3"
+        default_value = "0.04,0.06,0.08,0.1,0.12,0.15,0.2,0.3",
+        value_parser = armpose_stage::values::positive_f32
     )]
     lengths: Vec<f32>,
     /// Candidate position scales of the kinematic correction (the expected error of a correct
@@ -34,13 +35,14 @@ pub struct TuneArgs {
     #[arg(
         long,
         value_delimiter = ',',
-        default_value = "0.005,0.01,0.015,0.02,0.03,0.05,0.08,0.12"
+        default_value = "0.005,0.01,0.015,0.02,0.03,0.05,0.08,0.12",
+        value_parser = armpose_stage::values::positive
     )]
     position_sigmas: Vec<f64>,
     /// A joint's votes come from one part alone (instead of every part that may vote for it)
     /// only if that gains more than this AP at 0.05 m on the validation frames: about what 200
     /// frames can tell apart.
-    #[arg(long, default_value_t = 0.025)]
+    #[arg(long, default_value_t = 0.025, value_parser = armpose_stage::values::non_negative)]
     source_min_gain: f64,
     /// Classify every n-th pixel in x and y.
     #[arg(long, default_value_t = 1)]
@@ -52,19 +54,9 @@ pub struct TuneArgs {
 
 /// Runs `armpose tune-votes`.
 pub fn run(args: TuneArgs) -> anyhow::Result<()> {
-    if args.lengths.is_empty() || args.lengths.iter().any(|l| l.is_nan() || *l <= 0.0) {
-        bail!("--lengths must be positive lengths in metres");
-    }
-    if !(args.source_min_gain.is_finite() && args.source_min_gain >= 0.0) {
-        bail!("--source-min-gain must be an AP gain of 0 or more");
-    }
-    if args.position_sigmas.is_empty()
-        || args
-            .position_sigmas
-            .iter()
-            .any(|s| !(s.is_finite() && *s > 0.0))
-    {
-        bail!("--position-sigmas must be positive lengths in metres");
+    // Each value is checked as it is parsed; a list needs one at least.
+    if args.lengths.is_empty() || args.position_sigmas.is_empty() {
+        bail!("--lengths and --position-sigmas need a value each at least");
     }
     let crate::robot_arg::Scoring {
         dataset: ds,

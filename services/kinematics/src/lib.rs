@@ -347,12 +347,14 @@ impl Stage for KinematicsStage<'_> {
                 self.encoders.copy_from_slice(&self.theta0.0);
                 let seq = est.meta.seq;
                 let depth = self.depths.get(seq).map(|d| DepthImage {
-                    width: d.width,
-                    height: d.height,
-                    fx: d.params[0],
-                    fy: d.params[1],
-                    cx: d.params[2],
-                    cy: d.params[3],
+                    camera: armpose_robot::Intrinsics {
+                        width: d.width,
+                        height: d.height,
+                        fx: d.params[0],
+                        fy: d.params[1],
+                        cx: d.params[2],
+                        cy: d.params[3],
+                    },
                     depth_mm: &d.values,
                 });
                 let labels = self.label_grids.get(seq).map(|l| LabelGrid {

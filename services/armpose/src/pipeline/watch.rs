@@ -17,6 +17,8 @@ pub struct PoseStats {
     pub hop_us: [Histogram<u64>; 4],
     /// The newest pose's per-stage skip counts.
     pub skipped: [u32; 4],
+    /// Poses per status (`PoseStatus` order; unknown values last).
+    pub by_status: [u64; 5],
     pub first_seq: Option<u64>,
     pub last_seq: Option<u64>,
     first_ns: u64,
@@ -43,6 +45,7 @@ impl Default for PoseStats {
             stage_us: std::array::from_fn(|_| hist()),
             hop_us: std::array::from_fn(|_| hist()),
             skipped: [0; 4],
+            by_status: [0; 5],
             first_seq: None,
             last_seq: None,
             first_ns: 0,
@@ -80,6 +83,23 @@ impl PoseStats {
             let _ = self.hop_us[3].record(us(received_ns - kp));
         }
         self.skipped = p.meta.skipped;
+        self.by_status[(p.status as usize).min(4)] += 1;
+    }
+
+    /// "converged 97%, estimates_only 3%": how the poses so far were made.
+    pub fn statuses(&self) -> String {
+        let total = self.by_status.iter().sum::<u64>().max(1) as f64;
+        self.by_status
+            .iter()
+            .enumerate()
+            .filter(|(_, n)| **n > 0)
+            .map(|(i, n)| {
+                let name = armpose_messages::PoseStatus::from_u32(i as u32)
+                    .map_or("unknown", |s| s.as_str());
+                format!("{name} {:.0}%", 100.0 * *n as f64 / total)
+            })
+            .collect::<Vec<_>>()
+            .join(", ")
     }
 
     /// Poses per second between the first and the last.
@@ -101,9 +121,10 @@ impl PoseStats {
             .map(|&s| format!("{} {:.1}", s.name(), ms(&self.stage_us[s as usize], 0.5)))
             .collect();
         format!(
-            "{} poses, {:.1} fps | capture->pose p50 {:.1} ms p99 {:.1} ms | per stage p50 ms: {} | skipped c/v/k {}/{}/{}",
+            "{} poses, {:.1} fps ({}) | capture->pose p50 {:.1} ms p99 {:.1} ms | per stage p50 ms: {} | skipped c/v/k {}/{}/{}",
             self.frames,
             self.fps(),
+            self.statuses(),
             ms(&self.latency_us, 0.5),
             ms(&self.latency_us, 0.99),
             stages.join(", "),
