@@ -44,6 +44,13 @@ pub struct StageStart {
     pub robot_id: RobotId,
 }
 
+impl StageStart {
+    /// The end signal, the robot and its identity, to bind in one line.
+    pub fn into_parts(self) -> (Shutdown, Robot, RobotId) {
+        (self.shutdown, self.robot, self.robot_id)
+    }
+}
+
 impl StageArgs {
     /// What every stage does first: pins itself and sets up its worker threads, installs the
     /// Ctrl-C / SIGTERM handler, loads its robot and checks that the messages hold it.

@@ -51,11 +51,7 @@ pub struct Args {
 
 /// Runs the stage until Ctrl-C, SIGTERM or (for a finite source) its end.
 pub fn run(args: Args) -> anyhow::Result<()> {
-    let armpose_stage::StageStart {
-        shutdown,
-        robot,
-        robot_id,
-    } = args.stage.start()?;
+    let (shutdown, robot, robot_id) = args.stage.start()?.into_parts();
     let source = Source::from_args(&args, &robot)?;
     let source_is_replay = matches!(source, Source::Replay { .. });
     // A given --rate is checked as it is parsed; a dataset's recorded rate here.

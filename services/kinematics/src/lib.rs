@@ -107,11 +107,7 @@ fn camera_of(meta: &armpose_messages::FrameMeta) -> Option<Isometry3<f64>> {
 
 /// Runs the stage until Ctrl-C, SIGTERM or (for a finite source) its end.
 pub fn run(args: Args) -> anyhow::Result<()> {
-    let armpose_stage::StageStart {
-        shutdown,
-        robot,
-        robot_id,
-    } = args.stage.start()?;
+    let (shutdown, robot, robot_id) = args.stage.start()?.into_parts();
     let mode: Mode = args.mode.into();
     let mut params = EstimatorParams {
         mode,

@@ -85,11 +85,7 @@ fn main() -> std::process::ExitCode {
 }
 
 fn run(args: Args) -> anyhow::Result<()> {
-    let armpose_stage::StageStart {
-        shutdown,
-        robot,
-        robot_id,
-    } = args.stage.start()?;
+    let (shutdown, robot, robot_id) = args.stage.start()?.into_parts();
     let ports = Ports::new("armpose-vote-centroid", &args.stage.namespace)?;
     let input = ports.slice_input::<Vote, VotesHeader>(topics::VOTES, |h| h.meta.seq_key())?;
     let mut stage = Centroids {
