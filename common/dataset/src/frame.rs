@@ -19,6 +19,21 @@ impl PoseRecord {
         translation: [0.0; 3],
         rotation_xyzw: [0.0, 0.0, 0.0, 1.0],
     };
+
+    /// The pose as 7 numbers: translation, then the quaternion x, y, z, w (as a frame's
+    /// `camera_pose` carries it on the wire).
+    pub fn to_array(&self) -> [f64; 7] {
+        let (t, r) = (self.translation, self.rotation_xyzw);
+        [t[0], t[1], t[2], r[0], r[1], r[2], r[3]]
+    }
+
+    /// The pose of 7 numbers in [`PoseRecord::to_array`]'s order.
+    pub fn from_array(a: &[f64; 7]) -> PoseRecord {
+        PoseRecord {
+            translation: [a[0], a[1], a[2]],
+            rotation_xyzw: [a[3], a[4], a[5], a[6]],
+        }
+    }
 }
 
 /// Everything known about one frame besides its images.

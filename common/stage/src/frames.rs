@@ -3,10 +3,7 @@
 
 use std::collections::BTreeMap;
 
-use armpose_dataset::{PoseRecord, Truth as TruthRecord};
-use armpose_messages::{
-    DepthHeader, EncoderReading, FrameMeta, MAX_ESTIMATED, MAX_JOINTS, Truth, flags,
-};
+use armpose_messages::{DepthHeader, EncoderReading, FrameMeta, MAX_ESTIMATED, MAX_JOINTS, flags};
 use armpose_robot::{Intrinsics, JointConfig, Robot};
 
 use crate::error::ConfigError;
@@ -85,24 +82,11 @@ pub fn config_of(robot: &Robot, values: &[f64; MAX_JOINTS]) -> JointConfig {
     JointConfig(values[..robot.actuated.len()].to_vec())
 }
 
-/// A pose record as the 7 numbers of [`FrameMeta::camera_pose`].
-pub fn pose_array(p: &PoseRecord) -> [f64; 7] {
-    let (t, r) = (p.translation, p.rotation_xyzw);
-    [t[0], t[1], t[2], r[0], r[1], r[2], r[3]]
-}
-
-/// The 7 numbers of [`FrameMeta::camera_pose`] as a pose record.
-pub fn pose_record(a: &[f64; 7]) -> PoseRecord {
-    PoseRecord {
-        translation: [a[0], a[1], a[2]],
-        rotation_xyzw: [a[3], a[4], a[5], a[6]],
-    }
-}
-
-/// Sets the meta's camera pose (an external camera whose pose the source knows).
-pub fn set_camera_pose(meta: &mut FrameMeta, pose: Option<&PoseRecord>) {
+/// Sets the meta's camera pose (an external camera whose pose the source knows), 7 numbers:
+/// translation, quaternion x, y, z, w.
+pub fn set_camera_pose(meta: &mut FrameMeta, pose: Option<[f64; 7]>) {
     if let Some(p) = pose {
-        meta.camera_pose = pose_array(p);
+        meta.camera_pose = p;
         meta.flags |= flags::CAMERA_POSE_KNOWN;
     }
 }
@@ -123,48 +107,6 @@ pub fn encoder_message(
         robot_hash,
         angles: joint_array(robot, named)?,
     })
-}
-
-/// A truth message from a frame's truth record.
-pub fn truth_message(robot: &Robot, meta: FrameMeta, t: &TruthRecord) -> Result<Truth, String> {
-    let mut msg = Truth {
-        meta,
-        n_joints: robot.actuated.len() as u32,
-        n_points: robot.parts.estimated.len() as u32,
-        angles: joint_array(robot, &t.joint_angles)?,
-        camera_pose: pose_array(&t.camera_pose),
-        ..Default::default()
-    };
-    for (k, &j) in robot.parts.estimated.iter().enumerate() {
-        let name = &robot.joints[j].name;
-        let p = t
-            .joint_positions
-            .get(name)
-            .ok_or_else(|| format!("no true position for joint {name}"))?;
-        msg.points[k] = [p[0] as f32, p[1] as f32, p[2] as f32];
-        msg.visible_pixels[k] = t.visible_pixels.get(name).copied().unwrap_or(0);
-    }
-    Ok(msg)
-}
-
-/// A truth record from a truth message (every moving joint by name, mimics resolved).
-pub fn truth_record(robot: &Robot, t: &Truth) -> TruthRecord {
-    let q = config_of(robot, &t.angles);
-    let names = robot
-        .parts
-        .estimated
-        .iter()
-        .map(|&j| robot.joints[j].name.clone());
-    TruthRecord {
-        joint_angles: q.to_named(robot),
-        joint_positions: names
-            .clone()
-            .zip(t.points.iter())
-            .map(|(n, p)| (n, [p[0] as f64, p[1] as f64, p[2] as f64]))
-            .collect(),
-        visible_pixels: names.zip(t.visible_pixels.iter().copied()).collect(),
-        camera_pose: pose_record(&t.camera_pose),
-    }
 }
 
 /// Joint values by name from an array in the robot's order.

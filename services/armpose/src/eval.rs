@@ -585,7 +585,7 @@ fn correction_errors(
     let theta0 = armpose_robot::JointConfig(enc.clone());
     let camera = record
         .camera_pose
-        .map(|p| armpose_stage::frames::isometry_of(&armpose_stage::frames::pose_array(&p)));
+        .map(|p| armpose_stage::frames::isometry_of(&p.to_array()));
     let obs: Vec<Option<armpose_robot::JointObservation>> = est
         .iter()
         .map(|e| {

@@ -176,7 +176,7 @@ impl PoseScoring {
         };
         let camera = record
             .camera_pose
-            .map(|p| armpose_stage::frames::isometry_of(&armpose_stage::frames::pose_array(&p)));
+            .map(|p| armpose_stage::frames::isometry_of(&p.to_array()));
         let obs: Vec<Option<JointObservation>> = estimates
             .iter()
             .map(|e| {
@@ -215,9 +215,7 @@ impl PoseScoring {
                 camera,
             )
         };
-        let true_camera = armpose_stage::frames::isometry_of(&armpose_stage::frames::pose_array(
-            &truth.camera_pose,
-        ));
+        let true_camera = armpose_stage::frames::isometry_of(&truth.camera_pose.to_array());
         let d = &self.dense_estimate;
         let dense_q = if d.dense_ran && d.dense.status == armpose_fit::DenseStatus::Accepted {
             d.dense.config.0.clone()

@@ -133,9 +133,12 @@ pub fn run(args: RecordArgs) -> anyhow::Result<()> {
                     seq: w.next_seq(),
                     timestamp_s: (h.meta.capture_time_ns - t0) as f64 * 1e-9,
                     encoders: frames::named_joints(&robot, &enc.angles),
-                    camera_pose: h.meta.camera_pose().map(|a| frames::pose_record(&a)),
+                    camera_pose: h
+                        .meta
+                        .camera_pose()
+                        .map(|a| armpose_dataset::PoseRecord::from_array(&a)),
                     truth: if has_truth {
-                        t.map(|t| frames::truth_record(&robot, &t))
+                        t.map(|t| armpose_capture::records::truth_record(&robot, &t))
                     } else {
                         None
                     },

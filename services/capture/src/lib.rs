@@ -8,6 +8,7 @@
 mod clock;
 mod options;
 mod producer;
+pub mod records;
 
 use std::time::{Duration, Instant};
 
@@ -153,12 +154,12 @@ impl Capture<'_> {
         if self.lockstep {
             meta.flags |= flags::LOCKSTEP;
         }
-        frames::set_camera_pose(&mut meta, p.record.camera_pose.as_ref());
+        frames::set_camera_pose(&mut meta, p.record.camera_pose.map(|c| c.to_array()));
         let enc = frames::encoder_message(robot, hash, seq, stamp, &p.record.encoders)
             .map_err(|e| anyhow::anyhow!("frame {}: {e}", p.name))?;
         self.encoders.send(&enc)?;
         if let Some(t) = &p.record.truth {
-            match frames::truth_message(robot, meta, t) {
+            match records::truth_message(robot, meta, t) {
                 Ok(msg) => self.truth.send(&msg)?,
                 Err(e) => tracing::warn!("frame {}: truth not published: {e}", p.name),
             }

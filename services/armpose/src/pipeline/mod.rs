@@ -9,9 +9,10 @@ pub mod watch;
 pub use config::PipelineConfig;
 pub use supervisor::Supervisor;
 
+use std::io::Write;
 use std::time::{Duration, Instant};
 
-use armpose_messages::{Pose, Truth, now_ns, topics};
+use armpose_messages::{Pose, StageId, Truth, now_ns, topics};
 use armpose_stage::{ConfigError, Ports, Shutdown, WakeupHold};
 
 use supervisor::{StageEvent, StageState, log_event};
@@ -170,7 +171,12 @@ pub fn serve(
             if let Some(gap) = resumed {
                 tracing::info!("poses again after {:.1} s", gap.as_secs_f64());
             }
-            if let Some(gap) = stall.stall_began() {
+            // A finite source that has ended sends no more: no pose is then no stall.
+            let source_ended = sup
+                .stages()
+                .iter()
+                .any(|s| s.stage == StageId::Capture.name() && s.state == StageState::Finished);
+            if let Some(gap) = stall.stall_began().filter(|_| !source_ended) {
                 tracing::warn!("{}", stall_line(&sup, gap));
             }
             if opts.status && cfg.status_every > 0.0 && last_status.elapsed() >= status_every {
@@ -180,11 +186,14 @@ pub fn serve(
                     .filter(|s| s.state != StageState::Running)
                     .map(|s| format!("{} {:?}", s.stage, s.state))
                     .collect();
-                eprintln!(
+                // A status line that cannot be written (stderr gone) is dropped, not a panic.
+                let _ = writeln!(
+                    std::io::stderr().lock(),
                     "[{:5.1} s] {}{}{}",
                     start.elapsed().as_secs_f64(),
                     stall
                         .stalled_for()
+                        .filter(|_| !source_ended)
                         .map_or(String::new(), |gap| format!("{} | ", stall_line(&sup, gap))),
                     stats.line(),
                     if down.is_empty() {

@@ -3,7 +3,7 @@
 //! cleanly.
 
 use std::collections::VecDeque;
-use std::io::{BufRead, BufReader};
+use std::io::{BufRead, BufReader, Write};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus, Stdio};
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -79,7 +79,9 @@ impl StderrTail {
         std::thread::spawn(move || {
             for line in BufReader::new(stderr).lines() {
                 let Ok(line) = line else { break };
-                eprintln!("{line}");
+                // Not eprintln!, which panics when stderr is gone (a closed pipe): the stage
+                // would then block on a full pipe. Its lines are still read and kept.
+                let _ = writeln!(std::io::stderr().lock(), "{line}");
                 let mut t = tail.0.0.lock().unwrap_or_else(|e| e.into_inner());
                 if t.len() == TAIL_LINES {
                     t.pop_front();
