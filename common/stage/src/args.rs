@@ -69,14 +69,7 @@ impl StageArgs {
 
     /// Loads the robot named by `--robot`, or the default robot; failures are configuration errors.
     pub fn load_robot(&self) -> anyhow::Result<Robot> {
-        let robot = match &self.robot {
-            Some(p) => Robot::load(p).map_err(|e| {
-                ConfigError::new(format!("loading robot from {}: {e}", p.display()))
-            })?,
-            None => armpose_models::default_robot()
-                .map_err(|e| ConfigError::new(format!("loading the default robot: {e}")))?,
-        };
-        Ok(robot)
+        load_robot(self.robot.as_deref())
     }
 
     /// Pins the process to `--cpus`, sets its `--rt-priority`, and sets up the global worker
@@ -114,6 +107,17 @@ pub fn pin_to_cpus(cpus: &[usize]) -> anyhow::Result<()> {
     sched_setaffinity(nix::unistd::Pid::from_raw(0), &set)
         .map_err(|e| ConfigError::new(format!("pinning to CPUs {cpus:?}: {e}")))?;
     Ok(())
+}
+
+/// Loads the robot at `path` (a URDF, an `armpose.toml` or a folder), or the default robot
+/// without one; failures are configuration errors naming what was loaded.
+pub fn load_robot(path: Option<&std::path::Path>) -> anyhow::Result<Robot> {
+    match path {
+        Some(p) => Robot::load(p)
+            .map_err(|e| ConfigError::new(format!("loading robot from {}: {e}", p.display()))),
+        None => armpose_models::default_robot()
+            .map_err(|e| ConfigError::new(format!("loading the default robot: {e}"))),
+    }
 }
 
 /// The dense fit's budget on a command line: the kinematics stage's and `armpose eval`'s, so that

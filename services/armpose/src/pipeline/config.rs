@@ -164,12 +164,7 @@ impl PipelineConfig {
     /// Checks what the stages will load before any starts: the robot loads, the forest is
     /// readable and made for that robot, the dataset to replay is there.
     pub fn preflight(&self) -> anyhow::Result<()> {
-        let robot = match &self.robot {
-            Some(p) => armpose_robot::Robot::load(p)
-                .map_err(|e| anyhow::anyhow!("loading robot from {}: {e}", p.display()))?,
-            None => armpose_models::default_robot()
-                .map_err(|e| anyhow::anyhow!("loading the default robot: {e}"))?,
-        };
+        let robot = armpose_stage::load_robot(self.robot.as_deref())?;
         let header = armpose_models::forest_header(self.forest.as_deref())?;
         let forest = self
             .forest
