@@ -29,6 +29,11 @@ fn the_shipped_forest_belongs_to_the_default_robot() {
     );
     // d_max is not nearer than the sensor's far range (3 m).
     assert!(h.features.d_max_mm >= 3000);
+    // It was trained for the paper's camera, which the default synthetic source images with.
+    assert_eq!(
+        h.camera,
+        Some(armpose_robot::intrinsics::Intrinsics::xtion())
+    );
 }
 
 #[test]

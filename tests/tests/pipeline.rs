@@ -1348,16 +1348,19 @@ fn implausible_depth_frames_are_skipped_with_a_line_per_kind_of_problem() {
         width,
         height,
         fx,
-        fy: 570.3,
-        cx: 319.5,
-        cy: 239.5,
+        fy: 580.0,
+        cx: 320.0,
+        cy: 240.0,
     };
     let wall = vec![1500u16; 640 * 480];
+    // The forest was trained for 640 x 480 at f = 580 px: frame 4 is a plausible camera, but
+    // another lens.
     let frames = [
-        (header(1, 307_200, 1, 570.3), 640 * 480),
+        (header(1, 307_200, 1, 580.0), 640 * 480),
         (header(2, 640, 480, f64::NAN), 640 * 480),
-        (header(3, 640, 480, 570.3), 1000),
-        (header(4, 640, 480, 570.3), 640 * 480),
+        (header(3, 640, 480, 580.0), 1000),
+        (header(4, 640, 480, 525.0), 640 * 480),
+        (header(5, 640, 480, 580.0), 640 * 480),
     ];
     for (h, n) in frames {
         out.send_copy(h, &wall[..n], |_| {}).unwrap();
@@ -1366,7 +1369,7 @@ fn implausible_depth_frames_are_skipped_with_a_line_per_kind_of_problem() {
     let labelled = labels.wait_for(Duration::from_secs(30), |l| {
         l.out()
             .iter()
-            .any(|x| x.starts_with("labels seq 4 640x480"))
+            .any(|x| x.starts_with("labels seq 5 640x480"))
     });
     let context = format!("{}{}", classify.tail(), labels.tail());
     assert!(labelled, "the good frame was not labelled\n{context}");
@@ -1375,6 +1378,8 @@ fn implausible_depth_frames_are_skipped_with_a_line_per_kind_of_problem() {
         "frame 1: a 307200x1 frame is no camera image",
         "frame 2: implausible intrinsics fx NaN",
         "frame 3: 1000 depth values for a 640x480 frame",
+        "frame 4: a frame of the camera 640x480 px, fx 525 fy 580 cx 320 cy 240, but the forest \
+         was trained for 640x480 px, fx 580 fy 580 cx 320 cy 240",
     ] {
         assert!(
             err.iter()
@@ -1383,9 +1388,9 @@ fn implausible_depth_frames_are_skipped_with_a_line_per_kind_of_problem() {
         );
     }
     assert!(
-        !labels.out().iter().any(|l| l.starts_with("labels seq 1 ")
-            || l.starts_with("labels seq 2 ")
-            || l.starts_with("labels seq 3 ")),
+        !labels.out().iter().any(|l| ["1", "2", "3", "4"]
+            .iter()
+            .any(|s| l.starts_with(&format!("labels seq {s} ")))),
         "a bad frame was labelled\n{context}"
     );
     drop(out);
@@ -1673,6 +1678,25 @@ fn frames_larger_than_vga_are_classified_and_their_labels_published_whole() {
         big.to_str().unwrap(),
     ]);
     assert_success(&made, "armpose synth --size 1280 960");
+    // The shipped forest was trained for 640 x 480 and refuses these frames: a small forest for
+    // this camera.
+    let forest = dir.path().join("big.forest");
+    let trained = armpose(&[
+        "train",
+        "--data",
+        big.to_str().unwrap(),
+        "--out",
+        forest.to_str().unwrap(),
+        "--trees",
+        "1",
+        "--max-depth",
+        "8",
+        "--fg-pixels",
+        "300",
+        "--bg-pixels",
+        "300",
+    ]);
+    assert_success(&trained, "armpose train on the 1280 x 960 frames");
     let mut labels = echo(ns, "labels", &["--seconds", "240"]);
     let data = big.to_str().unwrap();
     let capture = stage(
@@ -1683,7 +1707,18 @@ fn frames_larger_than_vga_are_classified_and_their_labels_published_whole() {
         ],
     );
     // Every pixel: a 1280 x 960 grid is four times what the labels topic is first made for.
-    let classify = stage(ns, "classify", &["--stride", "1", "--threads", "2"]);
+    let classify = stage(
+        ns,
+        "classify",
+        &[
+            "--stride",
+            "1",
+            "--threads",
+            "2",
+            "--forest",
+            forest.to_str().unwrap(),
+        ],
+    );
     let whole = |p: &Proc| {
         p.out()
             .iter()

@@ -84,6 +84,10 @@ pub struct ForestHeader {
     /// by `armpose tune-votes` among those the class table lets vote for it (empty: not chosen;
     /// an empty entry: every class the table names, as for a joint never seen in validation).
     pub vote_sources: Vec<Vec<u16>>,
+    /// The camera the forest was trained for: the image size and intrinsics of its training
+    /// images (`None`: not known, for a forest built by hand). Its features are scaled for this
+    /// camera's focal length, so frames of another camera are refused.
+    pub camera: Option<armpose_robot::intrinsics::Intrinsics>,
 }
 
 /// Marks a node's `child` as a leaf index.

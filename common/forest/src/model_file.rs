@@ -15,8 +15,10 @@ use crate::model::{Forest, ForestHeader, Tree};
 /// The first bytes of every forest file.
 pub const MAGIC: &[u8; 8] = b"ARMPFRST";
 /// The version this build writes (it also reads versions 1, whose header has no vote lengths,
-/// 2, whose header has no position scale, and 3, whose header has no vote sources).
-pub const FORMAT_VERSION: u32 = 4;
+/// 2, whose header has no position scale, 3, whose header has no vote sources, and 4, whose
+/// header has no camera: that is read from the training notes, where every trained forest
+/// recorded it).
+pub const FORMAT_VERSION: u32 = 5;
 
 /// The header of a version-1 file.
 #[derive(serde::Deserialize)]
@@ -62,14 +64,30 @@ impl From<HeaderV2> for HeaderV3 {
     }
 }
 
-impl From<HeaderV3> for ForestHeader {
-    fn from(
-        HeaderV3 {
+/// The header of a version-4 file: version 3's, then the vote sources.
+#[derive(serde::Deserialize)]
+struct HeaderV4 {
+    v3: HeaderV3,
+    vote_sources: Vec<Vec<u16>>,
+}
+
+impl From<HeaderV3> for HeaderV4 {
+    fn from(v3: HeaderV3) -> Self {
+        HeaderV4 {
+            v3,
+            vote_sources: Vec::new(),
+        }
+    }
+}
+
+impl From<HeaderV4> for ForestHeader {
+    fn from(HeaderV4 { v3, vote_sources }: HeaderV4) -> Self {
+        let HeaderV3 {
             v2,
             position_sigma_m,
-        }: HeaderV3,
-    ) -> Self {
+        } = v3;
         let HeaderV2 { v1, vote_lengths_m } = v2;
+        let camera = camera_of_training(&v1.training);
         ForestHeader {
             robot_name: v1.robot_name,
             robot_hash: v1.robot_hash,
@@ -79,9 +97,17 @@ impl From<HeaderV3> for ForestHeader {
             training: v1.training,
             vote_lengths_m,
             position_sigma_m,
-            vote_sources: Vec::new(),
+            vote_sources,
+            camera,
         }
     }
+}
+
+/// The training images' camera as the training notes of a forest recorded it (`None` where they
+/// do not).
+fn camera_of_training(training: &str) -> Option<armpose_robot::intrinsics::Intrinsics> {
+    let notes: serde_json::Value = serde_json::from_str(training).ok()?;
+    serde_json::from_value(notes.get("camera")?.clone()).ok()
 }
 
 /// Largest body this build will decode (bytes).
@@ -179,15 +205,23 @@ fn parse_header(path: &Path, bytes: &[u8]) -> Result<(ForestHeader, usize), Fore
         1 => {
             let (h, used): (HeaderV1, usize) =
                 bincode::serde::decode_from_slice(hbytes, config()).map_err(decode_err)?;
-            (HeaderV3::from(HeaderV2::from(h)).into(), used)
+            (
+                HeaderV4::from(HeaderV3::from(HeaderV2::from(h))).into(),
+                used,
+            )
         }
         2 => {
             let (h, used): (HeaderV2, usize) =
                 bincode::serde::decode_from_slice(hbytes, config()).map_err(decode_err)?;
-            (HeaderV3::from(h).into(), used)
+            (HeaderV4::from(HeaderV3::from(h)).into(), used)
         }
         3 => {
             let (h, used): (HeaderV3, usize) =
+                bincode::serde::decode_from_slice(hbytes, config()).map_err(decode_err)?;
+            (HeaderV4::from(h).into(), used)
+        }
+        4 => {
+            let (h, used): (HeaderV4, usize) =
                 bincode::serde::decode_from_slice(hbytes, config()).map_err(decode_err)?;
             (h.into(), used)
         }

@@ -173,6 +173,7 @@ pub fn train_forest(
             vote_lengths_m: Vec::new(),
             position_sigma_m: None,
             vote_sources: Vec::new(),
+            camera: Some(set.camera),
         },
         trees,
     };

@@ -361,6 +361,7 @@ mod tests {
                 vote_lengths_m: Vec::new(),
                 position_sigma_m: None,
                 vote_sources: Vec::new(),
+                camera: None,
             },
             trees: vec![Tree {
                 nodes: vec![Node::leaf(0)],

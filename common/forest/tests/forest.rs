@@ -267,17 +267,28 @@ fn model_file_round_trip_and_every_bad_file() {
     };
 
     // Files of versions 1 (their header ends before the vote lengths), 2 (before the position
-    // scale) and 3 (before the vote sources) still load, without what they lack: here the
-    // header's last three bytes are the empty vote lengths' length, the absent scale's tag and
-    // the empty vote sources' length.
-    let hlen = u32::from_le_bytes(bytes[12..16].try_into().unwrap()) as usize;
-    assert_eq!(&bytes[16 + hlen - 3..16 + hlen], &[0, 0, 0]);
-    for (version, cut) in [(1u32, 3usize), (2, 2), (3, 1)] {
-        let mut old = bytes[..8].to_vec();
+    // scale), 3 (before the vote sources) and 4 (before the camera) still load, without what they
+    // lack but the camera, which every trained forest's notes hold. Written without a camera, the
+    // header's last four bytes are the empty vote lengths' length, the absent scale's tag, the
+    // empty vote sources' length and the absent camera's tag.
+    assert!(
+        forest.header.camera.is_some(),
+        "training records the camera"
+    );
+    let mut no_camera = forest.clone();
+    no_camera.header.camera = None;
+    let no_camera_path = dir.path().join("no-camera.forest");
+    model_file::save(&no_camera, &no_camera_path).unwrap();
+    assert_eq!(model_file::load(&no_camera_path).unwrap(), no_camera);
+    let plain = std::fs::read(&no_camera_path).unwrap();
+    let hlen = u32::from_le_bytes(plain[12..16].try_into().unwrap()) as usize;
+    assert_eq!(&plain[16 + hlen - 4..16 + hlen], &[0, 0, 0, 0]);
+    for (version, cut) in [(1u32, 4usize), (2, 3), (3, 2), (4, 1)] {
+        let mut old = plain[..8].to_vec();
         old.extend_from_slice(&version.to_le_bytes());
         old.extend_from_slice(&((hlen - cut) as u32).to_le_bytes());
-        old.extend_from_slice(&bytes[16..16 + hlen - cut]);
-        old.extend_from_slice(&bytes[16 + hlen..]);
+        old.extend_from_slice(&plain[16..16 + hlen - cut]);
+        old.extend_from_slice(&plain[16 + hlen..]);
         let name = format!("v{version}.forest");
         assert_eq!(model_file::load(&write(&name, &old)).unwrap(), forest);
     }
@@ -382,16 +393,16 @@ fn model_file_round_trip_and_every_bad_file() {
         ForestError::NotAForest { .. }
     ));
 
-    let mut v5 = bytes.clone();
-    v5[8..12].copy_from_slice(&5u32.to_le_bytes());
-    let p = write("v5.forest", &v5);
+    let mut v6 = bytes.clone();
+    v6[8..12].copy_from_slice(&6u32.to_le_bytes());
+    let p = write("v6.forest", &v6);
     let e = model_file::load(&p).unwrap_err();
     assert!(
         matches!(
             e,
             ForestError::Version {
-                found: 5,
-                expected: 4,
+                found: 6,
+                expected: 5,
                 ..
             }
         ),

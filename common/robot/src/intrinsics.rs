@@ -75,6 +75,32 @@ impl Intrinsics {
     pub fn pixel_count(&self) -> u64 {
         u64::from(self.width) * u64::from(self.height)
     }
+
+    /// Whether `other` is the same camera: the same image size, and focal lengths and principal
+    /// point within [`SAME_CAMERA_PX`] of these.
+    pub fn same_camera(&self, other: &Intrinsics) -> bool {
+        let near = |a: f64, b: f64| (a - b).abs() <= SAME_CAMERA_PX;
+        self.width == other.width
+            && self.height == other.height
+            && near(self.fx, other.fx)
+            && near(self.fy, other.fy)
+            && near(self.cx, other.cx)
+            && near(self.cy, other.cy)
+    }
+}
+
+/// How far apart, in pixels, two cameras' focal lengths or principal points may be for
+/// [`Intrinsics::same_camera`]: a rounding of the numbers, not a different lens.
+pub const SAME_CAMERA_PX: f64 = 0.01;
+
+impl std::fmt::Display for Intrinsics {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "{}x{} px, fx {} fy {} cx {} cy {}",
+            self.width, self.height, self.fx, self.fy, self.cx, self.cy
+        )
+    }
 }
 
 #[cfg(test)]
@@ -92,6 +118,21 @@ mod tests {
         );
         assert_eq!(Intrinsics::xtion_scaled(320, 240).fx, 290.0);
         assert_eq!(c.pixel_count(), 640 * 480);
+    }
+
+    #[test]
+    fn the_same_camera_is_the_same_size_and_lens_to_a_rounding() {
+        let c = Intrinsics::xtion();
+        let rounded = Intrinsics {
+            fx: 580.004,
+            cy: 239.996,
+            ..c
+        };
+        assert!(c.same_camera(&rounded));
+        assert!(!c.same_camera(&Intrinsics::xtion_scaled(1280, 960)));
+        assert!(!c.same_camera(&Intrinsics { fx: 570.3, ..c }));
+        assert!(!c.same_camera(&Intrinsics { cx: f64::NAN, ..c }));
+        assert_eq!(c.to_string(), "640x480 px, fx 580 fy 580 cx 320 cy 240");
     }
 
     #[test]

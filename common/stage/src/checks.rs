@@ -2,6 +2,7 @@
 //! fails is skipped with the kind of problem, which the runner counts and logs per kind.
 
 use armpose_messages::DepthHeader;
+use armpose_robot::Intrinsics;
 
 /// The widest or tallest depth frame taken, pixels.
 pub const MAX_SIDE: u32 = 8192;
@@ -33,6 +34,14 @@ pub enum DepthProblem {
         width: u32,
         height: u32,
     },
+    #[error(
+        "a frame of the camera {frame}, but the forest was trained for {trained}: train a forest \
+         for this camera (armpose synth --intrinsics W H FX FY CX CY, then armpose train)"
+    )]
+    Camera {
+        frame: Box<Intrinsics>,
+        trained: Box<Intrinsics>,
+    },
 }
 
 impl DepthProblem {
@@ -42,6 +51,7 @@ impl DepthProblem {
             DepthProblem::WrongLength { .. } => "depth length",
             DepthProblem::Size { .. } => "frame size",
             DepthProblem::Intrinsics { .. } => "intrinsics",
+            DepthProblem::Camera { .. } => "camera",
         }
     }
 }
@@ -89,6 +99,19 @@ pub fn check_depth(h: &DepthHeader, values: usize) -> Result<(), DepthProblem> {
     Ok(())
 }
 
+/// Checks that a depth frame comes from the camera a forest was trained for (`trained`; `None`:
+/// not known, any camera passes): its features are scaled for that focal length.
+pub fn check_camera(h: &DepthHeader, trained: Option<&Intrinsics>) -> Result<(), DepthProblem> {
+    let frame = crate::frames::camera_of(h);
+    match trained {
+        Some(t) if !t.same_camera(&frame) => Err(DepthProblem::Camera {
+            frame: Box::new(frame),
+            trained: Box::new(*t),
+        }),
+        _ => Ok(()),
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -103,6 +126,21 @@ mod tests {
             cy,
             ..Default::default()
         }
+    }
+
+    #[test]
+    fn a_frame_of_another_camera_than_the_forests_names_both() {
+        let trained = Intrinsics::xtion();
+        let same = header(640, 480, 580.0, 580.0, 320.0, 240.0);
+        assert_eq!(check_camera(&same, Some(&trained)), Ok(()));
+        assert_eq!(check_camera(&same, None), Ok(()));
+        let big = header(1280, 960, 1160.0, 1160.0, 640.0, 480.0);
+        let e = check_camera(&big, Some(&trained)).unwrap_err();
+        assert_eq!(e.kind(), "camera");
+        let text = e.to_string();
+        assert!(text.contains("1280x960 px, fx 1160") && text.contains("640x480 px, fx 580"));
+        let other_lens = header(640, 480, 525.0, 525.0, 320.0, 240.0);
+        assert!(check_camera(&other_lens, Some(&trained)).is_err());
     }
 
     #[test]

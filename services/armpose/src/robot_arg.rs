@@ -139,6 +139,15 @@ pub fn open_scoring(args: &ScoringArgs, labels: bool, what: &str) -> anyhow::Res
     if forest.header.classes != class_table(&robot) {
         bail!("{forest_name}: the forest's class table differs from the robot's");
     }
+    if let Some(trained) = &forest.header.camera
+        && !trained.same_camera(&manifest.camera)
+    {
+        bail!(
+            "{}: taken with the camera {}, but {forest_name} was trained for {trained}",
+            data.display(),
+            manifest.camera
+        );
+    }
     Ok(Scoring {
         dataset,
         manifest,

@@ -51,6 +51,12 @@ pub struct SynthArgs {
     /// Image width and height in pixels (focal length scales with the width).
     #[arg(long, num_args = 2, value_names = ["W", "H"])]
     size: Option<Vec<u32>>,
+    /// The camera's image size and pinhole intrinsics, pixels: render for a user's camera (its
+    /// calibration, e.g. a ROS CameraInfo's width, height and K matrix's fx, fy, cx, cy). Takes
+    /// the place of --size.
+    #[arg(long, num_args = 6, value_names = ["W", "H", "FX", "FY", "CX", "CY"],
+          conflicts_with = "size", value_parser = armpose_stage::values::non_negative)]
+    intrinsics: Option<Vec<f64>>,
     /// Camera: `link:NAME` (a camera link of the robot), `look-at:EX,EY,EZ:TX,TY,TZ` (fixed, base
     /// frame, metres) or `orbit` / `orbit:DMIN,DMAX` (around the robot). Default: the robot's camera
     /// link if its description names one, else orbit.
@@ -117,6 +123,28 @@ fn parse_triple(s: &str) -> anyhow::Result<[f64; 3]> {
         [a, b, c] => Ok([*a, *b, *c]),
         _ => bail!("'{s}' is not three comma-separated numbers"),
     }
+}
+
+/// The camera of `--intrinsics W H FX FY CX CY`, checked as the stages check a frame's camera.
+fn intrinsics_of(k: &[f64]) -> anyhow::Result<Intrinsics> {
+    let side = |v: f64, name: &str| {
+        if v.fract() != 0.0 || v > f64::from(u32::MAX) {
+            anyhow::bail!("--intrinsics: the image {name} {v} is no whole number of pixels");
+        }
+        Ok(v as u32)
+    };
+    let camera = Intrinsics {
+        width: side(k[0], "width")?,
+        height: side(k[1], "height")?,
+        fx: k[2],
+        fy: k[3],
+        cx: k[4],
+        cy: k[5],
+    };
+    let h = armpose_stage::frames::depth_header(Default::default(), &camera);
+    armpose_stage::checks::check_depth(&h, camera.pixel_count() as usize)
+        .map_err(|e| anyhow::anyhow!("--intrinsics: {e}"))?;
+    Ok(camera)
 }
 
 fn parse_camera(s: &str, robot: &armpose_robot::Robot) -> anyhow::Result<CameraSpec> {
@@ -188,6 +216,9 @@ pub fn run(args: SynthArgs) -> anyhow::Result<()> {
     if let Some(size) = &args.size {
         cfg.intrinsics = Intrinsics::xtion_scaled(size[0], size[1]);
     }
+    if let Some(k) = &args.intrinsics {
+        cfg.intrinsics = intrinsics_of(k)?;
+    }
     if let Some(c) = &args.camera {
         cfg.camera = parse_camera(c, &robot)?;
     }
@@ -255,4 +286,19 @@ pub fn run(args: SynthArgs) -> anyhow::Result<()> {
         summary.frames as f64 / secs.max(1e-9)
     );
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn intrinsics_are_a_whole_image_size_and_a_plausible_lens() {
+        let c = intrinsics_of(&[848.0, 480.0, 421.6, 421.6, 424.3, 238.9]).unwrap();
+        assert_eq!((c.width, c.height, c.fx, c.cy), (848, 480, 421.6, 238.9));
+        let e = intrinsics_of(&[640.5, 480.0, 580.0, 580.0, 320.0, 240.0]).unwrap_err();
+        assert!(e.to_string().contains("width 640.5"), "{e}");
+        let e = intrinsics_of(&[640.0, 480.0, 580.0, 580.0, 900.0, 240.0]).unwrap_err();
+        assert!(e.to_string().contains("implausible intrinsics"), "{e}");
+    }
 }

@@ -8,7 +8,7 @@ use armpose_forest::Classification;
 use armpose_forest::vote::{VoteParams, Votes, cast_votes_into};
 use armpose_forest::{Classifier, Forest};
 use armpose_messages::{DepthHeader, LabelHeader, LabelPixel, StageId, Vote, VotesHeader, topics};
-use armpose_stage::checks::check_depth;
+use armpose_stage::checks::{check_camera, check_depth};
 use armpose_stage::iceoryx2::prelude::ipc;
 use armpose_stage::iceoryx2::sample::Sample;
 use armpose_stage::{
@@ -150,7 +150,9 @@ impl Stage for ClassifyStage {
         let t0 = Instant::now();
         let h = *sample.user_header();
         let px = sample.payload();
-        if let Err(e) = check_depth(&h, px.len()) {
+        if let Err(e) = check_depth(&h, px.len())
+            .and_then(|()| check_camera(&h, self.forest.header.camera.as_ref()))
+        {
             return Ok(Outcome::skipped(e.kind(), e));
         }
         let step = self.control.stride();

@@ -182,9 +182,20 @@ impl PipelineConfig {
         }
         if let Some(d) = &self.source.data
             && self.source.kind == SourceKind::Replay
-            && !d.is_dir()
         {
-            bail!("source data {} is no dataset folder", d.display());
+            if !d.is_dir() {
+                bail!("source data {} is no dataset folder", d.display());
+            }
+            let camera = armpose_dataset::Dataset::open(d)?.manifest().camera;
+            if let Some(trained) = &header.camera
+                && !trained.same_camera(&camera)
+            {
+                bail!(
+                    "source data {} was taken with the camera {camera}, but forest {forest} was \
+                     trained for {trained}: train a forest for this camera (docs/robots.md)",
+                    d.display()
+                );
+            }
         }
         Ok(())
     }
@@ -318,6 +329,45 @@ mod tests {
         cfg.source.data = Some(dir.path().join("nowhere"));
         let e = format!("{:#}", cfg.preflight().unwrap_err());
         assert!(e.contains("nowhere"), "{e}");
+    }
+
+    #[test]
+    fn preflight_refuses_a_dataset_of_another_camera_than_the_forests() {
+        use armpose_dataset::{DatasetWriter, FrameRecord, Manifest, RobotRef, encode_frame};
+        let dir = tempfile::tempdir().unwrap();
+        let robot = armpose_models::default_robot().unwrap();
+        let write = |name: &str, camera: armpose_robot::Intrinsics| {
+            let path = dir.path().join(name);
+            let r = RobotRef {
+                name: robot.name.clone(),
+                hash: robot.table_hash(),
+                source: None,
+            };
+            let mut w = DatasetWriter::create(&path, Manifest::new(r, camera, 30.0)).unwrap();
+            let n = camera.pixel_count() as usize;
+            let frame = encode_frame(camera.width, camera.height, &vec![1000; n], None).unwrap();
+            let record = FrameRecord {
+                seq: 0,
+                timestamp_s: 0.0,
+                encoders: Default::default(),
+                camera_pose: None,
+                truth: None,
+            };
+            w.write_frame(record, &frame).unwrap();
+            w.finish().unwrap();
+            path
+        };
+        let mut cfg = PipelineConfig::load(None).unwrap();
+        cfg.source.kind = SourceKind::Replay;
+        cfg.source.data = Some(write("xtion", armpose_robot::Intrinsics::xtion()));
+        cfg.preflight().unwrap();
+        let big = armpose_robot::Intrinsics::xtion_scaled(1280, 960);
+        cfg.source.data = Some(write("big", big));
+        let e = format!("{:#}", cfg.preflight().unwrap_err());
+        assert!(
+            e.contains("big") && e.contains("1280x960 px, fx 1160") && e.contains("640x480 px"),
+            "{e}"
+        );
     }
 
     #[test]
