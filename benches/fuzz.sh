@@ -1,11 +1,13 @@
 #!/usr/bin/env bash
 # Coverage-guided fuzzing of what armpose reads from outside: the URDF + description loader, the
-# forest file, a dataset's manifest and frame index, and the wire messages a stage reads
-# (benches/fuzz/fuzz_targets/). cargo fuzz (libFuzzer) on stable Rust, without a sanitizer.
+# forest file, a dataset's manifest and frame index, the pipeline config (TOML), and the wire
+# messages a stage reads (benches/fuzz/fuzz_targets/). cargo fuzz (libFuzzer) on stable Rust, without a sanitizer.
 #
 # Usage: bash benches/fuzz.sh [SECONDS_PER_TARGET] [TARGET...]
-#   default: 600 s for each of urdf, forest_file, dataset_index, wire, one after another.
-# Seeds: the project's and the shared robots' URDFs, and a tiny dataset and forest made here.
+#   default: 600 s for each of urdf, forest_file, dataset_index, pipeline_toml, wire, one after
+#   another.
+# Seeds: the project's and the shared robots' URDFs, the default pipeline config and one more,
+# and a tiny dataset and forest made here.
 # Writes benches/results/fuzz.json (executions and crashes per target); a crash's input is kept
 # in benches/fuzz/artifacts/TARGET/ (turn it into a regression test and fix it).
 set -euo pipefail
@@ -13,13 +15,13 @@ cd "$(dirname "$0")/.."
 secs=${1:-600}
 shift || true
 targets=("$@")
-[ ${#targets[@]} -gt 0 ] || targets=(urdf forest_file dataset_index wire)
+[ ${#targets[@]} -gt 0 ] || targets=(urdf forest_file dataset_index pipeline_toml wire)
 fuzz=benches/fuzz
 command -v cargo-fuzz >/dev/null || cargo install cargo-fuzz --locked
 
 # Seeds.
 seeds=$fuzz/seeds
-mkdir -p "$seeds"/{urdf,forest_file,dataset_index,wire}
+mkdir -p "$seeds"/{urdf,forest_file,dataset_index,pipeline_toml,wire}
 for u in models/dual_wam/dual_wam.urdf ../shared/robots/*/*.urdf common/robot/tests/data/*.urdf; do
   [ -f "$u" ] && cp "$u" "$seeds/urdf/$(basename "$u")"
 done
@@ -33,6 +35,22 @@ if [ ! -f "$seeds/forest_file/tiny.forest" ]; then
   { cat "$work/ds/manifest.json"; printf '\0'; cat "$work/ds/frames.jsonl"; } >"$seeds/dataset_index/tiny"
   rm -rf "$work"
 fi
+cp models/pipeline.toml "$seeds/pipeline_toml/default.toml"
+cat >"$seeds/pipeline_toml/replay.toml" <<'EOF'
+namespace = "fuzz"
+status_every = 2.5
+[source]
+kind = "replay"
+data = "data/test"
+rate_hz = 30.0
+lockstep = true
+[stages.classify]
+threads = 2
+cpus = [0, 1]
+args = ["--stride", "2"]
+[stages.kinematics]
+exec = "bin/my-kinematics"
+EOF
 head -c 4096 /dev/urandom >"$seeds/wire/random"
 
 results=()

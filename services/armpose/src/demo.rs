@@ -13,8 +13,8 @@ use armpose_robot::{JointConfig, Robot};
 use clap::Args;
 use hdrhistogram::Histogram;
 
-use crate::pipeline::watch::HOPS;
-use crate::pipeline::{PipelineConfig, ServeOptions, serve};
+use armpose::pipeline::watch::HOPS;
+use armpose::pipeline::{PipelineConfig, ServeOptions, serve};
 
 /// Arguments of `armpose demo`.
 #[derive(Args)]
@@ -244,7 +244,7 @@ struct Report {
 impl Report {
     fn new(
         robot: &Robot,
-        s: &crate::pipeline::watch::PoseStats,
+        s: &armpose::pipeline::watch::PoseStats,
         e: &PoseErrors,
         m: &PoseErrors,
         seconds: f64,

@@ -9,7 +9,7 @@ use armpose_messages::{
 };
 use armpose_stage::{Ports, Shutdown};
 
-use crate::pipeline::watch::StallWatch;
+use armpose::pipeline::watch::StallWatch;
 use clap::Args;
 
 /// Arguments of `armpose echo`.

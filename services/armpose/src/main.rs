@@ -4,7 +4,6 @@ mod demo;
 mod echo;
 mod eval;
 mod frame_tap;
-mod pipeline;
 mod pose_scoring;
 mod progress;
 mod record;

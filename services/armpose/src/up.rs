@@ -5,7 +5,7 @@ use std::time::Duration;
 
 use clap::Args;
 
-use crate::pipeline::{PipelineConfig, ServeOptions, serve};
+use armpose::pipeline::{PipelineConfig, ServeOptions, serve};
 
 /// Arguments of `armpose up`.
 #[derive(Args)]
