@@ -1,11 +1,12 @@
 #!/usr/bin/env bash
 # Coverage-guided fuzzing of what armpose reads from outside: the URDF + description loader, the
-# forest file, a dataset's manifest and frame index, the pipeline config (TOML), and the wire
-# messages a stage reads (benches/fuzz/fuzz_targets/). cargo fuzz (libFuzzer) on stable Rust, without a sanitizer.
+# forest file, a dataset's manifest and frame index, the pipeline config (TOML), a ROS 2
+# recording (MCAP) replayed, and the wire messages a stage reads (benches/fuzz/fuzz_targets/).
+# cargo fuzz (libFuzzer) on stable Rust, without a sanitizer.
 #
 # Usage: bash benches/fuzz.sh [SECONDS_PER_TARGET] [TARGET...]
-#   default: 600 s for each of urdf, forest_file, dataset_index, pipeline_toml, wire, one after
-#   another.
+#   default: 600 s for each of urdf, forest_file, dataset_index, pipeline_toml, mcap_recording,
+#   wire, one after another.
 # Seeds: the project's and the shared robots' URDFs, the default pipeline config and one more,
 # and a tiny dataset and forest made here.
 # Writes benches/results/fuzz.json (executions and crashes per target); a crash's input is kept
@@ -15,13 +16,13 @@ cd "$(dirname "$0")/.."
 secs=${1:-600}
 shift || true
 targets=("$@")
-[ ${#targets[@]} -gt 0 ] || targets=(urdf forest_file dataset_index pipeline_toml wire)
+[ ${#targets[@]} -gt 0 ] || targets=(urdf forest_file dataset_index pipeline_toml mcap_recording wire)
 fuzz=benches/fuzz
 command -v cargo-fuzz >/dev/null || cargo install cargo-fuzz --locked
 
 # Seeds.
 seeds=$fuzz/seeds
-mkdir -p "$seeds"/{urdf,forest_file,dataset_index,pipeline_toml,wire}
+mkdir -p "$seeds"/{urdf,forest_file,dataset_index,pipeline_toml,mcap_recording,wire}
 for u in models/dual_wam/dual_wam.urdf ../shared/robots/*/*.urdf common/robot/tests/data/*.urdf; do
   [ -f "$u" ] && cp "$u" "$seeds/urdf/$(basename "$u")"
 done
@@ -33,6 +34,13 @@ if [ ! -f "$seeds/forest_file/tiny.forest" ]; then
   ./target/release/armpose train --data "$work/ds" --out "$seeds/forest_file/tiny.forest" \
     --trees 1 --max-depth 4 --fg-pixels 100 --bg-pixels 100 >/dev/null 2>&1
   { cat "$work/ds/manifest.json"; printf '\0'; cat "$work/ds/frames.jsonl"; } >"$seeds/dataset_index/tiny"
+  rm -rf "$work"
+fi
+if [ ! -f "$seeds/mcap_recording/two_frames.mcap" ]; then
+  cargo build --release -q -p armpose
+  work=$(mktemp -d)
+  ./target/release/armpose synth --frames 2 --out "$work/ds" >/dev/null 2>&1
+  ./target/release/armpose export --data "$work/ds" --out "$seeds/mcap_recording/two_frames.mcap" >/dev/null 2>&1
   rm -rf "$work"
 fi
 cp models/pipeline.toml "$seeds/pipeline_toml/default.toml"

@@ -96,3 +96,45 @@ pub fn files_below(dir: &Path) -> Vec<PathBuf> {
     out.sort();
     out
 }
+
+/// Whether `python3` with the third-party ROS 2 tools (`mcap`, `mcap-ros2-support`, `rosbags`,
+/// `websocket-client`) is there for `tests/python/`. Without them a test is skipped with
+/// a message, except in CI (`CI=true`), where `.ci/run` installs them and their absence fails.
+pub fn python_ros2_tools() -> bool {
+    let ok = Command::new("python3")
+        .args([
+            "-c",
+            "import mcap, mcap_ros2.decoder, mcap_ros2.writer, rosbags.highlevel, websocket",
+        ])
+        .output()
+        .map(|o| o.status.success())
+        .unwrap_or(false);
+    if !ok {
+        assert!(
+            std::env::var("CI").as_deref() != Ok("true"),
+            "python3 with mcap, mcap-ros2-support, rosbags and websocket-client is missing in CI \
+             (.ci/run installs them)"
+        );
+        eprintln!(
+            "skipped: pip install mcap mcap-ros2-support rosbags websocket-client for this test"
+        );
+    }
+    ok
+}
+
+/// Runs `tests/python/ros2_recordings.py` with arguments (see [`python_script`]).
+pub fn ros2_recordings(args: &[&str]) -> String {
+    python_script("ros2_recordings.py", args)
+}
+
+/// Runs the Python script `tests/python/NAME` with arguments; panics with its output unless it
+/// succeeded, and returns its standard output.
+pub fn python_script(name: &str, args: &[&str]) -> String {
+    let out = Command::new("python3")
+        .arg(repo_root().join("tests/python").join(name))
+        .args(args)
+        .output()
+        .expect("running python3");
+    assert_success(&out, &format!("{name} {}", args.join(" ")));
+    String::from_utf8_lossy(&out.stdout).into_owned()
+}

@@ -1798,3 +1798,269 @@ fn a_namespace_has_one_launcher_and_its_stages_die_with_it_even_on_sigkill() {
     let err = String::from_utf8_lossy(&third.stderr);
     assert!(third.status.success(), "{err}");
 }
+
+/// The poses of a lockstep replay of `FRAMES` frames of `source` (a `[source]` table's body) by
+/// the set in its own namespace `name`, by sequence number.
+fn lockstep_poses(
+    dir: &Path,
+    name: &str,
+    source: &str,
+    frames: u64,
+) -> std::collections::BTreeMap<u64, serde_json::Value> {
+    let ns = Namespace::new(name);
+    let cfg = write_config(
+        dir,
+        &format!("{name}.toml"),
+        ns.as_str(),
+        &format!(
+            "[source]\n{source}\nlockstep = true\nframes = {frames}\n\n\
+             [stages.capture]\nexec = {}\n\n[stages.classify]\nthreads = 2\n",
+            q(&delayed_capture(dir))
+        ),
+    );
+    let mut poses = echo(ns.as_str(), "pose", &["--json", "--seconds", "240"]);
+    let mut up = Proc::armpose("armpose up", &["up", "--config", cfg.to_str().unwrap()]);
+    let seq_of = |l: &str| -> Option<u64> {
+        serde_json::from_str::<serde_json::Value>(l).ok()?["seq"].as_u64()
+    };
+    let done = poses.wait_for(Duration::from_secs(200), |p| {
+        p.out().iter().any(|l| seq_of(l) == Some(frames - 1))
+    });
+    up.stop(Duration::from_secs(15));
+    poses.stop(Duration::from_secs(5));
+    assert!(
+        done,
+        "{name}: no pose of frame {}\n{}{}",
+        frames - 1,
+        poses.tail(),
+        up.tail()
+    );
+    poses
+        .out()
+        .iter()
+        .filter_map(|l| serde_json::from_str::<serde_json::Value>(l).ok())
+        .map(|v| (v["seq"].as_u64().unwrap(), v))
+        .collect()
+}
+
+/// The test dataset exported as a ROS 2 recording, and that recording written again by a
+/// third-party writer the way drivers record (depth as 32FC1 metres with NaN for no return, joint
+/// states at 500 Hz in another order than the URDF's, other topic names), replay through the set
+/// in lockstep to the poses of the folder, frame by frame.
+#[test]
+fn a_dataset_exported_as_mcap_and_recorded_as_drivers_do_replays_to_the_same_poses() {
+    const FRAMES: u64 = 12;
+    let dir = tempfile::tempdir().unwrap();
+    let exported = dir.path().join("export.mcap");
+    let run = armpose(&[
+        "export",
+        "--data",
+        dataset().to_str().unwrap(),
+        "--out",
+        exported.to_str().unwrap(),
+    ]);
+    assert_success(&run, "armpose export");
+    let folder = lockstep_poses(
+        dir.path(),
+        "rt_folder",
+        &format!("kind = \"replay\"\ndata = {}", q(dataset())),
+        FRAMES,
+    );
+    let mut variants = vec![("export", exported.clone())];
+    if armpose_e2e::python_ros2_tools() {
+        let driver = dir.path().join("driver.mcap");
+        armpose_e2e::ros2_recordings(&[
+            "rewrite",
+            exported.to_str().unwrap(),
+            driver.to_str().unwrap(),
+            "--float-depth",
+            "--joint-rate",
+            "500",
+            "--shuffle-joints",
+        ]);
+        variants.push(("driver", driver));
+    }
+    for (name, file) in variants {
+        let replayed = lockstep_poses(
+            dir.path(),
+            &format!("rt_{name}"),
+            &format!("kind = \"mcap\"\ndata = {}", q(&file)),
+            FRAMES,
+        );
+        for seq in 0..FRAMES {
+            let (a, b) = (&folder[&seq], &replayed[&seq]);
+            for key in ["corrected", "encoders"] {
+                let (x, y) = (a[key].as_array().unwrap(), b[key].as_array().unwrap());
+                assert_eq!(x.len(), y.len(), "{name} frame {seq}: {key}");
+                for (u, v) in x.iter().zip(y) {
+                    let (u, v) = (u.as_f64().unwrap(), v.as_f64().unwrap());
+                    assert!(
+                        (u - v).abs() <= 1e-9,
+                        "{name} frame {seq}: {key} {u} vs the folder's {v}\n{a}\n{b}"
+                    );
+                }
+            }
+            assert_eq!(a["status"], b["status"], "{name} frame {seq}");
+        }
+    }
+}
+
+/// `armpose record --format mcap` writes what the set makes of each frame as a ROS 2 recording
+/// that two independent readers decode whole: depth and camera info, labels in two views, the
+/// joint estimates as spheres, the corrected pose and the encoders, `/tf` and the URDF.
+#[test]
+fn the_sets_output_recorded_as_mcap_is_read_whole_by_two_independent_readers() {
+    let ns = Namespace::new("record_mcap");
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = write_config(
+        dir.path(),
+        "replay.toml",
+        ns.as_str(),
+        &format!(
+            "[source]\nkind = \"replay\"\ndata = {}\nrate_hz = 5.0\nloop = true\n",
+            q(dataset())
+        ),
+    );
+    let file = dir.path().join("out.mcap");
+    let mut up = Proc::armpose("armpose up", &["up", "--config", cfg.to_str().unwrap()]);
+    let rec = armpose(&[
+        "record",
+        "--format",
+        "mcap",
+        "--namespace",
+        ns.as_str(),
+        "--out",
+        file.to_str().unwrap(),
+        "--frames",
+        "5",
+        "--seconds",
+        "180",
+    ]);
+    up.stop(Duration::from_secs(15));
+    assert_success(&rec, "armpose record --format mcap");
+    let said = String::from_utf8_lossy(&rec.stderr);
+    assert!(said.contains("recorded 5 frames"), "{said}\n{}", up.tail());
+    if !armpose_e2e::python_ros2_tools() {
+        return;
+    }
+    let s: serde_json::Value = serde_json::from_str(&armpose_e2e::ros2_recordings(&[
+        "read",
+        file.to_str().unwrap(),
+    ]))
+    .unwrap();
+    for topic in [
+        "/armpose/depth/image",
+        "/armpose/depth/camera_info",
+        "/armpose/labels",
+        "/armpose/labels/colour",
+        "/armpose/joints",
+        "/armpose/joint_states",
+        "/joint_states",
+        "/tf",
+    ] {
+        for reader in ["mcap_ros2", "rosbags"] {
+            assert_eq!(s[reader][topic], 5, "{reader} {topic}: {s}");
+        }
+    }
+    assert_eq!(s["mcap_ros2"]["/robot_description"], 1);
+    let robot = armpose_models::default_robot().unwrap();
+    let markers = &s["first_markers"]["/armpose/joints"];
+    assert!(markers["count"].as_u64().unwrap() > 1, "{markers}");
+    assert_eq!(
+        markers["types"],
+        serde_json::json!([2]),
+        "spheres: {markers}"
+    );
+    let names: Vec<&str> = robot
+        .actuated
+        .iter()
+        .map(|&j| robot.joints[j].name.as_str())
+        .collect();
+    assert_eq!(
+        s["first_joint_state"]["/armpose/joint_states"]["names"],
+        serde_json::json!(names)
+    );
+    let children = s["first_tf"]["/tf"].as_array().unwrap();
+    assert!(
+        children.iter().any(|c| c == "camera_optical"),
+        "the camera is on the tree: {children:?}"
+    );
+    let labels = &s["first_image"]["/armpose/labels/colour"];
+    assert_eq!(labels["encoding"], "rgb8");
+    let depth = &s["first_image"]["/armpose/depth/image"];
+    assert_eq!(depth["size"], serde_json::json!([640, 480]));
+}
+
+/// `armpose view` serves the set's frames to Foxglove: a WebSocket client subscribes to the
+/// corrected pose and decodes it, with the robot's joint names.
+#[test]
+fn a_foxglove_client_of_the_view_decodes_the_corrected_pose() {
+    if !armpose_e2e::python_ros2_tools() {
+        return;
+    }
+    let ns = Namespace::new("view");
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = write_config(
+        dir.path(),
+        "replay.toml",
+        ns.as_str(),
+        &format!(
+            "[source]\nkind = \"replay\"\ndata = {}\nrate_hz = 5.0\nloop = true\n",
+            q(dataset())
+        ),
+    );
+    let mut up = Proc::armpose("armpose up", &["up", "--config", cfg.to_str().unwrap()]);
+    let mut view = Proc::armpose(
+        "armpose view",
+        &[
+            "view",
+            "--namespace",
+            ns.as_str(),
+            "--port",
+            "0",
+            "--seconds",
+            "200",
+        ],
+    );
+    assert!(
+        view.wait_for(Duration::from_secs(30), |p| p.err_has("ws://127.0.0.1:")),
+        "the view did not start\n{}",
+        view.tail()
+    );
+    let port: String = view
+        .err()
+        .iter()
+        .find_map(|l| l.split("ws://127.0.0.1:").nth(1))
+        .and_then(|r| r.split_whitespace().next())
+        .expect("a port")
+        .to_string();
+    let got = armpose_e2e::python_script("foxglove_client.py", &[&port, "150"]);
+    view.stop(Duration::from_secs(10));
+    up.stop(Duration::from_secs(15));
+    let v: serde_json::Value = serde_json::from_str(&got).unwrap();
+    let robot = armpose_models::default_robot().unwrap();
+    let names: Vec<&str> = robot
+        .actuated
+        .iter()
+        .map(|&j| robot.joints[j].name.as_str())
+        .collect();
+    assert_eq!(v["names"], serde_json::json!(names), "{v}");
+    assert_eq!(v["positions"].as_array().unwrap().len(), names.len());
+    assert_eq!(v["encoding"], "cdr");
+    assert_eq!(v["schema_encoding"], "ros2msg");
+    assert_eq!(
+        v["stamp_ns"], v["log_time_ns"],
+        "logged at the frame's sensor time"
+    );
+    for t in [
+        "/armpose/depth/image",
+        "/armpose/joints",
+        "/tf",
+        "/robot_description",
+    ] {
+        assert!(
+            v["topics"].as_array().unwrap().iter().any(|x| x == t),
+            "{t} not advertised: {v}"
+        );
+    }
+}

@@ -164,10 +164,19 @@ fn pose_lines(stdout: &str) -> Vec<PoseLine> {
         .collect()
 }
 
-/// Checks the consumer's poses: `count` of them, increasing seq, the default robot's joints,
-/// finite angles, a plausible latency.
+/// Checks the consumer's poses: `count` of them, increasing seq, the default robot's joints
+/// (named as the robot names them), finite angles, a plausible latency.
 fn check_poses(stdout: &str, count: usize, logs: &str) -> Vec<PoseLine> {
     let robot = armpose_models::default_robot().unwrap();
+    let first: Vec<&str> = robot.actuated_names().into_iter().take(4).collect();
+    let named = format!("names [{}, ...]", first.join(", "));
+    assert!(
+        stdout
+            .lines()
+            .filter(|l| l.starts_with("pose seq "))
+            .all(|l| l.ends_with(&named)),
+        "every pose names its first joints ({named}):\n{stdout}"
+    );
     let poses = pose_lines(stdout);
     assert_eq!(poses.len(), count, "pose lines:\n{stdout}\nlogs:\n{logs}");
     for w in poses.windows(2) {
@@ -253,6 +262,10 @@ fn message_layouts_match_the_rust_structs() {
         ),
         ("armpose::Pose", size_of::<armpose_messages::Pose>()),
         ("armpose::Truth", size_of::<armpose_messages::Truth>()),
+        (
+            "armpose::RobotInfo",
+            size_of::<armpose_messages::RobotInfo>(),
+        ),
     ] {
         let line = stdout
             .lines()

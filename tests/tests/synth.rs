@@ -62,6 +62,13 @@ fn default_robot_dataset_of_100_frames() {
         .expect("the manifest names the default robot");
     assert_eq!(ds.manifest().label_names.len(), 14);
     assert_eq!(ds.manifest().joint_names.len(), 30);
+    // The order of a pose's angles, for readers of the pipeline's topics.
+    let actuated: Vec<String> = robot
+        .actuated_names()
+        .into_iter()
+        .map(String::from)
+        .collect();
+    assert_eq!(ds.manifest().actuated_joints, actuated);
     // The head camera rides on the robot: its pose follows from the encoders, not stored per frame.
     assert!(ds.records().iter().all(|r| r.camera_pose.is_none()));
     // Encoders differ from the truth by the simulated bias.

@@ -38,6 +38,10 @@ pub struct Manifest {
     pub label_names: Vec<String>,
     /// The estimated joints, in order.
     pub joint_names: Vec<String>,
+    /// The robot's actuated joints in URDF order: the order of a pose's angles on the pipeline's
+    /// topics (empty in datasets written before it was recorded).
+    #[serde(default)]
+    pub actuated_joints: Vec<String>,
     /// Every generation parameter (free-form; `Null` for recordings).
     #[serde(default)]
     pub generator: serde_json::Value,
@@ -69,6 +73,7 @@ impl Manifest {
             seed: None,
             label_names: Vec::new(),
             joint_names: Vec::new(),
+            actuated_joints: Vec::new(),
             generator: serde_json::Value::Null,
         }
     }
@@ -118,6 +123,7 @@ impl Manifest {
         }
         check_unique("label_names", &self.label_names)?;
         check_unique("joint_names", &self.joint_names)?;
+        check_unique("actuated_joints", &self.actuated_joints)?;
         Ok(())
     }
 

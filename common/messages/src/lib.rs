@@ -16,7 +16,7 @@ mod topic;
 pub use meta::{FrameMeta, StageId, Trace, flags, now_ns, robot_hash_u64};
 pub use payload::{
     DepthHeader, EncoderReading, JointEstimate, JointEstimates, LabelHeader, LabelPixel, Pose,
-    PoseStatus, Truth, Vote, VotesHeader,
+    PoseStatus, ROBOT_NAMES_BYTES, RobotInfo, Truth, Vote, VotesHeader,
 };
 pub use topic::{DEFAULT_NAMESPACE, Topic, TopicKind, topics};
 

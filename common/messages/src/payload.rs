@@ -288,3 +288,101 @@ impl Default for Truth {
         }
     }
 }
+
+/// Bytes for a robot's joint names in [`RobotInfo`], NUL after each.
+pub const ROBOT_NAMES_BYTES: usize = 4096;
+
+/// The robot a namespace's pipeline runs: its name, table hash and its actuated joints' names in
+/// the order of [`Pose::corrected`] and [`Pose::encoders`], so that a consumer names the angles
+/// without loading the URDF. Published with history by the kinematics stage.
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[type_name("armpose::RobotInfo")]
+#[repr(C)]
+pub struct RobotInfo {
+    /// [`crate::FORMAT_VERSION`] of the writer.
+    pub version: u32,
+    /// Actuated joints named in `joint_names`.
+    pub n_joints: u32,
+    /// [`crate::robot_hash_u64`] of the table hash, as frames carry it.
+    pub robot_hash: u64,
+    /// The robot's name, UTF-8, NUL-padded.
+    pub name: [u8; 64],
+    /// The robot's table hash, 64 hex digits.
+    pub table_hash: [u8; 64],
+    /// The actuated joints' names, UTF-8, each followed by a NUL.
+    pub joint_names: [u8; ROBOT_NAMES_BYTES],
+}
+
+impl RobotInfo {
+    /// The message of a robot; `None` when a name does not fit (a robot name over 64 bytes, joint
+    /// names over [`ROBOT_NAMES_BYTES`] together, a NUL in a name, more than
+    /// [`crate::MAX_JOINTS`] joints).
+    pub fn new(name: &str, table_hash: &str, joints: &[&str]) -> Option<RobotInfo> {
+        let mut info = RobotInfo {
+            version: crate::FORMAT_VERSION,
+            n_joints: joints.len() as u32,
+            robot_hash: crate::robot_hash_u64(table_hash),
+            name: [0; 64],
+            table_hash: [0; 64],
+            joint_names: [0; ROBOT_NAMES_BYTES],
+        };
+        let fits = |s: &str, cap: usize| s.len() <= cap && !s.contains('\0');
+        if joints.len() > MAX_JOINTS || !fits(name, 64) || !fits(table_hash, 64) {
+            return None;
+        }
+        info.name[..name.len()].copy_from_slice(name.as_bytes());
+        info.table_hash[..table_hash.len()].copy_from_slice(table_hash.as_bytes());
+        let mut at = 0;
+        for j in joints {
+            if !fits(j, ROBOT_NAMES_BYTES) || at + j.len() + 1 > ROBOT_NAMES_BYTES {
+                return None;
+            }
+            info.joint_names[at..at + j.len()].copy_from_slice(j.as_bytes());
+            at += j.len() + 1;
+        }
+        Some(info)
+    }
+
+    /// The robot's name.
+    pub fn name(&self) -> String {
+        nul_terminated(&self.name)
+    }
+
+    /// The robot's table hash.
+    pub fn table_hash(&self) -> String {
+        nul_terminated(&self.table_hash)
+    }
+
+    /// The actuated joints' names, in the order of a pose's angles.
+    pub fn joint_names(&self) -> Vec<String> {
+        self.joint_names
+            .split(|&b| b == 0)
+            .take(self.n_joints as usize)
+            .map(|s| String::from_utf8_lossy(s).into_owned())
+            .collect()
+    }
+}
+
+fn nul_terminated(b: &[u8]) -> String {
+    let end = b.iter().position(|&c| c == 0).unwrap_or(b.len());
+    String::from_utf8_lossy(&b[..end]).into_owned()
+}
+
+#[cfg(test)]
+mod robot_info_tests {
+    use super::*;
+
+    #[test]
+    fn a_robots_names_read_back_in_order_and_what_does_not_fit_is_refused() {
+        let hash = "ab".repeat(32);
+        let info = RobotInfo::new("dual_wam", &hash, &["left_j1", "left_j2", "head_pan"]).unwrap();
+        assert_eq!(info.name(), "dual_wam");
+        assert_eq!(info.table_hash(), hash);
+        assert_eq!(info.joint_names(), ["left_j1", "left_j2", "head_pan"]);
+        assert_eq!(info.robot_hash, crate::robot_hash_u64(&hash));
+        let long = "j".repeat(ROBOT_NAMES_BYTES);
+        assert!(RobotInfo::new("r", &hash, &[&long]).is_none());
+        assert!(RobotInfo::new(&"r".repeat(65), &hash, &[]).is_none());
+        assert!(RobotInfo::new("r", &hash, &["a\0b"]).is_none());
+    }
+}

@@ -20,6 +20,8 @@ pub enum TopicKind {
     Pose,
     /// [`crate::Truth`].
     Truth,
+    /// [`crate::RobotInfo`].
+    Robot,
 }
 
 /// A topic: its name under the pipeline's namespace and its iceoryx2 limits. Every process opens
@@ -117,8 +119,20 @@ pub mod topics {
         borrowed: 2,
     };
 
+    /// The robot the pipeline runs, with its joint names in the order of a pose's angles; a
+    /// late subscriber gets the last one.
+    pub const ROBOT: Topic = Topic {
+        name: "robot",
+        kind: TopicKind::Robot,
+        max_publishers: 2,
+        max_subscribers: 12,
+        buffer: 2,
+        history: 1,
+        borrowed: 1,
+    };
+
     /// Every topic.
-    pub const ALL: [Topic; 7] = [DEPTH, ENCODERS, LABELS, VOTES, JOINTS, POSE, TRUTH];
+    pub const ALL: [Topic; 8] = [DEPTH, ENCODERS, LABELS, VOTES, JOINTS, POSE, TRUTH, ROBOT];
 
     /// The topic of a name.
     pub fn by_name(name: &str) -> Option<Topic> {

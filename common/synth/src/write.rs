@@ -53,6 +53,11 @@ pub fn manifest(robot: &Robot, cfg: &SynthConfig) -> Manifest {
             .iter()
             .map(|&j| robot.joints[j].name.clone())
             .collect(),
+        actuated_joints: robot
+            .actuated_names()
+            .into_iter()
+            .map(String::from)
+            .collect(),
         generator: serde_json::to_value(cfg).unwrap_or(serde_json::Value::Null),
     }
 }

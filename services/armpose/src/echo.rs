@@ -5,7 +5,7 @@ use std::time::{Duration, Instant};
 use anyhow::bail;
 use armpose_messages::{
     DepthHeader, EncoderReading, FrameMeta, JointEstimates, LabelHeader, LabelPixel, Pose,
-    TopicKind, Truth, Vote, VotesHeader, now_ns, topics,
+    RobotInfo, TopicKind, Truth, Vote, VotesHeader, now_ns, topics,
 };
 use armpose_stage::{Ports, Shutdown};
 
@@ -32,12 +32,14 @@ pub struct EchoArgs {
     json: bool,
 }
 
-/// A pose as one JSON line: its header, status and every per-joint array over its joints.
-fn pose_json(p: &Pose) -> String {
+/// A pose as one JSON line: its header, status and every per-joint array over its joints, and the
+/// joints' names when the robot topic gave them.
+fn pose_json(p: &Pose, names: Option<&[String]>) -> String {
     let n = (p.n_joints as usize).min(p.corrected.len());
     let np = (p.n_points as usize).min(p.points.len());
     serde_json::json!({
         "seq": p.meta.seq,
+        "joint_names": names,
         "capture_time_ns": p.meta.capture_time_ns,
         "status": armpose_messages::PoseStatus::from_u32(p.status).map_or("unknown", |s| s.as_str()),
         "corrected": &p.corrected[..n],
@@ -53,6 +55,40 @@ fn pose_json(p: &Pose) -> String {
         "bias_sigma": &p.bias_sigma[..n],
     })
     .to_string()
+}
+
+/// A pose as a summary line: status, residuals, the four best-known encoder biases (by joint name
+/// when the robot topic gave the names) and the latency.
+fn pose_line(p: &Pose, names: Option<&[String]>) -> String {
+    let n = (p.n_joints as usize).min(p.bias.len());
+    let mut known: Vec<usize> = (0..n).filter(|&i| p.bias_sigma[i] > 0.0).collect();
+    known.sort_by(|&a, &b| p.bias_sigma[a].total_cmp(&p.bias_sigma[b]));
+    let bias: Vec<String> = known
+        .iter()
+        .take(4)
+        .map(|&i| {
+            let joint = names
+                .and_then(|n| n.get(i).cloned())
+                .unwrap_or_else(|| i.to_string());
+            format!(
+                "{joint}:{:+.2}+-{:.2}deg",
+                p.bias[i].to_degrees(),
+                p.bias_sigma[i].to_degrees()
+            )
+        })
+        .collect();
+    format!(
+        "pose seq {} status {} used {} iterations {} residual {:.3} m dense rms {:.1} mm inliers {:.2} bias [{}] latency {:.1} ms",
+        p.meta.seq,
+        armpose_messages::PoseStatus::from_u32(p.status).map_or("unknown", |s| s.as_str()),
+        p.used,
+        p.iterations,
+        p.residual_m,
+        p.dense_rms_m * 1e3,
+        p.dense_inliers,
+        bias.join(" "),
+        age_ms(&p.meta)
+    )
 }
 
 fn age_ms(meta: &FrameMeta) -> f64 {
@@ -196,40 +232,45 @@ pub fn run(args: EchoArgs) -> anyhow::Result<()> {
                 )
             }
         ),
-        TopicKind::Pose if args.json => fixed!(Pose, |p| p.meta.seq_key(), pose_json),
-        TopicKind::Pose => fixed!(Pose, |p| p.meta.seq_key(), |p: &Pose| {
-            let n = (p.n_joints as usize).min(p.bias.len());
-            // The joints whose bias is known best, with their learned bias.
-            let mut known: Vec<usize> = (0..n).filter(|&i| p.bias_sigma[i] > 0.0).collect();
-            known.sort_by(|&a, &b| p.bias_sigma[a].total_cmp(&p.bias_sigma[b]));
-            let bias: Vec<String> = known
-                .iter()
-                .take(4)
-                .map(|&i| {
-                    format!(
-                        "{i}:{:+.2}+-{:.2}deg",
-                        p.bias[i].to_degrees(),
-                        p.bias_sigma[i].to_degrees()
-                    )
-                })
-                .collect();
-            format!(
-                "pose seq {} status {} used {} iterations {} residual {:.3} m dense rms {:.1} mm inliers {:.2} bias [{}] latency {:.1} ms",
-                p.meta.seq,
-                armpose_messages::PoseStatus::from_u32(p.status).map_or("unknown", |s| s.as_str()),
-                p.used,
-                p.iterations,
-                p.residual_m,
-                p.dense_rms_m * 1e3,
-                p.dense_inliers,
-                bias.join(" "),
-                age_ms(&p.meta)
-            )
-        }),
+        TopicKind::Pose => {
+            let input = ports.input::<Pose>(topic, |p| p.meta.seq_key())?;
+            // The joints' names, from the robot topic (the last one sent, at once).
+            let robot_in = ports.input::<RobotInfo>(topics::ROBOT, |_| (0, 0))?;
+            let mut names: Option<Vec<String>> = None;
+            ports.run(
+                &shutdown,
+                &[input.listener(), robot_in.listener()],
+                Duration::from_millis(100),
+                |_| {
+                    robot_in.drain(|r| names = Some(r.joint_names()))?;
+                    let got = input.drain(|p| {
+                        if !done(n) {
+                            let names = names.as_deref();
+                            if args.json {
+                                println!("{}", pose_json(p, names));
+                            } else {
+                                println!("{}", pose_line(p, names));
+                            }
+                            n += 1;
+                        }
+                    })?;
+                    watch(got > 0);
+                    Ok(!done(n))
+                },
+            )?;
+        }
         TopicKind::Truth => fixed!(Truth, |t| t.meta.seq_key(), |t: &Truth| {
             format!(
                 "truth seq {} joints {} points {}",
                 t.meta.seq, t.n_joints, t.n_points
+            )
+        }),
+        TopicKind::Robot => fixed!(RobotInfo, |_| (0, 0), |r: &RobotInfo| {
+            format!(
+                "robot {} table {:.12} joints {}",
+                r.name(),
+                r.table_hash(),
+                r.joint_names().join(" ")
             )
         }),
     }

@@ -3,15 +3,18 @@
 mod demo;
 mod echo;
 mod eval;
+mod export;
 mod frame_tap;
 mod pose_scoring;
 mod progress;
 mod record;
+mod record_mcap;
 mod robot_arg;
 mod synth;
 mod train;
 mod tune;
 mod up;
+mod view;
 
 use clap::{Parser, Subcommand};
 
@@ -50,8 +53,12 @@ enum Command {
     Demo(demo::DemoArgs),
     /// Print a topic's messages.
     Echo(echo::EchoArgs),
-    /// Write the live depth, encoder and truth topics as a dataset directory.
+    /// Write the live topics as a dataset directory, or as a ROS 2 recording (MCAP).
     Record(record::RecordArgs),
+    /// Write a dataset as a ROS 2 recording (MCAP) that `--source mcap` replays.
+    Export(export::ExportArgs),
+    /// Serve the live topics to Foxglove (WebSocket on 127.0.0.1:8765).
+    View(view::ViewArgs),
     /// Run one stage of the pipeline in this process (what the launcher starts by default; the
     /// same as the `armpose-<stage>` binaries).
     #[command(subcommand)]
@@ -114,6 +121,8 @@ fn main() -> std::process::ExitCode {
         Command::Demo(args) => demo::run(args),
         Command::Echo(args) => echo::run(args),
         Command::Record(args) => record::run(args),
+        Command::Export(args) => export::run(args),
+        Command::View(args) => view::run(args),
         Command::Stage(_) => unreachable!("handled above"),
     };
     match result {

@@ -1,5 +1,6 @@
 //! `armpose record`: a consumer that writes the live depth, encoder and truth topics as a dataset
-//! directory (the foundation's format) that `capture --source replay` can play back.
+//! directory (the foundation's format) that `capture --source replay` can play back, or (with
+//! `--format mcap`) the pipeline's frames and results as a ROS 2 recording (`record_mcap`).
 
 use std::collections::BTreeMap;
 use std::path::PathBuf;
@@ -11,23 +12,36 @@ use armpose_messages::{DepthHeader, EncoderReading, Truth, topics};
 use armpose_stage::{Ports, Shutdown, frames};
 use clap::Args;
 
+/// What `armpose record` writes.
+#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Format {
+    /// A dataset directory (depth, encoders, truth) that `--source replay` plays back.
+    Dataset,
+    /// A ROS 2 recording (MCAP): depth, camera info, labels, joint estimates, the corrected pose
+    /// and the encoders, `/tf` of the corrected robot and the robot's URDF.
+    Mcap,
+}
+
 /// Arguments of `armpose record`.
 #[derive(Args)]
 pub struct RecordArgs {
-    /// The dataset directory to write.
+    /// The dataset directory, or the `.mcap` file, to write.
     #[arg(long)]
     out: PathBuf,
+    /// What to write.
+    #[arg(long, value_enum, default_value_t = Format::Dataset)]
+    format: Format,
     /// Namespace of the pipeline.
     #[arg(long, env = "ARMPOSE_NAMESPACE", default_value = armpose_messages::DEFAULT_NAMESPACE)]
     namespace: String,
     /// The robot of the pipeline (default: the default robot).
     #[arg(long)]
     robot: Option<PathBuf>,
-    /// End after this many frames.
+    /// End after this many frames (mcap: frames written with their pose).
     #[arg(long)]
     frames: Option<u64>,
     /// End after this many seconds.
-    #[arg(long)]
+    #[arg(long, value_parser = armpose_stage::values::positive)]
     seconds: Option<f64>,
     /// Replace an existing directory.
     #[arg(long)]
@@ -36,6 +50,21 @@ pub struct RecordArgs {
 
 pub fn run(args: RecordArgs) -> anyhow::Result<()> {
     let robot = crate::robot_arg::load(args.robot.as_ref())?;
+    if args.format == Format::Mcap {
+        if args.out.exists() && !args.overwrite {
+            anyhow::bail!(
+                "{} exists; pass --overwrite to replace it",
+                args.out.display()
+            );
+        }
+        return crate::record_mcap::run(
+            &args.out,
+            &args.namespace,
+            &robot,
+            args.frames,
+            args.seconds,
+        );
+    }
     let robot_id = frames::RobotId::of(&robot);
     let shutdown = Shutdown::install()?;
     let ports = Ports::new("armpose-record", &args.namespace)?;
@@ -109,6 +138,11 @@ pub fn run(args: RecordArgs) -> anyhow::Result<()> {
                             30.0,
                         );
                         m.has_truth = t.is_some();
+                        m.actuated_joints = robot
+                            .actuated_names()
+                            .into_iter()
+                            .map(String::from)
+                            .collect();
                         m.joint_names = robot
                             .parts
                             .estimated

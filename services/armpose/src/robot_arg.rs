@@ -15,6 +15,17 @@ pub fn load(path: Option<&PathBuf>) -> anyhow::Result<Robot> {
     }
 }
 
+/// The URDF text of a robot: its file, or the embedded default robot's.
+pub fn urdf_text(robot: &Robot) -> anyhow::Result<String> {
+    match std::fs::read_to_string(&robot.urdf_path) {
+        Ok(t) => Ok(t),
+        Err(_) if robot.urdf_path.ends_with("dual_wam.urdf") => {
+            Ok(armpose_models::DEFAULT_ROBOT_URDF.to_string())
+        }
+        Err(e) => Err(e).with_context(|| format!("reading {}", robot.urdf_path.display())),
+    }
+}
+
 /// The robot of a dataset: `--robot` if given, else the default robot if the dataset shows it,
 /// else the URDF the manifest names. The robot must match the manifest's name and table hash.
 pub fn for_dataset(

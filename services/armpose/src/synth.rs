@@ -57,6 +57,10 @@ pub struct SynthArgs {
     #[arg(long, num_args = 6, value_names = ["W", "H", "FX", "FY", "CX", "CY"],
           conflicts_with = "size", value_parser = armpose_stage::values::non_negative)]
     intrinsics: Option<Vec<f64>>,
+    /// Render for the camera of a ROS 2 recording (a `.mcap` file or a rosbag2 folder): the
+    /// intrinsics of its first camera info. Takes the place of --size and --intrinsics.
+    #[arg(long, conflicts_with_all = ["size", "intrinsics"])]
+    intrinsics_from: Option<PathBuf>,
     /// Camera: `link:NAME` (a camera link of the robot), `look-at:EX,EY,EZ:TX,TY,TZ` (fixed, base
     /// frame, metres) or `orbit` / `orbit:DMIN,DMAX` (around the robot). Default: the robot's camera
     /// link if its description names one, else orbit.
@@ -123,6 +127,33 @@ fn parse_triple(s: &str) -> anyhow::Result<[f64; 3]> {
         [a, b, c] => Ok([*a, *b, *c]),
         _ => bail!("'{s}' is not three comma-separated numbers"),
     }
+}
+
+/// The camera of a ROS 2 recording: its first camera info's.
+fn intrinsics_of_recording(path: &std::path::Path) -> anyhow::Result<Intrinsics> {
+    use armpose_ros2::RosMessage;
+    use armpose_ros2::msg::CameraInfo;
+    let rec = armpose_ros2::Recording::open(path)?;
+    let topic = rec
+        .pick_topic(None, CameraInfo::NAME, "camera info", "--intrinsics")?
+        .ok_or_else(|| {
+            rec.missing(
+                "camera info (the depth camera's intrinsics)",
+                CameraInfo::NAME,
+            )
+        })?;
+    let topics = [topic.as_str()];
+    let first = rec
+        .messages(&topics)?
+        .next()
+        .ok_or_else(|| rec.missing("camera info message", CameraInfo::NAME))??;
+    let info: CameraInfo = armpose_ros2::cdr::decode(&first.data, &topic)?;
+    let camera =
+        armpose_ros2::convert::intrinsics(&info).map_err(|e| anyhow::anyhow!("{topic}: {e}"))?;
+    let h = armpose_stage::frames::depth_header(Default::default(), &camera);
+    armpose_stage::checks::check_depth(&h, camera.pixel_count() as usize)
+        .map_err(|e| anyhow::anyhow!("{}: {topic}: {e}", path.display()))?;
+    Ok(camera)
 }
 
 /// The camera of `--intrinsics W H FX FY CX CY`, checked as the stages check a frame's camera.
@@ -218,6 +249,14 @@ pub fn run(args: SynthArgs) -> anyhow::Result<()> {
     }
     if let Some(k) = &args.intrinsics {
         cfg.intrinsics = intrinsics_of(k)?;
+    }
+    if let Some(path) = &args.intrinsics_from {
+        cfg.intrinsics = intrinsics_of_recording(path)?;
+        eprintln!(
+            "rendering for the camera of {}: {}",
+            path.display(),
+            cfg.intrinsics
+        );
     }
     if let Some(c) = &args.camera {
         cfg.camera = parse_camera(c, &robot)?;

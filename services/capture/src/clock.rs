@@ -1,7 +1,8 @@
 //! The sensor time a frame carries (`FrameMeta::capture_time_ns`): a live source's is the wall
-//! clock when the frame is made; a replay's is the recorded time, rebased onto the wall clock at
-//! the first frame, so that a sequence keeps its own timing whatever the replay rate (lockstep
-//! included), as a recording's header stamps do when it is played back.
+//! clock when the frame is made; a dataset replay's is the recorded time, rebased onto the wall
+//! clock at the first frame, so that a sequence keeps its own timing whatever the replay rate
+//! (lockstep included); a ROS 2 recording's is its header stamp as recorded, so that what the
+//! pipeline makes of a frame lines up with the recording.
 
 /// Stamps frames with their sensor time.
 pub struct SensorClock {
@@ -16,12 +17,13 @@ pub struct SensorClock {
 
 impl SensorClock {
     /// A clock for a replay (recorded times) or a live source (the wall clock); `rate_hz` spaces
-    /// a looping replay's wrap-around.
-    pub fn new(replay: bool, rate_hz: f64) -> SensorClock {
+    /// a looping replay's wrap-around. `origin_ns`: the recorded times are seconds after this
+    /// instant and are kept as they are (not rebased onto the wall clock).
+    pub fn new(replay: bool, rate_hz: f64, origin_ns: Option<u64>) -> SensorClock {
         SensorClock {
             replay,
             period_ns: (1e9 / rate_hz.max(1e-3)) as u64,
-            base: None,
+            base: origin_ns.map(|o| (o, 0)),
             offset_ns: 0,
             last_ns: None,
         }
@@ -57,7 +59,7 @@ mod tests {
 
     #[test]
     fn a_replay_keeps_its_recorded_spacing_whatever_the_wall_clock_does() {
-        let mut c = SensorClock::new(true, 30.0);
+        let mut c = SensorClock::new(true, 30.0, None);
         let wall = 1_000_000_000_000u64;
         // Frames at 1/30 s recorded spacing, taken from the source 0.5 s apart (a slow lockstep).
         let t: Vec<u64> = (0..4)
@@ -71,7 +73,7 @@ mod tests {
 
     #[test]
     fn a_looping_replay_continues_one_period_after_its_last_frame() {
-        let mut c = SensorClock::new(true, 10.0);
+        let mut c = SensorClock::new(true, 10.0, None);
         let a = c.stamp(0.0, 5);
         let b = c.stamp(0.1, 6);
         // The dataset starts again.
@@ -85,9 +87,19 @@ mod tests {
 
     #[test]
     fn a_live_source_is_stamped_with_the_wall_clock_and_never_twice_the_same() {
-        let mut c = SensorClock::new(false, 30.0);
+        let mut c = SensorClock::new(false, 30.0, None);
         assert_eq!(c.stamp(123.0, 1000), 1000);
         assert_eq!(c.stamp(0.0, 1000), 1001);
         assert_eq!(c.stamp(0.0, 5000), 5000);
+    }
+
+    #[test]
+    fn a_recordings_stamps_are_kept_to_the_nanosecond_and_continue_after_a_loop() {
+        let origin = 1_734_000_000_123_456_789u64;
+        let mut c = SensorClock::new(true, 30.0, Some(origin));
+        let wall = 42; // the wall clock plays no part
+        assert_eq!(c.stamp(0.0, wall), origin);
+        assert_eq!(c.stamp(0.033_333_333, wall), origin + 33_333_333);
+        assert_eq!(c.stamp(0.0, wall), origin + 33_333_333 + 33_333_333);
     }
 }

@@ -6,6 +6,7 @@
 //! the pose of frame n has arrived.
 
 mod clock;
+pub mod mcap_source;
 mod options;
 mod producer;
 pub mod records;
@@ -54,7 +55,8 @@ pub struct Args {
 pub fn run(args: Args) -> anyhow::Result<()> {
     let (shutdown, robot, robot_id) = args.stage.start()?.into_parts();
     let source = Source::from_args(&args, &robot)?;
-    let source_is_replay = matches!(source, Source::Replay { .. });
+    let source_is_replay = !matches!(source, Source::Synthetic { .. });
+    let recorded_origin = source.recorded_origin_ns();
     // A given --rate is checked as it is parsed; a dataset's recorded rate here.
     let rate = args.source.rate_hz.unwrap_or(source.default_rate());
     if !(RATE_HZ.contains(&rate)) {
@@ -96,7 +98,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         lockstep_timeout: Duration::from_secs_f64(args.lockstep_timeout),
         rate,
         frames_limit,
-        clock: clock::SensorClock::new(source_is_replay, rate),
+        clock: clock::SensorClock::new(source_is_replay, rate, recorded_origin),
         seq: 0,
         waiting_for: None,
         last_sent: None,

@@ -21,6 +21,8 @@ pub enum SourceKind {
     Synthetic,
     /// A dataset directory (`--data`).
     Replay,
+    /// A ROS 2 recording (`--data`: a `.mcap` file, or a rosbag2 folder holding one).
+    Mcap,
 }
 
 impl SourceKind {
@@ -29,6 +31,7 @@ impl SourceKind {
         match self {
             SourceKind::Synthetic => "synthetic",
             SourceKind::Replay => "replay",
+            SourceKind::Mcap => "mcap",
         }
     }
 }
@@ -40,10 +43,24 @@ pub struct SourceOptions {
     /// Where frames come from.
     #[arg(long = "source", value_enum, default_value_t = SourceKind::Synthetic)]
     pub kind: SourceKind,
-    /// The dataset directory to replay.
+    /// The dataset directory (replay) or the ROS 2 recording (mcap: a `.mcap` file, or a rosbag2
+    /// folder holding one) to play.
     #[arg(long)]
     #[serde(default)]
     pub data: Option<PathBuf>,
+    /// mcap: the depth topic (`sensor_msgs/msg/Image`, 16UC1 or 32FC1; default: the one image
+    /// topic).
+    #[arg(long)]
+    #[serde(default)]
+    pub depth_topic: Option<String>,
+    /// mcap: the depth camera's `sensor_msgs/msg/CameraInfo` topic (default: the one there is).
+    #[arg(long)]
+    #[serde(default)]
+    pub camera_info_topic: Option<String>,
+    /// mcap: the encoders' `sensor_msgs/msg/JointState` topic (default: the one there is).
+    #[arg(long)]
+    #[serde(default)]
+    pub joints_topic: Option<String>,
     /// Frames per second (default: the dataset's recorded rate; 5 for the live renderer).
     #[arg(long = "rate", value_parser = armpose_stage::values::within(*RATE_HZ.start(), *RATE_HZ.end()))]
     #[serde(default)]
@@ -73,8 +90,25 @@ fn default_seed() -> u64 {
 impl SourceOptions {
     /// Checks what parsing alone does not: a replay names its data, a rate is one a clock keeps.
     pub fn validate(&self) -> Result<(), String> {
-        if self.kind == SourceKind::Replay && self.data.is_none() {
-            return Err("a replay source needs its data (--data DIR; `data = \"DIR\"`)".into());
+        if self.kind != SourceKind::Synthetic && self.data.is_none() {
+            return Err(format!(
+                "a {} source needs its data (--data PATH; `data = \"PATH\"`)",
+                self.kind.as_str()
+            ));
+        }
+        if self.kind != SourceKind::Mcap
+            && let Some(t) = [
+                &self.depth_topic,
+                &self.camera_info_topic,
+                &self.joints_topic,
+            ]
+            .into_iter()
+            .flatten()
+            .next()
+        {
+            return Err(format!(
+                "topic {t} is given, but only an mcap source reads topics (--source mcap)"
+            ));
         }
         if let Some(r) = self.rate_hz
             && !RATE_HZ.contains(&r)
@@ -93,6 +127,15 @@ impl SourceOptions {
         let mut args = vec!["--source".to_string(), self.kind.as_str().to_string()];
         if let Some(d) = &self.data {
             args.extend(["--data".into(), d.display().to_string()]);
+        }
+        for (option, topic) in [
+            ("--depth-topic", &self.depth_topic),
+            ("--camera-info-topic", &self.camera_info_topic),
+            ("--joints-topic", &self.joints_topic),
+        ] {
+            if let Some(t) = topic {
+                args.extend([option.to_string(), t.clone()]);
+            }
         }
         if let Some(r) = self.rate_hz {
             args.extend(["--rate".into(), r.to_string()]);
@@ -129,6 +172,7 @@ mod tests {
             "kind = \"synthetic\"\n",
             "kind = \"synthetic\"\nseed = 11\nrate_hz = 12.5\nframes = 40\nlockstep = true\n",
             "kind = \"replay\"\ndata = \"/data/a b\"\nloop = true\nrate_hz = 0.01\n",
+            "kind = \"mcap\"\ndata = \"r.mcap\"\ndepth_topic = \"/d\"\njoints_topic = \"/j\"\n",
         ] {
             let from_config: SourceOptions = toml::from_str(text).unwrap();
             let argv = std::iter::once("capture".to_string()).chain(from_config.to_args());
@@ -141,6 +185,9 @@ mod tests {
     fn a_replay_without_data_or_a_rate_no_clock_keeps_is_refused() {
         let replay: SourceOptions = toml::from_str("kind = \"replay\"\n").unwrap();
         assert!(replay.validate().unwrap_err().contains("data"));
+        let topic: SourceOptions =
+            toml::from_str("kind = \"replay\"\ndata = \"d\"\ndepth_topic = \"/x\"\n").unwrap();
+        assert!(topic.validate().unwrap_err().contains("/x"));
         let fast: SourceOptions = toml::from_str("kind = \"synthetic\"\nrate_hz = 1e9\n").unwrap();
         assert!(fast.validate().unwrap_err().contains("rate"));
         assert!(toml::from_str::<SourceOptions>("kind = \"synthetic\"\nrate = 5\n").is_err());

@@ -11,6 +11,7 @@ use armpose_robot::Robot;
 use armpose_stage::ConfigError;
 use armpose_synth::{Generator, SynthConfig};
 
+use crate::mcap_source::{McapSource, McapTopics};
 use crate::{Args, SourceKind};
 
 /// A frame ready to publish (shared, so that a preloaded frame is handed out again without a copy
@@ -27,6 +28,7 @@ pub struct Produced {
 pub enum Source {
     Replay { dataset: Dataset },
     Synthetic { cfg: SynthConfig },
+    Mcap { recording: Box<McapSource> },
 }
 
 impl Source {
@@ -63,6 +65,39 @@ impl Source {
                     .map_err(|e| ConfigError::new(e.to_string()))?;
                 Ok(Source::Synthetic { cfg })
             }
+            SourceKind::Mcap => {
+                let path = args
+                    .source
+                    .data
+                    .as_ref()
+                    .ok_or_else(|| ConfigError::new("--source mcap needs --data FILE.mcap"))?;
+                let topics = McapTopics {
+                    depth: args.source.depth_topic.clone(),
+                    camera_info: args.source.camera_info_topic.clone(),
+                    joints: args.source.joints_topic.clone(),
+                };
+                let recording = McapSource::open(path, &topics, robot)
+                    .map_err(|e| ConfigError::new(e.to_string()))?;
+                tracing::info!(
+                    "{}: {} depth images at {:.1} Hz",
+                    path.display(),
+                    recording.len(),
+                    recording.rate_hz()
+                );
+                Ok(Source::Mcap {
+                    recording: Box::new(recording),
+                })
+            }
+        }
+    }
+
+    /// A recording's first frame time (ns since the Unix epoch), which its frames' times count
+    /// from: their sensor time is kept as recorded. `None`: frame times are rebased onto the
+    /// clock.
+    pub fn recorded_origin_ns(&self) -> Option<u64> {
+        match self {
+            Source::Mcap { recording } => Some(recording.origin_ns()),
+            _ => None,
         }
     }
 
@@ -71,6 +106,7 @@ impl Source {
         match self {
             Source::Replay { dataset } => dataset.manifest().frame_rate_hz,
             Source::Synthetic { cfg } => cfg.fps,
+            Source::Mcap { recording } => recording.rate_hz(),
         }
     }
 
@@ -79,6 +115,7 @@ impl Source {
         match self {
             Source::Replay { dataset } => dataset.manifest().camera,
             Source::Synthetic { cfg } => cfg.intrinsics,
+            Source::Mcap { recording } => recording.camera(),
         }
     }
 
@@ -87,6 +124,7 @@ impl Source {
         match (frames, self) {
             (n, _) if n > 0 => Some(n),
             (_, Source::Replay { dataset }) if !looping => Some(dataset.len() as u64),
+            (_, Source::Mcap { recording }) if !looping => Some(recording.len() as u64),
             _ => None,
         }
     }
@@ -189,6 +227,7 @@ pub fn start(
         .spawn(move || match source {
             Source::Replay { dataset } => replay(&dataset, looping, &tx),
             Source::Synthetic { cfg } => synthetic(&robot, cfg, &tx),
+            Source::Mcap { recording } => play_recording(&recording, looping, &tx),
         })
         .map_err(|e| anyhow!("spawning the producer thread: {e}"))?;
     Ok(Frames::Streamed {
@@ -266,6 +305,40 @@ fn replay(dataset: &Dataset, looping: bool, tx: &SyncSender<anyhow::Result<Produ
             return;
         }
         good_in_pass = 0;
+    }
+}
+
+/// Decodes a recording's frames in order (again and again when looping). An image that cannot be
+/// used is logged and skipped; the others go on.
+fn play_recording(
+    recording: &McapSource,
+    looping: bool,
+    tx: &SyncSender<anyhow::Result<Produced>>,
+) {
+    loop {
+        let (mut good, mut stopped) = (0usize, false);
+        let r = recording.for_each_frame(|f| match f {
+            Ok(p) => {
+                good += 1;
+                stopped = tx.send(Ok(p)).is_err();
+                !stopped
+            }
+            Err(e) => {
+                tracing::error!("skipping a frame that cannot be read: {e}");
+                true
+            }
+        });
+        if let Err(e) = r {
+            let _ = tx.send(Err(anyhow!("reading the recording: {e}")));
+            return;
+        }
+        if stopped || !looping {
+            return;
+        }
+        if good == 0 {
+            let _ = tx.send(Err(anyhow!("no depth image of the recording can be used")));
+            return;
+        }
     }
 }
 

@@ -168,6 +168,34 @@ class Truth(ctypes.Structure):
         return "armpose::Truth"
 
 
+# Bytes for the joint names in RobotInfo (payload.rs `ROBOT_NAMES_BYTES`).
+ROBOT_NAMES_BYTES = 4096
+
+
+class RobotInfo(ctypes.Structure):
+    """The robot the pipeline runs, with its joint names in the order of a pose's angles."""
+
+    _fields_ = [
+        ("version", u32),
+        ("n_joints", u32),
+        ("robot_hash", u64),
+        ("name", ctypes.c_uint8 * 64),
+        ("table_hash", ctypes.c_uint8 * 64),
+        ("joint_names", ctypes.c_uint8 * ROBOT_NAMES_BYTES),
+    ]
+
+    @staticmethod
+    def type_name() -> str:
+        return "armpose::RobotInfo"
+
+    def robot_name(self) -> str:
+        return bytes(self.name).split(b"\0")[0].decode("utf-8", "replace")
+
+    def names(self) -> list:
+        parts = bytes(self.joint_names).split(b"\0")
+        return [p.decode("utf-8", "replace") for p in parts[: self.n_joints]]
+
+
 # (size, alignment) of the Rust structs, worked out from their repr(C) layout.
 RUST_LAYOUT = {
     Trace: (64, 8),
@@ -176,6 +204,7 @@ RUST_LAYOUT = {
     EncoderReading: (544, 8),
     Pose: (2832, 8),
     Truth: (1512, 8),
+    RobotInfo: (4240, 8),
 }
 
 
@@ -201,7 +230,8 @@ VOTES = Topic("votes", 2, 6, 2, 0, 1)
 JOINTS = Topic("joints", 2, 8, 4, 0, 2)
 POSE = Topic("pose", 2, 12, 16, 1, 2)
 TRUTH = Topic("truth", 2, 8, 64, 0, 2)
-TOPICS = {t.name: t for t in (DEPTH, ENCODERS, LABELS, VOTES, JOINTS, POSE, TRUTH)}
+ROBOT = Topic("robot", 2, 12, 2, 1, 1)
+TOPICS = {t.name: t for t in (DEPTH, ENCODERS, LABELS, VOTES, JOINTS, POSE, TRUTH, ROBOT)}
 
 DEFAULT_NAMESPACE = "armpose"
 

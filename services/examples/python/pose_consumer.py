@@ -4,7 +4,9 @@
 Subscribes to ``<namespace>/pose`` and sleeps on the topic's event service (which the kinematics
 stage notifies after each pose) until a pose arrives; prints one line per pose:
 
-    pose seq 5 status converged joints 24 used 30 iterations 7 residual 0.3242 m latency 265.0 ms corrected [-0.3318, 1.2129, 0.7016, 1.4591, ...]
+    pose seq 5 status converged joints 24 used 30 iterations 7 residual 0.3242 m latency 265.0 ms corrected [-0.3318, 1.2129, 0.7016, 1.4591, ...] bias [...] names [left_j1, left_j2, left_j3, left_j4, ...]
+
+``names`` (the joints of the first angles) comes from the robot topic, once it has arrived.
 
 ``latency`` is the pose's age when it was received: now minus the frame's capture time (both
 nanoseconds since the Unix epoch; the processes share the machine's clock).
@@ -38,7 +40,7 @@ def _stop(signum, _frame):
     stop_requests.append(signal.Signals(signum).name)
 
 
-def pose_line(p: msg.Pose, now_ns: int) -> str:
+def pose_line(p: msg.Pose, now_ns: int, names=None) -> str:
     n = min(p.n_joints, msg.MAX_JOINTS)
     latency_ms = (now_ns - p.meta.published_at_source_ns()) / 1e6
     first = ", ".join(f"{a:.4f}" for a in p.corrected[: min(n, 4)])
@@ -50,6 +52,7 @@ def pose_line(p: msg.Pose, now_ns: int) -> str:
         f"dense_rms {p.dense_rms_m * 1e3:.1f} mm "
         f"latency {latency_ms:.1f} ms corrected [{first}{', ...' if n > 4 else ''}] "
         f"bias [{bias}{', ...' if n > 4 else ''}]"
+        + (f" names [{', '.join(names[: min(n, 4)])}{', ...' if n > 4 else ''}]" if names else "")
     )
 
 
@@ -83,6 +86,9 @@ def main() -> int:
         node = msg.create_node("armpose-py-pose-consumer")
         pose_service = msg.open_topic(node, args.namespace, msg.POSE, msg.Pose)
         subscriber = pose_service.subscriber_builder().buffer_size(msg.POSE.buffer).create()
+        # The joints' names: the robot topic's last message (history), sent by the kinematics stage.
+        robot_service = msg.open_topic(node, args.namespace, msg.ROBOT, msg.RobotInfo)
+        robot_subscriber = robot_service.subscriber_builder().buffer_size(msg.ROBOT.buffer).create()
         listener = msg.open_event(node, args.namespace, msg.POSE).listener_builder().create()
     except Exception as e:  # iceoryx2 errors are plain exception classes
         if stop_requests:
@@ -96,10 +102,19 @@ def main() -> int:
     print(f"listening on {service_name}", file=sys.stderr, flush=True)
 
     received = 0
+    names = None
     last_seq = None
     last_arrival = time.monotonic()
     while not stop_requests and (args.count == 0 or received < args.count):
         # Take every pose that is there (the history sample, or several since the last wake).
+        while True:
+            info = robot_subscriber.receive()
+            if info is None:
+                break
+            robot = msg.RobotInfo()
+            ctypes.memmove(ctypes.byref(robot), info.payload_ptr, ctypes.sizeof(robot))
+            info.delete()
+            names = robot.names()
         while args.count == 0 or received < args.count:
             sample = subscriber.receive()
             if sample is None:
@@ -125,7 +140,7 @@ def main() -> int:
             if not all(math.isfinite(a) for a in pose.corrected[:n]):
                 print(f"pose {pose.meta.seq} has non-finite angles", file=sys.stderr)
             last_seq = pose.meta.seq
-            print(pose_line(pose, now), flush=True)
+            print(pose_line(pose, now, names), flush=True)
             received += 1
         if args.count and received >= args.count:
             break

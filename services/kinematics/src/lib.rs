@@ -19,7 +19,7 @@ use armpose_fit::{
 };
 use armpose_messages::{
     DepthHeader, EncoderReading, FORMAT_VERSION, JointEstimates, LabelHeader, LabelPixel, Pose,
-    PoseStatus, StageId, topics,
+    PoseStatus, RobotInfo, StageId, topics,
 };
 use armpose_robot::{CorrectParams, Forward, JointConfig};
 use armpose_stage::iceoryx2::prelude::ipc;
@@ -132,6 +132,21 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         .then(|| ports.slice_input::<LabelPixel, LabelHeader>(topics::LABELS, |h| h.meta.seq_key()))
         .transpose()?;
     let output = ports.output::<Pose>(topics::POSE)?;
+    let robot_out = ports.output::<RobotInfo>(topics::ROBOT)?;
+    let joint_names: Vec<&str> = robot
+        .actuated
+        .iter()
+        .map(|&j| robot.joints[j].name.as_str())
+        .collect();
+    let robot_info =
+        RobotInfo::new(&robot.name, &robot.table_hash(), &joint_names).ok_or_else(|| {
+            ConfigError::new(format!(
+                "robot '{}': its name or joint names do not fit the robot topic ({} bytes)",
+                robot.name,
+                armpose_messages::ROBOT_NAMES_BYTES
+            ))
+        })?;
+    robot_out.send(&robot_info)?;
     let t_setup = Instant::now();
     let estimator = PoseEstimator::new(&robot, params).map_err(|e| {
         ConfigError::new(format!(
@@ -158,6 +173,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         depth_in: depth_in.as_ref(),
         labels_in: labels_in.as_ref(),
         output,
+        robot_out,
+        robot_info,
         estimator,
         dense,
         max_encoder_gap: args.max_encoder_gap,
@@ -199,6 +216,9 @@ struct KinematicsStage<'a> {
     depth_in: Option<&'a SliceInput<u16, DepthHeader>>,
     labels_in: Option<&'a SliceInput<LabelPixel, LabelHeader>>,
     output: Output<Pose>,
+    /// The robot topic, sent with every pose (4 KiB) so that a consumer has the names at once.
+    robot_out: Output<RobotInfo>,
+    robot_info: RobotInfo,
     estimator: PoseEstimator,
     dense: bool,
     max_encoder_gap: f64,
@@ -443,6 +463,8 @@ impl Stage for KinematicsStage<'_> {
             }
         }
         frame.stamp(&mut pose.meta);
+        // The robot first, so that a consumer woken by the pose finds the names already there.
+        self.robot_out.send(&self.robot_info)?;
         self.output.send(&pose)?;
         Ok(Outcome::Done)
     }

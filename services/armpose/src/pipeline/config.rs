@@ -181,6 +181,26 @@ impl PipelineConfig {
             );
         }
         if let Some(d) = &self.source.data
+            && self.source.kind == SourceKind::Mcap
+        {
+            let topics = armpose_capture::mcap_source::McapTopics {
+                depth: self.source.depth_topic.clone(),
+                camera_info: self.source.camera_info_topic.clone(),
+                joints: self.source.joints_topic.clone(),
+            };
+            let camera =
+                armpose_capture::mcap_source::McapSource::open(d, &topics, &robot)?.camera();
+            if let Some(trained) = &header.camera
+                && !trained.same_camera(&camera)
+            {
+                bail!(
+                    "source data {} was taken with the camera {camera}, but forest {forest} was \
+                     trained for {trained}: train a forest for this camera (docs/ros2.md)",
+                    d.display()
+                );
+            }
+        }
+        if let Some(d) = &self.source.data
             && self.source.kind == SourceKind::Replay
         {
             if !d.is_dir() {

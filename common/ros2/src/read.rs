@@ -1,0 +1,263 @@
+//! Reading a ROS 2 recording: an MCAP file, or a rosbag2 folder holding one, mapped into memory;
+//! its channels (topic, message type, count) and their messages in log-time order.
+
+use std::borrow::Cow;
+use std::fs::File;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+use crate::error::Ros2Error;
+
+/// A channel of a recording.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ChannelInfo {
+    pub id: u16,
+    pub topic: String,
+    /// The message type (`sensor_msgs/msg/Image`), empty without a schema.
+    pub schema: String,
+    pub message_encoding: String,
+    /// Messages on it, when the file's summary counts them.
+    pub messages: Option<u64>,
+}
+
+/// A message of a recording.
+pub struct RawMessage<'a> {
+    pub channel: Arc<mcap::Channel<'a>>,
+    pub log_time_ns: u64,
+    pub data: Cow<'a, [u8]>,
+}
+
+/// An MCAP recording opened for reading.
+pub struct Recording {
+    path: PathBuf,
+    map: memmap2::Mmap,
+    channels: Vec<ChannelInfo>,
+}
+
+/// The MCAP file of `path`: the path itself, or the one `.mcap` file in a folder.
+pub fn mcap_file(path: &Path) -> Result<PathBuf, Ros2Error> {
+    if !path.is_dir() {
+        return Ok(path.to_path_buf());
+    }
+    let io = |source| Ros2Error::Io {
+        path: path.to_path_buf(),
+        source,
+    };
+    let mut found: Vec<PathBuf> = std::fs::read_dir(path)
+        .map_err(io)?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.extension().is_some_and(|x| x == "mcap"))
+        .collect();
+    found.sort();
+    match found.len() {
+        0 => Err(Ros2Error::NoMcapInFolder {
+            path: path.to_path_buf(),
+        }),
+        1 => Ok(found.remove(0)),
+        n => Err(Ros2Error::SeveralMcapsInFolder {
+            path: path.to_path_buf(),
+            count: n,
+            names: found
+                .iter()
+                .filter_map(|p| p.file_name().map(|f| f.to_string_lossy().into_owned()))
+                .collect::<Vec<_>>()
+                .join(", "),
+        }),
+    }
+}
+
+impl Recording {
+    /// Opens a `.mcap` file or a rosbag2 folder holding one, and lists its channels.
+    pub fn open(path: &Path) -> Result<Recording, Ros2Error> {
+        let path = mcap_file(path)?;
+        let file = File::open(&path).map_err(|source| Ros2Error::Io {
+            path: path.clone(),
+            source,
+        })?;
+        // SAFETY: the map is read only; a recording changed by another process while it is read
+        // gives wrong messages (caught by the decoders and CRCs), never unsafety in this process
+        // beyond what any reader of a changing file sees.
+        let map = unsafe { memmap2::Mmap::map(&file) }.map_err(|source| Ros2Error::Io {
+            path: path.clone(),
+            source,
+        })?;
+        if !map.starts_with(mcap::MAGIC) {
+            return Err(Ros2Error::NotMcap {
+                path,
+                what: "it does not start with the MCAP magic bytes".into(),
+            });
+        }
+        let mut rec = Recording {
+            path,
+            map,
+            channels: Vec::new(),
+        };
+        rec.channels = rec.read_channels()?;
+        Ok(rec)
+    }
+
+    fn merr(&self, e: impl std::fmt::Display) -> Ros2Error {
+        Ros2Error::Mcap {
+            path: self.path.clone(),
+            what: e.to_string(),
+        }
+    }
+
+    /// The channels from the summary, or (a file without one, e.g. cut short) from a scan.
+    fn read_channels(&self) -> Result<Vec<ChannelInfo>, Ros2Error> {
+        let info = |c: &mcap::Channel, n: Option<u64>| ChannelInfo {
+            id: c.id,
+            topic: c.topic.clone(),
+            schema: c
+                .schema
+                .as_ref()
+                .map(|s| s.name.clone())
+                .unwrap_or_default(),
+            message_encoding: c.message_encoding.clone(),
+            messages: n,
+        };
+        let summary = mcap::Summary::read(&self.map).ok().flatten();
+        let mut out: Vec<ChannelInfo> = match summary {
+            Some(s) => s
+                .channels
+                .values()
+                .map(|c| {
+                    let n = s
+                        .stats
+                        .as_ref()
+                        .and_then(|st| st.channel_message_counts.get(&c.id).copied());
+                    info(c, n)
+                })
+                .collect(),
+            None => {
+                let mut seen: Vec<ChannelInfo> = Vec::new();
+                for m in mcap::MessageStream::new(&self.map).map_err(|e| self.merr(e))? {
+                    let m = m.map_err(|e| self.merr(e))?;
+                    match seen.iter_mut().find(|c| c.id == m.channel.id) {
+                        Some(c) => *c.messages.get_or_insert(0) += 1,
+                        None => seen.push(info(&m.channel, Some(1))),
+                    }
+                }
+                seen
+            }
+        };
+        out.sort_by_key(|c| c.id);
+        Ok(out)
+    }
+
+    /// The file read.
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    /// Its channels, by id.
+    pub fn channels(&self) -> &[ChannelInfo] {
+        &self.channels
+    }
+
+    /// The channels, one `topic (type, N messages)` each, for error messages.
+    pub fn describe_channels(&self) -> String {
+        if self.channels.is_empty() {
+            return "none".into();
+        }
+        self.channels
+            .iter()
+            .map(|c| {
+                let n = c
+                    .messages
+                    .map(|n| format!(", {n} messages"))
+                    .unwrap_or_default();
+                let t = if c.schema.is_empty() {
+                    "no schema"
+                } else {
+                    &c.schema
+                };
+                format!("{} ({t}{n})", c.topic)
+            })
+            .collect::<Vec<_>>()
+            .join(", ")
+    }
+
+    /// The topics that carry message type `schema`.
+    pub fn topics_of(&self, schema: &str) -> Vec<&str> {
+        self.channels
+            .iter()
+            .filter(|c| c.schema == schema)
+            .map(|c| c.topic.as_str())
+            .collect()
+    }
+
+    /// The topic to read for `what` of type `schema`: `chosen` if given (it must exist with that
+    /// type), else the one topic of that type (`None` when there is none; an error when there are
+    /// several, naming them and `option`).
+    pub fn pick_topic(
+        &self,
+        chosen: Option<&str>,
+        schema: &str,
+        what: &str,
+        option: &str,
+    ) -> Result<Option<String>, Ros2Error> {
+        let missing = |hint: String| Ros2Error::Missing {
+            path: self.path.clone(),
+            what: what.to_string(),
+            hint,
+            topics: self.describe_channels(),
+        };
+        if let Some(t) = chosen {
+            return match self.channels.iter().find(|c| c.topic == t) {
+                Some(c) if c.schema == schema => Ok(Some(t.to_string())),
+                Some(c) => Err(missing(format!(
+                    "{option} {t} carries {}, not {schema}",
+                    c.schema
+                ))),
+                None => Err(missing(format!("no topic {t} ({option})"))),
+            };
+        }
+        match self.topics_of(schema).as_slice() {
+            [] => Ok(None),
+            [one] => Ok(Some(one.to_string())),
+            many => Err(missing(format!(
+                "{} topics of {schema}: {}; choose one with {option}",
+                many.len(),
+                many.join(", ")
+            ))),
+        }
+    }
+
+    /// The error for a recording that lacks `what` (of type `schema`), listing what it has.
+    pub fn missing(&self, what: &str, schema: &str) -> Ros2Error {
+        Ros2Error::Missing {
+            path: self.path.clone(),
+            what: what.to_string(),
+            hint: format!("no {schema} topic"),
+            topics: self.describe_channels(),
+        }
+    }
+
+    /// The messages of `topics` (all when empty) in file order, which is log-time order for a
+    /// recording as rosbag2 writes it. A message that cannot be read ends the stream with its
+    /// error.
+    pub fn messages<'a>(
+        &'a self,
+        topics: &'a [&str],
+    ) -> Result<impl Iterator<Item = Result<RawMessage<'a>, Ros2Error>> + 'a, Ros2Error> {
+        let stream = mcap::MessageStream::new(&self.map).map_err(|e| self.merr(e))?;
+        Ok(stream.filter_map(move |m| match m {
+            Ok(m) if topics.is_empty() || topics.contains(&m.channel.topic.as_str()) => {
+                if m.channel.message_encoding != "cdr" {
+                    return Some(Err(Ros2Error::NotCdr {
+                        topic: m.channel.topic.clone(),
+                        encoding: m.channel.message_encoding.clone(),
+                    }));
+                }
+                Some(Ok(RawMessage {
+                    channel: m.channel,
+                    log_time_ns: m.log_time,
+                    data: m.data,
+                }))
+            }
+            Ok(_) => None,
+            Err(e) => Some(Err(self.merr(e))),
+        }))
+    }
+}
