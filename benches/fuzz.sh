@@ -9,7 +9,8 @@
 #   wire, one after another.
 # Seeds: the project's and the shared robots' URDFs, the default pipeline config and one more,
 # and a tiny dataset and forest made here.
-# Writes benches/results/fuzz.json (executions and crashes per target); a crash's input is kept
+# Writes benches/results/fuzz.json (executions and crashes per target; ARMPOSE_FUZZ_JSON=FILE for
+# another file, e.g. to run two lanes of targets at once on two cores); a crash's input is kept
 # in benches/fuzz/artifacts/TARGET/ (turn it into a regression test and fix it).
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -79,10 +80,11 @@ for t in "${targets[@]}"; do
   results+=("{\"target\": \"$t\", \"seconds\": $secs, \"executions\": $runs, \"coverage_edges\": $cov, \"crash_inputs\": $crashes, \"exit\": $status}")
   rm -f "$log"
 done
-mkdir -p benches/results
+out=${ARMPOSE_FUZZ_JSON:-benches/results/fuzz.json}
+mkdir -p "$(dirname "$out")"
 {
   echo "{\"date\": \"$(date -u +%FT%TZ)\", \"cpu\": \"$(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2 | xargs)\", \"targets\": ["
   (IFS=,; echo "${results[*]}")
   echo "]}"
-} >benches/results/fuzz.json
-echo "wrote benches/results/fuzz.json"
+} >"$out"
+echo "wrote $out"

@@ -26,7 +26,7 @@ def main():
     while ws is None:
         try:
             ws = websocket.create_connection(
-                f"ws://127.0.0.1:{port}", subprotocols=["foxglove.websocket.v1"], timeout=5
+                f"ws://127.0.0.1:{port}", subprotocols=["foxglove.sdk.v1"], timeout=5
             )
         except OSError:
             if time.time() > deadline:

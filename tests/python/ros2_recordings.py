@@ -90,7 +90,8 @@ def read(path):
                 if t not in first:
                     first[t] = {
                         "count": len(msg.markers),
-                        "types": sorted({m.type for m in msg.markers}),
+                        "types": sorted({m.type for m in msg.markers if m.action == 0}),
+                        "first_action": msg.markers[0].action if msg.markers else None,
                         "alpha": [round(m.color.a, 3) for m in msg.markers][:3],
                     }
             elif schema.name == "tf2_msgs/msg/TFMessage":
