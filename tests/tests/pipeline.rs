@@ -1799,6 +1799,19 @@ fn a_namespace_has_one_launcher_and_its_stages_die_with_it_even_on_sigkill() {
     assert!(third.status.success(), "{err}");
 }
 
+/// A config of the set in `ns` replaying the test dataset at 5 Hz in a loop.
+fn looping_replay_config(dir: &Path, ns: &str) -> PathBuf {
+    write_config(
+        dir,
+        "replay.toml",
+        ns,
+        &format!(
+            "[source]\nkind = \"replay\"\ndata = {}\nrate_hz = 5.0\nloop = true\n",
+            q(dataset())
+        ),
+    )
+}
+
 /// The poses of a lockstep replay of `FRAMES` frames of `source` (a `[source]` table's body) by
 /// the set in its own namespace `name`, by sequence number.
 fn lockstep_poses(
@@ -1912,15 +1925,7 @@ fn a_dataset_exported_as_mcap_and_recorded_as_drivers_do_replays_to_the_same_pos
 fn the_sets_output_recorded_as_mcap_is_read_whole_by_two_independent_readers() {
     let ns = Namespace::new("record_mcap");
     let dir = tempfile::tempdir().unwrap();
-    let cfg = write_config(
-        dir.path(),
-        "replay.toml",
-        ns.as_str(),
-        &format!(
-            "[source]\nkind = \"replay\"\ndata = {}\nrate_hz = 5.0\nloop = true\n",
-            q(dataset())
-        ),
-    );
+    let cfg = looping_replay_config(dir.path(), ns.as_str());
     let file = dir.path().join("out.mcap");
     let mut up = Proc::armpose("armpose up", &["up", "--config", cfg.to_str().unwrap()]);
     let rec = armpose(&[
@@ -2000,15 +2005,7 @@ fn a_foxglove_client_of_the_view_decodes_the_corrected_pose() {
     }
     let ns = Namespace::new("view");
     let dir = tempfile::tempdir().unwrap();
-    let cfg = write_config(
-        dir.path(),
-        "replay.toml",
-        ns.as_str(),
-        &format!(
-            "[source]\nkind = \"replay\"\ndata = {}\nrate_hz = 5.0\nloop = true\n",
-            q(dataset())
-        ),
-    );
+    let cfg = looping_replay_config(dir.path(), ns.as_str());
     let mut up = Proc::armpose("armpose up", &["up", "--config", cfg.to_str().unwrap()]);
     let mut view = Proc::armpose(
         "armpose view",

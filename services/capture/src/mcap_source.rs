@@ -82,38 +82,24 @@ impl McapSource {
     /// states lack a joint the robot needs, is a clear error naming it.
     pub fn open(path: &Path, topics: &McapTopics, robot: &Robot) -> Result<McapSource, Ros2Error> {
         let recording = Recording::open(path)?;
-        let need = |t: Option<String>, what: &str, schema: &str| {
-            t.ok_or_else(|| recording.missing(what, schema))
+        // The topic of each thing a frame needs: the one chosen, or the one of its type.
+        let need = |chosen: &Option<String>, schema: &str, what: &str, option: &str| {
+            recording
+                .pick_topic(chosen.as_deref(), schema, what, option)?
+                .ok_or_else(|| recording.missing(what, schema))
         };
-        let depth_topic = need(
-            recording.pick_topic(
-                topics.depth.as_deref(),
-                Image::NAME,
-                "depth images",
-                "--depth-topic",
-            )?,
-            "depth images",
-            Image::NAME,
-        )?;
+        let depth_topic = need(&topics.depth, Image::NAME, "depth images", "--depth-topic")?;
         let info_topic = need(
-            recording.pick_topic(
-                topics.camera_info.as_deref(),
-                CameraInfo::NAME,
-                "camera info (the depth camera's intrinsics)",
-                "--camera-info-topic",
-            )?,
-            "camera info (the depth camera's intrinsics)",
+            &topics.camera_info,
             CameraInfo::NAME,
+            "camera info (the depth camera's intrinsics)",
+            "--camera-info-topic",
         )?;
         let joints_topic = need(
-            recording.pick_topic(
-                topics.joints.as_deref(),
-                JointState::NAME,
-                "joint states (the encoders)",
-                "--joints-topic",
-            )?,
-            "joint states (the encoders)",
+            &topics.joints,
             JointState::NAME,
+            "joint states (the encoders)",
+            "--joints-topic",
         )?;
         let tf_topics: Vec<String> = recording
             .topics_of(TfMessage::NAME)

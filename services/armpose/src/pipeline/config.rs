@@ -180,42 +180,32 @@ impl PipelineConfig {
                 armpose_forest::error::robot_label(&robot.name, &hash)
             );
         }
-        if let Some(d) = &self.source.data
-            && self.source.kind == SourceKind::Mcap
-        {
-            let topics = armpose_capture::mcap_source::McapTopics {
-                depth: self.source.depth_topic.clone(),
-                camera_info: self.source.camera_info_topic.clone(),
-                joints: self.source.joints_topic.clone(),
-            };
-            let camera =
-                armpose_capture::mcap_source::McapSource::open(d, &topics, &robot)?.camera();
-            if let Some(trained) = &header.camera
-                && !trained.same_camera(&camera)
-            {
-                bail!(
-                    "source data {} was taken with the camera {camera}, but forest {forest} was \
-                     trained for {trained}: train a forest for this camera (docs/ros2.md)",
-                    d.display()
-                );
+        // The source's camera must be the one the forest was trained for.
+        let same_camera = |d: &Path, camera: &armpose_robot::Intrinsics| match &header.camera {
+            Some(trained) if !trained.same_camera(camera) => bail!(
+                "source data {} was taken with the camera {camera}, but forest {forest} was \
+                 trained for {trained}: train a forest for this camera (docs/robots.md)",
+                d.display()
+            ),
+            _ => Ok(()),
+        };
+        match (&self.source.data, self.source.kind) {
+            (Some(d), SourceKind::Mcap) => {
+                let topics = armpose_capture::mcap_source::McapTopics {
+                    depth: self.source.depth_topic.clone(),
+                    camera_info: self.source.camera_info_topic.clone(),
+                    joints: self.source.joints_topic.clone(),
+                };
+                let source = armpose_capture::mcap_source::McapSource::open(d, &topics, &robot)?;
+                same_camera(d, &source.camera())?;
             }
-        }
-        if let Some(d) = &self.source.data
-            && self.source.kind == SourceKind::Replay
-        {
-            if !d.is_dir() {
-                bail!("source data {} is no dataset folder", d.display());
+            (Some(d), SourceKind::Replay) => {
+                if !d.is_dir() {
+                    bail!("source data {} is no dataset folder", d.display());
+                }
+                same_camera(d, &armpose_dataset::Dataset::open(d)?.manifest().camera)?;
             }
-            let camera = armpose_dataset::Dataset::open(d)?.manifest().camera;
-            if let Some(trained) = &header.camera
-                && !trained.same_camera(&camera)
-            {
-                bail!(
-                    "source data {} was taken with the camera {camera}, but forest {forest} was \
-                     trained for {trained}: train a forest for this camera (docs/robots.md)",
-                    d.display()
-                );
-            }
+            _ => {}
         }
         Ok(())
     }
@@ -386,6 +376,37 @@ mod tests {
         let e = format!("{:#}", cfg.preflight().unwrap_err());
         assert!(
             e.contains("big") && e.contains("1280x960 px, fx 1160") && e.contains("640x480 px"),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn preflight_refuses_a_recording_without_the_encoders() {
+        use armpose_ros2::msg::{Header, Image};
+        use armpose_ros2::{RecordingWriter, convert};
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("no-joints.mcap");
+        let mut w = RecordingWriter::create(&path).unwrap();
+        let camera = armpose_robot::Intrinsics::xtion();
+        let header = Header {
+            frame_id: "camera_optical".into(),
+            ..Default::default()
+        };
+        let mut info = w.channel("/camera/depth/camera_info", false).unwrap();
+        let mut depth = w.channel::<Image>("/camera/depth/image", false).unwrap();
+        w.write(&mut info, &convert::camera_info(header.clone(), &camera), 1)
+            .unwrap();
+        let px = vec![1000u16; camera.pixel_count() as usize];
+        let image = convert::depth_image(header, camera.width, camera.height, &px);
+        w.write(&mut depth, &image, 1).unwrap();
+        w.finish().unwrap();
+        let mut cfg = PipelineConfig::load(None).unwrap();
+        cfg.source.kind = SourceKind::Mcap;
+        cfg.source.data = Some(path);
+        let e = format!("{:#}", cfg.preflight().unwrap_err());
+        assert!(
+            e.contains("no-joints.mcap has no joint states")
+                && e.contains("/camera/depth/image (sensor_msgs/msg/Image, 1 messages)"),
             "{e}"
         );
     }
