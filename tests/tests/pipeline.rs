@@ -2061,3 +2061,70 @@ fn a_foxglove_client_of_the_view_decodes_the_corrected_pose() {
         );
     }
 }
+
+/// With `lockstep_recorder`, a lockstep source waits for the recorder too: a recorder stopped for
+/// two seconds in the middle (SIGSTOP) still writes every frame, none lost.
+#[test]
+fn a_recorder_in_the_lockstep_loses_no_frame_however_slowly_it_writes() {
+    const FRAMES: u64 = 10;
+    let ns = Namespace::new("record_lockstep");
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = write_config(
+        dir.path(),
+        "lockstep.toml",
+        ns.as_str(),
+        &format!(
+            "[source]\nkind = \"replay\"\ndata = {}\nlockstep = true\nlockstep_recorder = true\n\
+             frames = {FRAMES}\n\n[stages.capture]\nexec = {}\n",
+            q(dataset()),
+            q(&delayed_capture(dir.path()))
+        ),
+    );
+    let file = dir.path().join("lockstep.mcap");
+    let mut rec = Proc::armpose(
+        "armpose record",
+        &[
+            "record",
+            "--format",
+            "mcap",
+            "--namespace",
+            ns.as_str(),
+            "--out",
+            file.to_str().unwrap(),
+            "--frames",
+            &FRAMES.to_string(),
+            "--seconds",
+            "200",
+        ],
+    );
+    assert!(
+        rec.wait_for(Duration::from_secs(20), |p| p.err_has("recording")),
+        "record did not start\n{}",
+        rec.tail()
+    );
+    let mut up = Proc::armpose("armpose up", &["up", "--config", cfg.to_str().unwrap()]);
+    // Once a few frames are through, the recorder stops for two seconds.
+    let mut poses = echo(ns.as_str(), "pose", &["--seconds", "200"]);
+    assert!(
+        poses.wait_for(Duration::from_secs(120), |p| p.out().len() >= 3),
+        "no poses\n{}{}",
+        poses.tail(),
+        up.tail()
+    );
+    kill(Pid::from_raw(rec.pid()), Signal::SIGSTOP).unwrap();
+    std::thread::sleep(Duration::from_secs(2));
+    kill(Pid::from_raw(rec.pid()), Signal::SIGCONT).unwrap();
+    let finished = rec.wait_for(Duration::from_secs(120), |p| p.err_has("recorded "));
+    up.stop(Duration::from_secs(15));
+    poses.stop(Duration::from_secs(5));
+    let context = format!("{}{}", rec.tail(), up.tail());
+    assert!(finished, "the recorder did not finish\n{context}");
+    assert!(
+        rec.err_has(&format!("recorded {FRAMES} frames")),
+        "frames were lost\n{context}"
+    );
+    assert!(
+        !up.err_has("recorder's acknowledgement"),
+        "the source did not wait for the recorder\n{context}"
+    );
+}

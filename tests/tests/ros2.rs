@@ -199,3 +199,50 @@ fn synth_renders_for_the_camera_of_a_recording() {
     let err = String::from_utf8_lossy(&run.stderr);
     assert!(err.contains("no .mcap file"), "{err}");
 }
+
+#[test]
+fn an_external_cameras_pose_comes_from_the_recordings_transforms() {
+    let dir = tempfile::tempdir().unwrap();
+    let ds = dir.path().join("ds");
+    let out = armpose(&[
+        "synth",
+        "--frames",
+        "2",
+        "--camera",
+        "look-at:1.8,0.2,1.2:0,0,0.6",
+        "--out",
+        ds.to_str().unwrap(),
+    ]);
+    assert_success(&out, "armpose synth with an external camera");
+    assert!(
+        Dataset::open(&ds).unwrap().records()[0]
+            .camera_pose
+            .is_some()
+    );
+    let file = dir.path().join("ds.mcap");
+    export(&ds, &file);
+    // The images are in the external camera's frame, which only /tf places: the replay finds it.
+    let (code, err) = capture_on(&file);
+    assert_eq!(code, Some(0), "{err}");
+    if !python_ros2_tools() {
+        return;
+    }
+    let s: serde_json::Value =
+        serde_json::from_str(&ros2_recordings(&["read", file.to_str().unwrap()])).unwrap();
+    assert_eq!(
+        s["first_image"]["/armpose/depth/image"]["frame_id"],
+        "armpose_camera"
+    );
+    assert_eq!(s["first_tf"]["/tf"], serde_json::json!(["armpose_camera"]));
+    assert_eq!(s["rosbags"]["/tf"], 2);
+    // Written again without its transforms (the rewrite keeps only images and joint states), the
+    // camera is nowhere: a clear error naming its frame.
+    let bare = dir.path().join("bare.mcap");
+    ros2_recordings(&["rewrite", file.to_str().unwrap(), bare.to_str().unwrap()]);
+    let (code, err) = capture_on(&bare);
+    assert_eq!(code, Some(2), "{err}");
+    assert!(
+        err.contains("\"armpose_camera\", which is not on robot") && err.contains("/tf_static"),
+        "{err}"
+    );
+}

@@ -22,6 +22,8 @@ pub enum TopicKind {
     Truth,
     /// [`crate::RobotInfo`].
     Robot,
+    /// [`crate::FrameMeta`] of each frame a recorder has written.
+    Recorded,
 }
 
 /// A topic: its name under the pipeline's namespace and its iceoryx2 limits. Every process opens
@@ -131,8 +133,22 @@ pub mod topics {
         borrowed: 1,
     };
 
+    /// A recorder's acknowledgement of each frame it has written (`armpose record --format
+    /// mcap`), which a lockstep source with `--lockstep-recorder` waits for.
+    pub const RECORDED: Topic = Topic {
+        name: "recorded",
+        kind: TopicKind::Recorded,
+        max_publishers: 2,
+        max_subscribers: 4,
+        buffer: 16,
+        history: 0,
+        borrowed: 2,
+    };
+
     /// Every topic.
-    pub const ALL: [Topic; 8] = [DEPTH, ENCODERS, LABELS, VOTES, JOINTS, POSE, TRUTH, ROBOT];
+    pub const ALL: [Topic; 9] = [
+        DEPTH, ENCODERS, LABELS, VOTES, JOINTS, POSE, TRUTH, ROBOT, RECORDED,
+    ];
 
     /// The topic of a name.
     pub fn by_name(name: &str) -> Option<Topic> {

@@ -265,6 +265,12 @@ pub fn run(args: EchoArgs) -> anyhow::Result<()> {
                 t.meta.seq, t.n_joints, t.n_points
             )
         }),
+        TopicKind::Recorded => fixed!(FrameMeta, |m| m.seq_key(), |m: &FrameMeta| {
+            format!(
+                "recorded seq {} capture time {} ns",
+                m.seq, m.capture_time_ns
+            )
+        }),
         TopicKind::Robot => fixed!(RobotInfo, |_| (0, 0), |r: &RobotInfo| {
             format!(
                 "robot {} table {:.12} joints {}",

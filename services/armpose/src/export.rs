@@ -29,10 +29,9 @@ pub fn run(args: ExportArgs) -> anyhow::Result<()> {
         Dataset::open(&args.data).with_context(|| format!("opening {}", args.data.display()))?;
     let manifest = dataset.manifest().clone();
     let robot = crate::robot_arg::for_dataset(args.robot.as_ref(), &manifest, &args.data)?;
-    let camera_frame = robot
-        .camera_link
-        .map(|l| robot.links[l].name.clone())
-        .unwrap_or_else(|| topics::EXTERNAL_CAMERA_FRAME.to_string());
+    // The images' frame: the robot's camera link, or for a frame whose camera pose the dataset
+    // states (an external camera), a frame of its own that /tf places.
+    let robot_camera = robot.camera_link.map(|l| robot.links[l].name.clone());
     let base = robot.links[robot.root].name.clone();
     let mut w = RecordingWriter::create(&args.out)?;
     let mut description = w.channel::<StringMsg>(topics::ROBOT_DESCRIPTION, true)?;
@@ -61,9 +60,13 @@ pub fn run(args: ExportArgs) -> anyhow::Result<()> {
         };
         let r = &frame.record;
         let t = topics::DATASET_EPOCH_NS + (r.timestamp_s.max(0.0) * 1e9).round() as u64;
+        let camera_frame = match (&r.camera_pose, &robot_camera) {
+            (None, Some(link)) => link.clone(),
+            _ => topics::EXTERNAL_CAMERA_FRAME.to_string(),
+        };
         let header = Header {
             stamp: Time::from_ns(t),
-            frame_id: camera_frame.clone(),
+            frame_id: camera_frame,
         };
         if let Some(p) = &r.camera_pose {
             let [x, y, z] = p.translation;

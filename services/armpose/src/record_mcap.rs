@@ -62,8 +62,11 @@ pub fn run(
         "armpose-record",
         namespace,
         robot,
-        frames_wanted,
-        seconds,
+        Limits {
+            frames: frames_wanted,
+            seconds,
+            acknowledge: true,
+        },
     )?;
     let n = w.messages();
     w.finish()?;
@@ -74,16 +77,31 @@ pub fn run(
     Ok(())
 }
 
-/// Sends the namespace's frames, as ROS 2 messages, to `sink` (as node `node`) until `frames`
-/// were sent, `seconds` passed or Ctrl-C; returns the frames sent.
+/// How long [`stream`] goes on, and whether it acknowledges what it wrote.
+pub struct Limits {
+    /// End after this many frames.
+    pub frames: Option<u64>,
+    /// End after this many seconds.
+    pub seconds: Option<f64>,
+    /// Publish each written frame's header on the `recorded` topic, for a source in lockstep
+    /// with the recorder (`--lockstep-recorder`).
+    pub acknowledge: bool,
+}
+
+/// Sends the namespace's frames, as ROS 2 messages, to `sink` (as node `node`) until the limits
+/// or Ctrl-C; returns the frames sent.
 pub fn stream(
     sink: &mut dyn MessageSink,
     node: &str,
     namespace: &str,
     robot: &Robot,
-    frames_wanted: Option<u64>,
-    seconds: Option<f64>,
+    limits: Limits,
 ) -> anyhow::Result<u64> {
+    let Limits {
+        frames: frames_wanted,
+        seconds,
+        acknowledge,
+    } = limits;
     let robot_id = frames::RobotId::of(robot);
     let shutdown = Shutdown::install()?;
     let ports = Ports::new(node, namespace)?;
@@ -92,6 +110,9 @@ pub fn stream(
         ports.slice_input::<LabelPixel, LabelHeader>(topics::LABELS, |h| h.meta.seq_key())?;
     let joints = ports.input::<JointEstimates>(topics::JOINTS, |j| j.meta.seq_key())?;
     let pose = ports.input::<Pose>(topics::POSE, |p| p.meta.seq_key())?;
+    let recorded = acknowledge
+        .then(|| ports.output::<armpose_messages::FrameMeta>(topics::RECORDED))
+        .transpose()?;
     let mut description = Channel::<StringMsg>::add(sink, names::ROBOT_DESCRIPTION, true)?;
     let mut ch = Channels {
         depth: Channel::add(sink, names::DEPTH, false)?,
@@ -154,6 +175,9 @@ pub fn stream(
                 {
                     error = Some(e);
                     return Ok(false);
+                }
+                if let Some(out) = &recorded {
+                    out.send(&p.meta)?;
                 }
                 written += 1;
                 if done(written) {

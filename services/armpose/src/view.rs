@@ -123,8 +123,11 @@ pub fn run(args: ViewArgs) -> anyhow::Result<()> {
         "armpose-view",
         &args.namespace,
         &robot,
-        None,
-        args.seconds,
+        crate::record_mcap::Limits {
+            frames: None,
+            seconds: args.seconds,
+            acknowledge: false,
+        },
     )?;
     eprintln!("served {sent} frames");
     server.stop().wait_blocking();

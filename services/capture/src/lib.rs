@@ -80,9 +80,16 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let ports = Ports::new("armpose-capture", &args.stage.namespace)?;
     let pose = ports.input::<Pose>(topics::POSE, |p| p.meta.seq_key())?;
     let lockstep = args.source.lockstep;
+    let recorded = (lockstep && args.source.lockstep_recorder)
+        .then(|| ports.input::<FrameMeta>(topics::RECORDED, |m| m.seq_key()))
+        .transpose()?;
     tracing::info!(
         "publishing {width}x{height} depth at {rate} Hz{} on {}/*",
-        if lockstep { " in lockstep" } else { "" },
+        match (lockstep, recorded.is_some()) {
+            (true, true) => " in lockstep with the pipeline and a recorder",
+            (true, false) => " in lockstep",
+            _ => "",
+        },
         ports.namespace()
     );
     let mut capture = Capture {
@@ -90,6 +97,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         encoders: ports.output::<EncoderReading>(topics::ENCODERS)?,
         truth: ports.output::<Truth>(topics::TRUTH)?,
         pose: &pose,
+        recorded: recorded.as_ref(),
+        awaited: (false, false),
         rx,
         robot: &robot,
         hash: robot_id.hash,
@@ -112,7 +121,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         shutdown: &shutdown,
         robot_id: &robot_id,
         status_every: args.stage.status_every,
-        also_wake_on: vec![pose.listener()],
+        also_wake_on: std::iter::once(pose.listener())
+            .chain(recorded.as_ref().map(|r| r.listener()))
+            .collect(),
     }
     .run_source(&mut capture)
 }
@@ -124,6 +135,10 @@ struct Capture<'a> {
     encoders: Output<EncoderReading>,
     truth: Output<Truth>,
     pose: &'a Input<Pose>,
+    /// Lockstep with a recorder (`--lockstep-recorder`): its acknowledgements of written frames.
+    recorded: Option<&'a Input<FrameMeta>>,
+    /// Of the awaited frame: whether its pose came, and whether the recorder wrote it.
+    awaited: (bool, bool),
     rx: producer::Frames,
     robot: &'a Robot,
     hash: u64,
@@ -173,18 +188,32 @@ impl Capture<'_> {
         )
     }
 
-    /// Lockstep: whether the next frame is due (the awaited pose came, or its time ran out).
-    fn lockstep_due(&mut self) -> anyhow::Result<bool> {
-        let mut arrived = false;
-        let waiting_for = self.waiting_for;
-        self.pose.drain(|p| {
-            if waiting_for.is_some_and(|(s, _)| p.meta.seq >= s) {
-                arrived = true;
-            }
-        })?;
-        if arrived {
+    /// Lockstep: whether the awaited frame is through: its pose came and, with a recorder in the
+    /// lockstep, the recorder has written it.
+    fn awaited_frame_done(&mut self) -> anyhow::Result<bool> {
+        let Some((s, _)) = self.waiting_for else {
+            return Ok(true);
+        };
+        let mut posed = false;
+        self.pose.drain(|p| posed |= p.meta.seq >= s)?;
+        if posed {
             self.pipeline_up = true;
+            self.awaited.0 = true;
         }
+        if let Some(recorded) = self.recorded {
+            let mut written = false;
+            recorded.drain(|m| written |= m.seq >= s)?;
+            self.awaited.1 |= written;
+        } else {
+            self.awaited.1 = true;
+        }
+        Ok(self.awaited.0 && self.awaited.1)
+    }
+
+    /// Lockstep: whether the next frame is due (the awaited frame is through, or its time ran
+    /// out).
+    fn lockstep_due(&mut self) -> anyhow::Result<bool> {
+        let arrived = self.awaited_frame_done()?;
         Ok(match self.waiting_for {
             None => true,
             Some(_) if arrived => true,
@@ -199,8 +228,13 @@ impl Capture<'_> {
                 false
             }
             Some((s, t)) if t.elapsed() >= self.lockstep_timeout => {
+                let missing = if self.awaited.0 {
+                    "recorder's acknowledgement"
+                } else {
+                    "pose"
+                };
                 tracing::warn!(
-                    "lockstep: no pose for frame {s} within {:?}; sending the next",
+                    "lockstep: no {missing} for frame {s} within {:?}; sending the next",
                     self.lockstep_timeout
                 );
                 true
@@ -224,10 +258,8 @@ impl armpose_stage::Source for Capture<'_> {
     fn step(&mut self, wake: &Wake) -> anyhow::Result<Step> {
         if self.frames_limit.is_some_and(|n| self.seq >= n) || self.ended {
             // Lockstep: wait for the last pose (or the time-out) before ending.
-            if let Some((s, t)) = self.waiting_for {
-                let mut arrived = false;
-                let _ = self.pose.drain(|p| arrived |= p.meta.seq >= s);
-                if arrived {
+            if let Some((_, t)) = self.waiting_for {
+                if self.awaited_frame_done()? {
                     self.waiting_for = None;
                 }
                 if self.waiting_for.is_some() && t.elapsed() < self.lockstep_timeout {
@@ -251,6 +283,7 @@ impl armpose_stage::Source for Capture<'_> {
                 self.publish(&p, self.seq, stamp)?;
                 if self.lockstep {
                     self.waiting_for = Some((self.seq, Instant::now()));
+                    self.awaited = (false, false);
                     self.last_sent = Some((p, stamp));
                 }
                 self.seq += 1;

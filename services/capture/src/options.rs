@@ -77,6 +77,11 @@ pub struct SourceOptions {
     #[arg(long)]
     #[serde(default)]
     pub lockstep: bool,
+    /// Lockstep: also wait until `armpose record --format mcap` has written frame n, so that the
+    /// recording loses no frame however slowly it writes.
+    #[arg(long, requires = "lockstep")]
+    #[serde(default)]
+    pub lockstep_recorder: bool,
     /// Live renderer: the synthetic sequence's seed.
     #[arg(long, default_value_t = DEFAULT_SEED)]
     #[serde(default = "default_seed")]
@@ -109,6 +114,9 @@ impl SourceOptions {
             return Err(format!(
                 "topic {t} is given, but only an mcap source reads topics (--source mcap)"
             ));
+        }
+        if self.lockstep_recorder && !self.lockstep {
+            return Err("lockstep_recorder needs lockstep = true (--lockstep)".into());
         }
         if let Some(r) = self.rate_hz
             && !RATE_HZ.contains(&r)
@@ -149,6 +157,9 @@ impl SourceOptions {
         if self.lockstep {
             args.push("--lockstep".into());
         }
+        if self.lockstep_recorder {
+            args.push("--lockstep-recorder".into());
+        }
         args.extend(["--seed".into(), self.seed.to_string()]);
         args
     }
@@ -171,6 +182,7 @@ mod tests {
         for text in [
             "kind = \"synthetic\"\n",
             "kind = \"synthetic\"\nseed = 11\nrate_hz = 12.5\nframes = 40\nlockstep = true\n",
+            "kind = \"synthetic\"\nlockstep = true\nlockstep_recorder = true\n",
             "kind = \"replay\"\ndata = \"/data/a b\"\nloop = true\nrate_hz = 0.01\n",
             "kind = \"mcap\"\ndata = \"r.mcap\"\ndepth_topic = \"/d\"\njoints_topic = \"/j\"\n",
         ] {

@@ -231,7 +231,10 @@ JOINTS = Topic("joints", 2, 8, 4, 0, 2)
 POSE = Topic("pose", 2, 12, 16, 1, 2)
 TRUTH = Topic("truth", 2, 8, 64, 0, 2)
 ROBOT = Topic("robot", 2, 12, 2, 1, 1)
-TOPICS = {t.name: t for t in (DEPTH, ENCODERS, LABELS, VOTES, JOINTS, POSE, TRUTH, ROBOT)}
+RECORDED = Topic("recorded", 2, 4, 16, 0, 2)
+TOPICS = {
+    t.name: t for t in (DEPTH, ENCODERS, LABELS, VOTES, JOINTS, POSE, TRUTH, ROBOT, RECORDED)
+}
 
 DEFAULT_NAMESPACE = "armpose"
 
