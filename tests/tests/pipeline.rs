@@ -1879,6 +1879,15 @@ fn a_dataset_exported_as_mcap_and_recorded_as_drivers_do_replays_to_the_same_pos
         &format!("kind = \"replay\"\ndata = {}", q(dataset())),
         FRAMES,
     );
+    // `echo pose` names the angles, from the robot topic.
+    let robot = armpose_models::default_robot().unwrap();
+    for p in folder.values() {
+        assert_eq!(
+            p["joint_names"],
+            serde_json::json!(robot.actuated_names()),
+            "{p}"
+        );
+    }
     let mut variants = vec![("export", exported.clone())];
     if armpose_e2e::python_ros2_tools() {
         let driver = dir.path().join("driver.mcap");
