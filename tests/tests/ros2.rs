@@ -92,21 +92,28 @@ fn an_exported_dataset_is_read_whole_by_two_independent_readers() {
     );
 }
 
-/// `armpose stage capture --source mcap` on `file`: its exit code and standard error.
+/// `armpose stage capture --source mcap` on `file` for one frame: its exit code and standard
+/// error.
 fn capture_on(file: &Path) -> (Option<i32>, String) {
+    capture_with(file, &["--frames", "1"])
+}
+
+/// `armpose stage capture --source mcap` on `file` with more options.
+fn capture_with(file: &Path, options: &[&str]) -> (Option<i32>, String) {
+    let ns = format!("ros2_{}", std::process::id());
+    let mut args = vec![
+        "stage",
+        "capture",
+        "--namespace",
+        &ns,
+        "--source",
+        "mcap",
+        "--data",
+        file.to_str().unwrap(),
+    ];
+    args.extend_from_slice(options);
     let out = std::process::Command::new(bin("armpose"))
-        .args([
-            "stage",
-            "capture",
-            "--namespace",
-            &format!("ros2_{}", std::process::id()),
-            "--source",
-            "mcap",
-            "--data",
-            file.to_str().unwrap(),
-            "--frames",
-            "1",
-        ])
+        .args(args)
         .output()
         .unwrap();
     (
@@ -131,9 +138,14 @@ fn a_recording_that_lacks_what_a_frame_needs_is_refused_naming_it() {
         ros2_recordings(&args);
         out
     };
-    // A recording as a driver writes it replays (one frame published, exit 0) ...
-    let (code, err) = capture_on(&variant("good.mcap", &["--joint-rate", "500"]));
+    // A recording as a driver writes it replays (one frame published, exit 0), and loops at a
+    // given rate ...
+    let good = variant("good.mcap", &["--joint-rate", "500"]);
+    let (code, err) = capture_on(&good);
     assert_eq!(code, Some(0), "{err}");
+    let (code, err) = capture_with(&good, &["--loop", "--frames", "5", "--rate", "20"]);
+    assert_eq!(code, Some(0), "{err}");
+    assert!(err.contains("source ended after 5 frames"), "{err}");
     // ... one without the camera info, with colour on the depth topic, or whose joint states
     // name a joint the robot does not have (and lack the one it has) is a configuration error.
     for (name, options, needles) in [
