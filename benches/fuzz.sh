@@ -37,11 +37,12 @@ if [ ! -f "$seeds/forest_file/tiny.forest" ]; then
   { cat "$work/ds/manifest.json"; printf '\0'; cat "$work/ds/frames.jsonl"; } >"$seeds/dataset_index/tiny"
   rm -rf "$work"
 fi
-if [ ! -f "$seeds/mcap_recording/two_frames.mcap" ]; then
+if [ ! -f "$seeds/mcap_recording/two_small_frames.mcap" ]; then
   cargo build --release -q -p armpose
   work=$(mktemp -d)
-  ./target/release/armpose synth --frames 2 --out "$work/ds" >/dev/null 2>&1
-  ./target/release/armpose export --data "$work/ds" --out "$seeds/mcap_recording/two_frames.mcap" >/dev/null 2>&1
+  # Small frames: the whole recording fits the inputs' size limit (-max_len).
+  ./target/release/armpose synth --frames 2 --size 80 60 --out "$work/ds" >/dev/null 2>&1
+  ./target/release/armpose export --data "$work/ds" --out "$seeds/mcap_recording/two_small_frames.mcap" >/dev/null 2>&1
   rm -rf "$work"
 fi
 cp models/pipeline.toml "$seeds/pipeline_toml/default.toml"

@@ -23,10 +23,22 @@ fn robot() -> &'static armpose_robot::Robot {
     ROBOT.get_or_init(|| armpose_models::default_robot().expect("the default robot"))
 }
 
-fuzz_target!(|data: &[u8]| {
-    let path = file();
-    std::fs::write(path, data).expect("writing recording.mcap");
-    if let Ok(source) = McapSource::open(path, &McapTopics::default(), robot()) {
-        let _ = source.for_each_frame(|_| true);
+fuzz_target!(
+    init: {
+        // The MCAP parser panics on some corrupt files; armpose catches those panics and reports
+        // an error. libFuzzer's hook aborts on every panic, so it is kept for all other panics.
+        let abort = std::panic::take_hook();
+        std::panic::set_hook(Box::new(move |info| {
+            if !armpose_ros2::read::in_guarded_read() {
+                abort(info);
+            }
+        }));
+    },
+    |data: &[u8]| {
+        let path = file();
+        std::fs::write(path, data).expect("writing recording.mcap");
+        if let Ok(source) = McapSource::open(path, &McapTopics::default(), robot()) {
+            let _ = source.for_each_frame(|_| true);
+        }
     }
-});
+);

@@ -2,11 +2,39 @@
 //! its channels (topic, message type, count) and their messages in log-time order.
 
 use std::borrow::Cow;
+use std::cell::Cell;
 use std::fs::File;
+use std::panic::{AssertUnwindSafe, catch_unwind};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
 use crate::error::Ros2Error;
+
+thread_local! {
+    static GUARDED: Cell<bool> = const { Cell::new(false) };
+}
+
+/// Whether this thread is inside a call into the MCAP parser whose panic is caught and becomes an
+/// error (the parser panics on some corrupt or cut-short files): for a panic hook that would
+/// otherwise abort, as a fuzzer's does.
+pub fn in_guarded_read() -> bool {
+    GUARDED.with(Cell::get)
+}
+
+/// Runs `f`, a call into the MCAP parser, turning a panic into an error message.
+fn guarded<T>(f: impl FnOnce() -> T) -> Result<T, String> {
+    GUARDED.with(|g| g.set(true));
+    let r = catch_unwind(AssertUnwindSafe(f));
+    GUARDED.with(|g| g.set(false));
+    r.map_err(|p| {
+        let why = p
+            .downcast_ref::<&str>()
+            .map(|s| s.to_string())
+            .or_else(|| p.downcast_ref::<String>().cloned())
+            .unwrap_or_else(|| "unknown".into());
+        format!("a corrupt or cut-short record (the MCAP reader failed: {why})")
+    })
+}
 
 /// A channel of a recording.
 #[derive(Debug, Clone, PartialEq)]
@@ -116,7 +144,10 @@ impl Recording {
             message_encoding: c.message_encoding.clone(),
             messages: n,
         };
-        let summary = mcap::Summary::read(&self.map).ok().flatten();
+        let summary = guarded(|| mcap::Summary::read(&self.map))
+            .ok()
+            .and_then(|r| r.ok())
+            .flatten();
         let mut out: Vec<ChannelInfo> = match summary {
             Some(s) => s
                 .channels
@@ -131,7 +162,8 @@ impl Recording {
                 .collect(),
             None => {
                 let mut seen: Vec<ChannelInfo> = Vec::new();
-                for m in mcap::MessageStream::new(&self.map).map_err(|e| self.merr(e))? {
+                let mut stream = mcap::MessageStream::new(&self.map).map_err(|e| self.merr(e))?;
+                while let Some(m) = guarded(|| stream.next()).map_err(|e| self.merr(e))? {
                     let m = m.map_err(|e| self.merr(e))?;
                     match seen.iter_mut().find(|c| c.id == m.channel.id) {
                         Some(c) => *c.messages.get_or_insert(0) += 1,
@@ -241,8 +273,24 @@ impl Recording {
         &'a self,
         topics: &'a [&str],
     ) -> Result<impl Iterator<Item = Result<RawMessage<'a>, Ros2Error>> + 'a, Ros2Error> {
-        let stream = mcap::MessageStream::new(&self.map).map_err(|e| self.merr(e))?;
-        Ok(stream.filter_map(move |m| match m {
+        let mut stream = mcap::MessageStream::new(&self.map).map_err(|e| self.merr(e))?;
+        let mut failed = false;
+        // Each step of the parser guarded: a panic on a corrupt record ends the stream with it.
+        let steps = std::iter::from_fn(move || {
+            if failed {
+                return None;
+            }
+            match guarded(|| stream.next()) {
+                Ok(Some(Ok(m))) => Some(Ok(m)),
+                Ok(Some(Err(e))) => Some(Err(e.to_string())),
+                Ok(None) => None,
+                Err(e) => {
+                    failed = true;
+                    Some(Err(e))
+                }
+            }
+        });
+        Ok(steps.filter_map(move |m| match m {
             Ok(m) if topics.is_empty() || topics.contains(&m.channel.topic.as_str()) => {
                 if m.channel.message_encoding != "cdr" {
                     return Some(Err(Ros2Error::NotCdr {

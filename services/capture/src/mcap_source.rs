@@ -120,7 +120,15 @@ impl McapSource {
             wanted.push(names::TRUTH);
         }
         for m in recording.messages(&wanted)? {
-            let m = m?;
+            let m = match m {
+                Ok(m) => m,
+                // A recording cut short (its recorder stopped): the images before the cut play.
+                Err(e) if frames > 0 => {
+                    tracing::warn!("{e}; replaying the {frames} depth images before it");
+                    break;
+                }
+                Err(e) => return Err(e),
+            };
             let topic = m.channel.topic.as_str();
             if topic == depth_topic {
                 let head: ImageHead = cdr::decode_as(&m.data, topic, Image::NAME)?;
@@ -303,7 +311,13 @@ impl McapSource {
     ) -> Result<(), Ros2Error> {
         let file = self.recording.path().display().to_string();
         let topics = [self.depth_topic.as_str()];
-        for (i, m) in self.recording.messages(&topics)?.enumerate() {
+        // The images the opening scan counted: a recording cut short ends before its cut.
+        for (i, m) in self
+            .recording
+            .messages(&topics)?
+            .enumerate()
+            .take(self.frames)
+        {
             let m = m?;
             let name: Arc<str> = format!("{file} {} image {i}", self.depth_topic).into();
             let r = self

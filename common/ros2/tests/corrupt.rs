@@ -1,0 +1,54 @@
+//! Corrupt and cut-short recordings give errors that name the file, never a panic: the MCAP
+//! parser's own panics on such files are caught.
+
+use std::path::Path;
+
+use armpose_robot::Intrinsics;
+use armpose_ros2::msg::{Header, Image};
+use armpose_ros2::{Recording, RecordingWriter, convert};
+
+/// Every message of `path`, or the first error.
+fn read_all(path: &Path) -> Result<usize, String> {
+    let rec = Recording::open(path).map_err(|e| e.to_string())?;
+    let mut n = 0;
+    for m in rec.messages(&[]).map_err(|e| e.to_string())? {
+        m.map_err(|e| e.to_string())?;
+        n += 1;
+    }
+    Ok(n)
+}
+
+#[test]
+fn a_recording_cut_short_in_a_chunk_is_an_error_naming_it() {
+    // Found by fuzzing: a two-frame export cut at 64 KiB, inside its first zstd chunk, made the
+    // parser panic ("capacity overflow").
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/cut_short.mcap");
+    let e = read_all(&path).unwrap_err();
+    assert!(e.contains("cut_short.mcap"), "{e}");
+}
+
+#[test]
+fn a_recording_cut_anywhere_reads_or_fails_cleanly() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("whole.mcap");
+    let camera = Intrinsics::xtion_scaled(160, 120);
+    let mut w = RecordingWriter::create(&path).unwrap();
+    let mut depth = w.channel::<Image>("/depth", false).unwrap();
+    for i in 0..6u16 {
+        let px: Vec<u16> = (0..camera.pixel_count() as u16).map(|p| p ^ i).collect();
+        let img = convert::depth_image(Header::default(), camera.width, camera.height, &px);
+        w.write(&mut depth, &img, u64::from(i) + 1).unwrap();
+    }
+    w.finish().unwrap();
+    assert_eq!(read_all(&path), Ok(6));
+    let bytes = std::fs::read(&path).unwrap();
+    let cut = dir.path().join("cut.mcap");
+    for k in 1..40 {
+        let at = bytes.len() * k / 40;
+        std::fs::write(&cut, &bytes[..at]).unwrap();
+        match read_all(&cut) {
+            Ok(n) => assert!(n <= 6, "cut at {at}: {n} messages"),
+            Err(e) => assert!(e.contains("cut.mcap"), "cut at {at}: {e}"),
+        }
+    }
+}
