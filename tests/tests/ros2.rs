@@ -258,3 +258,31 @@ fn an_external_cameras_pose_comes_from_the_recordings_transforms() {
         "{err}"
     );
 }
+
+#[test]
+fn a_recording_cut_short_replays_the_images_before_the_cut() {
+    let dir = tempfile::tempdir().unwrap();
+    dataset(&dir.path().join("ds"), 4);
+    let file = dir.path().join("ds.mcap");
+    export(&dir.path().join("ds"), &file);
+    // As if its recorder had been killed: no summary, the last chunk cut in the middle.
+    let bytes = std::fs::read(&file).unwrap();
+    let cut = dir.path().join("cut.mcap");
+    std::fs::write(&cut, &bytes[..bytes.len() * 4 / 5]).unwrap();
+    let (code, err) = capture_with(&cut, &["--rate", "20"]);
+    assert_eq!(code, Some(0), "{err}");
+    assert!(
+        err.contains("cut.mcap") && err.contains("depth images before it"),
+        "{err}"
+    );
+    let played = err
+        .split("source ended after ")
+        .nth(1)
+        .and_then(|r| r.split_whitespace().next())
+        .and_then(|n| n.parse::<u32>().ok())
+        .unwrap_or_else(|| panic!("no end line in\n{err}"));
+    assert!(
+        (1..4).contains(&played),
+        "{played} of 4 frames played\n{err}"
+    );
+}

@@ -161,10 +161,21 @@ impl Recording {
                 })
                 .collect(),
             None => {
+                // No summary: a file cut short (its recorder killed), or written without one.
+                // Its channels are those of the messages before the end or the first bad record.
                 let mut seen: Vec<ChannelInfo> = Vec::new();
                 let mut stream = mcap::MessageStream::new(&self.map).map_err(|e| self.merr(e))?;
-                while let Some(m) = guarded(|| stream.next()).map_err(|e| self.merr(e))? {
-                    let m = m.map_err(|e| self.merr(e))?;
+                loop {
+                    let step = match guarded(|| stream.next()) {
+                        Ok(Some(r)) => r.map_err(|e| e.to_string()),
+                        Ok(None) => break,
+                        Err(e) => Err(e),
+                    };
+                    let m = match step {
+                        Ok(m) => m,
+                        Err(_) if !seen.is_empty() => break,
+                        Err(e) => return Err(self.merr(e)),
+                    };
                     match seen.iter_mut().find(|c| c.id == m.channel.id) {
                         Some(c) => *c.messages.get_or_insert(0) += 1,
                         None => seen.push(info(&m.channel, Some(1))),
