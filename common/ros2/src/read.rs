@@ -36,6 +36,90 @@ fn guarded<T>(f: impl FnOnce() -> T) -> Result<T, String> {
     })
 }
 
+/// The most a chunk may hold uncompressed (the parser allocates what a chunk claims).
+pub const MAX_CHUNK_BYTES: u64 = 1 << 30;
+/// The most a compressed chunk may claim to grow by (zstd and lz4 reach some hundreds on
+/// depth images that are mostly no return).
+const MAX_CHUNK_RATIO: u64 = 4096;
+
+/// Checks each chunk before the parser reads it, since the parser allocates what a chunk and its
+/// records claim: the chunk's uncompressed size must fit its compressed size, and each record in
+/// it must fit the chunk. The top-level records are walked by their lengths (a record cut short
+/// ends the walk; the parser reports it); a chunk cut short is checked as far as it decodes.
+fn check_chunks(map: &[u8]) -> Result<(), String> {
+    let u64_at = |o: usize| {
+        map.get(o..o + 8)
+            .map(|b| u64::from_le_bytes(b.try_into().expect("8")))
+    };
+    let u32_at = |o: usize| {
+        map.get(o..o + 4)
+            .map(|b| u32::from_le_bytes(b.try_into().expect("4")))
+    };
+    let mut at = mcap::MAGIC.len();
+    while let (Some(&op), Some(len)) = (map.get(at), u64_at(at + 1)) {
+        let body = at + 9;
+        // A chunk: start and end time, uncompressed size, CRC, compression, compressed records.
+        if op == 0x06 {
+            let size = u64_at(body + 16);
+            let name_len = u32_at(body + 28).map(|n| n as usize);
+            let name = name_len.and_then(|n| map.get(body + 32..body + 32 + n));
+            let compressed = name_len.and_then(|n| u64_at(body + 40 + n - 8));
+            if let (Some(size), Some(name), Some(compressed)) = (size, name, compressed) {
+                let limit = compressed
+                    .saturating_mul(MAX_CHUNK_RATIO)
+                    .clamp(1 << 20, MAX_CHUNK_BYTES);
+                if size > limit {
+                    return Err(format!(
+                        "a chunk at byte {at} claims {size} bytes uncompressed from {compressed} \
+                         (at most {limit} are read)"
+                    ));
+                }
+                let start = body + 40 + name.len();
+                let data_end = usize::try_from(compressed)
+                    .ok()
+                    .and_then(|c| start.checked_add(c))
+                    .map_or(map.len(), |e| e.min(map.len()));
+                let data = map.get(start..data_end).unwrap_or(&[]);
+                check_chunk_records(data, name, size)
+                    .map_err(|e| format!("a chunk at byte {at}: {e}"))?;
+            }
+        }
+        match usize::try_from(len).ok().and_then(|l| body.checked_add(l)) {
+            Some(end) if end <= map.len() => at = end,
+            _ => break,
+        }
+    }
+    Ok(())
+}
+
+/// Checks that each record in a chunk's `data` (compressed with `compression`, `size` bytes
+/// uncompressed) fits in the chunk, as far as the data decodes.
+fn check_chunk_records(data: &[u8], compression: &[u8], size: u64) -> Result<(), String> {
+    use std::io::Read;
+    let mut plain = Vec::new();
+    let reader: Box<dyn Read + '_> = match compression {
+        b"" => Box::new(data),
+        b"zstd" => Box::new(zstd::stream::read::Decoder::new(data).map_err(|e| e.to_string())?),
+        b"lz4" => Box::new(lz4::Decoder::new(data).map_err(|e| e.to_string())?),
+        // The parser refuses other compressions itself.
+        _ => return Ok(()),
+    };
+    // What decodes, up to the claimed size; a decoding error ends it (the parser reports it).
+    let _ = reader.take(size).read_to_end(&mut plain);
+    let mut at = 0usize;
+    while let Some(len) = plain.get(at + 1..at + 9) {
+        let len = u64::from_le_bytes(len.try_into().expect("8"));
+        let remaining = size.saturating_sub(at as u64 + 9);
+        if len > remaining {
+            return Err(format!(
+                "a record at byte {at} of its {size} claims {len} bytes, more than the chunk holds"
+            ));
+        }
+        at += 9 + len as usize;
+    }
+    Ok(())
+}
+
 /// A channel of a recording.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ChannelInfo {
@@ -114,6 +198,9 @@ impl Recording {
                 path,
                 what: "it does not start with the MCAP magic bytes".into(),
             });
+        }
+        if let Err(what) = check_chunks(&map) {
+            return Err(Ros2Error::Mcap { path, what });
         }
         let mut rec = Recording {
             path,

@@ -28,6 +28,18 @@ fn a_recording_cut_short_in_a_chunk_is_an_error_naming_it() {
 }
 
 #[test]
+fn a_chunk_that_claims_more_than_it_can_hold_is_refused_before_it_is_read() {
+    // Found by fuzzing: a record in a chunk claiming exabytes made the parser's allocation
+    // abort the process.
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/huge_chunk.mcap");
+    let e = read_all(&path).unwrap_err();
+    assert!(
+        e.contains("huge_chunk.mcap") && e.contains("more than the chunk holds"),
+        "{e}"
+    );
+}
+
+#[test]
 fn a_recording_cut_anywhere_reads_or_fails_cleanly() {
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("whole.mcap");
