@@ -1799,6 +1799,17 @@ fn a_namespace_has_one_launcher_and_its_stages_die_with_it_even_on_sigkill() {
     assert!(third.status.success(), "{err}");
 }
 
+/// `armpose ARGS` started as `name`, once its standard error says `ready`.
+fn armpose_ready(name: &str, args: &[&str], ready: &str) -> Proc {
+    let mut p = Proc::armpose(name, args);
+    assert!(
+        p.wait_for(Duration::from_secs(30), |p| p.err_has(ready)),
+        "{name} did not start\n{}",
+        p.tail()
+    );
+    p
+}
+
 /// A config of the set in `ns` replaying the test dataset at 5 Hz in a loop.
 fn looping_replay_config(dir: &Path, ns: &str) -> PathBuf {
     write_config(
@@ -2016,7 +2027,7 @@ fn a_foxglove_client_of_the_view_decodes_the_corrected_pose() {
     let dir = tempfile::tempdir().unwrap();
     let cfg = looping_replay_config(dir.path(), ns.as_str());
     let mut up = Proc::armpose("armpose up", &["up", "--config", cfg.to_str().unwrap()]);
-    let mut view = Proc::armpose(
+    let mut view = armpose_ready(
         "armpose view",
         &[
             "view",
@@ -2027,11 +2038,7 @@ fn a_foxglove_client_of_the_view_decodes_the_corrected_pose() {
             "--seconds",
             "200",
         ],
-    );
-    assert!(
-        view.wait_for(Duration::from_secs(30), |p| p.err_has("ws://127.0.0.1:")),
-        "the view did not start\n{}",
-        view.tail()
+        "ws://127.0.0.1:",
     );
     let port: String = view
         .err()
@@ -2090,7 +2097,7 @@ fn a_recorder_in_the_lockstep_loses_no_frame_however_slowly_it_writes() {
         ),
     );
     let file = dir.path().join("lockstep.mcap");
-    let mut rec = Proc::armpose(
+    let mut rec = armpose_ready(
         "armpose record",
         &[
             "record",
@@ -2105,11 +2112,7 @@ fn a_recorder_in_the_lockstep_loses_no_frame_however_slowly_it_writes() {
             "--seconds",
             "200",
         ],
-    );
-    assert!(
-        rec.wait_for(Duration::from_secs(20), |p| p.err_has("recording")),
-        "record did not start\n{}",
-        rec.tail()
+        "recording",
     );
     let mut up = Proc::armpose("armpose up", &["up", "--config", cfg.to_str().unwrap()]);
     // Once a few frames are through, the recorder stops for two seconds.
