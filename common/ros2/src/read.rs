@@ -80,7 +80,8 @@ fn check_chunks(map: &[u8]) -> Result<(), String> {
                     .and_then(|c| start.checked_add(c))
                     .map_or(map.len(), |e| e.min(map.len()));
                 let data = map.get(start..data_end).unwrap_or(&[]);
-                check_chunk_records(data, name, size)
+                let whole = data.len() as u64 == compressed;
+                check_chunk_records(data, name, size, whole)
                     .map_err(|e| format!("a chunk at byte {at}: {e}"))?;
             }
         }
@@ -93,8 +94,14 @@ fn check_chunks(map: &[u8]) -> Result<(), String> {
 }
 
 /// Checks that each record in a chunk's `data` (compressed with `compression`, `size` bytes
-/// uncompressed) fits in the chunk, as far as the data decodes.
-fn check_chunk_records(data: &[u8], compression: &[u8], size: u64) -> Result<(), String> {
+/// uncompressed) fits in the chunk, as far as the data decodes; a `whole` chunk (not cut short)
+/// must decode to its size (the parser can spin on a corrupt stream).
+fn check_chunk_records(
+    data: &[u8],
+    compression: &[u8],
+    size: u64,
+    whole: bool,
+) -> Result<(), String> {
     use std::io::Read;
     let mut plain = Vec::new();
     let reader: Box<dyn Read + '_> = match compression {
@@ -104,8 +111,17 @@ fn check_chunk_records(data: &[u8], compression: &[u8], size: u64) -> Result<(),
         // The parser refuses other compressions itself.
         _ => return Ok(()),
     };
-    // What decodes, up to the claimed size; a decoding error ends it (the parser reports it).
-    let _ = reader.take(size).read_to_end(&mut plain);
+    // What decodes, up to the claimed size; in a chunk cut short, a decoding error ends it.
+    let decoded = reader.take(size).read_to_end(&mut plain);
+    if whole {
+        match decoded {
+            Err(e) => return Err(format!("its data does not decompress: {e}")),
+            Ok(n) if n as u64 != size => {
+                return Err(format!("its data decompresses to {n} bytes, not {size}"));
+            }
+            Ok(_) => {}
+        }
+    }
     let mut at = 0usize;
     while let Some(len) = plain.get(at + 1..at + 9) {
         let len = u64::from_le_bytes(len.try_into().expect("8"));

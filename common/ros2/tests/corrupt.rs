@@ -40,6 +40,17 @@ fn a_chunk_that_claims_more_than_it_can_hold_is_refused_before_it_is_read() {
 }
 
 #[test]
+fn a_chunk_that_does_not_decompress_is_refused_before_it_is_read() {
+    // Found by fuzzing: a corrupt zstd chunk kept the parser's decoder spinning.
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/bad_zstd_chunk.mcap");
+    let e = read_all(&path).unwrap_err();
+    assert!(
+        e.contains("bad_zstd_chunk.mcap") && e.contains("decompress"),
+        "{e}"
+    );
+}
+
+#[test]
 fn a_recording_cut_anywhere_reads_or_fails_cleanly() {
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("whole.mcap");
