@@ -111,16 +111,15 @@ fn check_chunk_records(
         // The parser refuses other compressions itself.
         _ => return Ok(()),
     };
-    // What decodes, up to the claimed size; in a chunk cut short, a decoding error ends it.
-    let decoded = reader.take(size).read_to_end(&mut plain);
-    if whole {
-        match decoded {
-            Err(e) => return Err(format!("its data does not decompress: {e}")),
-            Ok(n) if n as u64 != size => {
-                return Err(format!("its data decompresses to {n} bytes, not {size}"));
-            }
-            Ok(_) => {}
+    // A chunk cut short may end in the middle of its stream, but what it holds must decode.
+    match reader.take(size).read_to_end(&mut plain) {
+        Err(e) if whole || e.kind() != std::io::ErrorKind::UnexpectedEof => {
+            return Err(format!("its data does not decompress: {e}"));
         }
+        Ok(n) if whole && n as u64 != size => {
+            return Err(format!("its data decompresses to {n} bytes, not {size}"));
+        }
+        _ => {}
     }
     let mut at = 0usize;
     while let Some(len) = plain.get(at + 1..at + 9) {

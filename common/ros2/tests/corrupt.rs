@@ -51,6 +51,17 @@ fn a_chunk_that_does_not_decompress_is_refused_before_it_is_read() {
 }
 
 #[test]
+fn a_corrupt_chunk_cut_short_is_refused_before_it_is_read() {
+    // Found by fuzzing: a cut chunk whose data is corrupt made the parser allocate exabytes.
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/corrupt_cut_chunk.mcap");
+    let e = read_all(&path).unwrap_err();
+    assert!(
+        e.contains("corrupt_cut_chunk.mcap") && e.contains("decompress"),
+        "{e}"
+    );
+}
+
+#[test]
 fn a_recording_cut_anywhere_reads_or_fails_cleanly() {
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("whole.mcap");

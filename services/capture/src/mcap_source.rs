@@ -272,7 +272,7 @@ impl McapSource {
         self.frames
     }
 
-    /// Never true: a recording without depth images is refused at open.
+    /// Whether the recording has no depth images: never once opened (`open` refuses one).
     pub fn is_empty(&self) -> bool {
         self.frames == 0
     }
