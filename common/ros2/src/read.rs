@@ -36,8 +36,9 @@ fn guarded<T>(f: impl FnOnce() -> T) -> Result<T, String> {
     })
 }
 
-/// The most a chunk may hold uncompressed (the parser allocates what a chunk claims).
-pub const MAX_CHUNK_BYTES: u64 = 1 << 30;
+/// The most a chunk may hold uncompressed, 256 MiB (the parser allocates what a chunk claims;
+/// rosbag2 writes chunks of a few MiB, or one large message each).
+pub const MAX_CHUNK_BYTES: u64 = 1 << 28;
 /// The most a compressed chunk may claim to grow by (zstd and lz4 reach some hundreds on
 /// depth images that are mostly no return).
 const MAX_CHUNK_RATIO: u64 = 4096;
