@@ -18,47 +18,39 @@ fn read_all(path: &Path) -> Result<usize, String> {
     Ok(n)
 }
 
+/// Reading the committed input `tests/data/NAME` is an error that names it and says `why`.
+fn assert_refused(name: &str, why: &str) {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("tests/data")
+        .join(name);
+    let e = read_all(&path).unwrap_err();
+    assert!(e.contains(name) && e.contains(why), "{e}");
+}
+
 #[test]
 fn a_recording_cut_short_in_a_chunk_is_an_error_naming_it() {
     // Found by fuzzing: a two-frame export cut at 64 KiB, inside its first zstd chunk, made the
     // parser panic ("capacity overflow").
-    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/cut_short.mcap");
-    let e = read_all(&path).unwrap_err();
-    assert!(e.contains("cut_short.mcap"), "{e}");
+    assert_refused("cut_short.mcap", "");
 }
 
 #[test]
 fn a_chunk_that_claims_more_than_it_can_hold_is_refused_before_it_is_read() {
     // Found by fuzzing: a record in a chunk claiming exabytes made the parser's allocation
     // abort the process.
-    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/huge_chunk.mcap");
-    let e = read_all(&path).unwrap_err();
-    assert!(
-        e.contains("huge_chunk.mcap") && e.contains("more than the chunk holds"),
-        "{e}"
-    );
+    assert_refused("huge_chunk.mcap", "more than the chunk holds");
 }
 
 #[test]
 fn a_chunk_that_does_not_decompress_is_refused_before_it_is_read() {
     // Found by fuzzing: a corrupt zstd chunk kept the parser's decoder spinning.
-    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/bad_zstd_chunk.mcap");
-    let e = read_all(&path).unwrap_err();
-    assert!(
-        e.contains("bad_zstd_chunk.mcap") && e.contains("decompress"),
-        "{e}"
-    );
+    assert_refused("bad_zstd_chunk.mcap", "decompress");
 }
 
 #[test]
 fn a_corrupt_chunk_cut_short_is_refused_before_it_is_read() {
     // Found by fuzzing: a cut chunk whose data is corrupt made the parser allocate exabytes.
-    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/corrupt_cut_chunk.mcap");
-    let e = read_all(&path).unwrap_err();
-    assert!(
-        e.contains("corrupt_cut_chunk.mcap") && e.contains("decompress"),
-        "{e}"
-    );
+    assert_refused("corrupt_cut_chunk.mcap", "decompress");
 }
 
 #[test]
