@@ -6,6 +6,7 @@
 //! - [`ap`]: per-joint average precision and mean AP against the distance threshold.
 //! - [`plots`]: bar and line charts (PNG, embedded font, no system libraries).
 //! - [`overlay`]: depth | true labels | predicted labels side by side (PNG).
+//! - [`machine`]: the machine a result was measured on.
 //!
 //! Undefined values (a class that never occurs, a joint never visible) are `None`, never NaN,
 //! so every result serialises to JSON.
@@ -16,6 +17,7 @@ pub mod ap;
 pub mod confusion;
 pub mod error;
 mod font;
+pub mod machine;
 pub mod overlay;
 pub mod parts;
 pub mod plots;
@@ -30,5 +32,5 @@ pub use confusion::Confusion;
 pub use error::MetricsError;
 pub use overlay::{PANEL_GAP, label_colour, label_overlay_png};
 pub use parts::{PartScore, mean_f1, part_scores};
-pub use plots::{BAR_CHART_SIZE, LINE_CHART_SIZE, bar_chart, line_chart};
+pub use plots::{BAR_CHART_SIZE, LINE_CHART_SIZE, bar_chart, grouped_bar_chart, line_chart};
 pub use pose_error::{JointErrorRow, PoseErrors};

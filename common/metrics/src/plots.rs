@@ -47,22 +47,51 @@ pub fn bar_chart(
     values: &[Option<f64>],
     y_range: (f64, f64),
 ) -> Result<(), MetricsError> {
+    grouped_bar_chart(
+        path,
+        title,
+        y_label,
+        labels,
+        &[(String::new(), values.to_vec())],
+        y_range,
+    )
+}
+
+/// A bar chart of several named series side by side per label (e.g. per-part F1 of two forests),
+/// written as a PNG of [`BAR_CHART_SIZE`], with a legend when there is more than one series.
+///
+/// As [`bar_chart`], whose single series it draws in the same way; values are written above the
+/// bars where the bars are wide enough for them. Every series must have one value per label.
+pub fn grouped_bar_chart(
+    path: impl AsRef<Path>,
+    title: &str,
+    y_label: &str,
+    labels: &[String],
+    series: &[(String, Vec<Option<f64>>)],
+    y_range: (f64, f64),
+) -> Result<(), MetricsError> {
     let path = path.as_ref();
-    if labels.len() != values.len() {
+    if let Some((name, values)) = series.iter().find(|(_, v)| v.len() != labels.len()) {
+        let which = if name.is_empty() {
+            String::new()
+        } else {
+            format!(" (series '{name}')")
+        };
         return Err(MetricsError::BadInput {
             path: path.to_path_buf(),
             message: format!(
-                "bar chart has {} labels but {} values",
+                "bar chart has {} labels but {} values{which}",
                 labels.len(),
                 values.len()
             ),
         });
     }
     let (lo, hi) = sane_range(y_range.0, y_range.1);
+    let m = series.len().max(1);
     render(path, BAR_CHART_SIZE, |root| {
         let n = labels.len().max(1);
         let (width, _) = BAR_CHART_SIZE;
-        // Each bar gets `pitch` pixels; the vertical label font must fit in it.
+        // Each label gets `pitch` pixels; the vertical label font must fit in it.
         let pitch = f64::from(width - 120) / n as f64;
         let label_size = (pitch * 0.55).clamp(8.0, 16.0);
         let label_style = TextStyle::from((FAMILY, label_size).into_font())
@@ -92,32 +121,68 @@ pub fn bar_chart(
             .draw()?;
 
         let base = 0.0f64.clamp(lo, hi);
-        let value_style = TextStyle::from((FAMILY, label_size.min(12.0)).into_font())
+        // The bars of one label share 0.76 of its slot.
+        let bar_w = 0.76 / m as f64;
+        let text_size = label_size.min(12.0);
+        // A value is written only where it fits above its bar: about 2.2 em for "0.85".
+        let write_values = pitch * bar_w >= text_size * 2.2 || m == 1;
+        let value_style = TextStyle::from((FAMILY, text_size).into_font())
             .pos(Pos::new(HPos::Center, VPos::Bottom));
-        let na_style = TextStyle::from((FAMILY, label_size.min(12.0)).into_font())
+        let na_style = TextStyle::from((FAMILY, text_size).into_font())
             .color(&RGBColor(128, 128, 128))
             .pos(Pos::new(HPos::Center, VPos::Bottom));
-        for (i, value) in values.iter().enumerate() {
-            let x = i as f64;
-            match value.filter(|v| v.is_finite()) {
-                Some(v) => {
-                    let top = v.clamp(lo, hi);
-                    chart.draw_series(std::iter::once(Rectangle::new(
-                        [(x - 0.38, base), (x + 0.38, top)],
-                        BAR_COLOUR.filled(),
-                    )))?;
-                    let (px, py) = chart.backend_coord(&(x, top.max(base)));
-                    root.draw(&Text::new(format!("{v:.2}"), (px, py - 2), &value_style))?;
-                }
-                None => {
-                    let (px, py) = chart.backend_coord(&(x, base));
-                    root.draw(&Text::new("n/a", (px, py - 2), &na_style))?;
+        for (k, (_, values)) in series.iter().enumerate() {
+            let colour = if m == 1 {
+                BAR_COLOUR
+            } else {
+                SERIES_COLOURS[k % SERIES_COLOURS.len()]
+            };
+            for (i, value) in values.iter().enumerate() {
+                let left = i as f64 - 0.38 + k as f64 * bar_w;
+                let centre = left + bar_w / 2.0;
+                match value.filter(|v| v.is_finite()) {
+                    Some(v) => {
+                        let top = v.clamp(lo, hi);
+                        chart.draw_series(std::iter::once(Rectangle::new(
+                            [(left, base), (left + bar_w, top)],
+                            colour.filled(),
+                        )))?;
+                        if write_values {
+                            let (px, py) = chart.backend_coord(&(centre, top.max(base)));
+                            root.draw(&Text::new(format!("{v:.2}"), (px, py - 2), &value_style))?;
+                        }
+                    }
+                    None => {
+                        let (px, py) = chart.backend_coord(&(centre, base));
+                        let mark = if write_values { "n/a" } else { "-" };
+                        root.draw(&Text::new(mark, (px, py - 2), &na_style))?;
+                    }
                 }
             }
         }
         for (i, label) in labels.iter().enumerate() {
             let (px, py) = chart.backend_coord(&(i as f64, lo));
             root.draw(&Text::new(label.as_str(), (px, py + 6), &label_style))?;
+        }
+        if m > 1 {
+            // The legend: a swatch and the name of each series, top right, one per line.
+            let legend_style =
+                TextStyle::from((FAMILY, 14).into_font()).pos(Pos::new(HPos::Left, VPos::Center));
+            let (right, top) = chart.backend_coord(&(n as f64 - 0.5, hi));
+            let mut widest = 0u32;
+            for (name, _) in series {
+                widest = widest.max(root.estimate_text_size(name, &legend_style)?.0);
+            }
+            let x0 = right - widest as i32 - 40;
+            for (k, (name, _)) in series.iter().enumerate() {
+                let y = top + 14 + 20 * k as i32;
+                let colour = SERIES_COLOURS[k % SERIES_COLOURS.len()];
+                root.draw(&Rectangle::new(
+                    [(x0, y - 6), (x0 + 14, y + 6)],
+                    colour.filled(),
+                ))?;
+                root.draw(&Text::new(name.as_str(), (x0 + 20, y), &legend_style))?;
+            }
         }
         Ok(())
     })
@@ -126,7 +191,8 @@ pub fn bar_chart(
 /// A line chart of one or more named series of (x, y) points (e.g. mAP against the distance
 /// threshold) written as a PNG of [`LINE_CHART_SIZE`], with a legend.
 ///
-/// Non-finite points are left out. The axes span the data; y starts at 0 when all y are
+/// Non-finite points are left out; a series of one point is drawn as a large dot, a mark. The
+/// axes span the data; y starts at 0 when all y are
 /// non-negative and ends at 1 when all y are in [0, 1]; with no data both axes are 0..1.
 pub fn line_chart(
     path: impl AsRef<Path>,
@@ -182,7 +248,9 @@ pub fn line_chart(
                 .legend(move |(x, y)| {
                     PathElement::new(vec![(x, y), (x + 20, y)], colour.stroke_width(2))
                 });
-            chart.draw_series(pts.iter().map(|&p| Circle::new(p, 3, colour.filled())))?;
+            // A series of one point is a mark (e.g. a chosen value): a large dot.
+            let radius = if pts.len() == 1 { 8 } else { 3 };
+            chart.draw_series(pts.iter().map(|&p| Circle::new(p, radius, colour.filled())))?;
         }
         if !finite.is_empty() {
             chart

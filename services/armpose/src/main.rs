@@ -5,6 +5,7 @@ mod echo;
 mod eval;
 mod export;
 mod frame_tap;
+mod paper;
 mod pose_scoring;
 mod progress;
 mod record;
@@ -57,6 +58,8 @@ enum Command {
     Record(record::RecordArgs),
     /// Write a dataset as a ROS 2 recording (MCAP) that `--source mcap` replays.
     Export(export::ExportArgs),
+    /// The paper's experiments in one command: datasets, forests, evaluations and one page.
+    Paper(paper::PaperArgs),
     /// Serve the live topics to Foxglove (WebSocket on 127.0.0.1:8765).
     View(view::ViewArgs),
     /// Run one stage of the pipeline in this process (what the launcher starts by default; the
@@ -122,6 +125,7 @@ fn main() -> std::process::ExitCode {
         Command::Echo(args) => echo::run(args),
         Command::Record(args) => record::run(args),
         Command::Export(args) => export::run(args),
+        Command::Paper(args) => paper::run(args, cli.threads),
         Command::View(args) => view::run(args),
         Command::Stage(_) => unreachable!("handled above"),
     };
