@@ -6,7 +6,7 @@ use std::path::Path;
 
 use armpose_metrics::{
     BAR_CHART_SIZE, LINE_CHART_SIZE, MetricsError, PANEL_GAP, bar_chart, default_thresholds,
-    label_colour, label_overlay_png, line_chart,
+    grouped_bar_chart, label_colour, label_overlay_png, line_chart,
 };
 
 /// Decodes an 8-bit RGB PNG: (width, height, pixels).
@@ -113,6 +113,46 @@ fn bar_chart_errors_name_the_file() {
     let err = bar_chart(&path, "t", "y", &joint_names(1), &[Some(0.5)], (0.0, 1.0)).unwrap_err();
     assert!(matches!(err, MetricsError::Io { .. }));
     assert!(err.to_string().contains("f1.png"), "{err}");
+}
+
+#[test]
+fn grouped_bars_draw_each_series_in_its_colour_at_its_height() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("f1_two_forests.png");
+    let labels = joint_names(14);
+    // The second series is four times the first everywhere: four times its bar area.
+    let series = vec![
+        ("with background".to_string(), vec![Some(0.2); 14]),
+        ("pre-segmented".to_string(), vec![Some(0.8); 14]),
+    ];
+    grouped_bar_chart(&path, "Per-part F1", "F1", &labels, &series, (0.0, 1.0)).unwrap();
+    let (w, h, pixels) = decode_rgb(&path);
+    assert_eq!((w, h), BAR_CHART_SIZE);
+    let count = |c: [u8; 3]| pixels.iter().filter(|&&p| p == c).count() as f64;
+    let (first, second) = (count([31, 119, 180]), count([214, 39, 40]));
+    assert!(first > 2_000.0, "{first} pixels of the first series");
+    let ratio = second / first;
+    assert!(
+        (3.5..4.5).contains(&ratio),
+        "bar areas {second} / {first} = {ratio}"
+    );
+
+    let err = grouped_bar_chart(
+        dir.path().join("short.png"),
+        "t",
+        "y",
+        &labels,
+        &[
+            ("a".into(), vec![Some(0.1); 14]),
+            ("b".into(), vec![Some(0.1); 3]),
+        ],
+        (0.0, 1.0),
+    )
+    .unwrap_err();
+    assert!(
+        err.to_string().contains("'b'") && err.to_string().contains("short.png"),
+        "{err}"
+    );
 }
 
 #[test]

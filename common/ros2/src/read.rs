@@ -43,11 +43,37 @@ pub const MAX_CHUNK_BYTES: u64 = 1 << 28;
 /// depth images that are mostly no return).
 const MAX_CHUNK_RATIO: u64 = 4096;
 
+/// The longest compression name a chunk may claim; MCAP's are "", "zstd" and "lz4".
+const MAX_COMPRESSION_NAME: usize = 64;
+
 /// Checks each chunk before the parser reads it, since the parser allocates what a chunk and its
 /// records claim: the chunk's uncompressed size must fit its compressed size, and each record in
-/// it must fit the chunk. The top-level records are walked by their lengths (a record cut short
-/// ends the walk; the parser reports it); a chunk cut short is checked as far as it decodes.
+/// it must fit the chunk. The top-level records are walked by their lengths from the start and
+/// from where the footer says the summary starts, as the parser reads both (a record cut short
+/// ends a walk; the parser reports it); a chunk cut short is checked as far as it decodes.
 fn check_chunks(map: &[u8]) -> Result<(), String> {
+    check_chunks_from(map, mcap::MAGIC.len())?;
+    match summary_start(map) {
+        Some(start) => check_chunks_from(map, start),
+        None => Ok(()),
+    }
+}
+
+/// Where the footer (opcode, length, summary start, summary offset start, CRC; then the magic)
+/// says the summary section starts, if that lies inside the file before the footer.
+fn summary_start(map: &[u8]) -> Option<usize> {
+    const FOOTER_LEN: usize = 1 + 8 + 8 + 8 + 4;
+    let footer = map.len().checked_sub(mcap::MAGIC.len() + FOOTER_LEN)?;
+    if map.get(footer) != Some(&0x02) {
+        return None;
+    }
+    let start = map.get(footer + 9..footer + 17)?;
+    let start = usize::try_from(u64::from_le_bytes(start.try_into().ok()?)).ok()?;
+    (start >= mcap::MAGIC.len() && start < footer).then_some(start)
+}
+
+/// [`check_chunks`] on the records that follow one another from byte `at`.
+fn check_chunks_from(map: &[u8], mut at: usize) -> Result<(), String> {
     let u64_at = |o: usize| {
         map.get(o..o + 8)
             .map(|b| u64::from_le_bytes(b.try_into().expect("8")))
@@ -56,13 +82,18 @@ fn check_chunks(map: &[u8]) -> Result<(), String> {
         map.get(o..o + 4)
             .map(|b| u32::from_le_bytes(b.try_into().expect("4")))
     };
-    let mut at = mcap::MAGIC.len();
     while let (Some(&op), Some(len)) = (map.get(at), u64_at(at + 1)) {
         let body = at + 9;
         // A chunk: start and end time, uncompressed size, CRC, compression, compressed records.
         if op == 0x06 {
             let size = u64_at(body + 16);
             let name_len = u32_at(body + 28).map(|n| n as usize);
+            // The parser's summary reader allocates the chunk header the name's length claims.
+            if let Some(n) = name_len.filter(|&n| n > MAX_COMPRESSION_NAME) {
+                return Err(format!(
+                    "a chunk at byte {at} claims a compression name of {n} bytes (\"zstd\", \"lz4\" or none)"
+                ));
+            }
             let name = name_len.and_then(|n| map.get(body + 32..body + 32 + n));
             let compressed = name_len.and_then(|n| u64_at(body + 40 + n - 8));
             if let (Some(size), Some(name), Some(compressed)) = (size, name, compressed) {

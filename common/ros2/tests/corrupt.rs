@@ -54,6 +54,13 @@ fn a_corrupt_chunk_cut_short_is_refused_before_it_is_read() {
 }
 
 #[test]
+fn a_chunk_in_the_summary_section_is_checked_too() {
+    // Found by fuzzing: a 20 KB file whose footer points at a chunk whose compression name
+    // claims 2.9 GB made the parser's summary reader allocate that before the file was refused.
+    assert_refused("summary_chunk_bomb.mcap", "compression name");
+}
+
+#[test]
 fn a_recording_cut_anywhere_reads_or_fails_cleanly() {
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("whole.mcap");

@@ -298,15 +298,21 @@ fn run_steps(plan: &Plan, out: &Path, runner: &mut Runner) -> anyhow::Result<Eva
         sequences.push(eval_dir.join("report.json"));
     }
     let demo = if plan.demo_seconds > 0.0 {
+        // The default set replaying a held-out sequence at the sensor's 30 Hz.
+        let replay = if plan.sequences > 0 {
+            data.join("seq0")
+        } else {
+            test.clone()
+        };
+        let config = replay_config(out, &replay)?;
         let path = out.join("demo.json");
-        let a = os_args([
+        let mut a = os_args([
             "demo".to_string(),
             "--seconds".to_string(),
             plan.demo_seconds.to_string(),
-            "--json".to_string(),
         ]);
-        let mut a = a;
-        a.push(path.clone().into());
+        a.extend([OsString::from("--config"), config.into()]);
+        a.extend([OsString::from("--json"), path.clone().into()]);
         runner.step("demo", &a, &path)?;
         Some(path)
     } else {
@@ -324,6 +330,25 @@ fn run_steps(plan: &Plan, out: &Path, runner: &mut Runner) -> anyhow::Result<Eva
         sequences,
         demo,
     })
+}
+
+/// The default service set's config (its stages' threads and options) with a looping replay of
+/// `data` at 30 Hz as the source, in its own namespace; written to the run's folder.
+fn replay_config(out: &Path, data: &Path) -> anyhow::Result<PathBuf> {
+    let mut cfg: toml::Table = toml::from_str(armpose::pipeline::config::DEFAULT_CONFIG)
+        .context("reading the default pipeline config")?;
+    cfg.insert("namespace".into(), "armpose-paper".into());
+    let mut src = toml::Table::new();
+    src.insert("kind".into(), "replay".into());
+    let data = std::path::absolute(data).unwrap_or_else(|_| data.to_path_buf());
+    src.insert("data".into(), data.display().to_string().into());
+    src.insert("loop".into(), true.into());
+    src.insert("rate_hz".into(), 30.0.into());
+    cfg.insert("source".into(), src.into());
+    let path = out.join("pipeline_30hz.toml");
+    std::fs::write(&path, toml::to_string(&cfg)?)
+        .with_context(|| format!("writing {}", path.display()))?;
+    Ok(path)
 }
 
 /// Trains the forest `spec` on the first frames of `train` (a step named by the forest).

@@ -48,7 +48,7 @@ impl Report {
     }
 
     /// The robot's parts (not the background): name, F1, true pixels.
-    fn parts(&self) -> Vec<(String, Option<f64>, u64)> {
+    fn parts(&self) -> Vec<PartRow> {
         self.array("parts")
             .iter()
             .filter(|p| p["name"] != "background")
@@ -115,15 +115,20 @@ fn mean(values: impl IntoIterator<Item = Option<f64>>) -> Option<f64> {
     (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64)
 }
 
-/// One figure's verdict: agrees or not, and why, in numbers.
+/// One figure's verdict: agrees, differs or cannot tell, and why, in numbers.
 struct Verdict {
-    agrees: bool,
+    /// None: this run cannot tell (e.g. its sets are too small for the paper's claim).
+    agrees: Option<bool>,
     why: String,
 }
 
 impl Verdict {
     fn word(&self) -> &'static str {
-        if self.agrees { "agrees" } else { "differs" }
+        match self.agrees {
+            Some(true) => "agrees",
+            Some(false) => "differs",
+            None => "cannot tell",
+        }
     }
 }
 
@@ -173,7 +178,7 @@ pub fn write(
     let unweighted = Report::open(&e.unweighted)?;
     let preseg = Report::open(&e.presegmented)?;
     fig7(&mut page, out, &study, &unweighted)?;
-    fig8(&mut page, out, plan, e)?;
+    fig8(&mut page, out, e)?;
     fig9(&mut page, out, &study, &preseg)?;
     fig11(&mut page, out, &study, &preseg)?;
     let beyond = beyond(&mut page, plan, e, &study)?;
@@ -191,11 +196,11 @@ pub fn write(
         .max_by(|a, b| a.max_rss_mb.total_cmp(&b.max_rss_mb));
     let reused = steps.iter().filter(|s| s.reused).count();
     let commit = git_commit();
-    let command = if plan.mode == "quick" {
-        "bash benches/paper.sh --quick"
-    } else {
-        "bash benches/paper.sh"
-    };
+    // The command line as given (benches/paper.sh passes its own on).
+    let command = std::iter::once("armpose".to_string())
+        .chain(std::env::args().skip(1))
+        .collect::<Vec<_>>()
+        .join(" ");
 
     let mut md = String::new();
     let _ = writeln!(
@@ -204,7 +209,7 @@ pub fn write(
     );
     let _ = writeln!(
         md,
-        "Made by `{command}` ({} mode, seed {}) on {}{}.\n\n\
+        "Made by `{command}` ({} mode, seed {}; `bash benches/paper.sh` runs it) on {}{}.\n\n\
          - **Machine:** {machine_line}.\n\
          - **Time:** {:.1} min for all {} steps{}; peak memory {} MB ({}).\n",
         plan.mode,
@@ -291,7 +296,7 @@ pub fn write(
         "verdicts".into(),
         page.summary
             .iter()
-            .map(|(t, _, v)| json!({"figure": t, "agrees": v.agrees, "why": v.why}))
+            .map(|(t, _, v)| json!({"figure": t, "verdict": v.word(), "agrees": v.agrees, "why": v.why}))
             .collect(),
     );
     let json_path = out.join("paper.json");
@@ -346,14 +351,14 @@ fn fig6(page: &mut Page, out: &Path, e: &Evaluations) -> anyhow::Result<()> {
         (Some(b), Some((l, Some(f)))) => {
             let gap = b - f;
             Verdict {
-                agrees: gap <= 0.01,
+                agrees: Some(gap <= 0.01),
                 why: format!(
-                    "the grid's best is {} samples per leaf (F1 {b:.3}); {}, scores {f:.3}, {gap:.3} below it{}",
+                    "the grid's best is {} samples per leaf (F1 {b:.3}); {} scores {f:.3}, {gap:.3} below it{}",
                     e.chosen_leaf,
                     if l == PAPER_LEAF {
                         format!("the paper's {PAPER_LEAF}")
                     } else {
-                        format!("{l}, the nearest to the paper's {PAPER_LEAF}")
+                        format!("{l} (the nearest to the paper's {PAPER_LEAF})")
                     },
                     if gap <= 0.01 {
                         " (within 0.01: the paper's choice is as good here)"
@@ -364,7 +369,7 @@ fn fig6(page: &mut Page, out: &Path, e: &Evaluations) -> anyhow::Result<()> {
             }
         }
         _ => Verdict {
-            agrees: false,
+            agrees: None,
             why: "no F1 could be computed on the validation set".into(),
         },
     };
@@ -389,20 +394,31 @@ fn fig6(page: &mut Page, out: &Path, e: &Evaluations) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// A part's name, F1 and true pixels, as [`Report::parts`] gives them.
+type PartRow = (String, Option<f64>, u64);
+
+/// Per-part F1 of two forests side by side (the parts named by the first); the part names.
+fn parts_chart(
+    path: &Path,
+    title: &str,
+    forests: [(&str, &[PartRow]); 2],
+) -> anyhow::Result<Vec<String>> {
+    let names: Vec<String> = forests[0].1.iter().map(|p| p.0.clone()).collect();
+    let series: Vec<(String, Vec<Option<f64>>)> = forests
+        .iter()
+        .map(|(name, parts)| (name.to_string(), parts.iter().map(|p| p.1).collect()))
+        .collect();
+    grouped_bar_chart(path, title, "F1", &names, &series, (0.0, 1.0))?;
+    Ok(names)
+}
+
 /// Fig. 7: per-part F1 with and without class weighting.
 fn fig7(page: &mut Page, out: &Path, w: &Report, u: &Report) -> anyhow::Result<()> {
     let (wp, up) = (w.parts(), u.parts());
-    let names: Vec<String> = wp.iter().map(|p| p.0.clone()).collect();
-    grouped_bar_chart(
-        out.join("fig7_class_weighting.png"),
+    let names = parts_chart(
+        &out.join("fig7_class_weighting.png"),
         "Fig. 7: per-part F1 with and without class weighting (test set)",
-        "F1",
-        &names,
-        &[
-            ("weighted".into(), wp.iter().map(|p| p.1).collect()),
-            ("unweighted".into(), up.iter().map(|p| p.1).collect()),
-        ],
-        (0.0, 1.0),
+        [("weighted", &wp[..]), ("unweighted", &up[..])],
     )?;
     // The small parts: the half with the fewest true pixels in the test set.
     let mut by_size: Vec<usize> = (0..wp.len()).collect();
@@ -449,13 +465,16 @@ fn fig7(page: &mut Page, out: &Path, w: &Report, u: &Report) -> anyhow::Result<(
         &table,
         "weighting the classes by their inverse frequency helps the small parts (the fingers and wrists)",
         &format!("the smallest parts are {}", small_names.join(", ")),
-        Verdict { agrees, why },
+        Verdict {
+            agrees: Some(agrees),
+            why,
+        },
     );
     Ok(())
 }
 
 /// Fig. 8: mean F1 and mAP@0.05 against the training set's size.
-fn fig8(page: &mut Page, out: &Path, plan: &Plan, e: &Evaluations) -> anyhow::Result<()> {
+fn fig8(page: &mut Page, out: &Path, e: &Evaluations) -> anyhow::Result<()> {
     let mut rows = Vec::new();
     for (n, path) in &e.sizes {
         let r = Report::open(path)?;
@@ -505,7 +524,16 @@ fn fig8(page: &mut Page, out: &Path, plan: &Plan, e: &Evaluations) -> anyhow::Re
         signed(first, 3),
         signed(last, 3)
     );
-    if rows[k - 1].0 < 2000 {
+    if rising && !flattens {
+        let _ = write!(
+            why,
+            ": still rising at {} images, where the paper's gains had levelled off",
+            rows[k - 1].0
+        );
+    }
+    // The paper's claim is about a few thousand images and more.
+    let big_enough = rows[k - 1].0 >= 2000;
+    if !big_enough {
         why.push_str(
             "; these sets stay far below a few thousand images, so they cannot show where the gains end",
         );
@@ -526,7 +554,7 @@ fn fig8(page: &mut Page, out: &Path, plan: &Plan, e: &Evaluations) -> anyhow::Re
             rows[k - 1].0
         ),
         Verdict {
-            agrees: rising && flattens && plan.sizes.last().is_some_and(|&n| n >= 2000),
+            agrees: big_enough.then_some(rising && flattens),
             why,
         },
     );
@@ -536,17 +564,10 @@ fn fig8(page: &mut Page, out: &Path, plan: &Plan, e: &Evaluations) -> anyhow::Re
 /// Fig. 9: per-part F1 with a background class on raw depth and on pre-segmented depth.
 fn fig9(page: &mut Page, out: &Path, bg: &Report, pre: &Report) -> anyhow::Result<()> {
     let (bp, pp) = (bg.parts(), pre.parts());
-    let names: Vec<String> = bp.iter().map(|p| p.0.clone()).collect();
-    grouped_bar_chart(
-        out.join("fig9_presegmented.png"),
+    let names = parts_chart(
+        &out.join("fig9_presegmented.png"),
         "Fig. 9: per-part F1, raw depth with a background class vs pre-segmented depth",
-        "F1",
-        &names,
-        &[
-            ("with background".into(), bp.iter().map(|p| p.1).collect()),
-            ("pre-segmented".into(), pp.iter().map(|p| p.1).collect()),
-        ],
-        (0.0, 1.0),
+        [("with background", &bp[..]), ("pre-segmented", &pp[..])],
     )?;
     let mut table =
         String::from("| part | F1 with background | F1 pre-segmented |\n|---|---|---|\n");
@@ -574,7 +595,7 @@ fn fig9(page: &mut Page, out: &Path, bg: &Report, pre: &Report) -> anyhow::Resul
         "the forest trained and tested on pre-segmented depth (robot pixels only) labels the parts better than the one with a background class on raw depth",
         "the pre-segmented forest sees the robot's pixels only, cut out by the true labels",
         Verdict {
-            agrees,
+            agrees: Some(agrees),
             why: format!(
                 "mean part F1 {} pre-segmented against {} with background; better on {better} of {} parts",
                 num(pre.mean_f1(), 3),
@@ -675,7 +696,7 @@ fn fig11(page: &mut Page, out: &Path, bg: &Report, pre: &Report) -> anyhow::Resu
         "the pre-segmented forest, though it labels better, finds the joints about as well as the one with a background class",
         "the joints in the class table's order: per arm the seven arm joints, then the hand's (the spread, proximal and distal joint of each finger)",
         Verdict {
-            agrees: gap.is_some_and(|g| g.abs() <= 0.05),
+            agrees: gap.map(|g| g.abs() <= 0.05),
             why: format!(
                 "mAP@0.05 {} pre-segmented against {} with background (a difference of {}; about as well: at most 0.05 either way)",
                 num(pre.map05(), 3),
@@ -754,8 +775,9 @@ fn beyond(page: &mut Page, plan: &Plan, e: &Evaluations, study: &Report) -> anyh
     let _ = writeln!(
         md,
         "### Speed\n\nThe shipped forest on the test frames (`armpose eval`, {} threads, every \
-         pixel): classification {} ms, votes {} ms, mean-shift {} ms per frame (medians). The \
-         paper called its implementation not real time; the sensor gives a frame every 33 ms.\n",
+         pixel, clean-up included): classification {} ms, votes {} ms, mean-shift {} ms per \
+         frame (medians; benches/README.md has the kernels' benchmark). The paper called its \
+         implementation not real time; the sensor gives a frame every 33 ms.\n",
         num(shipped.at("/timings_ms/threads"), 0),
         num(shipped.at("/timings_ms/classify_median"), 1),
         num(shipped.at("/timings_ms/votes_median"), 1),
@@ -770,13 +792,18 @@ fn beyond(page: &mut Page, plan: &Plan, e: &Evaluations, study: &Report) -> anyh
             let f = |p: &str, dec: usize| num(d.pointer(p).and_then(Value::as_f64), dec);
             let _ = writeln!(
                 md,
-                "The four-process service set (`armpose demo --seconds {}`: live synthetic 30 Hz \
-                 source, classify at stride 2, vote, kinematics, over iceoryx2): {} poses/s, \
-                 capture to pose {} ms at the median and {} ms at p99.\n",
+                "The four processes of the default service set (capture, classify at stride 2 \
+                 with its 25 ms budget, vote, kinematics; iceoryx2 between them), replaying a \
+                 held-out sequence at the sensor's 30 Hz for {} s (`armpose demo --config \
+                 pipeline_30hz.toml`): {} poses/s, capture to pose {} ms at the median and {} ms \
+                 at p99, {} / {} / {} frames skipped by classify / vote / kinematics.\n",
                 plan.demo_seconds,
                 f("/fps", 1),
                 f("/latency_ms/p50", 1),
-                f("/latency_ms/p99", 1)
+                f("/latency_ms/p99", 1),
+                f("/skipped/classify", 0),
+                f("/skipped/vote", 0),
+                f("/skipped/kinematics", 0)
             );
             d
         }

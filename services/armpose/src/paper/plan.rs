@@ -42,11 +42,11 @@ impl Plan {
         Plan {
             mode: "quick",
             seed,
-            train_frames: 400,
+            train_frames: 300,
             val_frames: 40,
             test_frames: 60,
-            study_frames: 200,
-            sizes: vec![50, 100, 200, 400],
+            study_frames: 150,
+            sizes: vec![50, 100, 150, 300],
             leaf_sizes: vec![5, 10, 15, 25, 50, 100],
             trees: 5,
             max_depth: 20,
@@ -106,7 +106,7 @@ impl Plan {
         if self.sequences > 0 && self.sequence_frames < 2 {
             bail!("--sequence-frames must be at least 2");
         }
-        if !(self.demo_seconds >= 0.0) {
+        if !self.demo_seconds.is_finite() || self.demo_seconds < 0.0 {
             bail!("--demo-seconds must be 0 (no demo) or more");
         }
         Ok(())
@@ -154,5 +154,54 @@ impl ForestSpec {
     /// Where the forest is written under the run's folder.
     pub fn path(&self, out: &Path) -> PathBuf {
         out.join("forests").join(format!("{}.forest", self.stem()))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn both_modes_make_every_figure() {
+        for p in [Plan::quick(1), Plan::full(1)] {
+            p.check().unwrap();
+            assert!(p.leaf_sizes.len() >= 5, "Fig. 6 needs at least 5 values");
+            assert_eq!(p.leaf_sizes.first(), Some(&5));
+            assert_eq!(p.leaf_sizes.last(), Some(&100));
+            assert!(p.sizes.len() >= 4, "Fig. 8 needs at least 4 sizes");
+            assert!(p.sizes.contains(&p.study_frames));
+        }
+        assert!(Plan::full(1).sizes.last() >= Some(&2000));
+    }
+
+    #[test]
+    fn plans_that_cannot_make_a_figure_are_refused_naming_the_option() {
+        let refused = |edit: fn(&mut Plan), option: &str| {
+            let mut p = Plan::quick(1);
+            edit(&mut p);
+            let e = p.check().unwrap_err().to_string();
+            assert!(e.contains(option), "{e}");
+        };
+        refused(|p| p.sizes = vec![50, 5000], "--train-frames");
+        refused(|p| p.sizes = vec![50], "--sizes");
+        refused(|p| p.leaf_sizes = vec![0, 5], "--leaf-sizes");
+        refused(|p| p.study_frames = 0, "--study-frames");
+        refused(|p| p.test_frames = 0, "--test-frames");
+        refused(|p| p.demo_seconds = f64::NAN, "--demo-seconds");
+    }
+
+    #[test]
+    fn forests_are_named_by_what_they_were_trained_with() {
+        let spec = ForestSpec {
+            frames: 600,
+            leaf: 15,
+            weighted: false,
+            background: false,
+        };
+        assert_eq!(spec.stem(), "n600_leaf15_unweighted_presegmented");
+        assert_eq!(
+            spec.path(Path::new("out")),
+            Path::new("out/forests/n600_leaf15_unweighted_presegmented.forest")
+        );
     }
 }
