@@ -23,8 +23,8 @@ use runner::Runner;
 /// Arguments of `armpose paper`.
 #[derive(Args)]
 pub struct PaperArgs {
-    /// Small sets and forests: a first look in minutes (the full run takes about an hour on two
-    /// cores).
+    /// Small sets and forests: a first look in minutes (the full run takes about 40 minutes on
+    /// two cores).
     #[arg(long)]
     quick: bool,
     /// The run's folder: datasets, forests, evaluations, step logs and the page (index.md).

@@ -527,7 +527,7 @@ fn fig8(page: &mut Page, out: &Path, e: &Evaluations) -> anyhow::Result<()> {
     if rising && !flattens {
         let _ = write!(
             why,
-            ": still rising at {} images, where the paper's gains had levelled off",
+            ": still rising at {} images, where the paper saw little gain beyond a few thousand",
             rows[k - 1].0
         );
     }
