@@ -43,6 +43,10 @@ pub const MAX_CHUNK_BYTES: u64 = 1 << 28;
 /// depth images that are mostly no return).
 const MAX_CHUNK_RATIO: u64 = 4096;
 
+/// A top-level record's length from which a file is refused, 256 TiB (a cut-short recording's
+/// last record may claim more than the file holds, but never this).
+const MAX_RECORD_BYTES: u64 = 1 << 48;
+
 /// The longest compression name a chunk may claim; MCAP's are "", "zstd" and "lz4".
 const MAX_COMPRESSION_NAME: usize = 64;
 
@@ -117,6 +121,12 @@ fn check_chunks_from(map: &[u8], mut at: usize) -> Result<(), String> {
                     .map_err(|e| format!("a chunk at byte {at}: {e}"))?;
             }
         }
+        // A length near 2^64 makes the parser's position wrap around to bytes it has read.
+        if len >= MAX_RECORD_BYTES {
+            return Err(format!(
+                "a record at byte {at} claims {len} bytes (no recording is that long)"
+            ));
+        }
         match usize::try_from(len).ok().and_then(|l| body.checked_add(l)) {
             Some(end) if end <= map.len() => at = end,
             _ => break,
@@ -136,7 +146,7 @@ fn check_chunk_records(
 ) -> Result<(), String> {
     use std::io::Read;
     let mut plain = Vec::new();
-    let reader: Box<dyn Read + '_> = match compression {
+    let mut reader: Box<dyn Read + '_> = match compression {
         b"" => Box::new(data),
         b"zstd" => Box::new(zstd::stream::read::Decoder::new(data).map_err(|e| e.to_string())?),
         b"lz4" => Box::new(lz4::Decoder::new(data).map_err(|e| e.to_string())?),
@@ -144,12 +154,16 @@ fn check_chunk_records(
         _ => return Ok(()),
     };
     // A chunk cut short may end in the middle of its stream, but what it holds must decode.
-    match reader.take(size).read_to_end(&mut plain) {
+    match reader.by_ref().take(size).read_to_end(&mut plain) {
         Err(e) if whole || e.kind() != std::io::ErrorKind::UnexpectedEof => {
             return Err(format!("its data does not decompress: {e}"));
         }
         Ok(n) if whole && n as u64 != size => {
             return Err(format!("its data decompresses to {n} bytes, not {size}"));
+        }
+        // The parser's decoder spins on a stream that holds more than the chunk's size.
+        Ok(_) if whole && reader.read(&mut [0u8; 1]).is_ok_and(|n| n > 0) => {
+            return Err(format!("its data decompresses to more than {size} bytes"));
         }
         _ => {}
     }

@@ -61,6 +61,39 @@ fn a_chunk_in_the_summary_section_is_checked_too() {
 }
 
 #[test]
+fn a_record_whose_length_wraps_the_parser_around_is_refused() {
+    // Found by fuzzing: a message index claiming 2^64 - 234 bytes sent the parser back into the
+    // chunk before it, whose bytes read as a chunk of exabytes: its allocation aborted. (Its
+    // chunk also decodes to more than its size, which is refused first.)
+    assert_refused("wrapping_record.mcap", "");
+    // The length alone, in a file written here: magic, a header, a record of 2^64 - 234 bytes.
+    let mut bytes = b"\x89MCAP0\r\n".to_vec();
+    bytes.push(0x01);
+    bytes.extend(12u64.to_le_bytes());
+    bytes.extend(4u32.to_le_bytes());
+    bytes.extend(b"ros2");
+    bytes.extend(0u32.to_le_bytes());
+    bytes.push(0x07);
+    bytes.extend((u64::MAX - 233).to_le_bytes());
+    bytes.extend([0u8; 64]);
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("wraps.mcap");
+    std::fs::write(&path, bytes).unwrap();
+    let e = read_all(&path).unwrap_err();
+    assert!(
+        e.contains("wraps.mcap") && e.contains("no recording is that long"),
+        "{e}"
+    );
+}
+
+#[test]
+fn a_chunk_that_decompresses_to_more_than_its_size_is_refused() {
+    // Found by fuzzing: a zstd chunk whose stream holds more than the chunk's uncompressed size
+    // kept the parser's decoder spinning.
+    assert_refused("long_zstd_chunk.mcap", "more than");
+}
+
+#[test]
 fn a_recording_cut_anywhere_reads_or_fails_cleanly() {
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("whole.mcap");
