@@ -524,15 +524,15 @@ fn fig8(page: &mut Page, out: &Path, e: &Evaluations) -> anyhow::Result<()> {
         signed(first, 3),
         signed(last, 3)
     );
-    if rising && !flattens {
+    // The paper's claim is about a few thousand images and more.
+    let big_enough = rows[k - 1].0 >= 2000;
+    if big_enough && rising && !flattens {
         let _ = write!(
             why,
             ": still rising at {} images, where the paper saw little gain beyond a few thousand",
             rows[k - 1].0
         );
     }
-    // The paper's claim is about a few thousand images and more.
-    let big_enough = rows[k - 1].0 >= 2000;
     if !big_enough {
         why.push_str(
             "; these sets stay far below a few thousand images, so they cannot show where the gains end",
