@@ -212,9 +212,10 @@ fn run_steps(plan: &Plan, out: &Path, runner: &mut Runner) -> anyhow::Result<Eva
         };
         train_forest(plan, out, runner, &train, &spec)?;
         let report = evaluate(out, runner, &val, &spec, "val", &PAPER_INFERENCE, 0)?;
-        let f1 = page::Report::open(&report)?.mean_f1().unwrap_or(f64::NAN);
-        // The largest F1; of equal ones the smallest leaf size (the first).
-        if best.is_none_or(|(b, _)| f1 > b) {
+        // The largest F1; of equal ones the smallest leaf size (the first); an undefined F1 never.
+        if let Some(f1) = page::Report::open(&report)?.mean_f1()
+            && best.is_none_or(|(b, _)| f1 > b)
+        {
             best = Some((f1, leaf));
         }
         grid.push((leaf, report));
