@@ -5,6 +5,7 @@ Usage: python3 benches/precision_table.py OUT_DIR SEED [SEED ...]
 Prints a Markdown table per sequence and per joint; writes benches/results/precision.json (or
 $RESULT).
 """
+import datetime
 import json
 import os
 import statistics
@@ -45,10 +46,14 @@ def main() -> int:
               f"{' / '.join(f(w.get(m), 100, 1) for m in METHODS)} | {r['dense_rejected_fraction']:.2f} | "
               f"{f(r['dense_ms']['median'], p=1)} / {f(r['dense_ms']['p99'], p=1)} | "
               f"{f((r['tracked_ms'] or {}).get('median'), p=1)} / {f((r['tracked_ms'] or {}).get('p99'), p=1)} |")
+    # How many sequences a method's arm angles are worse than the encoders' on: the encoders are
+    # the reference, so their own entry is None (printed as "-"), not a comparison with themselves.
+    worse = lambda m: None if m == "encoders" else sum(
+        1 for r in rows if r["arm_angles_deg"].get(m) is not None and r["arm_angles_deg"][m] > r["arm_angles_deg"]["encoders"])
     summary = {m: {"arm_angles_deg_median_of_sequences": med([r["arm_angles_deg"].get(m) for r in rows if r["arm_angles_deg"].get(m) is not None]),
                    "wrist_position_m_median_of_sequences": med([r["wrist_position_m"].get(m) for r in rows if r["wrist_position_m"].get(m) is not None]),
                    "all_position_m_median_of_sequences": med([r["all_position_m"].get(m) for r in rows if r["all_position_m"].get(m) is not None]),
-                   "sequences_worse_than_encoders": sum(1 for r in rows if r["arm_angles_deg"].get(m) is not None and r["arm_angles_deg"][m] > r["arm_angles_deg"]["encoders"])}
+                   "sequences_worse_than_encoders": worse(m)}
                for m in METHODS}
     print()
     print("| all sequences (median) | " + " | ".join(METHODS) + " |")
@@ -56,7 +61,8 @@ def main() -> int:
     print("| arm angles deg | " + " | ".join(f(summary[m]["arm_angles_deg_median_of_sequences"]) for m in METHODS) + " |")
     print("| wrist cm | " + " | ".join(f(summary[m]["wrist_position_m_median_of_sequences"], 100, 1) for m in METHODS) + " |")
     print("| all joints cm | " + " | ".join(f(summary[m]["all_position_m_median_of_sequences"], 100, 1) for m in METHODS) + " |")
-    print("| sequences worse than encoders (arm angles) | " + " | ".join(str(summary[m]["sequences_worse_than_encoders"]) for m in METHODS) + " |")
+    count = lambda v: "-" if v is None else str(v)
+    print("| sequences worse than encoders (arm angles) | " + " | ".join(count(summary[m]["sequences_worse_than_encoders"]) for m in METHODS) + " |")
     cams = [r["camera_pose_error"] for r in rows if "camera_pose_error" in r]
     if cams:
         for key, unit in [("translation_mm", "mm"), ("rotation_deg", "deg")]:
@@ -72,8 +78,14 @@ def main() -> int:
         print(f"| {j} | " + " | ".join(f(d[m]) for m in METHODS) + " |")
     root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
     path = os.environ.get("RESULT") or os.path.join(root, "benches", "results", "precision.json")
+    cpu = "unknown CPU"
+    if os.path.exists("/proc/cpuinfo"):
+        with open("/proc/cpuinfo") as fh:
+            cpu = next((l.split(":", 1)[1].strip() for l in fh if l.startswith("model name")), cpu)
     with open(path, "w") as fh:
-        json.dump({"sequences": rows, "summary": summary, "per_joint_deg": joints}, fh, indent=1)
+        json.dump({"machine": f"{cpu}, {os.cpu_count()} CPUs",
+                   "date": datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ"),
+                   "sequences": rows, "summary": summary, "per_joint_deg": joints}, fh, indent=1)
     print(f"\nwrote {path}")
     return 0
 

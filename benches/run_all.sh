@@ -27,9 +27,10 @@ for est in sorted(root.glob("*/*/new/estimates.json")):
                               "ci_ms": [e["median"]["confidence_interval"]["lower_bound"] / 1e6,
                                         e["median"]["confidence_interval"]["upper_bound"] / 1e6]}
 cpu = next((l.split(":", 1)[1].strip() for l in open("/proc/cpuinfo") if l.startswith("model name")), "")
+# No "command" field: this script is the command (benches/README.md names it beside the tables).
 report = {"machine": {"cpu": cpu, "cores": __import__("os").cpu_count()},
           "date": datetime.datetime.utcnow().isoformat() + "Z",
-          "command": "bash benches/run_all.sh", "benchmarks": out}
+          "benchmarks": out}
 pathlib.Path("benches/results/kernels.json").write_text(json.dumps(report, indent=2))
 for k, v in out.items():
     print(f"{k:55s} {v['median_ms']:9.3f} ms")
