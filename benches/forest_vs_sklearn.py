@@ -95,7 +95,9 @@ def run(cmd, what, log=None):
 
 def ensure_binary(args):
     """The armpose binary, built with cargo when missing or stale (cargo decides; a no-op when fresh)."""
-    info = {"path": args.armpose, "cargo_build_s": None}
+    # Recorded relative to the repository when it lies inside it, so a result names no machine path.
+    shown = os.path.relpath(args.armpose, ROOT) if os.path.abspath(args.armpose).startswith(ROOT + os.sep) else args.armpose
+    info = {"path": shown, "cargo_build_s": None}
     if args.no_build:
         if not os.path.exists(args.armpose):
             fail(f"{args.armpose} does not exist and --no-build was given")
@@ -263,7 +265,7 @@ READ_LINE = re.compile(r"(\d+) images \((\d+) skipped\), (\d+) sampled pixels, (
 
 def train_ours(args, train_dir, forest, samples):
     """`armpose train` with --export-samples; its printed times, tree sizes and wall-clock time."""
-    cmd = [args.armpose, "train", "--data", train_dir, "--out", forest, "--export-samples", samples,
+    cmd = [args.armpose, "train", "--overwrite", "--data", train_dir, "--out", forest, "--export-samples", samples,
            "--window", str(args.window), "--seed", "1",
            # Every tree sees every image, as each of scikit-learn's trees draws its bootstrap from
            # all the pixels (ours defaults to an overlapping half of the images per tree).
@@ -422,7 +424,7 @@ def main():
     eval_dir = os.path.join(args.work, "eval-ours")
     # The forests are compared as classifiers: ours without the clean-up by connected pieces that
     # `armpose eval` applies by default (reported beside, as what our inference gives).
-    eval_cmd = [args.armpose, "eval", "--data", test_dir, "--forest", forest, "--out", eval_dir, "--stride", str(STRIDE), "--frames", str(args.test_frames),
+    eval_cmd = [args.armpose, "eval", "--overwrite", "--data", test_dir, "--forest", forest, "--out", eval_dir, "--stride", str(STRIDE), "--frames", str(args.test_frames),
                 "--no-cleanup"]
     eval_out, _, eval_wall = run(eval_cmd, "armpose eval", log=os.path.join(args.work, "eval.log"))
     print(eval_out.strip())

@@ -24,7 +24,7 @@ command -v cargo-fuzz >/dev/null || cargo install cargo-fuzz --locked
 # Seeds.
 seeds=$fuzz/seeds
 mkdir -p "$seeds"/{urdf,forest_file,dataset_index,pipeline_toml,mcap_recording,wire}
-for u in models/dual_wam/dual_wam.urdf ../shared/robots/*/*.urdf common/robot/tests/data/*.urdf; do
+for u in models/dual_wam/dual_wam.urdf models/franka_panda/panda.urdf common/robot/tests/data/*.urdf; do
   [ -f "$u" ] && cp "$u" "$seeds/urdf/$(basename "$u")"
 done
 { cat models/dual_wam/dual_wam.urdf; printf '\0'; cat models/dual_wam/armpose.toml; } >"$seeds/urdf/dual_wam_with_description"
@@ -32,7 +32,7 @@ if [ ! -f "$seeds/forest_file/tiny.forest" ]; then
   cargo build --release -q -p armpose
   work=$(mktemp -d)
   ./target/release/armpose synth --frames 4 --size 80 60 --out "$work/ds" >/dev/null 2>&1
-  ./target/release/armpose train --data "$work/ds" --out "$seeds/forest_file/tiny.forest" \
+  ./target/release/armpose train --data "$work/ds" --out "$seeds/forest_file/tiny.forest" --overwrite \
     --trees 1 --max-depth 4 --fg-pixels 100 --bg-pixels 100 >/dev/null 2>&1
   { cat "$work/ds/manifest.json"; printf '\0'; cat "$work/ds/frames.jsonl"; } >"$seeds/dataset_index/tiny"
   rm -rf "$work"
@@ -42,7 +42,7 @@ if [ ! -f "$seeds/mcap_recording/two_small_frames.mcap" ]; then
   work=$(mktemp -d)
   # Small frames: the whole recording fits the inputs' size limit (-max_len).
   ./target/release/armpose synth --frames 2 --size 80 60 --out "$work/ds" >/dev/null 2>&1
-  ./target/release/armpose export --data "$work/ds" --out "$seeds/mcap_recording/two_small_frames.mcap" >/dev/null 2>&1
+  ./target/release/armpose export --data "$work/ds" --out "$seeds/mcap_recording/two_small_frames.mcap" --overwrite >/dev/null 2>&1
   rm -rf "$work"
 fi
 cp models/pipeline.toml "$seeds/pipeline_toml/default.toml"

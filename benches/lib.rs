@@ -10,13 +10,13 @@ use armpose_robot::spatial::look_at;
 use armpose_robot::{JointConfig, Robot};
 use nalgebra::{Isometry3, Matrix3, Point3, Rotation3, Translation3, UnitQuaternion, Vector3};
 
-/// The third-party Panda description used for the render comparison.
+/// The third-party Panda description used for the render comparison (`ARMPOSE_PANDA_URDF`
+/// overrides it).
 pub fn panda_urdf() -> PathBuf {
     std::env::var_os("ARMPOSE_PANDA_URDF")
         .map(PathBuf::from)
         .unwrap_or_else(|| {
-            PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-                .join("../../shared/robots/franka_panda/panda.urdf")
+PathBuf::from(armpose_models::PANDA_URDF)
         })
 }
 
@@ -50,7 +50,7 @@ pub struct PandaFrame {
 /// The Panda at [`PANDA_JOINTS`] seen from [`PANDA_EYE`] at 640 x 480, ideal sensor.
 pub fn panda_frame() -> PandaFrame {
     let robot =
-        Robot::load(panda_urdf()).expect("the Panda URDF loads (shared/robots/franka_panda)");
+        Robot::load(panda_urdf()).expect("the Panda URDF loads (models/franka_panda)");
     let named = PANDA_JOINTS
         .iter()
         .filter(|(n, _)| robot.actuated_names().contains(n))

@@ -11,7 +11,7 @@
 #   OUT=/tmp/armpose-occluded EXTRA="--occluders 3 --held-object" SEEDS="101 102 103 104" \
 #     RESULT=benches/results/precision_occluded.json bash benches/precision.sh
 #   # the Panda with a fixed external camera whose recorded pose is 10 mm / 1 deg off
-#   ROBOT=../shared/robots/franka_panda/panda.urdf FOREST=/tmp/arm/panda.forest OUT=/tmp/armpose-panda \
+#   ROBOT=models/franka_panda/panda.urdf FOREST=/tmp/arm/panda.forest OUT=/tmp/armpose-panda \
 #     EXTRA="--camera look-at:1.3,-0.5,0.9:0.1,0,0.35 --camera-pose-error 10,1" \
 #     RESULT=benches/results/precision_panda.json bash benches/precision.sh
 set -euo pipefail
@@ -32,7 +32,7 @@ for s in $SEEDS; do
             --fps 30 --seed "$s" --encoder-bias-deg 3 --overwrite $EXTRA
     fi
     target/release/armpose eval "${ROBOT_ARGS[@]}" "${FOREST_ARGS[@]}" --data "$OUT/seq$s" \
-        --out "$OUT/eval$s" --stride 2 --sequence \
+        --out "$OUT/eval$s" --overwrite --stride 2 --sequence \
         --overlays 0 | grep -E "^median"
 done
 python3 benches/precision_table.py "$OUT" $SEEDS

@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """Our renderer against pybullet's CPU renderer (ER_TINY_RENDERER) on the Panda: speed, or accuracy.
 
-Speed (the default mode): the same Panda frame, same URDF (shared/robots/franka_panda), same joint
+Speed (the default mode): the same Panda frame, same URDF (models/franka_panda), same joint
 values, same camera pose, same 640 x 480 pinhole intrinsics (f = 580 px), one thread each, in one
 run. Needs `pip install pybullet`.
     python3 benches/render_vs_pybullet.py [FRAMES]

@@ -17,6 +17,12 @@ pub const DEFAULT_FOREST_BYTES: &[u8] = include_bytes!("../dual_wam/dual_wam.for
 /// Its path in the source tree (for messages).
 pub const DEFAULT_FOREST_SOURCE: &str = "models/dual_wam/dual_wam.forest";
 
+/// The third-party Franka Panda's folder in the source tree (URDF, meshes, licence; see
+/// models/franka_panda/README.md), for the tests and benchmarks that need a real robot with meshes.
+pub const PANDA_DIR: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/franka_panda");
+/// The Panda's URDF in [`PANDA_DIR`].
+pub const PANDA_URDF: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/franka_panda/panda.urdf");
+
 /// The default robot, from the embedded files.
 pub fn default_robot() -> Result<Robot, RobotError> {
     Robot::from_text(

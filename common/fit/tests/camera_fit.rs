@@ -13,9 +13,7 @@ use armpose_robot::{JointConfig, JointObservation, Robot};
 use nalgebra::{Isometry3, Point3, UnitQuaternion, Vector3};
 
 fn panda() -> Robot {
-    let urdf = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../../../shared/robots/franka_panda/panda.urdf");
-    Robot::load(&urdf).unwrap()
+    Robot::load(armpose_models::PANDA_URDF).unwrap()
 }
 
 /// A bent arm, seen from the front right.
@@ -98,8 +96,17 @@ fn case(sensor: SensorModel) -> Case {
     }
 }
 
-/// Fits `c` from encoders 2 degrees off each, with the camera fitted (a calibration prior of
-/// 20 mm / 2 degrees) or taken as recorded.
+/// The encoders: joints 1-7 2 degrees off each (alternating signs). The fit starts from them.
+fn encoders(c: &Case) -> JointConfig {
+    let mut encoders = c.truth.clone();
+    for (k, v) in encoders.0.iter_mut().enumerate().take(7) {
+        *v += f64::to_radians(if k % 2 == 0 { 2.0 } else { -2.0 });
+    }
+    encoders
+}
+
+/// Fits `c` from the encoders, with the camera fitted (a calibration prior of 20 mm / 2 degrees)
+/// or taken as recorded.
 fn fit(c: &Case, free_camera: bool) -> DenseResult {
     let robot = &c.robot;
     let stride = 2;
@@ -122,10 +129,7 @@ fn fit(c: &Case, free_camera: bool) -> DenseResult {
         estimates: &c.estimates,
         camera_pose: Some(&c.recorded),
     };
-    let mut encoders = c.truth.clone();
-    for (k, v) in encoders.0.iter_mut().enumerate().take(7) {
-        *v += f64::to_radians(if k % 2 == 0 { 2.0 } else { -2.0 });
-    }
+    let encoders = encoders(c);
     let mut centre = encoders.0.clone();
     let mut sigma = vec![4f64.to_radians(); centre.len()];
     if free_camera {
@@ -151,8 +155,10 @@ fn fit(c: &Case, free_camera: bool) -> DenseResult {
     out
 }
 
-/// Errors of a fit: the largest error of joints 2-7 (degrees), joint 1's (degrees), the largest
-/// joint position error in the camera frame (mm), and the camera pose's error (mm, degrees).
+/// Errors of a configuration and camera pose against the truth: the largest error of joints 2-7
+/// (degrees), joint 1's (degrees), the largest joint position error in the camera frame (mm), and
+/// the camera pose's error (mm, degrees). A NaN anywhere makes its maximum NaN.
+#[derive(Debug)]
 struct Errors {
     joints_2_7: f64,
     joint_1: f64,
@@ -161,28 +167,38 @@ struct Errors {
     camera_deg: f64,
 }
 
-fn errors(c: &Case, out: &DenseResult) -> Errors {
-    let err = |i: usize| (out.config.0[i] - c.truth.0[i]).abs().to_degrees();
-    let cam = out.camera_pose.expect("an external camera's pose");
+/// The largest of `values`, NaN when any is (`f64::max` would pass over a NaN).
+fn max_or_nan(values: impl IntoIterator<Item = f64>) -> f64 {
+    values.into_iter().fold(0.0, |m, v| {
+        if m.is_nan() || v.is_nan() {
+            f64::NAN
+        } else {
+            m.max(v)
+        }
+    })
+}
+
+fn errors_at(c: &Case, config: &JointConfig, cam: &Isometry3<f64>) -> Errors {
+    let err = |i: usize| (config.0[i] - c.truth.0[i]).abs().to_degrees();
     let truth =
         armpose_robot::joint_positions_in_camera(&c.robot, &c.truth, Some(&c.camera)).unwrap();
-    let fitted =
-        armpose_robot::joint_positions_in_camera(&c.robot, &out.config, Some(&cam)).unwrap();
+    let fitted = armpose_robot::joint_positions_in_camera(&c.robot, config, Some(cam)).unwrap();
     let e = c.camera.inverse() * cam;
     Errors {
-        joints_2_7: (1..7).map(err).fold(0.0, f64::max),
+        joints_2_7: max_or_nan((1..7).map(err)),
         joint_1: err(0),
-        positions_mm: truth
-            .iter()
-            .zip(&fitted)
-            .map(|(a, b)| {
-                let d = [a[0] - b[0], a[1] - b[1], a[2] - b[2]];
-                (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt() * 1e3
-            })
-            .fold(0.0, f64::max),
+        positions_mm: max_or_nan(truth.iter().zip(&fitted).map(|(a, b)| {
+            let d = [a[0] - b[0], a[1] - b[1], a[2] - b[2]];
+            (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt() * 1e3
+        })),
         camera_mm: e.translation.vector.norm() * 1e3,
         camera_deg: e.rotation.angle().to_degrees(),
     }
+}
+
+fn errors(c: &Case, out: &DenseResult) -> Errors {
+    let cam = out.camera_pose.expect("an external camera's pose");
+    errors_at(c, &out.config, &cam)
 }
 
 /// One frame pins the arm's shape (joints 2-7), where the joints are relative to the camera, and,
@@ -196,12 +212,19 @@ fn an_external_camera_off_by_10_mm_and_1_degree_is_fitted_with_the_joints() {
         (SensorModel::kinect(), "kinect", 1.2, 1.2, 3.0, 8.0, 0.5),
     ] {
         let c = case(sensor);
+        let start = errors_at(&c, &encoders(&c), &c.recorded);
         let fixed = errors(&c, &fit(&c, false));
         let out = fit(&c, true);
         let e = errors(&c, &out);
         eprintln!(
-            "{name}: camera as recorded: joints 2-7 {:.3} deg, joint 1 {:.3} deg, positions {:.1} mm; \
+            "{name}: start: joints 2-7 {:.3} deg, joint 1 {:.3} deg, positions {:.1} mm, camera {:.1} mm {:.2} deg; \
+             camera as recorded: joints 2-7 {:.3} deg, joint 1 {:.3} deg, positions {:.1} mm; \
              camera fitted: joints 2-7 {:.3} deg, joint 1 {:.3} deg, positions {:.1} mm, camera {:.1} mm {:.2} deg ({:?}, {} points)",
+            start.joints_2_7,
+            start.joint_1,
+            start.positions_mm,
+            start.camera_mm,
+            start.camera_deg,
             fixed.joints_2_7,
             fixed.joint_1,
             fixed.positions_mm,
@@ -214,27 +237,23 @@ fn an_external_camera_off_by_10_mm_and_1_degree_is_fitted_with_the_joints() {
             out.points,
         );
         assert_eq!(out.status, DenseStatus::Accepted, "{name}");
-        assert!(
-            e.joints_2_7 <= joints_tol,
-            "{name}: joints 2-7 off by {:.3} deg",
-            e.joints_2_7
-        );
-        assert!(
-            e.joint_1 <= joint1_tol,
-            "{name}: joint 1 off by {:.3} deg",
-            e.joint_1
-        );
-        assert!(
-            e.positions_mm <= mm_tol,
-            "{name}: joint positions off by {:.1} mm",
-            e.positions_mm
-        );
-        assert!(
-            e.camera_mm <= cam_mm_tol && e.camera_deg <= cam_deg_tol,
-            "{name}: camera off by {:.1} mm {:.2} deg",
-            e.camera_mm,
-            e.camera_deg
-        );
+        // Each bound (set from what the fit reaches, plus a margin) is well inside the start's
+        // error, so that a fit that stays where it started fails; a NaN fails every bound.
+        let bounds = [
+            ("joints 2-7 (deg)", e.joints_2_7, joints_tol, start.joints_2_7),
+            ("joint 1 (deg)", e.joint_1, joint1_tol, start.joint_1),
+            ("joint positions (mm)", e.positions_mm, mm_tol, start.positions_mm),
+            ("camera translation (mm)", e.camera_mm, cam_mm_tol, start.camera_mm),
+            ("camera rotation (deg)", e.camera_deg, cam_deg_tol, start.camera_deg),
+        ];
+        let mut failed = Vec::new();
+        for (what, err, tol, from) in bounds {
+            assert!(tol < 0.8 * from, "{name}: the bound on {what} ({tol}) is not well inside the start's {from:.3}");
+            if !(err.is_finite() && err <= tol) {
+                failed.push(format!("{what}: {err:.3} (bound {tol}, start {from:.3})"));
+            }
+        }
+        assert!(failed.is_empty(), "{name}: off by {failed:?}");
         assert!(
             fixed.joints_2_7 > 4.0 * e.joints_2_7,
             "{name}: the recorded camera pose should have cost the joints more"

@@ -113,14 +113,13 @@ fn box_and_cylinder_render_their_analytic_depth_and_exact_labels() {
 }
 
 fn panda() -> Robot {
-    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../../../shared/robots/franka_panda/panda.urdf");
+    let path = std::path::Path::new(armpose_models::PANDA_URDF);
     assert!(
         path.is_file(),
-        "the third-party Panda is expected at {} (shared/robots)",
+        "the third-party Panda is expected at {} (models/franka_panda)",
         path.display()
     );
-    Robot::load(&path).unwrap()
+    Robot::load(path).unwrap()
 }
 
 #[test]

@@ -10,7 +10,7 @@ use std::path::{Path, PathBuf};
 
 use armpose_robot::{Robot, Shape, TriMesh};
 
-const PANDA_DIR: &str = "/work/shared/robots/franka_panda";
+use armpose_models::PANDA_DIR;
 /// Largest allowed distance between a loaded corner and the reference's, metres.
 const TOL_M: f64 = 1e-6;
 
@@ -200,7 +200,7 @@ fn panda_meshes_match_the_files() {
     let dir = Path::new(PANDA_DIR);
     assert!(
         dir.join("panda.urdf").is_file(),
-        "this test needs {PANDA_DIR}/panda.urdf (the shared robot directory); it is missing on this machine"
+        "this test needs {PANDA_DIR}/panda.urdf (models/franka_panda); it is missing from this checkout"
     );
     let checked = check_robot(&dir.join("panda.urdf"), |f| {
         dir.join(f.strip_prefix("package://").expect("package:// URI"))

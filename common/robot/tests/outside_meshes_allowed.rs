@@ -9,11 +9,11 @@ fn the_variable_lets_a_mesh_path_lead_out_of_the_robots_folders() {
     let urdf_dir = dir.path().join("robot/urdf");
     std::fs::create_dir_all(&urdf_dir).unwrap();
     let stl = "solid t\nfacet normal 0 0 1\nouter loop\nvertex 0 0 0\nvertex 0.1 0 0\nvertex 0 0.1 0\nendloop\nendfacet\nendsolid t\n";
-    std::fs::write(dir.path().join("shared.stl"), stl).unwrap();
+    std::fs::write(dir.path().join("outside.stl"), stl).unwrap();
     let path = urdf_dir.join("r.urdf");
     std::fs::write(
         &path,
-        r#"<robot name="t"><link name="base"><visual><geometry><mesh filename="../../shared.stl"/></geometry></visual></link></robot>"#,
+        r#"<robot name="t"><link name="base"><visual><geometry><mesh filename="../../outside.stl"/></geometry></visual></link></robot>"#,
     )
     .unwrap();
     assert!(Robot::load(&path).is_err(), "loaded without the variable");

@@ -1,4 +1,4 @@
-//! A real third-party robot: the Franka Panda from /work/shared/robots (read-only, used in place).
+//! A real third-party robot: the Franka Panda, vendored in models/franka_panda.
 
 mod common;
 
@@ -8,13 +8,13 @@ use armpose_robot::{JointConfig, JointKind, Robot, Shape, label};
 use common::{assert_point, assert_vec};
 use nalgebra::{Point3, Vector3};
 
-const PANDA_DIR: &str = "/work/shared/robots/franka_panda";
+use armpose_models::PANDA_DIR;
 
 fn panda() -> (Robot, PathBuf) {
     let dir = Path::new(PANDA_DIR);
     assert!(
         dir.join("panda.urdf").is_file(),
-        "the Panda test needs {PANDA_DIR}/panda.urdf (the shared robot directory); it is missing on this machine"
+        "the Panda test needs {PANDA_DIR}/panda.urdf (models/franka_panda); it is missing from this checkout"
     );
     let robot =
         Robot::load(dir.join("panda.urdf")).unwrap_or_else(|e| panic!("loading the Panda: {e}"));

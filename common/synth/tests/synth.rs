@@ -224,9 +224,7 @@ fn occluders_hide_the_robot_by_standing_in_front_of_it() {
 
 #[test]
 fn a_held_object_needs_a_wrist_role_and_says_so() {
-    let urdf = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../../../shared/robots/franka_panda/panda.urdf");
-    let panda = armpose_robot::Robot::load(&urdf).unwrap();
+    let panda = armpose_robot::Robot::load(armpose_models::PANDA_URDF).unwrap();
     let mut cfg = SynthConfig::defaults_for(&panda);
     cfg.occluders.held_object = true;
     match Generator::new(&panda, cfg) {
@@ -241,9 +239,7 @@ fn a_held_object_needs_a_wrist_role_and_says_so() {
 #[test]
 fn a_camera_pose_error_moves_the_recorded_pose_only_and_by_the_amount_asked() {
     use nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion};
-    let urdf = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../../../shared/robots/franka_panda/panda.urdf");
-    let panda = armpose_robot::Robot::load(&urdf).unwrap();
+    let panda = armpose_robot::Robot::load(armpose_models::PANDA_URDF).unwrap();
     let mut clean = SynthConfig::defaults_for(&panda);
     clean.intrinsics = armpose_dataset::Intrinsics::xtion_scaled(160, 120);
     clean.camera_every = 3;

@@ -22,6 +22,9 @@ pub struct EvalArgs {
     /// Output directory for report.json and the pictures.
     #[arg(long)]
     out: PathBuf,
+    /// Write into an --out folder that already holds files (replacing the ones eval writes).
+    #[arg(long)]
+    overwrite: bool,
     /// Classify every n-th pixel in x and y.
     #[arg(long, default_value_t = 1)]
     stride: u32,
@@ -93,6 +96,7 @@ fn median(v: &mut [f64]) -> f64 {
 
 /// Runs `armpose eval`.
 pub fn run(args: EvalArgs) -> anyhow::Result<()> {
+    crate::output::refuse_existing(&args.out, args.overwrite)?;
     if args.max_vote_offset.is_some_and(|m| m.is_nan() || m <= 0.0) {
         bail!("--max-vote-offset must be a positive length in metres");
     }

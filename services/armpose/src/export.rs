@@ -22,9 +22,13 @@ pub struct ExportArgs {
     /// The robot (default: the one the dataset shows).
     #[arg(long)]
     robot: Option<PathBuf>,
+    /// Replace an existing file.
+    #[arg(long)]
+    overwrite: bool,
 }
 
 pub fn run(args: ExportArgs) -> anyhow::Result<()> {
+    crate::output::refuse_existing(&args.out, args.overwrite)?;
     let dataset =
         Dataset::open(&args.data).with_context(|| format!("opening {}", args.data.display()))?;
     let manifest = dataset.manifest().clone();

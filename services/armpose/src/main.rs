@@ -5,6 +5,7 @@ mod echo;
 mod eval;
 mod export;
 mod frame_tap;
+mod output;
 mod paper;
 mod pose_scoring;
 mod progress;

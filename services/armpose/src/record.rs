@@ -51,12 +51,7 @@ pub struct RecordArgs {
 pub fn run(args: RecordArgs) -> anyhow::Result<()> {
     let robot = crate::robot_arg::load(args.robot.as_ref())?;
     if args.format == Format::Mcap {
-        if args.out.exists() && !args.overwrite {
-            anyhow::bail!(
-                "{} exists; pass --overwrite to replace it",
-                args.out.display()
-            );
-        }
+        crate::output::refuse_existing(&args.out, args.overwrite)?;
         return crate::record_mcap::run(
             &args.out,
             &args.namespace,

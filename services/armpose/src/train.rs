@@ -23,6 +23,9 @@ pub struct TrainArgs {
     /// Where to write the forest.
     #[arg(long)]
     out: PathBuf,
+    /// Replace existing files (the forest, the exported samples).
+    #[arg(long)]
+    overwrite: bool,
     /// The robot (default: the one the datasets show).
     #[arg(long)]
     robot: Option<PathBuf>,
@@ -95,6 +98,10 @@ pub struct TrainArgs {
 
 /// Runs `armpose train`.
 pub fn run(args: TrainArgs) -> anyhow::Result<()> {
+    crate::output::refuse_existing(&args.out, args.overwrite)?;
+    if let Some(samples) = &args.export_samples {
+        crate::output::refuse_existing(samples, args.overwrite)?;
+    }
     if args.frames == Some(0) {
         anyhow::bail!("--frames must be at least 1 (leave it out to use every frame)");
     }

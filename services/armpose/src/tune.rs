@@ -19,9 +19,12 @@ use clap::Args;
 pub struct TuneArgs {
     #[command(flatten)]
     scoring: crate::robot_arg::ScoringArgs,
-    /// Where to write the tuned forest (the input file may be named).
+    /// Where to write the tuned forest (the input file may be named, with --overwrite).
     #[arg(long)]
     out: PathBuf,
+    /// Replace an existing file (also the input forest, when --out names it).
+    #[arg(long)]
+    overwrite: bool,
     /// Candidate vote lengths, metres.
     #[arg(
         long,
@@ -54,6 +57,7 @@ pub struct TuneArgs {
 
 /// Runs `armpose tune-votes`.
 pub fn run(args: TuneArgs) -> anyhow::Result<()> {
+    crate::output::refuse_existing(&args.out, args.overwrite)?;
     // Each value is checked as it is parsed; a list needs one at least.
     if args.lengths.is_empty() || args.position_sigmas.is_empty() {
         bail!("--lengths and --position-sigmas need a value each at least");

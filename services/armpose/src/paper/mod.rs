@@ -33,6 +33,9 @@ pub struct PaperArgs {
     /// Make every dataset, forest and evaluation again, also those a previous run finished.
     #[arg(long)]
     fresh: bool,
+    /// Write into an --out folder that holds files but no earlier run of this command.
+    #[arg(long)]
+    overwrite: bool,
     /// Seed of the run: the same seed makes the same datasets and forests.
     #[arg(long, default_value_t = 1)]
     seed: u64,
@@ -143,6 +146,10 @@ pub struct Evaluations {
 pub fn run(args: PaperArgs, threads: Option<usize>) -> anyhow::Result<()> {
     let plan = args.plan()?;
     let out = &args.out;
+    // A run's own folder (it has steps/) is reused step by step; any other is the user's.
+    if !out.join("steps").is_dir() {
+        crate::output::refuse_existing(out, args.overwrite)?;
+    }
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
     let t0 = Instant::now();
     let mut runner = Runner::new(out, threads, args.fresh)?;
@@ -258,7 +265,7 @@ fn run_steps(plan: &Plan, out: &Path, runner: &mut Runner) -> anyhow::Result<Eva
     eprintln!("beyond the paper: this project's inference, the pose correction, the speed:");
     let study_ours = evaluate(out, runner, &test, &study, "test_ours", &[], 0)?;
     let shipped_dir = out.join("evals").join("test_shipped");
-    let mut a = os_args(["eval", "--overlays", "0", "--data"]);
+    let mut a = os_args(["eval", "--overwrite", "--overlays", "0", "--data"]);
     a.push(test.clone().into());
     a.extend([OsString::from("--out"), shipped_dir.clone().into()]);
     runner.step("eval_test_shipped", &a, &shipped_dir.join("report.json"))?;
@@ -286,6 +293,7 @@ fn run_steps(plan: &Plan, out: &Path, runner: &mut Runner) -> anyhow::Result<Eva
         let eval_dir = out.join("evals").join(&name);
         let mut a = os_args([
             "eval",
+            "--overwrite",
             "--sequence",
             "--stride",
             "2",
@@ -364,7 +372,7 @@ fn train_forest(
     if let Some(dir) = path.parent() {
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     }
-    let mut a = os_args(["train", "--data"]);
+    let mut a = os_args(["train", "--overwrite", "--data"]);
     a.push(train.into());
     a.extend(os_args([
         "--frames".to_string(),
@@ -400,7 +408,7 @@ fn evaluate(
 ) -> anyhow::Result<PathBuf> {
     let name = format!("{set}_{}", spec.stem());
     let dir = out.join("evals").join(&name);
-    let mut a = os_args(["eval", "--data"]);
+    let mut a = os_args(["eval", "--overwrite", "--data"]);
     a.push(data.into());
     a.extend([OsString::from("--forest"), spec.path(out).into()]);
     a.extend([OsString::from("--out"), dir.clone().into()]);
