@@ -15,9 +15,7 @@ use nalgebra::{Isometry3, Matrix3, Point3, Rotation3, Translation3, UnitQuaterni
 pub fn panda_urdf() -> PathBuf {
     std::env::var_os("ARMPOSE_PANDA_URDF")
         .map(PathBuf::from)
-        .unwrap_or_else(|| {
-PathBuf::from(armpose_models::PANDA_URDF)
-        })
+        .unwrap_or_else(|| PathBuf::from(armpose_models::PANDA_URDF))
 }
 
 /// The Panda's joint values for the comparison (the same values the pybullet script sets).
@@ -49,8 +47,7 @@ pub struct PandaFrame {
 
 /// The Panda at [`PANDA_JOINTS`] seen from [`PANDA_EYE`] at 640 x 480, ideal sensor.
 pub fn panda_frame() -> PandaFrame {
-    let robot =
-        Robot::load(panda_urdf()).expect("the Panda URDF loads (models/franka_panda)");
+    let robot = Robot::load(panda_urdf()).expect("the Panda URDF loads (models/franka_panda)");
     let named = PANDA_JOINTS
         .iter()
         .filter(|(n, _)| robot.actuated_names().contains(n))

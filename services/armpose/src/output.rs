@@ -13,10 +13,7 @@ pub fn refuse_existing(path: &Path, overwrite: bool) -> anyhow::Result<()> {
         Err(_) => path.exists() || path.is_symlink(),
     };
     if taken {
-        anyhow::bail!(
-            "{} exists; pass --overwrite to replace it",
-            path.display()
-        );
+        anyhow::bail!("{} exists; pass --overwrite to replace it", path.display());
     }
     Ok(())
 }
@@ -32,11 +29,17 @@ mod tests {
         assert!(refuse_existing(&file, false).is_ok(), "nothing there yet");
         std::fs::write(&file, b"mine").unwrap();
         let err = refuse_existing(&file, false).unwrap_err().to_string();
-        assert!(err.contains("a.forest") && err.contains("--overwrite"), "{err}");
+        assert!(
+            err.contains("a.forest") && err.contains("--overwrite"),
+            "{err}"
+        );
         assert!(refuse_existing(&file, true).is_ok());
         let empty = dir.path().join("empty");
         std::fs::create_dir(&empty).unwrap();
-        assert!(refuse_existing(&empty, false).is_ok(), "an empty folder holds nothing");
+        assert!(
+            refuse_existing(&empty, false).is_ok(),
+            "an empty folder holds nothing"
+        );
         std::fs::write(empty.join("x"), b"").unwrap();
         assert!(refuse_existing(&empty, false).is_err());
     }
