@@ -18,20 +18,36 @@ fn read_all(path: &Path) -> Result<usize, String> {
     Ok(n)
 }
 
-/// Reading the committed input `tests/data/NAME` is an error that names it and says `why`.
+/// Reading the committed input `tests/data/NAME` is an error that names it and says `why`, the
+/// reason it is refused for: a part of the message besides the file's path (an empty `why`, which
+/// any message holds, is refused).
 fn assert_refused(name: &str, why: &str) {
+    assert!(
+        !why.trim().is_empty(),
+        "name the reason {name} is refused for: an empty text matches every error"
+    );
     let path = Path::new(env!("CARGO_MANIFEST_DIR"))
         .join("tests/data")
         .join(name);
     let e = read_all(&path).unwrap_err();
-    assert!(e.contains(name) && e.contains(why), "{e}");
+    let message = e.replace(path.to_str().expect("a UTF-8 path"), "");
+    assert!(
+        e.contains(name) && message.contains(why),
+        "{e}\n(expected it to name the file and say {why:?})"
+    );
+}
+
+#[test]
+#[should_panic(expected = "an empty text matches every error")]
+fn the_reason_a_file_is_refused_for_must_be_named() {
+    assert_refused("cut_short.mcap", "");
 }
 
 #[test]
 fn a_recording_cut_short_in_a_chunk_is_an_error_naming_it() {
     // Found by fuzzing: a two-frame export cut at 64 KiB, inside its first zstd chunk, made the
     // parser panic ("capacity overflow").
-    assert_refused("cut_short.mcap", "");
+    assert_refused("cut_short.mcap", "more than the chunk holds");
 }
 
 #[test]
@@ -43,21 +59,28 @@ fn a_chunk_that_claims_more_than_it_can_hold_is_refused_before_it_is_read() {
 
 #[test]
 fn a_chunk_that_does_not_decompress_is_refused_before_it_is_read() {
-    // Found by fuzzing: a corrupt zstd chunk kept the parser's decoder spinning.
-    assert_refused("bad_zstd_chunk.mcap", "decompress");
+    // Found by fuzzing: a corrupt zstd chunk kept the parser's decoder spinning. Its stream ends
+    // far short of the size the chunk claims.
+    assert_refused(
+        "bad_zstd_chunk.mcap",
+        "its data decompresses to 51435 bytes, not 8374507",
+    );
 }
 
 #[test]
 fn a_corrupt_chunk_cut_short_is_refused_before_it_is_read() {
     // Found by fuzzing: a cut chunk whose data is corrupt made the parser allocate exabytes.
-    assert_refused("corrupt_cut_chunk.mcap", "decompress");
+    assert_refused("corrupt_cut_chunk.mcap", "its data does not decompress");
 }
 
 #[test]
 fn a_chunk_in_the_summary_section_is_checked_too() {
     // Found by fuzzing: a 20 KB file whose footer points at a chunk whose compression name
     // claims 2.9 GB made the parser's summary reader allocate that before the file was refused.
-    assert_refused("summary_chunk_bomb.mcap", "compression name");
+    assert_refused(
+        "summary_chunk_bomb.mcap",
+        "claims a compression name of 2925334087 bytes",
+    );
 }
 
 #[test]
@@ -65,7 +88,10 @@ fn a_record_whose_length_wraps_the_parser_around_is_refused() {
     // Found by fuzzing: a message index claiming 2^64 - 234 bytes sent the parser back into the
     // chunk before it, whose bytes read as a chunk of exabytes: its allocation aborted. (Its
     // chunk also decodes to more than its size, which is refused first.)
-    assert_refused("wrapping_record.mcap", "");
+    assert_refused(
+        "wrapping_record.mcap",
+        "its data decompresses to more than 2173 bytes",
+    );
     // The length alone, in a file written here: magic, a header, a record of 2^64 - 234 bytes.
     let mut bytes = b"\x89MCAP0\r\n".to_vec();
     bytes.push(0x01);
@@ -90,7 +116,10 @@ fn a_record_whose_length_wraps_the_parser_around_is_refused() {
 fn a_chunk_that_decompresses_to_more_than_its_size_is_refused() {
     // Found by fuzzing: a zstd chunk whose stream holds more than the chunk's uncompressed size
     // kept the parser's decoder spinning.
-    assert_refused("long_zstd_chunk.mcap", "more than");
+    assert_refused(
+        "long_zstd_chunk.mcap",
+        "its data decompresses to more than 3288 bytes",
+    );
 }
 
 #[test]
