@@ -83,8 +83,7 @@ fn main() {
             }
         }
     });
-    times.sort_by(f64::total_cmp);
-    let median = times[times.len() / 2];
+    let median = armpose_metrics::stats::median(&mut times).unwrap_or(f64::NAN);
     println!(
         "{}",
         serde_json::json!({

@@ -276,7 +276,7 @@ impl Classifier {
                                 let other = a[1..].iter().copied().max().unwrap_or(0);
                                 if a[0] > other + rest {
                                     let gx = xs[k] as usize;
-                                    lrow[gx] = crate::label_of_class(crate::BACKGROUND);
+                                    lrow[gx] = crate::label_of_class(crate::class::BACKGROUND);
                                     crow[gx] = (a[0] / (t as u32 + 1)).min(255) as u8;
                                 } else {
                                     if w != k {

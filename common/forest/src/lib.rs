@@ -28,8 +28,13 @@ pub use train::{TrainParams, train_forest};
 pub use training_set::{TrainingImage, TrainingSet};
 pub use vote::{JointEstimate, VoteParams, Votes};
 
-/// The class index of background.
-pub const BACKGROUND: usize = 0;
+/// The forest's class indices (not the label image's values: those are `armpose_robot::label`).
+pub mod class {
+    /// The class index of background (no return, scene background, static robot body).
+    pub const BACKGROUND: usize = 0;
+    /// Part k is class `FIRST_PART + k`.
+    pub const FIRST_PART: usize = 1;
+}
 
 /// The class of a dataset label value: background (no return, background, static robot body) is
 /// class 0, part k is class k + 1.
@@ -37,9 +42,9 @@ pub const BACKGROUND: usize = 0;
 pub fn class_of_label(label: u8) -> usize {
     use armpose_robot::label::FIRST_PART;
     if label >= FIRST_PART {
-        (label - FIRST_PART) as usize + 1
+        (label - FIRST_PART) as usize + class::FIRST_PART
     } else {
-        BACKGROUND
+        class::BACKGROUND
     }
 }
 
@@ -47,9 +52,9 @@ pub fn class_of_label(label: u8) -> usize {
 #[inline]
 pub fn label_of_class(class: usize) -> u8 {
     use armpose_robot::label;
-    if class == BACKGROUND {
+    if class == class::BACKGROUND {
         label::BACKGROUND
     } else {
-        (class - 1) as u8 + label::FIRST_PART
+        (class - class::FIRST_PART) as u8 + label::FIRST_PART
     }
 }

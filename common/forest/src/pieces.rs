@@ -8,9 +8,10 @@
 //!   and its pixels of the other side are relabelled to their mirror parts, unless the piece is
 //!   not clearly one side's (two arms touching).
 
+use crate::class::BACKGROUND;
 use crate::classify::Classification;
 use crate::model::{ClassTable, Side, mirror_name};
-use crate::{BACKGROUND, class_of_label, label_of_class};
+use crate::{class_of_label, label_of_class};
 
 /// What the clean-up does; the defaults were chosen on the default robot's held-out set.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -107,7 +108,7 @@ impl Pieces {
     pub fn apply(&mut self, c: &mut Classification, depth_mm: &[u16], width: u32) -> Cleaned {
         let (gw, gh, st) = (c.width as usize, c.height as usize, c.stride);
         let n = gw * gh;
-        let is_part = |l: u8| l >= 3;
+        let is_part = armpose_robot::label::is_part;
         let depth = |g: usize| {
             let (gx, gy) = ((g % gw) as u32 * st, (g / gw) as u32 * st);
             depth_mm[(gy * width + gx) as usize] as i32

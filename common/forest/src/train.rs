@@ -208,7 +208,7 @@ fn train_tree(
             samples.extend(
                 img.samples
                     .iter()
-                    .filter(|s| with_background || s.class as usize != crate::BACKGROUND)
+                    .filter(|s| with_background || s.class as usize != crate::class::BACKGROUND)
                     .map(|s| Sample {
                         img: i as u32,
                         x: s.x,
@@ -418,7 +418,7 @@ fn decide(ctx: &Ctx, slice: &mut [Sample], depth: u32, r: &mut ChaCha8Rng) -> De
         .fold((0, 0.0), |a, b| if b.1 > a.1 { b } else { a });
     if share >= 1.0 - 1e-12 || (p.split_pure_by_offsets && share >= p.offset_split_purity) {
         if p.split_pure_by_offsets
-            && dominant != crate::BACKGROUND
+            && dominant != crate::class::BACKGROUND
             && !ctx.set.classes.votes_for[dominant].is_empty()
         {
             return decide_by_offsets(ctx, slice, dominant, r);
@@ -651,7 +651,7 @@ fn leaf_stats(set: &TrainingSet, ctx: &Ctx, samples: &[Sample]) -> (Vec<u8>, Vec
         let voters: Vec<&Sample> = samples
             .iter()
             .filter(|s| {
-                s.class as usize != crate::BACKGROUND
+                s.class as usize != crate::class::BACKGROUND
                     && classes.votes_for[s.class as usize].contains(&j)
             })
             .filter(|s| set.images[s.img as usize].joints[j as usize].is_some())

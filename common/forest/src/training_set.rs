@@ -58,7 +58,7 @@ impl Sampling {
 /// data shows it.
 pub fn presegment(depth_mm: &mut [u16], labels: &[u8]) {
     for (d, &l) in depth_mm.iter_mut().zip(labels) {
-        if crate::class_of_label(l) == crate::BACKGROUND {
+        if crate::class_of_label(l) == crate::class::BACKGROUND {
             *d = 0;
         }
     }
@@ -94,7 +94,7 @@ pub fn sample_pixels(
             y: (i / width as usize) as u16,
             class: crate::class_of_label(l) as u8,
         };
-        if s.class as usize == crate::BACKGROUND {
+        if s.class as usize == crate::class::BACKGROUND {
             bgs.push(s)
         } else {
             fgs.push(s)

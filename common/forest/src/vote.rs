@@ -130,7 +130,7 @@ pub fn cast_votes_into(
     counts.resize(2 * (nc + 3), 0);
     let (step, seen) = counts.split_at_mut(nc + 3);
     for &l in &c.labels {
-        if l >= 3 {
+        if armpose_robot::label::is_part(l) {
             step[crate::class_of_label(l).min(nc + 2)] += 1;
         }
     }
@@ -293,12 +293,7 @@ pub fn joint_modes_into(
 
 /// The estimate of a mode: its position, weight and vote bins (voxels of half the bandwidth).
 fn estimate_of(m: &crate::meanshift::Mode) -> JointEstimate {
-    JointEstimate {
-        position: m.position,
-        confidence: m.weight,
-        support: m.count,
-        valid: 1,
-    }
+    JointEstimate::new(m.position, m.weight, m.count)
 }
 
 /// Runs `f` on the modes of one joint's votes, strongest first (none for no votes): weighted

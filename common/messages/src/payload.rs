@@ -133,6 +133,24 @@ pub struct JointEstimate {
     pub valid: u32,
 }
 
+impl JointEstimate {
+    /// An estimate at `position` (camera frame, metres) with its mode's weight and vote bins.
+    pub fn new(position: [f32; 3], confidence: f32, support: u32) -> Self {
+        JointEstimate {
+            position,
+            confidence,
+            support,
+            valid: 1,
+        }
+    }
+
+    /// The estimate's position and confidence, if the joint has one that a consumer may use:
+    /// marked valid, with a positive confidence. Every reader of the message decides this here.
+    pub fn get(&self) -> Option<([f32; 3], f32)> {
+        (self.valid != 0 && self.confidence > 0.0).then_some((self.position, self.confidence))
+    }
+}
+
 /// The joint estimates of a frame, per estimated joint of the robot.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
 #[type_name("armpose::JointEstimates")]

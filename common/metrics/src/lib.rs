@@ -23,6 +23,7 @@ pub mod parts;
 pub mod plots;
 mod png_out;
 pub mod pose_error;
+pub mod stats;
 
 pub use ap::{
     JointFrame, MIN_VISIBLE_PIXELS, average_precision, default_thresholds, map_curve,

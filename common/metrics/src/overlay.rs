@@ -1,5 +1,7 @@
 //! A three-panel PNG for looking at one frame: depth | true labels | predicted labels.
 
+use armpose_robot::label;
+
 use std::path::Path;
 
 use crate::error::MetricsError;
@@ -12,11 +14,11 @@ pub const PANEL_GAP: u32 = 4;
 /// saturated colours (hues spaced by the golden angle, alternately full and 3/4 brightness).
 pub fn label_colour(label: u8) -> [u8; 3] {
     match label {
-        0 => [0, 0, 0],
-        1 => [64, 64, 64],
-        2 => [128, 128, 128],
+        label::NO_RETURN => [0, 0, 0],
+        label::BACKGROUND => [64, 64, 64],
+        label::ROBOT_STATIC => [128, 128, 128],
         _ => {
-            let k = u32::from(label - 3);
+            let k = u32::from(label - label::FIRST_PART);
             // Golden-ratio hue steps keep neighbouring labels far apart on the colour wheel.
             let hue = (f64::from(k) * 0.618_033_988_749_895).fract() * 6.0;
             let value = if k % 2 == 0 { 1.0 } else { 0.75 };

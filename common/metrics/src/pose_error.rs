@@ -1,6 +1,7 @@
 //! Joint-angle and joint-position errors of a corrected pose against the truth, beside the errors
 //! of the raw encoders (beyond the paper: how much the kinematic correction helps).
 
+use crate::stats::median;
 use serde::Serialize;
 
 /// Per-frame errors collected per joint and per method (the raw encoders, and each way of
@@ -213,20 +214,6 @@ pub fn angle_diff(a: f64, b: f64) -> f64 {
 
 fn dist(a: &[f64; 3], b: &[f64; 3]) -> f64 {
     ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
-}
-
-/// The median of finite values (sorts in place); `None` when empty.
-pub fn median(v: &mut [f64]) -> Option<f64> {
-    if v.is_empty() {
-        return None;
-    }
-    v.sort_by(f64::total_cmp);
-    let n = v.len();
-    Some(if n % 2 == 1 {
-        v[n / 2]
-    } else {
-        0.5 * (v[n / 2 - 1] + v[n / 2])
-    })
 }
 
 #[cfg(test)]

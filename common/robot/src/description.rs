@@ -22,6 +22,12 @@ pub mod label {
     pub const FIRST_PART: u8 = 3;
     /// At most this many parts fit in a label image.
     pub const MAX_PARTS: usize = (u8::MAX - FIRST_PART) as usize + 1;
+
+    /// Whether a label value is one of the robot's parts.
+    #[inline]
+    pub fn is_part(label: u8) -> bool {
+        label >= FIRST_PART
+    }
 }
 
 /// A classification part: a group of links, and the joints its pixels vote for.

@@ -4,7 +4,7 @@
 use std::path::PathBuf;
 
 use anyhow::Context;
-use armpose_robot::Robot;
+use armpose_robot::{Robot, RobotError};
 
 use crate::error::ConfigError;
 use crate::frames::RobotId;
@@ -53,11 +53,12 @@ impl StageStart {
 
 impl StageArgs {
     /// What every stage does first: pins itself and sets up its worker threads, installs the
-    /// Ctrl-C / SIGTERM handler, loads its robot and checks that the messages hold it.
-    pub fn start(&self) -> anyhow::Result<StageStart> {
+    /// Ctrl-C / SIGTERM handler, loads its robot (`default` without `--robot`) and checks that
+    /// the messages hold it.
+    pub fn start(&self, default: DefaultRobot) -> anyhow::Result<StageStart> {
         self.apply_threads()?;
         let shutdown = Shutdown::install()?;
-        let robot = self.load_robot()?;
+        let robot = self.load_robot(default)?;
         crate::frames::check_capacity(&robot)?;
         let robot_id = RobotId::of(&robot);
         Ok(StageStart {
@@ -67,9 +68,9 @@ impl StageArgs {
         })
     }
 
-    /// Loads the robot named by `--robot`, or the default robot; failures are configuration errors.
-    pub fn load_robot(&self) -> anyhow::Result<Robot> {
-        load_robot(self.robot.as_deref())
+    /// Loads the robot named by `--robot`, or `default`; failures are configuration errors.
+    pub fn load_robot(&self, default: DefaultRobot) -> anyhow::Result<Robot> {
+        load_robot(self.robot.as_deref(), default)
     }
 
     /// Pins the process to `--cpus`, sets its `--rt-priority`, and sets up the global worker
@@ -109,45 +110,16 @@ pub fn pin_to_cpus(cpus: &[usize]) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// Loads the robot at `path` (a URDF, an `armpose.toml` or a folder), or the default robot
-/// without one; failures are configuration errors naming what was loaded.
-pub fn load_robot(path: Option<&std::path::Path>) -> anyhow::Result<Robot> {
+/// The robot a stage runs without `--robot`: the binary's own default (the project's binaries
+/// pass `armpose_models::default_robot`).
+pub type DefaultRobot = fn() -> Result<Robot, RobotError>;
+
+/// Loads the robot at `path` (a URDF, an `armpose.toml` or a folder), or `default` without one;
+/// failures are configuration errors naming what was loaded.
+pub fn load_robot(path: Option<&std::path::Path>, default: DefaultRobot) -> anyhow::Result<Robot> {
     match path {
         Some(p) => Robot::load(p)
             .map_err(|e| ConfigError::new(format!("loading robot from {}: {e}", p.display()))),
-        None => armpose_models::default_robot()
-            .map_err(|e| ConfigError::new(format!("loading the default robot: {e}"))),
-    }
-}
-
-/// The dense fit's budget on a command line: the kinematics stage's and `armpose eval`'s, so that
-/// both run the same fit.
-#[derive(Debug, Clone, clap::Args)]
-pub struct FitArgs {
-    /// Dense fit: cost evaluations per frame (its fixed budget).
-    #[arg(long, default_value_t = armpose_fit::DenseParams::default().evaluations,
-          value_parser = clap::value_parser!(u32).range(1..=100_000))]
-    pub fit_evaluations: u32,
-    /// Dense fit: robot pixels used at most (an even subsample, an equal share per part).
-    #[arg(long, default_value_t = armpose_fit::DenseParams::default().max_points,
-          value_parser = crate::values::count(1, 10_000_000))]
-    pub fit_points: usize,
-    /// Dense fit: cost evaluations when it starts from the previous frame's pose (tracked).
-    #[arg(long, default_value_t = armpose_fit::EstimatorParams::default().tracking_evaluations,
-          value_parser = clap::value_parser!(u32).range(1..=100_000))]
-    pub tracking_evaluations: u32,
-    /// Dense fit: cost evaluations of a tracked fit that cannot start from a recent pose.
-    #[arg(long, default_value_t = armpose_fit::EstimatorParams::default().fresh_evaluations,
-          value_parser = clap::value_parser!(u32).range(1..=100_000))]
-    pub fresh_evaluations: u32,
-}
-
-impl FitArgs {
-    /// Writes the options into `params`.
-    pub fn apply(&self, params: &mut armpose_fit::EstimatorParams) {
-        params.dense.evaluations = self.fit_evaluations;
-        params.dense.max_points = self.fit_points;
-        params.tracking_evaluations = self.tracking_evaluations;
-        params.fresh_evaluations = self.fresh_evaluations;
+        None => default().map_err(|e| ConfigError::new(format!("loading the default robot: {e}"))),
     }
 }

@@ -144,22 +144,6 @@ pub fn depth_header(meta: FrameMeta, camera: &Intrinsics) -> DepthHeader {
     }
 }
 
-/// The 7 numbers of a camera pose (translation, quaternion xyzw) as an isometry.
-pub fn isometry_of(a: &[f64; 7]) -> nalgebra::Isometry3<f64> {
-    nalgebra::Isometry3::from_parts(
-        nalgebra::Translation3::new(a[0], a[1], a[2]),
-        nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(
-            a[6], a[3], a[4], a[5],
-        )),
-    )
-}
-
-/// An isometry as the 7 numbers of a camera pose (translation, quaternion xyzw).
-pub fn isometry_array(p: &nalgebra::Isometry3<f64>) -> [f64; 7] {
-    let (t, r) = (p.translation.vector, p.rotation.coords);
-    [t.x, t.y, t.z, r.x, r.y, r.z, r.w]
-}
-
 /// The joint estimates of a message as the correction takes them, written into `out` (one per
 /// estimated joint; `None` where the vote stage found none).
 pub fn joint_observations(
@@ -167,13 +151,11 @@ pub fn joint_observations(
     out: &mut [Option<armpose_robot::JointObservation>],
 ) {
     for (o, e) in out.iter_mut().zip(&est.joints) {
-        *o = (e.valid != 0 && e.confidence > 0.0).then(|| armpose_robot::JointObservation {
-            position: [
-                e.position[0] as f64,
-                e.position[1] as f64,
-                e.position[2] as f64,
-            ],
-            confidence: e.confidence as f64,
-        });
+        *o = e
+            .get()
+            .map(|(position, confidence)| armpose_robot::JointObservation {
+                position: position.map(f64::from),
+                confidence: f64::from(confidence),
+            });
     }
 }

@@ -22,7 +22,7 @@ pub mod values;
 mod wakeup;
 
 pub use alloc::{AllocMeter, CountingAlloc, WARM_UP_FRAMES, allocations};
-pub use args::{FitArgs, StageArgs, StageStart, load_robot, pin_to_cpus};
+pub use args::{DefaultRobot, StageArgs, StageStart, load_robot, pin_to_cpus};
 pub use error::{ConfigError, exit, main_with};
 pub use ports::{Input, Output, Ports, SliceInput, SliceOutput, cleanup_dead_nodes};
 pub use realtime::{

@@ -136,7 +136,7 @@ fn scored<'a>(
             camera: p
                 .meta
                 .camera_pose()
-                .map(|a| armpose_stage::frames::isometry_of(&a)),
+                .map(|a| armpose_robot::spatial::pose_from_array(&a)),
             true_points: points_f64(&t.points[..ne]),
         })
     })

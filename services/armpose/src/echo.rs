@@ -194,7 +194,10 @@ pub fn run(args: EchoArgs) -> anyhow::Result<()> {
             LabelPixel,
             LabelHeader,
             |h: &LabelHeader, d: &[LabelPixel]| {
-                let parts = d.iter().filter(|p| p.label >= 3).count();
+                let parts = d
+                    .iter()
+                    .filter(|p| armpose_robot::label::is_part(p.label))
+                    .count();
                 format!(
                     "labels seq {} {}x{} stride {} robot-part pixels {parts}",
                     h.meta.seq, h.width, h.height, h.stride
@@ -222,7 +225,7 @@ pub fn run(args: EchoArgs) -> anyhow::Result<()> {
             |m: &JointEstimates| {
                 let valid = m.joints[..m.n_joints as usize]
                     .iter()
-                    .filter(|j| j.valid != 0)
+                    .filter(|j| j.get().is_some())
                     .count();
                 format!(
                     "joints seq {} estimated {valid}/{} age {:.1} ms",

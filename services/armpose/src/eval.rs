@@ -86,12 +86,12 @@ pub struct EvalArgs {
     #[arg(long, value_delimiter = ',')]
     arm_joints: Option<Vec<String>>,
     #[command(flatten)]
-    fit: armpose_stage::FitArgs,
+    fit: armpose_kinematics::FitArgs,
 }
 
 /// The median (0 for no values): the one the pose errors use.
 fn median(v: &mut [f64]) -> f64 {
-    armpose_metrics::pose_error::median(v).unwrap_or(0.0)
+    armpose_metrics::stats::median(v).unwrap_or(0.0)
 }
 
 /// Runs `armpose eval`.
@@ -226,7 +226,7 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
                     continue;
                 }
                 let truth_class = class_of_label(labels[p]);
-                if !with_bg && truth_class == armpose_forest::BACKGROUND {
+                if !with_bg && truth_class == armpose_forest::class::BACKGROUND {
                     continue;
                 }
                 let g = (gy * c.width + gx) as usize;
@@ -310,7 +310,7 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
     bar.finish_and_clear();
 
     let scores = part_scores(&conf, &classes.class_names);
-    let fg_f1 = mean_f1(&scores, &[armpose_forest::BACKGROUND]);
+    let fg_f1 = mean_f1(&scores, &[armpose_forest::class::BACKGROUND]);
     let joint_ap: Vec<Option<f64>> = per_joint
         .iter()
         .map(|fr| average_precision(fr, 0.05))
@@ -589,7 +589,7 @@ fn correction_errors(
     let theta0 = armpose_robot::JointConfig(enc.clone());
     let camera = record
         .camera_pose
-        .map(|p| armpose_stage::frames::isometry_of(&p.to_array()));
+        .map(|p| armpose_robot::spatial::pose_from_array(&p.to_array()));
     let obs: Vec<Option<armpose_robot::JointObservation>> = est
         .iter()
         .map(|e| {

@@ -176,7 +176,7 @@ impl PoseScoring {
         };
         let camera = record
             .camera_pose
-            .map(|p| armpose_stage::frames::isometry_of(&p.to_array()));
+            .map(|p| armpose_robot::spatial::pose_from_array(&p.to_array()));
         let obs: Vec<Option<JointObservation>> = estimates
             .iter()
             .map(|e| {
@@ -215,7 +215,7 @@ impl PoseScoring {
                 camera,
             )
         };
-        let true_camera = armpose_stage::frames::isometry_of(&truth.camera_pose.to_array());
+        let true_camera = armpose_robot::spatial::pose_from_array(&truth.camera_pose.to_array());
         let d = &self.dense_estimate;
         let dense_q = if d.dense_ran && d.dense.status == armpose_fit::DenseStatus::Accepted {
             d.dense.config.0.clone()
@@ -286,7 +286,7 @@ impl PoseScoring {
                 line["tracked_camera_correction"] =
                     serde_json::json!(&self.tracked_estimate.camera_correction);
                 line["tracked_camera"] =
-                    serde_json::json!(armpose_stage::frames::isometry_array(c));
+                    serde_json::json!(armpose_robot::spatial::pose_to_array(c));
             }
             if record.timestamp_s - first >= TRACKED_WARMUP_S {
                 self.errors.add_method(
@@ -315,7 +315,7 @@ impl PoseScoring {
                     .to_degrees()
             })
             .collect();
-        armpose_metrics::pose_error::median(&mut e)
+        armpose_metrics::stats::median(&mut e)
     }
 
     /// The report's `pose_correction` section.
@@ -393,7 +393,7 @@ impl PoseScoring {
             .collect();
         out.insert("positions".into(), point_rows.into());
         if robot.camera_link.is_none() {
-            let median = |v: &[f64]| armpose_metrics::pose_error::median(&mut v.to_vec());
+            let median = |v: &[f64]| armpose_metrics::stats::median(&mut v.to_vec());
             out.insert(
                 "camera_pose_error".into(),
                 serde_json::json!({
@@ -408,12 +408,8 @@ impl PoseScoring {
         );
         let stats = |v: &[f64]| {
             let mut s = v.to_vec();
-            s.sort_by(f64::total_cmp);
-            let at = |q: f64| {
-                s.get(((s.len() as f64 - 1.0) * q).round() as usize)
-                    .copied()
-            };
-            serde_json::json!({"median": at(0.5), "p99": at(0.99), "max": s.last()})
+            let mut at = |q: f64| armpose_metrics::stats::quantile(&mut s, q);
+            serde_json::json!({"median": at(0.5), "p99": at(0.99), "max": at(1.0)})
         };
         out.insert(
             "dense_verdicts".into(),

@@ -289,10 +289,10 @@ fn write_frame(
             ..Default::default()
         }];
         for (k, e) in j.joints[..j.n_joints as usize].iter().enumerate() {
-            if e.valid == 0 {
+            let Some((position, _)) = e.get() else {
                 continue;
-            }
-            let [x, y, z] = e.position.map(f64::from);
+            };
+            let [x, y, z] = position.map(f64::from);
             markers.push(Marker {
                 header: header(t, &cam),
                 ns: "armpose_joints".into(),
@@ -349,12 +349,7 @@ fn write_frame(
         }
     }
     if let Some(c) = camera_pose {
-        let iso = Isometry3::from_parts(
-            nalgebra::Translation3::new(c[0], c[1], c[2]),
-            nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(
-                c[6], c[3], c[4], c[5],
-            )),
-        );
+        let iso = armpose_robot::spatial::pose_from_array(&c);
         transforms.push(TransformStamped {
             header: header(t, &robot.links[robot.root].name),
             child_frame_id: cam,

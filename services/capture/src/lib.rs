@@ -53,7 +53,10 @@ pub struct Args {
 
 /// Runs the stage until Ctrl-C, SIGTERM or (for a finite source) its end.
 pub fn run(args: Args) -> anyhow::Result<()> {
-    let (shutdown, robot, robot_id) = args.stage.start()?.into_parts();
+    let (shutdown, robot, robot_id) = args
+        .stage
+        .start(armpose_models::default_robot)?
+        .into_parts();
     let source = Source::from_args(&args, &robot)?;
     let source_is_replay = !matches!(source, Source::Synthetic { .. });
     let recorded_origin = source.recorded_origin_ns();

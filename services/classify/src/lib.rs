@@ -55,7 +55,10 @@ pub struct Args {
 
 /// Runs the stage until Ctrl-C, SIGTERM or (for a finite source) its end.
 pub fn run(args: Args) -> anyhow::Result<()> {
-    let (shutdown, robot, robot_id) = args.stage.start()?.into_parts();
+    let (shutdown, robot, robot_id) = args
+        .stage
+        .start(armpose_models::default_robot)?
+        .into_parts();
     let (forest, source) = armpose_models::forest_for(args.forest.as_deref(), &robot)
         .map_err(|e| ConfigError::new(format!("the forest does not fit this pipeline: {e}")))?;
     let limits = stride_limits(&args)?;

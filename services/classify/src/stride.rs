@@ -145,13 +145,7 @@ impl StrideControl {
         for (i, slot) in v[..k].iter_mut().enumerate() {
             *slot = self.recent[(self.n - 1 - i) % DOWN_FRAMES];
         }
-        let v = &mut v[..k];
-        v.sort_by(f64::total_cmp);
-        if k % 2 == 1 {
-            v[k / 2]
-        } else {
-            0.5 * (v[k / 2 - 1] + v[k / 2])
-        }
+        armpose_metrics::stats::median(&mut v[..k]).unwrap_or(0.0)
     }
 }
 

@@ -8,7 +8,10 @@
 //! own rate. The depth frame and the labels are matched to the joint estimates by sequence number.
 
 mod encoders;
+mod fit_args;
 mod frames;
+
+pub use fit_args::FitArgs;
 
 use std::collections::BTreeMap;
 use std::path::PathBuf;
@@ -26,13 +29,13 @@ use armpose_stage::iceoryx2::prelude::ipc;
 use armpose_stage::iceoryx2::sample::Sample;
 use armpose_stage::values::positive;
 use armpose_stage::{
-    ConfigError, FitArgs, Frame, Input, Outcome, Output, Ports, Runner, SkipLog, SliceInput, Stage,
+    ConfigError, Frame, Input, Outcome, Output, Ports, Runner, SkipLog, SliceInput, Stage,
     StageArgs,
 };
-use nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion};
+use nalgebra::Isometry3;
 
 use encoders::EncoderHistory;
-use frames::FrameRing;
+use frames::{FrameRing, GridSize};
 
 /// How far the correction goes.
 #[derive(clap::ValueEnum, Debug, Clone, Copy, PartialEq, Eq)]
@@ -97,17 +100,16 @@ fn position_sigma(args: &Args) -> anyhow::Result<f64> {
 
 /// The camera pose a frame states, if any.
 fn camera_of(meta: &armpose_messages::FrameMeta) -> Option<Isometry3<f64>> {
-    meta.camera_pose().map(|a| {
-        Isometry3::from_parts(
-            Translation3::new(a[0], a[1], a[2]),
-            UnitQuaternion::from_quaternion(Quaternion::new(a[6], a[3], a[4], a[5])),
-        )
-    })
+    meta.camera_pose()
+        .map(|a| armpose_robot::spatial::pose_from_array(&a))
 }
 
 /// Runs the stage until Ctrl-C, SIGTERM or (for a finite source) its end.
 pub fn run(args: Args) -> anyhow::Result<()> {
-    let (shutdown, robot, robot_id) = args.stage.start()?.into_parts();
+    let (shutdown, robot, robot_id) = args
+        .stage
+        .start(armpose_models::default_robot)?
+        .into_parts();
     let mode: Mode = args.mode.into();
     let mut params = EstimatorParams {
         mode,
@@ -223,8 +225,8 @@ struct KinematicsStage<'a> {
     dense: bool,
     max_encoder_gap: f64,
     history: EncoderHistory,
-    depths: FrameRing<u16>,
-    label_grids: FrameRing<u8>,
+    depths: FrameRing<armpose_robot::Intrinsics, u16>,
+    label_grids: FrameRing<GridSize, u8>,
     encoders: Vec<f64>,
     theta0: JointConfig,
     estimate: armpose_fit::Estimate,
@@ -300,9 +302,7 @@ impl Stage for KinematicsStage<'_> {
                 } else {
                     depths.keep(
                         h.meta.seq,
-                        h.width,
-                        h.height,
-                        [h.fx, h.fy, h.cx, h.cy],
+                        armpose_stage::frames::camera_of(h),
                         values.iter().copied(),
                     );
                 }
@@ -317,9 +317,11 @@ impl Stage for KinematicsStage<'_> {
                 {
                     grids.keep(
                         h.meta.seq,
-                        h.width,
-                        h.height,
-                        [h.stride as f64, 0.0, 0.0, 0.0],
+                        GridSize {
+                            width: h.width,
+                            height: h.height,
+                            stride: h.stride,
+                        },
                         values.iter().map(|p| p.label),
                     );
                 }
@@ -362,22 +364,15 @@ impl Stage for KinematicsStage<'_> {
                 pose.encoders[..n_act].copy_from_slice(&self.theta0.0);
                 self.encoders.copy_from_slice(&self.theta0.0);
                 let seq = est.meta.seq;
-                let depth = self.depths.get(seq).map(|d| DepthImage {
-                    camera: armpose_robot::Intrinsics {
-                        width: d.width,
-                        height: d.height,
-                        fx: d.params[0],
-                        fy: d.params[1],
-                        cx: d.params[2],
-                        cy: d.params[3],
-                    },
-                    depth_mm: &d.values,
-                });
-                let labels = self.label_grids.get(seq).map(|l| LabelGrid {
-                    width: l.width,
-                    height: l.height,
-                    stride: l.params[0] as u32,
-                    labels: &l.values,
+                let depth = self
+                    .depths
+                    .get(seq)
+                    .map(|(camera, depth_mm)| DepthImage { camera, depth_mm });
+                let labels = self.label_grids.get(seq).map(|(g, labels)| LabelGrid {
+                    width: g.width,
+                    height: g.height,
+                    stride: g.stride,
+                    labels,
                 });
                 if self.dense && (depth.is_none() || labels.is_none()) {
                     self.missing.skip(format_args!(
@@ -418,7 +413,7 @@ impl Stage for KinematicsStage<'_> {
                             pose.dense_inliers = e.dense.inlier_fraction as f32;
                         }
                         if let Some(c) = &e.camera_pose {
-                            pose.meta.camera_pose = armpose_stage::frames::isometry_array(c);
+                            pose.meta.camera_pose = armpose_robot::spatial::pose_to_array(c);
                         }
                         pose.bias[..n_act].copy_from_slice(&e.bias);
                         pose.bias_sigma[..n_act].copy_from_slice(&e.bias_sigma);

@@ -90,7 +90,10 @@ impl Stage for VoteStage {
 
 /// Runs the stage until Ctrl-C, SIGTERM or (for a finite source) its end.
 pub fn run(args: Args) -> anyhow::Result<()> {
-    let (shutdown, robot, robot_id) = args.stage.start()?.into_parts();
+    let (shutdown, robot, robot_id) = args
+        .stage
+        .start(armpose_models::default_robot)?
+        .into_parts();
     let ports = Ports::new("armpose-vote", &args.stage.namespace)?;
     let input = ports.slice_input::<Vote, VotesHeader>(topics::VOTES, |h| h.meta.seq_key())?;
     let n_est = robot.parts.estimated.len();

@@ -164,7 +164,8 @@ impl PipelineConfig {
     /// Checks what the stages will load before any starts: the robot loads, the forest is
     /// readable and made for that robot, the dataset to replay is there.
     pub fn preflight(&self) -> anyhow::Result<()> {
-        let robot = armpose_stage::load_robot(self.robot.as_deref())?;
+        let robot =
+            armpose_stage::load_robot(self.robot.as_deref(), armpose_models::default_robot)?;
         let header = armpose_models::forest_header(self.forest.as_deref())?;
         let forest = self
             .forest

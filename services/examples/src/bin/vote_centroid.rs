@@ -66,12 +66,7 @@ impl Stage for Centroids {
             let votes = &sample.payload()[j * k..j * k + n];
             let bins = voxel_centroids(votes.iter().map(|v| (v.point, v.weight)), self.voxel);
             if let Some((p, w)) = bins.into_iter().max_by(|a, b| a.1.total_cmp(&b.1)) {
-                msg.joints[j] = JointEstimate {
-                    position: p,
-                    confidence: w as f32,
-                    support: 1,
-                    valid: 1,
-                };
+                msg.joints[j] = JointEstimate::new(p, w as f32, 1);
             }
         }
         frame.stamp(&mut msg.meta);
@@ -85,7 +80,10 @@ fn main() -> std::process::ExitCode {
 }
 
 fn run(args: Args) -> anyhow::Result<()> {
-    let (shutdown, robot, robot_id) = args.stage.start()?.into_parts();
+    let (shutdown, robot, robot_id) = args
+        .stage
+        .start(armpose_models::default_robot)?
+        .into_parts();
     let ports = Ports::new("armpose-vote-centroid", &args.stage.namespace)?;
     let input = ports.slice_input::<Vote, VotesHeader>(topics::VOTES, |h| h.meta.seq_key())?;
     let mut stage = Centroids {
