@@ -206,10 +206,12 @@ fn errors(c: &Case, out: &DenseResult) -> Errors {
 /// base's axis, which the arm alone cannot tell from joint 1's.
 #[test]
 fn an_external_camera_off_by_10_mm_and_1_degree_is_fitted_with_the_joints() {
-    // sensor, its name; bounds: joints 2-7 and joint 1 (deg), joint positions (mm), camera (mm, deg)
+    // sensor, its name; bounds: joints 2-7 and joint 1 (deg), joint positions (mm), camera (mm,
+    // deg). The start is 2, 2 deg, 41.6 mm, 10 mm 1 deg off; the fit reaches 0.09, 0.12 deg,
+    // 0.3 mm, 1.8 mm 0.07 deg (ideal) and 0.95, 0.63 deg, 1.5 mm, 6.6 mm 0.40 deg (kinect).
     for (sensor, name, joints_tol, joint1_tol, mm_tol, cam_mm_tol, cam_deg_tol) in [
         (SensorModel::ideal(), "ideal", 0.2, 0.3, 1.0, 4.0, 0.15),
-        (SensorModel::kinect(), "kinect", 1.2, 1.2, 3.0, 8.0, 0.5),
+        (SensorModel::kinect(), "kinect", 1.2, 1.0, 3.0, 7.5, 0.5),
     ] {
         let c = case(sensor);
         let start = errors_at(&c, &encoders(&c), &c.recorded);
@@ -240,15 +242,38 @@ fn an_external_camera_off_by_10_mm_and_1_degree_is_fitted_with_the_joints() {
         // Each bound (set from what the fit reaches, plus a margin) is well inside the start's
         // error, so that a fit that stays where it started fails; a NaN fails every bound.
         let bounds = [
-            ("joints 2-7 (deg)", e.joints_2_7, joints_tol, start.joints_2_7),
+            (
+                "joints 2-7 (deg)",
+                e.joints_2_7,
+                joints_tol,
+                start.joints_2_7,
+            ),
             ("joint 1 (deg)", e.joint_1, joint1_tol, start.joint_1),
-            ("joint positions (mm)", e.positions_mm, mm_tol, start.positions_mm),
-            ("camera translation (mm)", e.camera_mm, cam_mm_tol, start.camera_mm),
-            ("camera rotation (deg)", e.camera_deg, cam_deg_tol, start.camera_deg),
+            (
+                "joint positions (mm)",
+                e.positions_mm,
+                mm_tol,
+                start.positions_mm,
+            ),
+            (
+                "camera translation (mm)",
+                e.camera_mm,
+                cam_mm_tol,
+                start.camera_mm,
+            ),
+            (
+                "camera rotation (deg)",
+                e.camera_deg,
+                cam_deg_tol,
+                start.camera_deg,
+            ),
         ];
         let mut failed = Vec::new();
         for (what, err, tol, from) in bounds {
-            assert!(tol < 0.8 * from, "{name}: the bound on {what} ({tol}) is not well inside the start's {from:.3}");
+            assert!(
+                tol < 0.8 * from,
+                "{name}: the bound on {what} ({tol}) is not well inside the start's {from:.3}"
+            );
             if !(err.is_finite() && err <= tol) {
                 failed.push(format!("{what}: {err:.3} (bound {tol}, start {from:.3})"));
             }

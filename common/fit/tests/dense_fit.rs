@@ -207,7 +207,7 @@ fn fit_from_perturbed(sensor: SensorModel) -> Vec<(String, f64, f64)> {
     let truth = pose(&robot);
     let (depth, labels, intr) = render(&robot, &truth, sensor);
     let start = perturbed(&robot, &truth);
-    let sigma = vec![4f64.to_radians(); robot.actuated.len()];
+    let sigma = vec![PRIOR_DEG.to_radians(); robot.actuated.len()];
     let t_build = std::time::Instant::now();
     let envf = |k: &str, d: f64| {
         std::env::var(k)
@@ -274,6 +274,75 @@ fn fit_from_perturbed(sensor: SensorModel) -> Vec<(String, f64, f64)> {
 /// Joints that the image determines to better than this (its own sigma) are held to the bars.
 const DETERMINED_DEG: f64 = 0.5;
 
+/// The prior's sigma in the fits below, degrees: a joint that the image sees no better than this
+/// rests on the prior, which is centred on the start.
+const PRIOR_DEG: f64 = 4.0;
+
+/// Whether `err` is within `bound` (a NaN is not).
+fn within(err: f64, bound: f64) -> bool {
+    err.is_finite() && err <= bound
+}
+
+/// The largest of `values`, NaN when any is (`f64::max` would pass over a NaN).
+fn max_or_nan(values: impl IntoIterator<Item = f64>) -> f64 {
+    values.into_iter().fold(0.0, |m, v| {
+        if m.is_nan() || v.is_nan() {
+            f64::NAN
+        } else {
+            m.max(v)
+        }
+    })
+}
+
+/// Bounds on a fit's arm errors (degrees), by how well the image determines each joint (its own
+/// sigma): each determined joint; each joint seen, but no better than [`DETERMINED_DEG`], and
+/// their mean; each joint that the image does not see (sigma beyond [`PRIOR_DEG`]: the prior
+/// holds it near its start, and the bound only says it does not go wild).
+struct ArmBounds {
+    determined: f64,
+    partly_seen: f64,
+    partly_seen_mean: f64,
+    unseen: f64,
+}
+
+/// Asserts `rows` (per arm joint: name, error, the image's sigma, degrees) against `bounds`,
+/// listing every joint that misses its bound.
+fn check_arm(rows: &[(String, f64, f64)], bounds: &ArmBounds) {
+    let mut failed = Vec::new();
+    let mut partly_seen = Vec::new();
+    for (name, err, seen) in rows {
+        let (class, bound) = if seen.is_nan() {
+            failed.push(format!("{name}: the image's sigma is NaN"));
+            continue;
+        } else if *seen <= DETERMINED_DEG {
+            ("determined", bounds.determined)
+        } else if *seen < PRIOR_DEG {
+            partly_seen.push(*err);
+            ("partly seen", bounds.partly_seen)
+        } else {
+            ("unseen", bounds.unseen)
+        };
+        if !within(*err, bound) {
+            failed.push(format!(
+                "{name} ({class}, sigma {seen:.2} deg): {err:.3} deg off, bound {bound} deg"
+            ));
+        }
+    }
+    if !partly_seen.is_empty() {
+        let mean = partly_seen.iter().sum::<f64>() / partly_seen.len() as f64;
+        if !within(mean, bounds.partly_seen_mean) {
+            failed.push(format!(
+                "the partly seen joints' mean error: {mean:.3} deg, bound {} deg",
+                bounds.partly_seen_mean
+            ));
+        }
+    }
+    assert!(failed.is_empty(), "{failed:#?}\n{rows:?}");
+}
+
+// From a start 5 degrees off, each bound is the error the fit reaches plus a margin; only the
+// unseen joints' is not below the start (what the image does not see stays at the prior).
+
 #[test]
 fn an_ideal_frame_gives_back_every_determined_arm_angle_within_a_tenth_of_a_degree() {
     let rows = fit_from_perturbed(SensorModel::ideal());
@@ -282,30 +351,42 @@ fn an_ideal_frame_gives_back_every_determined_arm_angle_within_a_tenth_of_a_degr
         rows.iter().filter(|r| r.2 <= DETERMINED_DEG).count() >= 6,
         "{rows:?}"
     );
-    for (name, err, seen) in &rows {
-        if *seen <= DETERMINED_DEG {
-            assert!(*err < 0.1, "{name} is {err:.3} deg off");
-        } else {
-            // What the image does not determine stays near the prior, never wild.
-            assert!(*err < 6.0, "{name} is {err:.3} deg off");
-        }
-    }
+    check_arm(
+        &rows,
+        &ArmBounds {
+            // Reached: at most 0.081 deg.
+            determined: 0.1,
+            // Reached: at most 3.62 deg (right J7, sigma 1.7 deg), a mean of 1.35 deg.
+            partly_seen: 4.0,
+            partly_seen_mean: 2.0,
+            // Reached: 5.45 deg (left J7, sigma 11 deg).
+            unseen: 6.0,
+        },
+    );
 }
 
 #[test]
-fn a_kinect_frame_halves_every_arm_error_and_the_median_is_within_half_a_degree() {
+fn a_kinect_frame_cuts_every_arm_error_that_the_image_sees_and_the_median_is_within_half_a_degree()
+{
     let rows = fit_from_perturbed(SensorModel::kinect());
     let mut errs: Vec<f64> = rows.iter().map(|r| r.1).collect();
+    assert!(errs.iter().all(|e| e.is_finite()), "{rows:?}");
     errs.sort_by(f64::total_cmp);
+    // Reached: 0.41 deg.
     let median = 0.5 * (errs[6] + errs[7]);
     assert!(median < 0.5, "median arm error {median:.3} deg: {rows:?}");
-    for (name, err, seen) in &rows {
-        if *seen <= DETERMINED_DEG {
-            assert!(*err < 1.0, "{name} is {err:.3} deg off");
-        } else {
-            assert!(*err < 6.0, "{name} is {err:.3} deg off");
-        }
-    }
+    check_arm(
+        &rows,
+        &ArmBounds {
+            // Reached: at most 0.79 deg.
+            determined: 1.0,
+            // Reached: at most 1.57 deg, a mean of 1.13 deg.
+            partly_seen: 2.5,
+            partly_seen_mean: 1.5,
+            // Reached: 4.61 and 5.08 deg (the J7s, sigma 15 and 6 deg).
+            unseen: 6.0,
+        },
+    );
 }
 
 #[test]
@@ -485,35 +566,53 @@ fn an_unknown_object_labelled_as_a_speckle_of_parts_does_not_pull_the_arm_onto_i
     for (k, (_, i)) in arm_joints(&robot).iter().enumerate() {
         start.0[*i] += f64::to_radians(if k % 2 == 0 { 2.0 } else { -2.0 });
     }
-    let sigma = vec![4f64.to_radians(); robot.actuated.len()];
+    let sigma = vec![PRIOR_DEG.to_radians(); robot.actuated.len()];
     let est = no_estimates(&robot);
-    let left: Vec<usize> = arm_joints(&robot)
+    let left: Vec<(String, usize)> = arm_joints(&robot)
         .into_iter()
         .filter(|(n, _)| n.starts_with("left"))
-        .map(|(_, i)| i)
         .collect();
+    // The largest left-arm error (degrees) over the joints that the image sees (sigma below the
+    // prior's), over those it does not, and over all.
     let worst = |params: DenseParams| {
         let mut fit = DenseFit::new(&robot, params).unwrap();
         let out = fit_frame(
             &robot, &mut fit, &depth, &labels, &intr, &start, &start.0, &sigma, &est, None,
         );
-        let w = left
-            .iter()
-            .map(|&i| (out.config.0[i] - truth.0[i]).to_degrees().abs())
-            .fold(0.0, f64::max);
-        (w, out.status)
+        let (mut seen, mut unseen) = (Vec::new(), Vec::new());
+        for (name, i) in &left {
+            let err = (out.config.0[*i] - truth.0[*i]).to_degrees();
+            let sigma = out.data_sigma[*i].to_degrees();
+            eprintln!("  {name}: 2 deg off -> {err:+.3} deg (the image's sigma {sigma:.2} deg)");
+            if sigma < PRIOR_DEG {
+                seen.push(err.abs());
+            } else {
+                unseen.push(err.abs());
+            }
+        }
+        let all = max_or_nan(seen.iter().chain(&unseen).copied());
+        (max_or_nan(seen), max_or_nan(unseen), all, out.status)
     };
-    let (filtered, status) = worst(DenseParams::default());
-    let (unfiltered, _) = worst(DenseParams {
+    let (seen, unseen, filtered, status) = worst(DenseParams::default());
+    let (_, _, unfiltered, _) = worst(DenseParams {
         min_label_agreement: 0,
         ..DenseParams::default()
     });
     eprintln!(
-        "{speckled} speckled pixels; worst left-arm error {filtered:.2} deg ({status:?}), without the filter {unfiltered:.2} deg"
+        "{speckled} speckled pixels; worst left-arm error {filtered:.2} deg ({status:?}; the joints \
+         that the image sees {seen:.2} deg, the others {unseen:.2} deg), without the filter \
+         {unfiltered:.2} deg"
     );
+    assert_eq!(status, DenseStatus::Accepted);
+    // Reached: 0.27 deg (left J5) from the start's 2 degrees.
     assert!(
-        filtered <= 2.5,
-        "the arm moved {filtered:.2} deg with the speckle filter"
+        within(seen, 0.5),
+        "the arm moved: the left-arm joints that the image sees are up to {seen:.2} deg off"
+    );
+    // Reached: 2.05 deg (left J7, which the image does not see, held by the prior at its start).
+    assert!(
+        within(unseen, 2.5),
+        "the left-arm joints that the image does not see are up to {unseen:.2} deg off"
     );
     assert!(
         unfiltered > filtered,
