@@ -4,9 +4,12 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 use std::sync::OnceLock;
 
+pub mod netns;
 pub mod pipeline;
 mod proc;
+mod tools;
 pub use proc::Proc;
+pub use tools::{in_ci, python_cyclonedds, python_iceoryx2, python_ros2_tools};
 
 /// The repository root.
 pub fn repo_root() -> PathBuf {
@@ -16,10 +19,10 @@ pub fn repo_root() -> PathBuf {
         .to_path_buf()
 }
 
-/// The third-party robots shared beside the repository (read-only).
-pub fn shared_robots() -> PathBuf {
-    let p = repo_root().join("../shared/robots");
-    assert!(p.is_dir(), "third-party robots expected at {}", p.display());
+/// The third-party Franka Panda's URDF, vendored in models/franka_panda.
+pub fn panda_urdf() -> PathBuf {
+    let p = PathBuf::from(armpose_models::PANDA_URDF);
+    assert!(p.is_file(), "the Panda's URDF expected at {}", p.display());
     p
 }
 
@@ -96,31 +99,6 @@ pub fn files_below(dir: &Path) -> Vec<PathBuf> {
     walk(dir, dir, &mut out);
     out.sort();
     out
-}
-
-/// Whether `python3` with the third-party ROS 2 tools (`mcap`, `mcap-ros2-support`, `rosbags`,
-/// `websocket-client`) is there for `tests/python/`. Without them a test is skipped with
-/// a message, except in CI (`CI=true`), where `.ci/run` installs them and their absence fails.
-pub fn python_ros2_tools() -> bool {
-    let ok = Command::new("python3")
-        .args([
-            "-c",
-            "import mcap, mcap_ros2.decoder, mcap_ros2.writer, rosbags.highlevel, websocket",
-        ])
-        .output()
-        .map(|o| o.status.success())
-        .unwrap_or(false);
-    if !ok {
-        assert!(
-            std::env::var("CI").as_deref() != Ok("true"),
-            "python3 with mcap, mcap-ros2-support, rosbags and websocket-client is missing in CI \
-             (.ci/run installs them)"
-        );
-        eprintln!(
-            "skipped: pip install mcap mcap-ros2-support rosbags websocket-client for this test"
-        );
-    }
-    ok
 }
 
 /// Runs `tests/python/ros2_recordings.py` with arguments (see [`python_script`]).

@@ -1,39 +1,17 @@
 //! The Python examples (services/examples/python) against the real binaries: the pose consumer
 //! reading what `armpose up` computes, and the Python publisher feeding the processing stages
-//! in the capture stage's place. Skipped (with a message) when `python3` with the `iceoryx2`
-//! package is not there.
+//! in the capture stage's place. Outside CI they are skipped, with a line saying so, when
+//! `python3` with the `iceoryx2` package is not there; in CI they fail.
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::time::Duration;
 
 use armpose_dataset::Dataset;
-use armpose_e2e::{Proc, armpose, assert_success, bin, repo_root};
+use armpose_e2e::{Proc, armpose, assert_success, bin, python_iceoryx2, repo_root};
 
 /// Seconds the consumer waits for each pose: generous, the tests share two cores.
 const POSE_TIMEOUT_S: &str = "120";
-
-/// True when `python3 -c "import iceoryx2"` works; otherwise says why the test is skipped.
-fn python_with_iceoryx2() -> bool {
-    match Command::new("python3")
-        .args(["-c", "import iceoryx2"])
-        .output()
-    {
-        Ok(o) if o.status.success() => true,
-        Ok(o) => {
-            let err = String::from_utf8_lossy(&o.stderr);
-            eprintln!(
-                "skipped: python3 with iceoryx2 not available ({}); pip install iceoryx2==0.10.0",
-                err.lines().last().unwrap_or("import failed")
-            );
-            false
-        }
-        Err(e) => {
-            eprintln!("skipped: python3 with iceoryx2 not available (python3: {e})");
-            false
-        }
-    }
-}
 
 fn script(name: &str) -> PathBuf {
     let p = repo_root().join("services/examples/python").join(name);
@@ -236,7 +214,7 @@ fn up_and_consume(config: &Path, ns: &str, count: usize) -> Procs {
 
 #[test]
 fn message_layouts_match_the_rust_structs() {
-    if !python_with_iceoryx2() {
+    if !python_iceoryx2() {
         return;
     }
     let out = Command::new("python3")
@@ -278,7 +256,7 @@ fn message_layouts_match_the_rust_structs() {
 
 #[test]
 fn python_consumer_reads_the_poses_of_armpose_up() {
-    if !python_with_iceoryx2() {
+    if !python_iceoryx2() {
         return;
     }
     let tmp = tempfile::tempdir().unwrap();
@@ -293,7 +271,7 @@ fn python_consumer_reads_the_poses_of_armpose_up() {
 
 #[test]
 fn python_publisher_feeds_the_processing_stages() {
-    if !python_with_iceoryx2() {
+    if !python_iceoryx2() {
         return;
     }
     let tmp = tempfile::tempdir().unwrap();
@@ -413,7 +391,7 @@ fn python_publisher_feeds_the_processing_stages() {
 
 #[test]
 fn python_publisher_as_the_capture_stage_of_armpose_up() {
-    if !python_with_iceoryx2() {
+    if !python_iceoryx2() {
         return;
     }
     let publisher = script("publish_dataset.py");

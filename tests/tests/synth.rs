@@ -1,7 +1,7 @@
 //! `armpose synth` as a user runs it: real binary, real robots, real files.
 
 use armpose_dataset::Dataset;
-use armpose_e2e::{armpose, assert_success, files_below, shared_robots};
+use armpose_e2e::{armpose, assert_success, files_below, panda_urdf};
 
 fn open_and_check_every_frame(dir: &std::path::Path, frames: usize) -> Dataset {
     let ds = Dataset::open(dir).expect("the written dataset opens");
@@ -85,7 +85,7 @@ fn default_robot_dataset_of_100_frames() {
 
 #[test]
 fn panda_dataset_of_100_frames_from_its_own_urdf() {
-    let urdf = shared_robots().join("franka_panda/panda.urdf");
+    let urdf = panda_urdf();
     let out = tempfile::tempdir().unwrap();
     let dir = out.path().join("panda");
     let run = armpose(&[
