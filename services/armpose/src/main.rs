@@ -1,5 +1,6 @@
 //! `armpose`: the command line of the armpose pose-estimation pipeline.
 
+mod bridge;
 mod demo;
 mod echo;
 mod eval;
@@ -63,6 +64,9 @@ enum Command {
     Paper(paper::PaperArgs),
     /// Serve the live topics to Foxglove (WebSocket on 127.0.0.1:8765).
     View(view::ViewArgs),
+    /// Publish the live topics elsewhere: `bridge ros2` on a ROS 2 graph (DDS).
+    #[command(subcommand)]
+    Bridge(bridge::BridgeCommand),
     /// Run one stage of the pipeline in this process (what the launcher starts by default; the
     /// same as the `armpose-<stage>` binaries).
     #[command(subcommand)]
@@ -82,10 +86,15 @@ enum StageCommand {
     Kinematics(armpose_kinematics::Args),
 }
 
+/// What is logged unless RUST_LOG says otherwise: info, but nothing of the DDS crates (`bridge
+/// ros2`, the ROS 2 source), which log routine traffic as warnings; the bridge reports what
+/// happens on the graph itself.
+const LOG: &str = "info,rustdds=off,ros2_client=error";
+
 fn main() -> std::process::ExitCode {
     tracing_subscriber::fmt()
         .with_env_filter(
-            tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "info".into()),
+            tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| LOG.into()),
         )
         .with_writer(std::io::stderr)
         .init();
@@ -128,6 +137,7 @@ fn main() -> std::process::ExitCode {
         Command::Export(args) => export::run(args),
         Command::Paper(args) => paper::run(args, cli.threads),
         Command::View(args) => view::run(args),
+        Command::Bridge(command) => bridge::run(command),
         Command::Stage(_) => unreachable!("handled above"),
     };
     match result {

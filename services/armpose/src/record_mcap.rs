@@ -3,7 +3,9 @@
 //! the labels (`mono8` label values and an `rgb8` colour view), the joint estimates as spheres
 //! coloured by confidence, the corrected pose and the encoders as joint states, and `/tf` of the
 //! corrected robot; once, latched, the robot's URDF. Every message carries the frame's sensor
-//! time (a replayed ROS 2 recording's own header stamp).
+//! time (a replayed ROS 2 recording's own header stamp). [`stream`] sends the same to any
+//! [`MessageSink`] under a [`Naming`]: the recording's (also `armpose view`'s) or the ROS 2
+//! graph's (`armpose bridge ros2`).
 
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -62,6 +64,7 @@ pub fn run(
         "armpose-record",
         namespace,
         robot,
+        &Naming::RECORDING,
         Limits {
             frames: frames_wanted,
             seconds,
@@ -77,6 +80,138 @@ pub fn run(
     Ok(())
 }
 
+/// The topics [`stream`] sends on, and the prefix of every frame name in its messages.
+pub struct Naming {
+    /// Depth images, `Image` (`16UC1`).
+    pub depth: &'static str,
+    /// The depth camera, `CameraInfo`.
+    pub camera_info: &'static str,
+    /// Part labels, `Image` (`mono8`).
+    pub labels: &'static str,
+    /// Part labels in colour, `Image` (`rgb8`).
+    pub labels_colour: &'static str,
+    /// The joint estimates as spheres, `MarkerArray`.
+    pub markers: &'static str,
+    /// The corrected pose, `JointState`.
+    pub corrected: &'static str,
+    /// The encoders, `JointState`.
+    pub encoders: &'static str,
+    /// The corrected robot's transforms, `TFMessage`.
+    pub tf: &'static str,
+    /// The URDF, `String`, latched.
+    pub robot_description: &'static str,
+    /// Put before every frame name (the images' and markers' `frame_id`, both ends of every
+    /// transform, the URDF's link names); with one, `/tf` also joins the robot's unprefixed
+    /// root link to the prefixed one (identity), so that the corrected robot is drawn where
+    /// the encoders' robot is.
+    pub frame_prefix: &'static str,
+}
+
+impl Naming {
+    /// A recording's topics (`record --format mcap`, `view`), frames as the robot names them.
+    pub const RECORDING: Naming = Naming {
+        depth: names::DEPTH,
+        camera_info: names::CAMERA_INFO,
+        labels: names::LABELS,
+        labels_colour: names::LABELS_COLOUR,
+        markers: names::JOINTS,
+        corrected: names::CORRECTED,
+        encoders: names::ENCODERS,
+        tf: names::TF,
+        robot_description: names::ROBOT_DESCRIPTION,
+        frame_prefix: "",
+    };
+
+    /// A live ROS 2 graph's (`bridge ros2`): everything under `/armpose/` but `/tf`, and every
+    /// frame under `armpose/`, so that nothing clashes with the robot's own `/joint_states`,
+    /// `/robot_description` and transforms.
+    pub const ROS_GRAPH: Naming = Naming {
+        depth: "/armpose/depth/image",
+        camera_info: "/armpose/depth/camera_info",
+        labels: "/armpose/labels/image",
+        labels_colour: "/armpose/labels/colour",
+        markers: "/armpose/markers",
+        corrected: "/armpose/joint_states",
+        encoders: "/armpose/encoder_joint_states",
+        tf: "/tf",
+        robot_description: "/armpose/robot_description",
+        frame_prefix: "armpose/",
+    };
+
+    /// Frame `name` as this naming's messages call it.
+    fn frame(&self, name: &str) -> String {
+        format!("{}{name}", self.frame_prefix)
+    }
+}
+
+/// `urdf` with `prefix` before every link's name (the `<link>` elements of `<robot>` and the
+/// `<parent>` and `<child>` of its joints); the rest of the text as it was.
+fn prefix_links(urdf: &str, prefix: &str) -> anyhow::Result<String> {
+    use quick_xml::events::attributes::Attribute;
+    use quick_xml::events::{BytesStart, Event};
+    let mut reader = quick_xml::Reader::from_str(urdf);
+    let mut writer = quick_xml::Writer::new(Vec::with_capacity(urdf.len() + 256));
+    // the names of the open elements
+    let mut open: Vec<Vec<u8>> = Vec::new();
+    loop {
+        let event = reader
+            .read_event()
+            .map_err(|e| anyhow::anyhow!("the robot's URDF: {e}"))?;
+        let renamed =
+            |e: &BytesStart, open: &[Vec<u8>]| -> anyhow::Result<Option<BytesStart<'static>>> {
+                let name = e.name();
+                let target: &[u8] = match (open, name.as_ref()) {
+                    ([robot], b"link") if robot.as_slice() == b"robot" => b"name",
+                    ([robot, joint], b"parent" | b"child")
+                        if robot.as_slice() == b"robot" && joint.as_slice() == b"joint" =>
+                    {
+                        b"link"
+                    }
+                    _ => return Ok(None),
+                };
+                let mut out = BytesStart::new(String::from_utf8_lossy(name.as_ref()).into_owned());
+                for a in e.attributes() {
+                    let a = a.map_err(|e| anyhow::anyhow!("the robot's URDF: {e}"))?;
+                    let value = if a.key.as_ref() == target {
+                        [prefix.as_bytes(), &a.value].concat()
+                    } else {
+                        a.value.into_owned()
+                    };
+                    out.push_attribute(Attribute {
+                        key: a.key,
+                        value: value.into(),
+                    });
+                }
+                Ok(Some(out.into_owned()))
+            };
+        let done = matches!(event, Event::Eof);
+        match &event {
+            Event::Start(e) => {
+                let new = renamed(e, &open)?;
+                open.push(e.name().as_ref().to_vec());
+                match new {
+                    Some(n) => writer.write_event(Event::Start(n))?,
+                    None => writer.write_event(event.borrow())?,
+                }
+            }
+            Event::Empty(e) => match renamed(e, &open)? {
+                Some(n) => writer.write_event(Event::Empty(n))?,
+                None => writer.write_event(event.borrow())?,
+            },
+            Event::End(_) => {
+                open.pop();
+                writer.write_event(event.borrow())?;
+            }
+            Event::Eof => {}
+            _ => writer.write_event(event.borrow())?,
+        }
+        if done {
+            break;
+        }
+    }
+    Ok(String::from_utf8(writer.into_inner())?)
+}
+
 /// How long [`stream`] goes on, and whether it acknowledges what it wrote.
 pub struct Limits {
     /// End after this many frames.
@@ -88,13 +223,14 @@ pub struct Limits {
     pub acknowledge: bool,
 }
 
-/// Sends the namespace's frames, as ROS 2 messages, to `sink` (as node `node`) until the limits
-/// or Ctrl-C; returns the frames sent.
+/// Sends the namespace's frames, as ROS 2 messages named by `naming`, to `sink` (as node `node`)
+/// until the limits or Ctrl-C; returns the frames sent.
 pub fn stream(
     sink: &mut dyn MessageSink,
     node: &str,
     namespace: &str,
     robot: &Robot,
+    naming: &Naming,
     limits: Limits,
 ) -> anyhow::Result<u64> {
     let Limits {
@@ -113,18 +249,21 @@ pub fn stream(
     let recorded = acknowledge
         .then(|| ports.output::<armpose_messages::FrameMeta>(topics::RECORDED))
         .transpose()?;
-    let mut description = Channel::<StringMsg>::add(sink, names::ROBOT_DESCRIPTION, true)?;
+    let mut description = Channel::<StringMsg>::add(sink, naming.robot_description, true)?;
     let mut ch = Channels {
-        depth: Channel::add(sink, names::DEPTH, false)?,
-        info: Channel::add(sink, names::CAMERA_INFO, false)?,
-        labels: Channel::add(sink, names::LABELS, false)?,
-        colour: Channel::add(sink, names::LABELS_COLOUR, false)?,
-        markers: Channel::add(sink, names::JOINTS, false)?,
-        corrected: Channel::add(sink, names::CORRECTED, false)?,
-        encoders: Channel::add(sink, names::ENCODERS, false)?,
-        tf: Channel::add(sink, names::TF, false)?,
+        depth: Channel::add(sink, naming.depth, false)?,
+        info: Channel::add(sink, naming.camera_info, false)?,
+        labels: Channel::add(sink, naming.labels, false)?,
+        colour: Channel::add(sink, naming.labels_colour, false)?,
+        markers: Channel::add(sink, naming.markers, false)?,
+        corrected: Channel::add(sink, naming.corrected, false)?,
+        encoders: Channel::add(sink, naming.encoders, false)?,
+        tf: Channel::add(sink, naming.tf, false)?,
     };
-    let urdf = crate::robot_arg::urdf_text(robot)?;
+    let mut urdf = crate::robot_arg::urdf_text(robot)?;
+    if !naming.frame_prefix.is_empty() {
+        urdf = prefix_links(&urdf, naming.frame_prefix)?;
+    }
     let mut pending: BTreeMap<u64, Pending> = BTreeMap::new();
     let mut written = 0u64;
     let mut described = false;
@@ -171,8 +310,9 @@ pub fn stream(
                     description.write(sink, &StringMsg { data: urdf.clone() }, t)?;
                     described = true;
                 }
-                if let Err(e) = write_frame(sink, &mut ch, robot, &mut fk, &p, dh, depth_mm, &frame)
-                {
+                if let Err(e) = write_frame(
+                    sink, &mut ch, robot, naming, &mut fk, &p, dh, depth_mm, &frame,
+                ) {
                     error = Some(e);
                     return Ok(false);
                 }
@@ -247,6 +387,7 @@ fn write_frame(
     w: &mut dyn MessageSink,
     ch: &mut Channels,
     robot: &Robot,
+    naming: &Naming,
     fk: &mut Forward,
     p: &Pose,
     dh: &DepthHeader,
@@ -255,7 +396,7 @@ fn write_frame(
 ) -> anyhow::Result<()> {
     let t = p.meta.capture_time_ns;
     let camera_pose = p.meta.camera_pose();
-    let cam = camera_frame(robot, camera_pose.is_some());
+    let cam = naming.frame(&camera_frame(robot, camera_pose.is_some()));
     let camera = frames::camera_of(dh);
     ch.info
         .write(w, &convert::camera_info(header(t, &cam), &camera), t)?;
@@ -342,20 +483,76 @@ fn write_frame(
         for j in &robot.joints {
             let rel = fk.links[j.parent].inverse() * fk.links[j.child];
             transforms.push(TransformStamped {
-                header: header(t, &robot.links[j.parent].name),
-                child_frame_id: robot.links[j.child].name.clone(),
+                header: header(t, &naming.frame(&robot.links[j.parent].name)),
+                child_frame_id: naming.frame(&robot.links[j.child].name),
                 transform: transform(&rel),
             });
         }
     }
+    let root = &robot.links[robot.root].name;
+    if !naming.frame_prefix.is_empty() {
+        transforms.push(TransformStamped {
+            header: header(t, root),
+            child_frame_id: naming.frame(root),
+            transform: transform(&Isometry3::identity()),
+        });
+    }
     if let Some(c) = camera_pose {
         let iso = armpose_robot::spatial::pose_from_array(&c);
         transforms.push(TransformStamped {
-            header: header(t, &robot.links[robot.root].name),
+            header: header(t, &naming.frame(root)),
             child_frame_id: cam,
             transform: transform(&iso),
         });
     }
     ch.tf.write(w, &TfMessage { transforms }, t)?;
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn prefixed_links_keep_the_robot_and_rename_only_links() {
+        let urdf = r#"<?xml version="1.0"?>
+<!-- a comment -->
+<robot name="r">
+  <link name="base"><visual><geometry><box size="1 1 1"/></geometry></visual></link>
+  <link name="arm &amp; co"/>
+  <joint name="j" type="revolute">
+    <parent link="base"/><child link="arm &amp; co"/>
+    <limit lower="-1" upper="1" effort="1" velocity="1"/>
+  </joint>
+  <gazebo reference="base"/>
+</robot>
+"#;
+        let out = prefix_links(urdf, "armpose/").unwrap();
+        assert_eq!(
+            out,
+            urdf.replace(r#"link name=""#, r#"link name="armpose/"#)
+                .replace(r#"parent link=""#, r#"parent link="armpose/"#)
+                .replace(r#"child link=""#, r#"child link="armpose/"#)
+        );
+        assert!(
+            out.contains(r#"<joint name="j""#) && out.contains(r#"<gazebo reference="base"/>"#)
+        );
+    }
+
+    #[test]
+    fn the_default_robot_prefixed_is_the_same_robot_with_prefixed_links() {
+        let robot = armpose_models::default_robot().unwrap();
+        let text = prefix_links(armpose_models::DEFAULT_ROBOT_URDF, "armpose/").unwrap();
+        let prefixed = Robot::from_text("prefixed", &text, None).unwrap();
+        let names = |r: &Robot| r.links.iter().map(|l| l.name.clone()).collect::<Vec<_>>();
+        let want: Vec<String> = names(&robot)
+            .iter()
+            .map(|n| format!("armpose/{n}"))
+            .collect();
+        assert_eq!(names(&prefixed), want);
+        assert_eq!(prefixed.joints.len(), robot.joints.len());
+        for (a, b) in prefixed.joints.iter().zip(&robot.joints) {
+            assert_eq!((&a.name, a.parent, a.child), (&b.name, b.parent, b.child));
+        }
+    }
 }

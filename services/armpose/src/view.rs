@@ -123,6 +123,7 @@ pub fn run(args: ViewArgs) -> anyhow::Result<()> {
         "armpose-view",
         &args.namespace,
         &robot,
+        &crate::record_mcap::Naming::RECORDING,
         crate::record_mcap::Limits {
             frames: None,
             seconds: args.seconds,
