@@ -1,0 +1,1237 @@
+//! From ROS 2 messages to armpose frames, for every source of them: a recording replayed (which
+//! reads its file twice, first what the frames need, then the images) and a live ROS 2 source
+//! (whose messages arrive one by one). Each message is given as its CDR bytes, encapsulation
+//! header first, as MCAP stores it and as DDS delivers it.
+//!
+//! A [`FrameMapper`] is fed the messages as they come: the camera info ([`FrameMapper::camera_info`],
+//! refusing a change of camera), the joint states ([`FrameMapper::joint_state`], matched to the
+//! robot's joints by name and kept in time order), `/tf` and `/tf_static` ([`FrameMapper::tf`])
+//! and the ground truth of a generated recording ([`FrameMapper::truth`]). It then makes each depth
+//! image a frame ([`FrameMapper::frame`]): the depth in millimetres, each encoder's reading
+//! interpolated to the image's stamp ([`stamp_of`]), and the camera's pose as
+//! [`FrameMapper::camera_pose_source`] found it: on the robot (its camera link, which the encoders
+//! place) or an external camera that the transform tree places in the robot's base frame.
+
+use std::collections::{BTreeMap, BTreeSet};
+
+use armpose_dataset::{FrameRecord, PoseRecord, Truth};
+use armpose_robot::{Intrinsics, Robot};
+use nalgebra::Isometry3;
+
+use crate::error::Ros2Error;
+use crate::msg::{CameraInfo, Header, Image, JointState, StringMsg, TfMessage};
+use crate::schema::RosMessage;
+use crate::tf::TfBuffer;
+use crate::{cdr, convert};
+
+/// How far from the identity (metres, radians) a camera's mount on its link may be and still be
+/// taken as none: the images are then in the camera link's own frame.
+pub const MOUNT_TOLERANCE: f64 = 1e-9;
+
+/// A message's stamp, nanoseconds since the Unix epoch: its header's, or its log time (when it was
+/// recorded or received) when the header has none.
+pub fn stamp_of(header: &Header, log_time_ns: u64) -> u64 {
+    match header.stamp.to_ns() {
+        0 => log_time_ns,
+        t => t,
+    }
+}
+
+/// Whether transforms on `topic` are static (valid at every time): `/tf_static`, or a topic
+/// ending in `tf_static` (a namespaced one).
+pub fn is_static_tf_topic(topic: &str) -> bool {
+    topic.ends_with("tf_static")
+}
+
+/// The error of what `topic` carries.
+fn content(topic: &str, what: String) -> Ros2Error {
+    Ros2Error::Content {
+        topic: topic.to_string(),
+        what,
+    }
+}
+
+/// The first fields of a `sensor_msgs/msg/Image`: its header, size and encoding, read without
+/// copying its pixels.
+#[derive(Debug, Clone, PartialEq, serde::Deserialize)]
+pub struct ImageHead {
+    pub header: Header,
+    pub height: u32,
+    pub width: u32,
+    pub encoding: String,
+}
+
+impl ImageHead {
+    /// The image's stamp ([`stamp_of`]).
+    pub fn stamp(&self, log_time_ns: u64) -> u64 {
+        stamp_of(&self.header, log_time_ns)
+    }
+}
+
+/// What a camera info message told of the camera.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum CameraChange {
+    /// The first camera info: the camera is now known.
+    First(Intrinsics),
+    /// The camera already known (a driver sends its camera info with every image).
+    Same,
+}
+
+/// Where each frame's camera pose comes from.
+#[derive(Debug, Clone, PartialEq)]
+pub enum CameraPoseSource {
+    /// The camera rides on the robot: its camera link, which the encoders (and the fit) place.
+    /// `mount` is `camera_link_T_image` when the images are in a frame of their own that
+    /// `/tf_static` fixes to the camera link or to a link the robot's fixed joints hold to it (a
+    /// driver's optical frame under the camera's housing link), `None` when that is the identity
+    /// (within [`MOUNT_TOLERANCE`]) or the images are in the camera link's frame.
+    OnRobot { mount: Option<Isometry3<f64>> },
+    /// An external camera, which the transform tree places: `base_T_camera` =
+    /// `base_t_anchor * anchor_T_camera(t)`, with `anchor_T_camera` from `/tf` and `/tf_static` at
+    /// each image's stamp. `anchor` is the robot's base, or a link the robot's fixed joints hold
+    /// to it (`base_t_anchor` from the robot model); `/tf` between the robot's own links is never
+    /// used.
+    External {
+        base: String,
+        anchor: String,
+        base_t_anchor: Isometry3<f64>,
+        camera: String,
+    },
+}
+
+/// Whether `iso` is the identity within [`MOUNT_TOLERANCE`].
+fn is_identity(iso: &Isometry3<f64>) -> bool {
+    iso.translation.vector.norm() <= MOUNT_TOLERANCE && iso.rotation.angle() <= MOUNT_TOLERANCE
+}
+
+/// Where a link is among the links that the robot's fixed joints hold together.
+#[derive(Debug, Clone, Copy)]
+struct Rigid {
+    /// The top link of its group: the base, or the child of a joint that moves.
+    top: usize,
+    /// `top_T_link`, from the fixed joints' origins.
+    pose: Isometry3<f64>,
+}
+
+/// What of the robot the mapping needs.
+#[derive(Debug, Clone)]
+struct RobotFrames {
+    name: String,
+    /// The actuated joints' names, which the encoders give.
+    needed: Vec<String>,
+    /// Each link by name, in its rigid group.
+    links: BTreeMap<String, Rigid>,
+    root: usize,
+    base: String,
+    camera_link: Option<String>,
+}
+
+impl RobotFrames {
+    fn of(robot: &Robot) -> RobotFrames {
+        let rigid = |mut link: usize| {
+            let mut pose = Isometry3::identity();
+            while let Some(j) = robot.links[link].parent_joint {
+                let joint = &robot.joints[j];
+                if joint.kind != armpose_robot::JointKind::Fixed {
+                    break;
+                }
+                pose = joint.origin * pose;
+                link = joint.parent;
+            }
+            Rigid { top: link, pose }
+        };
+        RobotFrames {
+            name: robot.name.clone(),
+            needed: robot
+                .actuated
+                .iter()
+                .map(|&j| robot.joints[j].name.clone())
+                .collect(),
+            links: (0..robot.links.len())
+                .map(|l| (robot.links[l].name.clone(), rigid(l)))
+                .collect(),
+            root: robot.root,
+            base: robot.links[robot.root].name.clone(),
+            camera_link: robot.camera_link.map(|l| robot.links[l].name.clone()),
+        }
+    }
+}
+
+/// The mapping from one robot's ROS 2 messages to its frames, fed message by message.
+#[derive(Debug, Clone)]
+pub struct FrameMapper {
+    robot: RobotFrames,
+    camera: Option<Intrinsics>,
+    /// Per joint the robot needs: (stamp ns, position) in time order.
+    joints: BTreeMap<String, Vec<(u64, f64)>>,
+    /// The other joints the joint states name (with a finite position), for error messages.
+    other_joints: BTreeSet<String>,
+    tf: TfBuffer,
+    /// Ground truth by log time (a recording `armpose export` made of a generated dataset
+    /// records it at its depth image's log time).
+    truth: BTreeMap<u64, Truth>,
+}
+
+impl FrameMapper {
+    /// A mapper for `robot`'s messages, knowing nothing yet.
+    pub fn new(robot: &Robot) -> FrameMapper {
+        FrameMapper {
+            robot: RobotFrames::of(robot),
+            camera: None,
+            joints: BTreeMap::new(),
+            other_joints: BTreeSet::new(),
+            tf: TfBuffer::default(),
+            truth: BTreeMap::new(),
+        }
+    }
+
+    /// The depth camera, once a camera info has come.
+    pub fn camera(&self) -> Option<Intrinsics> {
+        self.camera
+    }
+
+    /// The transforms received so far (`/tf` and `/tf_static`).
+    pub fn transforms(&self) -> &TfBuffer {
+        &self.tf
+    }
+
+    /// A `sensor_msgs/msg/CameraInfo` on `topic`: the first gives the camera; a later one of
+    /// another camera is refused (a forest fits one camera), as is one that is distorted, binned
+    /// or no pinhole camera's ([`convert::intrinsics`]).
+    pub fn camera_info(&mut self, topic: &str, cdr: &[u8]) -> Result<CameraChange, Ros2Error> {
+        let info: CameraInfo = cdr::decode(cdr, topic)?;
+        let c = convert::intrinsics(&info).map_err(|e| content(topic, e.to_string()))?;
+        match &self.camera {
+            None => {
+                self.camera = Some(c);
+                Ok(CameraChange::First(c))
+            }
+            Some(prev) if !prev.same_camera(&c) => Err(content(
+                topic,
+                format!("the camera changes during the recording: {prev}, then {c}"),
+            )),
+            Some(_) => Ok(CameraChange::Same),
+        }
+    }
+
+    /// A `sensor_msgs/msg/JointState` on `topic`, recorded or received at `log_time_ns`: each
+    /// named joint's position at the message's stamp ([`stamp_of`]), in any order of names and
+    /// of arrival. Positions that are not finite are left out; a message whose names and
+    /// positions differ in number is refused.
+    pub fn joint_state(
+        &mut self,
+        topic: &str,
+        cdr: &[u8],
+        log_time_ns: u64,
+    ) -> Result<(), Ros2Error> {
+        let js: JointState = cdr::decode(cdr, topic)?;
+        if js.position.len() != js.name.len() {
+            return Err(content(
+                topic,
+                format!(
+                    "a joint state of {} names and {} positions",
+                    js.name.len(),
+                    js.position.len()
+                ),
+            ));
+        }
+        let t = stamp_of(&js.header, log_time_ns);
+        for (name, &q) in js.name.iter().zip(&js.position) {
+            if !q.is_finite() {
+                continue;
+            }
+            if !self.robot.needed.contains(name) {
+                if !self.other_joints.contains(name) {
+                    self.other_joints.insert(name.clone());
+                }
+                continue;
+            }
+            let h = self.joints.entry(name.clone()).or_default();
+            let at = h.partition_point(|(s, _)| *s <= t);
+            h.insert(at, (t, q));
+        }
+        Ok(())
+    }
+
+    /// A `tf2_msgs/msg/TFMessage` on `topic`; `is_static`: from `/tf_static`
+    /// ([`is_static_tf_topic`]), valid at every time.
+    pub fn tf(&mut self, topic: &str, cdr: &[u8], is_static: bool) -> Result<(), Ros2Error> {
+        let msg: TfMessage = cdr::decode(cdr, topic)?;
+        self.tf.add(&msg, is_static);
+        Ok(())
+    }
+
+    /// A `std_msgs/msg/String` holding a dataset's truth record as JSON (`/armpose/truth`),
+    /// recorded at `log_time_ns`: the truth of the depth image recorded at the same time.
+    pub fn truth(&mut self, topic: &str, cdr: &[u8], log_time_ns: u64) -> Result<(), Ros2Error> {
+        let msg: StringMsg = cdr::decode(cdr, topic)?;
+        let t: Truth = serde_json::from_str(&msg.data)
+            .map_err(|e| content(topic, format!("not a truth record: {e}")))?;
+        self.truth.insert(log_time_ns, t);
+        Ok(())
+    }
+
+    /// The error naming the joints the robot needs that no joint state on `joints_topic` has
+    /// given yet, and those they gave; `None` when none is lacking.
+    pub fn lacking_joints(&self, joints_topic: &str) -> Option<Ros2Error> {
+        let lacking: Vec<&str> = self
+            .robot
+            .needed
+            .iter()
+            .map(String::as_str)
+            .filter(|n| !self.joints.contains_key(*n))
+            .collect();
+        if lacking.is_empty() {
+            return None;
+        }
+        let has: BTreeSet<&str> = self
+            .joints
+            .keys()
+            .chain(&self.other_joints)
+            .map(String::as_str)
+            .collect();
+        Some(content(
+            joints_topic,
+            format!(
+                "the joint states lack joints robot {} needs: {} (they have: {})",
+                self.robot.name,
+                lacking.join(", "),
+                if has.is_empty() {
+                    "none".into()
+                } else {
+                    has.into_iter().collect::<Vec<_>>().join(", ")
+                }
+            ),
+        ))
+    }
+
+    /// The newest time up to which every joint the robot needs has been read: the least of each
+    /// one's newest stamp (an image stamped at or before it has its encoders interpolated, not
+    /// held from an older reading). `None` while a joint has no reading; `u64::MAX` for a robot
+    /// without moving joints.
+    pub fn newest_joint_stamp(&self) -> Option<u64> {
+        self.robot
+            .needed
+            .iter()
+            .map(|n| self.joints.get(n).and_then(|h| h.last()).map(|&(t, _)| t))
+            .try_fold(u64::MAX, |least, t| t.map(|t| least.min(t)))
+    }
+
+    /// Forgets what no frame stamped at or after `t_ns` needs (a bound on memory for a live
+    /// source): per joint and per transform, the readings before `t_ns` but the latest of them;
+    /// the truth records logged before `t_ns`.
+    pub fn prune_before(&mut self, t_ns: u64) {
+        for h in self.joints.values_mut() {
+            let older = h.partition_point(|(s, _)| *s < t_ns);
+            h.drain(..older.saturating_sub(1));
+        }
+        self.tf.prune_before(t_ns);
+        self.truth = self.truth.split_off(&t_ns);
+    }
+
+    /// Each joint the robot needs (that has a reading) at `t`: linear between the readings
+    /// around it, the nearest one before the first or after the last.
+    pub fn encoders_at(&self, t: u64) -> BTreeMap<String, f64> {
+        self.joints
+            .iter()
+            .map(|(name, h)| {
+                let i = h.partition_point(|(s, _)| *s <= t);
+                let q = match (i.checked_sub(1).map(|k| h[k]), h.get(i)) {
+                    (Some((t0, q0)), Some(&(t1, q1))) if t1 > t0 => {
+                        q0 + (q1 - q0) * (t - t0) as f64 / (t1 - t0) as f64
+                    }
+                    (Some((_, q0)), _) => q0,
+                    (None, Some(&(_, q1))) => q1,
+                    (None, None) => f64::NAN,
+                };
+                (name.clone(), q)
+            })
+            .collect()
+    }
+
+    /// The header, size and encoding of a depth image on `topic`, read without its pixels. An
+    /// encoding that is no depth (16UC1, mono16, 32FC1) is refused, and so is a size other than
+    /// the camera's, once the camera is known.
+    pub fn image_head(&self, topic: &str, cdr: &[u8]) -> Result<ImageHead, Ros2Error> {
+        let head: ImageHead = cdr::decode_as(cdr, topic, Image::NAME)?;
+        if let Some(c) = &self.camera
+            && (head.width, head.height) != (c.width, c.height)
+        {
+            return Err(content(
+                topic,
+                format!(
+                    "a {}x{} image, but the camera info is of a {}x{} camera",
+                    head.width, head.height, c.width, c.height
+                ),
+            ));
+        }
+        if !matches!(head.encoding.as_str(), "16UC1" | "mono16" | "32FC1") {
+            return Err(content(
+                topic,
+                convert::ConvertError::Encoding(head.encoding).to_string(),
+            ));
+        }
+        Ok(head)
+    }
+
+    /// How the camera's pose is known for images in frame `frame_id` (on `depth_topic`, which
+    /// errors name), from the transforms received so far at `at_ns`; evaluate it again when new
+    /// transforms may change it (a live `/tf_static` can come after the first images).
+    ///
+    /// - The robot's camera link: on the robot.
+    /// - Another of the robot's links: refused (name it camera_link in the robot's description).
+    /// - A frame of its own: the transforms above it, up to the first of the robot's links they
+    ///   reach. `/tf_static` fixing it to the camera link, or to a link the robot's fixed joints
+    ///   hold to the camera link: on the robot, with that mount (a driver's optical frame;
+    ///   [`FrameMapper::mount_error`] for a pipeline that cannot use a mount other than the
+    ///   identity). The base, or a link the robot's fixed joints hold to it: an external camera.
+    ///   Another link (one that moves), or a hop to the camera's links through `/tf`: refused.
+    ///   Reaching no link of the robot: an external camera if the tree connects the robot's base
+    ///   to the frame, else refused.
+    ///
+    /// `/tf` between the robot's own links (a robot_state_publisher's, from the encoders) never
+    /// places the camera.
+    pub fn camera_pose_source(
+        &self,
+        frame_id: &str,
+        at_ns: u64,
+        depth_topic: &str,
+    ) -> Result<CameraPoseSource, Ros2Error> {
+        let r = &self.robot;
+        let frame = frame_id;
+        let camera_link = r.camera_link.as_deref();
+        if camera_link == Some(frame) {
+            return Ok(CameraPoseSource::OnRobot { mount: None });
+        }
+        if r.links.contains_key(frame) {
+            return Err(content(
+                depth_topic,
+                format!(
+                    "the images are in frame {frame}, a link of robot {} but not its camera link \
+                     ({}); name it camera_link in the robot's armpose.toml",
+                    r.name,
+                    camera_link.unwrap_or("none")
+                ),
+            ));
+        }
+        let external = |anchor: &str, base_t_anchor: Isometry3<f64>| CameraPoseSource::External {
+            base: r.base.clone(),
+            anchor: anchor.to_string(),
+            base_t_anchor,
+            camera: frame.to_string(),
+        };
+        // The first link of the robot above the frame, and how the frame hangs from it.
+        let attached = self
+            .tf
+            .ancestors(frame, at_ns)
+            .into_iter()
+            .find_map(|a| r.links.get(&a.frame).map(|rigid| (a, *rigid)));
+        if let Some((a, link)) = attached {
+            let camera = camera_link.and_then(|c| r.links.get(c).map(|rigid| (c, *rigid)));
+            // A link the robot's fixed joints hold to the camera link (the camera link itself,
+            // or the link of the camera's housing): on the robot.
+            if let Some((c, cam)) = camera
+                && cam.top == link.top
+            {
+                if !a.fixed {
+                    let on = if a.frame == c {
+                        format!("the camera link {c}")
+                    } else {
+                        format!("link {}, which holds its camera link {c}", a.frame)
+                    };
+                    return Err(content(
+                        depth_topic,
+                        format!(
+                            "the images are in frame {frame:?}, which /tf (not only /tf_static) \
+                             places on {on} of robot {}: a camera on the robot is fixed to its \
+                             link; publish that transform on /tf_static",
+                            r.name
+                        ),
+                    ));
+                }
+                // camera_T_image = (top_T_camera)^-1 top_T_link link_T_image
+                let mount = cam.pose.inverse() * link.pose * a.pose;
+                let mount = (!is_identity(&mount)).then_some(mount);
+                return Ok(CameraPoseSource::OnRobot { mount });
+            }
+            if link.top == r.root {
+                return Ok(external(&a.frame, link.pose));
+            }
+            let how = if a.fixed {
+                "/tf_static fixes to"
+            } else {
+                "/tf places on"
+            };
+            return Err(content(
+                depth_topic,
+                format!(
+                    "the images are in frame {frame:?}, which {how} link {} of robot {}, a link \
+                     that moves with the joints but is not its camera link ({}): add the \
+                     camera's frame to the robot's URDF (a fixed joint from {} to a link {frame}) \
+                     and name it camera_link in the robot's armpose.toml",
+                    a.frame,
+                    r.name,
+                    camera_link.unwrap_or("none"),
+                    a.frame
+                ),
+            ));
+        }
+        if self.tf.lookup(&r.base, frame, at_ns).is_none() {
+            return Err(content(
+                depth_topic,
+                format!(
+                    "the images are in frame {frame:?}, which is not on robot {}, and /tf and \
+                     /tf_static have no path from its base {} to it (frames there: {})",
+                    r.name,
+                    r.base,
+                    {
+                        let names = self.tf.frame_names();
+                        if names.is_empty() {
+                            "none".into()
+                        } else {
+                            names.join(", ")
+                        }
+                    }
+                ),
+            ));
+        }
+        Ok(external(&r.base, Isometry3::identity()))
+    }
+
+    /// The error for images in frame `frame_id` that `/tf_static` fixes to the robot's camera
+    /// link with `mount` (`camera_link_T_image`, not the identity), for a pipeline that places
+    /// the camera at its link's own frame: it names the frames and the offset, as the URDF joint
+    /// that would make the frame a link of the robot.
+    pub fn mount_error(
+        &self,
+        frame_id: &str,
+        mount: &Isometry3<f64>,
+        depth_topic: &str,
+    ) -> Ros2Error {
+        let link = self.robot.camera_link.as_deref().unwrap_or("none");
+        let p = mount.translation.vector;
+        let (roll, pitch, yaw) = mount.rotation.euler_angles();
+        content(
+            depth_topic,
+            format!(
+                "the images are in frame {frame_id:?}, which /tf_static fixes to the camera link \
+                 {link} of robot {} with an offset, but the pipeline places the camera at its \
+                 link's own frame: add the frame to the robot's URDF, a link {frame_id} with a \
+                 fixed joint from {link} at <origin xyz=\"{} {} {}\" rpy=\"{roll} {pitch} {yaw}\"/>, \
+                 and name it camera_link in its armpose.toml",
+                self.robot.name, p.x, p.y, p.z
+            ),
+        )
+    }
+
+    /// Frame `seq` of a depth image (a `sensor_msgs/msg/Image` on `topic`, recorded or received
+    /// at `log_time_ns`): its record (time since `origin_ns`, the encoders at its stamp, the
+    /// camera pose of an external camera, the truth logged with it) and its depth in millimetres.
+    /// On the robot, the record has no camera pose, whatever the mount: the caller decides
+    /// whether it can use a mount. Errors name what is wrong with the image, not the image.
+    pub fn frame(
+        &self,
+        seq: u64,
+        origin_ns: u64,
+        topic: &str,
+        cdr: &[u8],
+        log_time_ns: u64,
+        camera_pose: &CameraPoseSource,
+    ) -> Result<(FrameRecord, Vec<u16>), String> {
+        let camera = self
+            .camera
+            .ok_or_else(|| "no camera info has come yet".to_string())?;
+        let img: Image = cdr::decode(cdr, topic).map_err(|e| e.to_string())?;
+        if (img.width, img.height) != (camera.width, camera.height) {
+            return Err(format!(
+                "a {}x{} image of a {}x{} camera",
+                img.width, img.height, camera.width, camera.height
+            ));
+        }
+        let depth = convert::depth_mm(&img).map_err(|e| e.to_string())?;
+        let t = stamp_of(&img.header, log_time_ns);
+        let camera_pose = match camera_pose {
+            CameraPoseSource::OnRobot { .. } => None,
+            CameraPoseSource::External {
+                anchor,
+                base_t_anchor,
+                camera,
+                ..
+            } => {
+                let iso = self
+                    .tf
+                    .lookup(anchor, camera, t)
+                    .map(|anchor_t_camera| base_t_anchor * anchor_t_camera)
+                    .ok_or_else(|| {
+                        format!("no transform from {anchor} to {camera} at this time")
+                    })?;
+                let (p, q) = (iso.translation.vector, iso.rotation.coords);
+                Some(PoseRecord {
+                    translation: [p.x, p.y, p.z],
+                    rotation_xyzw: [q.x, q.y, q.z, q.w],
+                })
+            }
+        };
+        let record = FrameRecord {
+            seq,
+            timestamp_s: t.saturating_sub(origin_ns) as f64 / 1e9,
+            encoders: self.encoders_at(t),
+            camera_pose,
+            truth: self.truth.get(&log_time_ns).cloned(),
+        };
+        Ok((record, depth))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use nalgebra::{Translation3, UnitQuaternion, Vector3 as V3};
+
+    use super::*;
+    use crate::msg::{Quaternion, Time, Transform, TransformStamped, Vector3};
+
+    /// A two-joint arm on a base, with a plate the base holds by a fixed joint, the camera link
+    /// `camera_optical` fixed on the arm's last link, and a tool link beside it.
+    const URDF: &str = r#"<?xml version="1.0"?>
+<robot name="mapbot">
+  <link name="base"/>
+  <link name="plate"/>
+  <link name="link1"/>
+  <link name="link2"/>
+  <link name="camera_optical"/>
+  <link name="tool"/>
+  <joint name="plate_joint" type="fixed">
+    <parent link="base"/><child link="plate"/>
+    <origin xyz="0.2 0 0.1" rpy="0 0 1.5707963267948966"/>
+  </joint>
+  <joint name="j1" type="continuous">
+    <parent link="base"/><child link="link1"/>
+    <origin xyz="0 0 0.5" rpy="0 0 0"/><axis xyz="0 0 1"/>
+  </joint>
+  <joint name="j2" type="revolute">
+    <parent link="link1"/><child link="link2"/>
+    <origin xyz="0 0 0.3" rpy="0 0 0"/><axis xyz="0 1 0"/>
+    <limit lower="-2.0" upper="2.0" effort="1" velocity="1"/>
+  </joint>
+  <joint name="camera_joint" type="fixed">
+    <parent link="link2"/><child link="camera_optical"/>
+    <origin xyz="0.05 0 0.05" rpy="-1.5707963267948966 0 -1.5707963267948966"/>
+  </joint>
+  <joint name="tool_joint" type="fixed">
+    <parent link="link2"/><child link="tool"/>
+    <origin xyz="0 0 0.2" rpy="0 0 0"/>
+  </joint>
+</robot>"#;
+
+    const S: u64 = 1_000_000_000;
+
+    fn robot(camera_link: bool) -> Robot {
+        let desc = if camera_link {
+            "urdf = \"mapbot.urdf\"\ncamera_link = \"camera_optical\"\n"
+        } else {
+            "urdf = \"mapbot.urdf\"\n"
+        };
+        Robot::from_text("test/mapbot", URDF, Some(desc)).unwrap()
+    }
+
+    fn header(stamp_ns: u64, frame: &str) -> Header {
+        Header {
+            stamp: Time::from_ns(stamp_ns),
+            frame_id: frame.into(),
+        }
+    }
+
+    fn joints(stamp_ns: u64, named: &[(&str, f64)]) -> Vec<u8> {
+        cdr::encode(&JointState {
+            header: header(stamp_ns, ""),
+            name: named.iter().map(|(n, _)| n.to_string()).collect(),
+            position: named.iter().map(|(_, q)| *q).collect(),
+            ..Default::default()
+        })
+        .unwrap()
+    }
+
+    fn transform(
+        parent: &str,
+        child: &str,
+        stamp_ns: u64,
+        iso: &Isometry3<f64>,
+    ) -> TransformStamped {
+        let (p, q) = (iso.translation.vector, iso.rotation.coords);
+        TransformStamped {
+            header: header(stamp_ns, parent),
+            child_frame_id: child.into(),
+            transform: Transform {
+                translation: Vector3 {
+                    x: p.x,
+                    y: p.y,
+                    z: p.z,
+                },
+                rotation: Quaternion {
+                    x: q.x,
+                    y: q.y,
+                    z: q.z,
+                    w: q.w,
+                },
+            },
+        }
+    }
+
+    fn tf_message(transforms: Vec<TransformStamped>) -> Vec<u8> {
+        cdr::encode(&TfMessage { transforms }).unwrap()
+    }
+
+    fn iso(x: f64, y: f64, z: f64, roll: f64, pitch: f64, yaw: f64) -> Isometry3<f64> {
+        Isometry3::from_parts(
+            Translation3::new(x, y, z),
+            UnitQuaternion::from_euler_angles(roll, pitch, yaw),
+        )
+    }
+
+    fn info(c: &Intrinsics) -> Vec<u8> {
+        cdr::encode(&convert::camera_info(Header::default(), c)).unwrap()
+    }
+
+    fn tiny_camera() -> Intrinsics {
+        Intrinsics {
+            width: 2,
+            height: 1,
+            fx: 100.0,
+            fy: 100.0,
+            cx: 1.0,
+            cy: 0.5,
+        }
+    }
+
+    fn depth(stamp_ns: u64, frame: &str) -> Vec<u8> {
+        cdr::encode(&convert::depth_image(
+            header(stamp_ns, frame),
+            2,
+            1,
+            &[1000, 0],
+        ))
+        .unwrap()
+    }
+
+    /// A mapper for `robot` that knows the tiny camera and both joints.
+    fn mapper(robot: &Robot) -> FrameMapper {
+        let mut m = FrameMapper::new(robot);
+        m.camera_info("/info", &info(&tiny_camera())).unwrap();
+        m.joint_state("/js", &joints(S, &[("j1", 0.0), ("j2", 0.0)]), 0)
+            .unwrap();
+        m
+    }
+
+    /// A robot_state_publisher's `/tf` at `stamp_ns`: the robot's own links from the encoders,
+    /// here numbers far from the robot model's so that their use would show.
+    fn robot_state_tf(stamp_ns: u64) -> Vec<u8> {
+        tf_message(vec![
+            transform(
+                "base",
+                "link1",
+                stamp_ns,
+                &iso(3.0, 0.0, 0.0, 0.0, 0.0, 1.0),
+            ),
+            transform(
+                "link1",
+                "link2",
+                stamp_ns,
+                &iso(0.0, 4.0, 0.0, 0.5, 0.0, 0.0),
+            ),
+            transform(
+                "link2",
+                "camera_optical",
+                stamp_ns,
+                &iso(0.0, 0.0, 5.0, 0.0, 0.2, 0.0),
+            ),
+        ])
+    }
+
+    #[test]
+    fn joints_are_matched_by_name_in_any_order_and_interpolated_to_the_stamp() {
+        let r = robot(true);
+        let mut m = FrameMapper::new(&r);
+        assert_eq!(m.newest_joint_stamp(), None);
+        // The second reading arrives first, with its names in another order and a joint the
+        // robot lacks; a non-finite position is left out.
+        m.joint_state(
+            "/js",
+            &joints(3 * S, &[("other", 9.0), ("j2", -1.0), ("j1", 0.4)]),
+            0,
+        )
+        .unwrap();
+        m.joint_state("/js", &joints(S, &[("j1", 0.0), ("j2", 1.0)]), 0)
+            .unwrap();
+        m.joint_state("/js", &joints(2 * S, &[("j1", f64::NAN)]), 0)
+            .unwrap();
+        let at = m.encoders_at(2 * S);
+        assert_eq!(
+            at.keys().collect::<Vec<_>>(),
+            ["j1", "j2"],
+            "only the robot's joints"
+        );
+        assert!((at["j1"] - 0.2).abs() < 1e-12, "{at:?}");
+        assert!(at["j2"].abs() < 1e-12, "{at:?}");
+        assert_eq!(m.encoders_at(0)["j1"], 0.0, "before the first: the first");
+        assert_eq!(m.encoders_at(9 * S)["j2"], -1.0, "after the last: the last");
+        assert_eq!(m.newest_joint_stamp(), Some(3 * S));
+        m.joint_state("/js", &joints(5 * S, &[("j1", 1.0)]), 0)
+            .unwrap();
+        assert_eq!(m.newest_joint_stamp(), Some(3 * S), "j2 is read up to 3 s");
+
+        // Pruning keeps the reading before the time, so that frames from then on interpolate
+        // as before.
+        let before = m.encoders_at(4 * S);
+        m.prune_before(4 * S);
+        assert_eq!(m.joints["j1"].len(), 2);
+        assert_eq!(m.encoders_at(4 * S), before);
+
+        // As many names as positions, or the message is refused.
+        let bad = cdr::encode(&JointState {
+            name: vec!["j1".into(), "j2".into()],
+            position: vec![0.0],
+            ..Default::default()
+        })
+        .unwrap();
+        let e = m.joint_state("/js", &bad, 0).unwrap_err().to_string();
+        assert_eq!(e, "/js: a joint state of 2 names and 1 positions");
+    }
+
+    #[test]
+    fn a_stamp_is_the_headers_else_the_log_time() {
+        assert_eq!(stamp_of(&header(7 * S + 5, "f"), 99), 7 * S + 5);
+        assert_eq!(stamp_of(&Header::default(), 99), 99);
+        // A time before the epoch is no stamp either.
+        let before = Header {
+            stamp: Time {
+                sec: -1,
+                nanosec: 0,
+            },
+            frame_id: String::new(),
+        };
+        assert_eq!(stamp_of(&before, 42), 42);
+        // Joint states and images take it alike: a reading logged at 2 s without a stamp.
+        let r = robot(true);
+        let mut m = FrameMapper::new(&r);
+        m.camera_info("/info", &info(&tiny_camera())).unwrap();
+        m.joint_state("/js", &joints(0, &[("j1", 1.0), ("j2", 0.0)]), 2 * S)
+            .unwrap();
+        m.joint_state("/js", &joints(4 * S, &[("j1", 3.0), ("j2", 0.0)]), 9 * S)
+            .unwrap();
+        let head = m.image_head("/d", &depth(0, "camera_optical")).unwrap();
+        assert_eq!(head.stamp(3 * S), 3 * S);
+        let (record, mm) = m
+            .frame(
+                4,
+                S,
+                "/d",
+                &depth(0, "camera_optical"),
+                3 * S,
+                &CameraPoseSource::OnRobot { mount: None },
+            )
+            .unwrap();
+        assert_eq!(mm, vec![1000, 0]);
+        assert_eq!(record.seq, 4);
+        assert_eq!(record.timestamp_s, 2.0);
+        assert!((record.encoders["j1"] - 2.0).abs() < 1e-12, "{record:?}");
+        assert_eq!(record.camera_pose, None);
+    }
+
+    #[test]
+    fn a_change_of_camera_is_refused() {
+        let r = robot(true);
+        let mut m = FrameMapper::new(&r);
+        let c = tiny_camera();
+        assert_eq!(
+            m.camera_info("/info", &info(&c)).unwrap(),
+            CameraChange::First(c)
+        );
+        assert_eq!(
+            m.camera_info("/info", &info(&c)).unwrap(),
+            CameraChange::Same
+        );
+        let other = Intrinsics { fx: 200.0, ..c };
+        let e = m
+            .camera_info("/info", &info(&other))
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.starts_with("/info: the camera changes during the recording: ")
+                && e.contains(&c.to_string())
+                && e.contains(&other.to_string()),
+            "{e}"
+        );
+        assert_eq!(m.camera(), Some(c), "the first camera stays");
+        // An image of another size than the camera's is refused at its header.
+        let big = cdr::encode(&convert::depth_image(header(S, "f"), 3, 1, &[0; 3])).unwrap();
+        let e = m.image_head("/d", &big).unwrap_err().to_string();
+        assert_eq!(e, "/d: a 3x1 image, but the camera info is of a 2x1 camera");
+    }
+
+    #[test]
+    fn the_joints_the_robot_needs_and_the_messages_lack_are_named() {
+        let r = robot(true);
+        let mut m = FrameMapper::new(&r);
+        let e = m.lacking_joints("/js").unwrap().to_string();
+        assert_eq!(
+            e,
+            "/js: the joint states lack joints robot mapbot needs: j1, j2 (they have: none)"
+        );
+        m.joint_state(
+            "/js",
+            &joints(S, &[("zeta", 0.0), ("j2", 0.0), ("alpha", 1.0)]),
+            0,
+        )
+        .unwrap();
+        let e = m.lacking_joints("/js").unwrap().to_string();
+        assert_eq!(
+            e,
+            "/js: the joint states lack joints robot mapbot needs: j1 (they have: alpha, j2, zeta)"
+        );
+        m.joint_state("/js", &joints(S, &[("j1", 0.0)]), 0).unwrap();
+        assert!(m.lacking_joints("/js").is_none());
+    }
+
+    #[test]
+    fn a_drivers_optical_frame_fixed_to_the_camera_link_rides_on_the_robot() {
+        let r = robot(true);
+        // camera_optical (the robot's camera link) -> camera_link -> camera_depth_optical_frame,
+        // as a camera driver publishes them: two hops that are not the identity, and whose
+        // product is.
+        let hop = iso(0.01, -0.02, 0.03, 0.1, -0.2, 0.3);
+        let identity_mount = |m: &mut FrameMapper| {
+            let hops = tf_message(vec![
+                transform("camera_optical", "camera_link", 0, &hop),
+                transform(
+                    "camera_link",
+                    "camera_depth_optical_frame",
+                    0,
+                    &hop.inverse(),
+                ),
+            ]);
+            m.tf("/tf_static", &hops, true).unwrap();
+        };
+        let mut m = mapper(&r);
+        identity_mount(&mut m);
+        let source = m
+            .camera_pose_source("camera_depth_optical_frame", S, "/d")
+            .unwrap();
+        assert_eq!(source, CameraPoseSource::OnRobot { mount: None });
+
+        // Hops whose product is not the identity: the mount is returned.
+        let mut m = mapper(&r);
+        let quarter = std::f64::consts::FRAC_PI_2;
+        let second = iso(0.0, 0.015, 0.0, -quarter, 0.0, -quarter);
+        let hops = tf_message(vec![
+            transform("camera_optical", "camera_link", 0, &hop),
+            transform("camera_link", "camera_depth_optical_frame", 0, &second),
+        ]);
+        m.tf("/tf_static", &hops, true).unwrap();
+        let source = m
+            .camera_pose_source("camera_depth_optical_frame", S, "/d")
+            .unwrap();
+        let CameraPoseSource::OnRobot { mount: Some(mount) } = source else {
+            panic!("{source:?}");
+        };
+        let want = hop * second;
+        assert!((mount.to_homogeneous() - want.to_homogeneous()).norm() < 1e-12);
+        let (record, _) = m
+            .frame(
+                0,
+                S,
+                "/d",
+                &depth(S, "camera_depth_optical_frame"),
+                S,
+                &source,
+            )
+            .unwrap();
+        assert_eq!(record.camera_pose, None, "the encoders place the camera");
+        let e = m
+            .mount_error("camera_depth_optical_frame", &mount, "/d")
+            .to_string();
+        assert!(
+            e.starts_with("/d: the images are in frame \"camera_depth_optical_frame\"")
+                && e.contains("camera link camera_optical of robot mapbot")
+                && e.contains(&format!("<origin xyz=\"{} ", mount.translation.vector.x))
+                && e.contains("name it camera_link in its armpose.toml"),
+            "{e}"
+        );
+        // The rpy the error gives is the mount's, as a URDF joint origin reads it.
+        let (roll, pitch, yaw) = mount.rotation.euler_angles();
+        let back = UnitQuaternion::from_euler_angles(roll, pitch, yaw);
+        assert!(back.angle_to(&mount.rotation) < 1e-12);
+
+        // A mount on the camera link through /tf, which may change, is refused.
+        let mut m = mapper(&r);
+        m.tf(
+            "/tf",
+            &tf_message(vec![transform("camera_optical", "camera_link", S, &hop)]),
+            false,
+        )
+        .unwrap();
+        let e = m
+            .camera_pose_source("camera_link", S, "/d")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("publish that transform on /tf_static"), "{e}");
+    }
+
+    #[test]
+    fn a_drivers_frame_under_a_link_fixed_to_the_camera_link_rides_on_the_robot() {
+        let r = robot(true);
+        // tool and camera_optical are both fixed to link2: a driver's frame hung on tool where
+        // the camera link is is the camera link's frame; elsewhere, a mount from it.
+        let link2_t_tool = Isometry3::translation(0.0, 0.0, 0.2);
+        let quarter = std::f64::consts::FRAC_PI_2;
+        let link2_t_camera = iso(0.05, 0.0, 0.05, -quarter, 0.0, -quarter);
+        let tool_t_camera = link2_t_tool.inverse() * link2_t_camera;
+        let mut m = mapper(&r);
+        m.tf("/tf", &robot_state_tf(S), false).unwrap();
+        let offset = Isometry3::translation(0.01, 0.0, 0.0);
+        m.tf(
+            "/tf_static",
+            &tf_message(vec![
+                transform("tool", "housing", 0, &offset),
+                transform(
+                    "housing",
+                    "depth_optical",
+                    0,
+                    &(offset.inverse() * tool_t_camera),
+                ),
+                transform("tool", "other_optical", 0, &Isometry3::identity()),
+            ]),
+            true,
+        )
+        .unwrap();
+        let source = m.camera_pose_source("depth_optical", S, "/d").unwrap();
+        assert_eq!(source, CameraPoseSource::OnRobot { mount: None });
+        let source = m.camera_pose_source("other_optical", S, "/d").unwrap();
+        let CameraPoseSource::OnRobot { mount: Some(mount) } = source else {
+            panic!("{source:?}");
+        };
+        let want = tool_t_camera.inverse();
+        assert!((mount.to_homogeneous() - want.to_homogeneous()).norm() < 1e-12);
+        // Through /tf, which may change: refused, naming the link.
+        m.tf(
+            "/tf",
+            &tf_message(vec![transform("tool", "moving_optical", S, &tool_t_camera)]),
+            false,
+        )
+        .unwrap();
+        let e = m
+            .camera_pose_source("moving_optical", S, "/d")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("/tf (not only /tf_static) places on link tool, which holds its camera link camera_optical"),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn the_robots_own_transforms_never_place_a_camera_on_the_robot() {
+        let r = robot(true);
+        let mut m = mapper(&r);
+        m.tf("/tf", &robot_state_tf(S), false).unwrap();
+        m.tf("/tf", &robot_state_tf(2 * S), false).unwrap();
+        // Images in the camera link's frame: on the robot, although /tf reaches it from the base.
+        let source = m.camera_pose_source("camera_optical", S, "/d").unwrap();
+        assert_eq!(source, CameraPoseSource::OnRobot { mount: None });
+        // Images in a driver's frame fixed to it: on the robot too, not an external camera that
+        // /tf places through the robot's links.
+        m.tf(
+            "/tf_static",
+            &tf_message(vec![
+                transform("camera_optical", "camera_link", 0, &Isometry3::identity()),
+                transform(
+                    "camera_link",
+                    "camera_depth_optical_frame",
+                    0,
+                    &Isometry3::identity(),
+                ),
+            ]),
+            true,
+        )
+        .unwrap();
+        let source = m
+            .camera_pose_source("camera_depth_optical_frame", S, "/d")
+            .unwrap();
+        assert_eq!(source, CameraPoseSource::OnRobot { mount: None });
+        let (record, _) = m
+            .frame(
+                0,
+                S,
+                "/d",
+                &depth(S, "camera_depth_optical_frame"),
+                S,
+                &source,
+            )
+            .unwrap();
+        assert_eq!(record.camera_pose, None);
+        // A frame fixed to a link that moves but is not the camera link is refused, naming it;
+        // so is a link of the robot that is not its camera link.
+        m.tf(
+            "/tf_static",
+            &tf_message(vec![transform(
+                "link1",
+                "elbow_camera",
+                0,
+                &Isometry3::identity(),
+            )]),
+            true,
+        )
+        .unwrap();
+        let e = m
+            .camera_pose_source("elbow_camera", S, "/d")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("\"elbow_camera\", which /tf_static fixes to link link1 of robot mapbot")
+                && e.contains("not its camera link (camera_optical)"),
+            "{e}"
+        );
+        let e = m
+            .camera_pose_source("link2", S, "/d")
+            .unwrap_err()
+            .to_string();
+        assert_eq!(
+            e,
+            "/d: the images are in frame link2, a link of robot mapbot but not its camera link \
+             (camera_optical); name it camera_link in the robot's armpose.toml"
+        );
+        // A robot without a camera link: a camera fixed to its moving links is refused, never
+        // placed by the encoders' /tf.
+        let bare = robot(false);
+        let mut m = mapper(&bare);
+        m.tf("/tf", &robot_state_tf(S), false).unwrap();
+        m.tf(
+            "/tf_static",
+            &tf_message(vec![transform(
+                "camera_optical",
+                "cam",
+                0,
+                &Isometry3::identity(),
+            )]),
+            true,
+        )
+        .unwrap();
+        let e = m
+            .camera_pose_source("cam", S, "/d")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("link camera_optical of robot mapbot, a link that moves"),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn an_external_camera_is_placed_by_the_transforms_at_each_stamp() {
+        let r = robot(false);
+        let mut m = mapper(&r);
+        let e = m
+            .camera_pose_source("ext", S, "/d")
+            .unwrap_err()
+            .to_string();
+        assert_eq!(
+            e,
+            "/d: the images are in frame \"ext\", which is not on robot mapbot, and /tf and \
+             /tf_static have no path from its base base to it (frames there: none)"
+        );
+        // world -> base fixed, world -> ext moving; the robot's own /tf beside them.
+        let world_t_base = iso(1.0, 2.0, 0.0, 0.0, 0.0, 0.5);
+        m.tf(
+            "/tf_static",
+            &tf_message(vec![transform("world", "base", 0, &world_t_base)]),
+            true,
+        )
+        .unwrap();
+        m.tf("/tf", &robot_state_tf(S), false).unwrap();
+        let at = |s: u64| iso(0.1 * s as f64, 0.0, 1.5, 0.0, 0.3, 0.0);
+        for s in [1, 2] {
+            m.tf(
+                "/tf",
+                &tf_message(vec![transform("world", "ext", s * S, &at(s))]),
+                false,
+            )
+            .unwrap();
+        }
+        let source = m.camera_pose_source("ext", S, "/d").unwrap();
+        assert_eq!(
+            source,
+            CameraPoseSource::External {
+                base: "base".into(),
+                anchor: "base".into(),
+                base_t_anchor: Isometry3::identity(),
+                camera: "ext".into(),
+            }
+        );
+        for s in [1, 2] {
+            let (record, _) = m
+                .frame(0, S, "/d", &depth(s * S, "ext"), 0, &source)
+                .unwrap();
+            let p = record.camera_pose.unwrap();
+            let want = world_t_base.inverse() * at(s);
+            let got = Isometry3::from_parts(
+                Translation3::from(V3::from(p.translation)),
+                UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(
+                    p.rotation_xyzw[3],
+                    p.rotation_xyzw[0],
+                    p.rotation_xyzw[1],
+                    p.rotation_xyzw[2],
+                )),
+            );
+            assert!(
+                (got.to_homogeneous() - want.to_homogeneous()).norm() < 1e-9,
+                "at {s} s: {got} vs {want}"
+            );
+        }
+
+        // A camera calibrated to a link the robot's fixed joints hold to the base: placed
+        // through the robot model, not through /tf between the robot's links.
+        let plate_t_cam = iso(0.0, 0.5, 0.3, 0.2, 0.0, 0.0);
+        m.tf(
+            "/tf_static",
+            &tf_message(vec![
+                transform("plate", "mount", 0, &plate_t_cam),
+                transform("mount", "plate_cam", 0, &Isometry3::identity()),
+            ]),
+            true,
+        )
+        .unwrap();
+        let source = m.camera_pose_source("plate_cam", S, "/d").unwrap();
+        let CameraPoseSource::External {
+            anchor,
+            base_t_anchor,
+            ..
+        } = &source
+        else {
+            panic!("{source:?}");
+        };
+        assert_eq!(anchor, "plate");
+        let base_t_plate = iso(0.2, 0.0, 0.1, 0.0, 0.0, std::f64::consts::FRAC_PI_2);
+        assert!((base_t_anchor.to_homogeneous() - base_t_plate.to_homogeneous()).norm() < 1e-12);
+        let (record, _) = m
+            .frame(0, S, "/d", &depth(S, "plate_cam"), 0, &source)
+            .unwrap();
+        let want = base_t_plate * plate_t_cam;
+        let p = record.camera_pose.unwrap();
+        for k in 0..3 {
+            assert!((p.translation[k] - want.translation.vector[k]).abs() < 1e-12);
+        }
+
+        // Pruning a live source's transforms keeps what a frame at the time needs.
+        m.prune_before(2 * S);
+        let (record, _) = m
+            .frame(
+                0,
+                S,
+                "/d",
+                &depth(2 * S, "ext"),
+                0,
+                &m.camera_pose_source("ext", 2 * S, "/d").unwrap(),
+            )
+            .unwrap();
+        assert!(record.camera_pose.is_some());
+    }
+}
