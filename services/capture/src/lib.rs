@@ -10,6 +10,7 @@ pub mod mcap_source;
 mod options;
 mod producer;
 pub mod records;
+pub mod ros2_source;
 
 use std::time::{Duration, Instant};
 
@@ -25,7 +26,7 @@ use armpose_synth::Background;
 
 use producer::{Produced, Source};
 
-pub use options::{DEFAULT_SEED, RATE_HZ, SourceKind, SourceOptions};
+pub use options::{DEFAULT_SEED, DdsSettings, RATE_HZ, SourceKind, SourceOptions};
 
 /// Publishes depth frames, encoder readings and truth from a recording or a live renderer.
 #[derive(clap::Parser, Debug)]
@@ -35,6 +36,9 @@ pub struct Args {
     stage: StageArgs,
     #[command(flatten)]
     source: SourceOptions,
+    /// ros2: how the stage joins the ROS 2 graph.
+    #[command(flatten)]
+    dds: DdsSettings,
     /// Lockstep: send the next frame anyway after this many seconds without a pose.
     #[arg(long, default_value_t = 5.0, value_parser = armpose_stage::values::within(0.01, 3600.0))]
     lockstep_timeout: f64,
@@ -57,8 +61,12 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         .stage
         .start(armpose_models::default_robot)?
         .into_parts();
-    let source = Source::from_args(&args, &robot)?;
-    let source_is_replay = !matches!(source, Source::Synthetic { .. });
+    let Some(source) = Source::from_args(&args, &robot, &shutdown)? else {
+        tracing::info!("asked to end while waiting for the ROS 2 graph");
+        return Ok(());
+    };
+    let live = matches!(source, Source::Ros2 { .. });
+    let source_is_replay = !matches!(source, Source::Synthetic { .. } | Source::Ros2 { .. });
     let recorded_origin = source.recorded_origin_ns();
     // A given --rate is checked as it is parsed; a dataset's recorded rate here.
     let rate = args.source.rate_hz.unwrap_or(source.default_rate());
@@ -107,6 +115,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         hash: robot_id.hash,
         camera,
         lockstep,
+        live,
         lockstep_timeout: Duration::from_secs_f64(args.lockstep_timeout),
         rate,
         frames_limit,
@@ -147,6 +156,8 @@ struct Capture<'a> {
     hash: u64,
     camera: Intrinsics,
     lockstep: bool,
+    /// A live graph's frames: each published as soon as it is made.
+    live: bool,
     lockstep_timeout: Duration,
     rate: f64,
     frames_limit: Option<u64>,
@@ -251,7 +262,10 @@ impl armpose_stage::Source for Capture<'_> {
     const VERB: &'static str = "published";
 
     fn tick(&self) -> Duration {
-        if self.lockstep {
+        if self.live {
+            // A frame goes out at most this long after it was made.
+            Duration::from_millis(1)
+        } else if self.lockstep {
             Duration::from_millis(20)
         } else {
             Duration::from_secs_f64(1.0 / self.rate)
@@ -282,7 +296,10 @@ impl armpose_stage::Source for Capture<'_> {
         }
         match next_frame(&self.rx, self.lockstep)? {
             Some(p) => {
-                let stamp = self.clock.stamp(p.record.timestamp_s, now_ns());
+                let stamp = match p.stamp_ns {
+                    Some(t) => t,
+                    None => self.clock.stamp(p.record.timestamp_s, now_ns()),
+                };
                 self.publish(&p, self.seq, stamp)?;
                 if self.lockstep {
                     self.waiting_for = Some((self.seq, Instant::now()));
@@ -305,6 +322,12 @@ impl armpose_stage::Source for Capture<'_> {
     }
 
     fn status(&self) -> String {
+        if let Some((replaced, skipped)) = self.rx.live_counts() {
+            return format!(
+                "; {replaced} frames replaced by a newer one before they were published, {skipped} \
+                 images that made no frame"
+            );
+        }
         format!(
             "; {} ticks without a frame ready; allocations per frame {}{}",
             self.late,

@@ -23,6 +23,9 @@ pub enum SourceKind {
     Replay,
     /// A ROS 2 recording (`--data`: a `.mcap` file, or a rosbag2 folder holding one).
     Mcap,
+    /// A live ROS 2 graph (DDS): the camera driver's depth images and camera info, the arm
+    /// driver's joint states, `/tf` and `/tf_static` (see [`DdsSettings`]).
+    Ros2,
 }
 
 impl SourceKind {
@@ -32,7 +35,13 @@ impl SourceKind {
             SourceKind::Synthetic => "synthetic",
             SourceKind::Replay => "replay",
             SourceKind::Mcap => "mcap",
+            SourceKind::Ros2 => "ros2",
         }
+    }
+
+    /// Whether the source reads ROS 2 topics (a recording's or a live graph's).
+    pub fn reads_topics(self) -> bool {
+        matches!(self, SourceKind::Mcap | SourceKind::Ros2)
     }
 }
 
@@ -48,16 +57,17 @@ pub struct SourceOptions {
     #[arg(long)]
     #[serde(default)]
     pub data: Option<PathBuf>,
-    /// mcap: the depth topic (`sensor_msgs/msg/Image`, 16UC1 or 32FC1; default: the one image
-    /// topic).
+    /// mcap, ros2: the depth topic (`sensor_msgs/msg/Image`, 16UC1 or 32FC1; default: the one
+    /// image topic).
     #[arg(long)]
     #[serde(default)]
     pub depth_topic: Option<String>,
-    /// mcap: the depth camera's `sensor_msgs/msg/CameraInfo` topic (default: the one there is).
+    /// mcap, ros2: the depth camera's `sensor_msgs/msg/CameraInfo` topic (default: the one there
+    /// is; ros2: the depth topic's sibling `camera_info`).
     #[arg(long)]
     #[serde(default)]
     pub camera_info_topic: Option<String>,
-    /// mcap: the encoders' `sensor_msgs/msg/JointState` topic (default: the one there is).
+    /// mcap, ros2: the encoders' `sensor_msgs/msg/JointState` topic (default: the one there is).
     #[arg(long)]
     #[serde(default)]
     pub joints_topic: Option<String>,
@@ -88,6 +98,49 @@ pub struct SourceOptions {
     pub seed: u64,
 }
 
+/// How a process joins the ROS 2 graph (DDS): the capture stage's `--source ros2` and
+/// `armpose bridge ros2` take these as options, a pipeline config as its `[ros2]` table.
+#[derive(clap::Args, serde::Serialize, serde::Deserialize, Debug, Clone, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct DdsSettings {
+    /// ROS 2 domain (0-232; default: ROS_DOMAIN_ID, else 0).
+    #[arg(long, value_parser = clap::value_parser!(u16).range(0..=232))]
+    #[serde(default)]
+    pub domain_id: Option<u16>,
+    /// An address of this host that DDS may use, repeatable (default: 127.0.0.1 only, this host's
+    /// own graph; name the robot network's address to reach other hosts).
+    #[arg(long = "interface")]
+    #[serde(default)]
+    pub interfaces: Vec<std::net::IpAddr>,
+}
+
+impl DdsSettings {
+    /// The options that give these settings.
+    pub fn to_args(&self) -> Vec<String> {
+        let mut args = Vec::new();
+        if let Some(d) = self.domain_id {
+            args.extend(["--domain-id".to_string(), d.to_string()]);
+        }
+        for i in &self.interfaces {
+            args.extend(["--interface".to_string(), i.to_string()]);
+        }
+        args
+    }
+
+    /// The participant's options: the domain given, else ROS_DOMAIN_ID, else 0; the interfaces
+    /// given, else 127.0.0.1.
+    pub fn options(&self) -> Result<armpose_dds::DdsOptions, armpose_dds::DdsError> {
+        let mut o = armpose_dds::DdsOptions::from_env()?;
+        if let Some(d) = self.domain_id {
+            o.domain_id = d;
+        }
+        if !self.interfaces.is_empty() {
+            o.interfaces = self.interfaces.clone();
+        }
+        Ok(o)
+    }
+}
+
 fn default_seed() -> u64 {
     DEFAULT_SEED
 }
@@ -95,13 +148,26 @@ fn default_seed() -> u64 {
 impl SourceOptions {
     /// Checks what parsing alone does not: a replay names its data, a rate is one a clock keeps.
     pub fn validate(&self) -> Result<(), String> {
-        if self.kind != SourceKind::Synthetic && self.data.is_none() {
-            return Err(format!(
-                "a {} source needs its data (--data PATH; `data = \"PATH\"`)",
-                self.kind.as_str()
-            ));
+        match (self.kind, &self.data) {
+            (SourceKind::Replay | SourceKind::Mcap, None) => {
+                return Err(format!(
+                    "a {} source needs its data (--data PATH; `data = \"PATH\"`)",
+                    self.kind.as_str()
+                ));
+            }
+            (SourceKind::Ros2 | SourceKind::Synthetic, Some(d)) => {
+                return Err(format!(
+                    "a {} source reads no data, but {} is given",
+                    self.kind.as_str(),
+                    d.display()
+                ));
+            }
+            _ => {}
         }
-        if self.kind != SourceKind::Mcap
+        if self.kind == SourceKind::Ros2 && (self.looping || self.lockstep) {
+            return Err("a live ros2 source neither loops nor runs in lockstep".into());
+        }
+        if !self.kind.reads_topics()
             && let Some(t) = [
                 &self.depth_topic,
                 &self.camera_info_topic,
@@ -112,7 +178,8 @@ impl SourceOptions {
             .next()
         {
             return Err(format!(
-                "topic {t} is given, but only an mcap source reads topics (--source mcap)"
+                "topic {t} is given, but only an mcap or ros2 source reads topics (--source mcap, \
+                 --source ros2)"
             ));
         }
         if self.lockstep_recorder && !self.lockstep {
@@ -185,6 +252,7 @@ mod tests {
             "kind = \"synthetic\"\nlockstep = true\nlockstep_recorder = true\n",
             "kind = \"replay\"\ndata = \"/data/a b\"\nloop = true\nrate_hz = 0.01\n",
             "kind = \"mcap\"\ndata = \"r.mcap\"\ndepth_topic = \"/d\"\njoints_topic = \"/j\"\n",
+            "kind = \"ros2\"\ndepth_topic = \"/camera/depth/image_raw\"\n",
         ] {
             let from_config: SourceOptions = toml::from_str(text).unwrap();
             let argv = std::iter::once("capture".to_string()).chain(from_config.to_args());
@@ -203,5 +271,11 @@ mod tests {
         let fast: SourceOptions = toml::from_str("kind = \"synthetic\"\nrate_hz = 1e9\n").unwrap();
         assert!(fast.validate().unwrap_err().contains("rate"));
         assert!(toml::from_str::<SourceOptions>("kind = \"synthetic\"\nrate = 5\n").is_err());
+        let live: SourceOptions = toml::from_str("kind = \"ros2\"\n").unwrap();
+        assert_eq!(live.validate(), Ok(()), "a live source needs no data");
+        let live_data: SourceOptions = toml::from_str("kind = \"ros2\"\ndata = \"d\"\n").unwrap();
+        assert!(live_data.validate().unwrap_err().contains("reads no data"));
+        let live_loop: SourceOptions = toml::from_str("kind = \"ros2\"\nloop = true\n").unwrap();
+        assert!(live_loop.validate().is_err());
     }
 }

@@ -12,6 +12,7 @@ use armpose_stage::ConfigError;
 use armpose_synth::{Generator, SynthConfig};
 
 use crate::mcap_source::{McapSource, McapTopics};
+use crate::ros2_source::{Latest, Ros2Source};
 use crate::{Args, SourceKind};
 
 /// A frame ready to publish (shared, so that a preloaded frame is handed out again without a copy
@@ -22,6 +23,9 @@ pub struct Produced {
     pub name: Arc<str>,
     pub record: Arc<FrameRecord>,
     pub depth_mm: Arc<[u16]>,
+    /// The sensor time the source gave the frame, kept as it is (a live ROS 2 image's header
+    /// stamp); `None`: the capture stage's clock stamps it from the record's time.
+    pub stamp_ns: Option<u64>,
 }
 
 /// Where frames come from.
@@ -29,11 +33,17 @@ pub enum Source {
     Replay { dataset: Dataset },
     Synthetic { cfg: SynthConfig },
     Mcap { recording: Box<McapSource> },
+    Ros2 { live: Box<Ros2Source> },
 }
 
 impl Source {
-    /// The source the options ask for, checked against the robot.
-    pub fn from_args(args: &Args, robot: &Robot) -> anyhow::Result<Source> {
+    /// The source the options ask for, checked against the robot; `None` when the stage was
+    /// asked to end while a live source waited for its topics.
+    pub fn from_args(
+        args: &Args,
+        robot: &Robot,
+        shutdown: &armpose_stage::Shutdown,
+    ) -> anyhow::Result<Option<Source>> {
         match args.source.kind {
             SourceKind::Replay => {
                 let dir = args
@@ -49,7 +59,7 @@ impl Source {
                 if dataset.is_empty() {
                     return Err(ConfigError::new(format!("{} has no frames", dir.display())));
                 }
-                Ok(Source::Replay { dataset })
+                Ok(Some(Source::Replay { dataset }))
             }
             SourceKind::Synthetic => {
                 let mut cfg = SynthConfig::defaults_for(robot);
@@ -63,7 +73,7 @@ impl Source {
                 cfg.background = args.background;
                 cfg.validate()
                     .map_err(|e| ConfigError::new(e.to_string()))?;
-                Ok(Source::Synthetic { cfg })
+                Ok(Some(Source::Synthetic { cfg }))
             }
             SourceKind::Mcap => {
                 let path = args
@@ -84,9 +94,27 @@ impl Source {
                     recording.len(),
                     recording.rate_hz()
                 );
-                Ok(Source::Mcap {
+                Ok(Some(Source::Mcap {
                     recording: Box::new(recording),
-                })
+                }))
+            }
+            SourceKind::Ros2 => {
+                let topics = McapTopics {
+                    depth: args.source.depth_topic.clone(),
+                    camera_info: args.source.camera_info_topic.clone(),
+                    joints: args.source.joints_topic.clone(),
+                };
+                let opts = args
+                    .dds
+                    .options()
+                    .map_err(|e| ConfigError::new(e.to_string()))?;
+                Ok(
+                    Ros2Source::connect(&opts, &topics, robot, shutdown)?.map(|live| {
+                        Source::Ros2 {
+                            live: Box::new(live),
+                        }
+                    }),
+                )
             }
         }
     }
@@ -107,6 +135,8 @@ impl Source {
             Source::Replay { dataset } => dataset.manifest().frame_rate_hz,
             Source::Synthetic { cfg } => cfg.fps,
             Source::Mcap { recording } => recording.rate_hz(),
+            // Live: a frame is published as it comes; the rate only sets the status's reckoning.
+            Source::Ros2 { .. } => 30.0,
         }
     }
 
@@ -116,6 +146,7 @@ impl Source {
             Source::Replay { dataset } => dataset.manifest().camera,
             Source::Synthetic { cfg } => cfg.intrinsics,
             Source::Mcap { recording } => recording.camera(),
+            Source::Ros2 { live } => live.camera(),
         }
     }
 
@@ -143,6 +174,8 @@ pub enum Frames {
         next: Cell<usize>,
         looping: bool,
     },
+    /// A live graph's newest frame, made on the thread that takes its messages.
+    Latest { latest: Arc<Latest> },
 }
 
 impl Frames {
@@ -151,6 +184,7 @@ impl Frames {
     pub fn next(&self, block: bool) -> anyhow::Result<Option<Produced>> {
         let (rx, finished) = match self {
             Frames::Streamed { rx, finished } => (rx, finished),
+            Frames::Latest { latest } => return Ok(latest.take()),
             Frames::Preloaded {
                 frames,
                 next,
@@ -190,6 +224,16 @@ impl Frames {
                 next,
                 looping,
             } => !looping && next.get() >= frames.len(),
+            Frames::Latest { .. } => false,
+        }
+    }
+
+    /// A live source's counts: frames replaced before they were published, images that made
+    /// no frame.
+    pub fn live_counts(&self) -> Option<(u64, u64)> {
+        match self {
+            Frames::Latest { latest } => Some((latest.replaced(), latest.skipped())),
+            _ => None,
         }
     }
 
@@ -221,6 +265,15 @@ pub fn start(
             bytes >> 20
         );
     }
+    if let Source::Ros2 { live } = source {
+        let latest = Arc::new(Latest::default());
+        let taker = latest.clone();
+        std::thread::Builder::new()
+            .name("ros2".into())
+            .spawn(move || live.run(&taker))
+            .map_err(|e| anyhow!("spawning the ROS 2 thread: {e}"))?;
+        return Ok(Frames::Latest { latest });
+    }
     let (tx, rx) = sync_channel(ahead);
     std::thread::Builder::new()
         .name("producer".into())
@@ -228,6 +281,7 @@ pub fn start(
             Source::Replay { dataset } => replay(&dataset, looping, &tx),
             Source::Synthetic { cfg } => synthetic(&robot, cfg, &tx),
             Source::Mcap { recording } => play_recording(&recording, looping, &tx),
+            Source::Ros2 { .. } => unreachable!("a live source runs on its own thread"),
         })
         .map_err(|e| anyhow!("spawning the producer thread: {e}"))?;
     Ok(Frames::Streamed {
@@ -275,6 +329,7 @@ fn read_frame(dataset: &Dataset, i: usize) -> Result<Produced, armpose_dataset::
         name: name.into(),
         record: Arc::new(f.record),
         depth_mm: f.depth_mm.into(),
+        stamp_ns: None,
     })
 }
 
@@ -357,6 +412,7 @@ fn synthetic(robot: &Robot, cfg: SynthConfig, tx: &SyncSender<anyhow::Result<Pro
             name: format!("synthetic frame {i}").into(),
             record: Arc::new(armpose_synth::write::frame_record(robot, &f)),
             depth_mm: f.image.depth_mm().into(),
+            stamp_ns: None,
         });
         if tx
             .send(r.map_err(|e| anyhow!("rendering frame {i}: {e}")))
@@ -382,6 +438,7 @@ mod tests {
                 truth: None,
             }),
             depth_mm: vec![seq as u16; 4].into(),
+            stamp_ns: None,
         }
     }
 

@@ -38,6 +38,10 @@ pub struct PipelineConfig {
     #[serde(default)]
     pub realtime_priority: Option<i32>,
     pub source: SourceOptions,
+    /// The live ROS 2 graph: how the source (`kind = "ros2"`) and the bridge join it, and
+    /// whether the corrected pose goes back to it.
+    #[serde(default)]
+    pub ros2: Ros2Config,
     /// Per stage (capture, classify, vote, kinematics): how to run it.
     #[serde(default)]
     pub stages: BTreeMap<String, StageConfig>,
@@ -60,6 +64,35 @@ pub struct StageConfig {
     #[serde(default)]
     pub args: Vec<String>,
 }
+
+/// The `[ros2]` table.
+#[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct Ros2Config {
+    /// ROS 2 domain, 0-232 (default: ROS_DOMAIN_ID, else 0); `--domain-id` of the stages.
+    #[serde(default)]
+    pub domain_id: Option<u16>,
+    /// The addresses of this host that DDS may use (default: 127.0.0.1 only); `--interface`.
+    #[serde(default)]
+    pub interfaces: Vec<std::net::IpAddr>,
+    /// Run `armpose bridge ros2` beside the stages, supervised like them: the corrected pose,
+    /// the encoders, the joint estimates and the labels on the graph under `/armpose/`.
+    #[serde(default)]
+    pub publish: bool,
+}
+
+impl Ros2Config {
+    /// The settings as the capture stage and the bridge take them.
+    pub fn dds(&self) -> armpose_capture::DdsSettings {
+        armpose_capture::DdsSettings {
+            domain_id: self.domain_id,
+            interfaces: self.interfaces.clone(),
+        }
+    }
+}
+
+/// What the launcher runs beside the stages.
+pub const BRIDGE: &str = "bridge";
 
 fn default_namespace() -> String {
     armpose_messages::DEFAULT_NAMESPACE.into()
@@ -148,6 +181,11 @@ impl PipelineConfig {
         self.source
             .validate()
             .map_err(|e| anyhow::anyhow!("[source]: {e}"))?;
+        if let Some(d) = self.ros2.domain_id
+            && d > 232
+        {
+            bail!("[ros2] domain_id must be 0 to 232, got {d}");
+        }
         if let Some(p) = self.realtime_priority {
             armpose_stage::check_realtime_priority(p)
                 .map_err(|e| anyhow::anyhow!("realtime_priority: {e}"))?;
@@ -242,7 +280,12 @@ impl PipelineConfig {
             args.extend(["--cpus".into(), cpus.join(",")]);
         }
         match stage {
-            StageId::Capture => args.extend(self.source.to_args()),
+            StageId::Capture => {
+                args.extend(self.source.to_args());
+                if self.source.kind == SourceKind::Ros2 {
+                    args.extend(self.ros2.dds().to_args());
+                }
+            }
             // Classify reads the forest's trees, kinematics the position scale stored with them.
             StageId::Classify | StageId::Kinematics => {
                 if let Some(f) = &self.forest {
@@ -253,6 +296,31 @@ impl PipelineConfig {
         }
         args.extend(sc.args.iter().cloned());
         (exe, args)
+    }
+
+    /// Every process the launcher supervises, downstream first so that no frame of the source is
+    /// missed: the bridge (with `[ros2] publish`), then the stages from kinematics to capture;
+    /// each with its name, executable and arguments.
+    pub fn children(&self, launcher: &Path) -> Vec<(String, PathBuf, Vec<String>)> {
+        let mut out = Vec::new();
+        if self.ros2.publish {
+            let mut args = vec![
+                "bridge".to_string(),
+                "ros2".to_string(),
+                "--namespace".to_string(),
+                self.namespace.clone(),
+            ];
+            if let Some(r) = &self.robot {
+                args.extend(["--robot".into(), r.display().to_string()]);
+            }
+            args.extend(self.ros2.dds().to_args());
+            out.push((BRIDGE.to_string(), launcher.to_path_buf(), args));
+        }
+        for &id in StageId::ALL.iter().rev() {
+            let (exe, args) = self.command(id, launcher);
+            out.push((id.name().to_string(), exe, args));
+        }
+        out
     }
 }
 
@@ -409,6 +477,51 @@ mod tests {
             e.contains("no-joints.mcap has no joint states")
                 && e.contains("/camera/depth/image (sensor_msgs/msg/Image, 1 messages)"),
             "{e}"
+        );
+    }
+
+    #[test]
+    fn a_live_ros2_source_and_the_bridge_get_the_ros2_table() {
+        let cfg: PipelineConfig = toml::from_str(
+            "[source]\nkind = \"ros2\"\ndepth_topic = \"/cam/depth\"\n\
+             [ros2]\ndomain_id = 7\ninterfaces = [\"127.0.0.1\"]\npublish = true\n",
+        )
+        .unwrap();
+        cfg.validate().unwrap();
+        let children = cfg.children(Path::new("/bin/armpose"));
+        let names: Vec<&str> = children.iter().map(|c| c.0.as_str()).collect();
+        assert_eq!(
+            names,
+            ["bridge", "kinematics", "vote", "classify", "capture"]
+        );
+        let joined = |args: &[String]| args.join(" ");
+        assert!(
+            joined(&children[0].2).starts_with("bridge ros2 --namespace armpose")
+                && joined(&children[0].2).ends_with("--domain-id 7 --interface 127.0.0.1"),
+            "{:?}",
+            children[0].2
+        );
+        let capture = joined(&children[4].2);
+        assert!(
+            capture.contains("--source ros2 --depth-topic /cam/depth")
+                && capture.contains("--domain-id 7 --interface 127.0.0.1"),
+            "{capture}"
+        );
+        // Without publish, no bridge; a domain ROS 2 does not have is refused.
+        let mut quiet = cfg.clone();
+        quiet.ros2.publish = false;
+        assert_eq!(quiet.children(Path::new("/bin/armpose")).len(), 4);
+        quiet.ros2.domain_id = Some(300);
+        assert!(
+            quiet
+                .validate()
+                .unwrap_err()
+                .to_string()
+                .contains("domain_id")
+        );
+        assert!(
+            toml::from_str::<PipelineConfig>("[source]\nkind = \"ros2\"\n[ros2]\npeers = []\n")
+                .is_err()
         );
     }
 

@@ -16,7 +16,6 @@ use nix::sys::signal::{Signal, kill};
 use nix::unistd::Pid;
 
 use super::config::PipelineConfig;
-use armpose_messages::StageId;
 
 /// Makes the child die with the launcher, also when the launcher is killed with SIGKILL: the
 /// kernel sends it SIGKILL when the launcher's thread goes (`PR_SET_PDEATHSIG`), and a child whose
@@ -186,9 +185,7 @@ impl Supervisor {
         env: &[(&str, &str)],
     ) -> anyhow::Result<(Supervisor, Vec<StageEvent>)> {
         let mut stages = Vec::new();
-        for &id in StageId::ALL.iter().rev() {
-            let name = id.name();
-            let (exe, args) = cfg.command(id, launcher);
+        for (name, exe, args) in cfg.children(launcher) {
             if !exe.is_file() {
                 bail!(
                     "stage {name}: executable {} not found (check [stages.{name}] exec)",
@@ -196,7 +193,7 @@ impl Supervisor {
                 );
             }
             stages.push(Supervised {
-                stage: name.to_string(),
+                stage: name,
                 exe,
                 args,
                 child: None,
