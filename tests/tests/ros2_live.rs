@@ -33,9 +33,9 @@ fn s(p: &Path) -> &str {
 
 /// A held-out 30 Hz sequence of the default robot with biased encoders, as a dataset and as the
 /// ROS 2 recording `armpose export` makes of it.
-fn sequence(dir: &Path) -> (PathBuf, PathBuf) {
+fn sequence(dir: &Path, frames: usize) -> (PathBuf, PathBuf) {
     let ds = dir.join("seq");
-    let frames = FRAMES.to_string();
+    let frames = frames.to_string();
     let out = armpose(&[
         "synth",
         "--frames",
@@ -145,6 +145,19 @@ fn run_set(
     source: &str,
     drive: Option<&[&str]>,
 ) -> (BTreeMap<u64, Vec<f64>>, Vec<String>) {
+    let (poses, log, _) = run_set_on(dir, name, source, drive, &["/armpose/joint_states"]);
+    (poses, log)
+}
+
+/// [`run_set`], the peer listening on `topics`; also every message the peer took, as the JSON
+/// lines it wrote.
+fn run_set_on(
+    dir: &Path,
+    name: &str,
+    source: &str,
+    drive: Option<&[&str]>,
+    topics: &[&str],
+) -> (BTreeMap<u64, Vec<f64>>, Vec<String>, Vec<serde_json::Value>) {
     let ns = Namespace::new(name);
     let cfg = write_config(
         dir,
@@ -161,16 +174,8 @@ fn run_set(
         Command::new("python3")
             .env("CYCLONEDDS_URI", CYCLONEDDS_URI)
             .arg(peer())
-            .args([
-                "listen",
-                s(&listened),
-                "--topic",
-                "/armpose/joint_states",
-                "--seconds",
-                "120",
-                "--idle",
-                "6",
-            ]),
+            .args(["listen", s(&listened), "--seconds", "120", "--idle", "6"])
+            .args(topics.iter().flat_map(|t| ["--topic", t])),
     );
     let mut up = Proc::armpose("armpose up", &["up", "--config", s(&cfg)]);
     if let Some(args) = drive {
@@ -197,7 +202,79 @@ fn run_set(
         "the listener did not end: {}",
         listener.tail()
     );
-    (poses_of(&listened), log)
+    let messages = std::fs::read_to_string(&listened)
+        .unwrap_or_default()
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    (poses_of(&listened), log, messages)
+}
+
+/// What the bridge publishes on the graph.
+const CHANNELS: [&str; 9] = [
+    "/armpose/joint_states",
+    "/armpose/encoder_joint_states",
+    "/armpose/markers",
+    "/armpose/labels/image",
+    "/armpose/labels/colour",
+    "/armpose/depth/image",
+    "/armpose/depth/camera_info",
+    "/tf",
+    "/armpose/robot_description",
+];
+
+/// Every channel of the bridge reached the peer and decoded there as its ROS 2 type, each
+/// frame's messages stamped with a posed image's stamp.
+fn every_channel_decodes(messages: &[serde_json::Value], poses: &BTreeMap<u64, Vec<f64>>) {
+    let on = |t: &str| -> Vec<&serde_json::Value> {
+        messages.iter().filter(|m| m["topic"] == t).collect()
+    };
+    for t in CHANNELS {
+        assert!(!on(t).is_empty(), "nothing arrived on {t}");
+    }
+    let posed: BTreeSet<u64> = poses.keys().copied().collect();
+    for t in [
+        "/armpose/encoder_joint_states",
+        "/armpose/depth/image",
+        "/armpose/labels/image",
+    ] {
+        let stamps: BTreeSet<u64> = on(t)
+            .iter()
+            .filter_map(|m| m["stamp_ns"].as_u64())
+            .collect();
+        assert!(stamps.is_subset(&posed), "{t}: stamps of no posed image");
+    }
+    let mono = on("/armpose/labels/image")[0];
+    assert_eq!(mono["encoding"], "mono8", "{mono}");
+    assert_eq!(on("/armpose/labels/colour")[0]["encoding"], "rgb8");
+    let depth = on("/armpose/depth/image")[0];
+    assert_eq!(depth["encoding"], "16UC1", "{depth}");
+    assert_eq!(depth["bytes"], 640 * 480 * 2, "{depth}");
+    let info = on("/armpose/depth/camera_info")[0];
+    assert_eq!(info["size"], serde_json::json!([640, 480]), "{info}");
+    assert!(
+        on("/armpose/markers")
+            .iter()
+            .any(|m| m["types"].as_array().unwrap().contains(&2.into())),
+        "no sphere among the joint estimates' markers"
+    );
+    let tf = on("/tf")[0];
+    assert!(
+        tf["frames"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .all(|f| f.as_str().unwrap().starts_with("armpose/")),
+        "the corrected robot's frames are not under armpose/: {tf}"
+    );
+    let description = on("/armpose/robot_description")[0]["starts"]
+        .as_str()
+        .unwrap()
+        .to_string();
+    assert!(
+        description.starts_with("<?xml") || description.starts_with("<robot"),
+        "{description}"
+    );
 }
 
 #[test]
@@ -208,7 +285,7 @@ fn a_live_graph_gets_a_pose_for_every_image_and_as_good_as_its_recording() {
         return;
     }
     let dir = tempfile::tempdir().unwrap();
-    let (ds, mcap) = sequence(dir.path());
+    let (ds, mcap) = sequence(dir.path(), FRAMES);
     let truth = truth_of(&ds);
     let all: BTreeSet<u64> = truth.keys().copied().collect();
     let drive = |encoding: &'static str| {
@@ -229,7 +306,22 @@ fn a_live_graph_gets_a_pose_for_every_image_and_as_good_as_its_recording() {
     for (name, encoding) in [("live16", "16UC1"), ("live32", "32FC1")] {
         let args = drive(encoding);
         let args: Vec<&str> = args.iter().map(String::as_str).collect();
-        let (poses, log) = run_set(dir.path(), name, "[source]\nkind = \"ros2\"\n", Some(&args));
+        // The first run takes every channel the bridge publishes.
+        let topics: &[&str] = if name == "live16" {
+            &CHANNELS
+        } else {
+            &CHANNELS[..1]
+        };
+        let (poses, log, messages) = run_set_on(
+            dir.path(),
+            name,
+            "[source]\nkind = \"ros2\"\n",
+            Some(&args),
+            topics,
+        );
+        if name == "live16" {
+            every_channel_decodes(&messages, &poses);
+        }
         let posed: BTreeSet<u64> = poses.keys().copied().collect();
         let share = posed.intersection(&all).count() as f64 / all.len() as f64;
         eprintln!("{name}: {} of {} images posed", posed.len(), all.len());
@@ -286,4 +378,141 @@ fn a_live_graph_gets_a_pose_for_every_image_and_as_good_as_its_recording() {
             "{name}: live {live:.3} and replay {rec:.3} deg are not half the encoders' {enc:.3}"
         );
     }
+}
+
+/// Runs the driver peer with `args` to its end; its standard error.
+fn drive_once(args: &[&str]) -> String {
+    let out = Command::new("python3")
+        .env("CYCLONEDDS_URI", CYCLONEDDS_URI)
+        .arg(peer())
+        .arg("drive")
+        .args(args)
+        .output()
+        .expect("running the driver peer");
+    let err = String::from_utf8_lossy(&out.stderr).into_owned();
+    assert!(out.status.success(), "the driver peer failed: {err}");
+    err
+}
+
+#[test]
+fn drivers_that_are_late_stop_come_back_or_send_what_the_robot_cannot_use_never_stop_the_set() {
+    let name =
+        "drivers_that_are_late_stop_come_back_or_send_what_the_robot_cannot_use_never_stop_the_set";
+    if !in_private_network(name) || !python_cyclonedds() {
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let (_ds, mcap) = sequence(dir.path(), 60);
+    let ns = Namespace::new("drivers");
+    let cfg = write_config(
+        dir.path(),
+        "drivers.toml",
+        ns.as_str(),
+        "[source]\nkind = \"ros2\"\n[ros2]\ninterfaces = [\"127.0.0.1\"]\npublish = true\n\n\
+         [stages.classify]\nargs = [\"--stride\", \"2\"]\n",
+    );
+    let listened = dir.path().join("drivers.jsonl");
+    let mut listener = Proc::spawn(
+        "the peer's listener",
+        Command::new("python3")
+            .env("CYCLONEDDS_URI", CYCLONEDDS_URI)
+            .arg(peer())
+            .args(["listen", s(&listened), "--seconds", "150"]),
+    );
+    let mut up = Proc::armpose("armpose up", &["up", "--config", s(&cfg)]);
+    // No driver yet: the set starts and says what it waits for.
+    assert!(
+        up.wait_for(Duration::from_secs(60), |p| p
+            .err_has("waiting for a sensor_msgs/msg/Image topic")
+            && p.err_has("on domain 0")),
+        "the set did not say what it waits for:\n{}",
+        up.tail()
+    );
+    let frames = |n: usize| n.to_string();
+    let base = |n: usize, extra: &[&str]| -> Vec<String> {
+        let mut a: Vec<String> = [
+            s(&mcap),
+            "--rate",
+            FPS,
+            "--frames",
+            &frames(n),
+            "--settle",
+            "3",
+        ]
+        .iter()
+        .map(|x| x.to_string())
+        .collect();
+        a.extend(extra.iter().map(|x| x.to_string()));
+        a
+    };
+    let run = |args: Vec<String>| {
+        let args: Vec<&str> = args.iter().map(String::as_str).collect();
+        drive_once(&args)
+    };
+    // A driver, then gone: the set keeps running and says so.
+    run(base(60, &[]));
+    assert!(
+        up.wait_for(Duration::from_secs(20), |p| p.err_has("has gone")),
+        "the set did not say that the driver has gone:\n{}",
+        up.tail()
+    );
+    assert!(up.running(), "the set ended when its driver did");
+    // Back, with the same stamps again (a driver restart): the poses resume within a second of
+    // its first image.
+    let sent = dir.path().join("sent.jsonl");
+    let back = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .unwrap()
+        .as_nanos() as u64;
+    run(base(60, &["--sent", s(&sent)]));
+    let first_sent = std::fs::read_to_string(&sent)
+        .unwrap()
+        .lines()
+        .next()
+        .map(|l| {
+            serde_json::from_str::<serde_json::Value>(l).unwrap()["sent_ns"]
+                .as_u64()
+                .unwrap()
+        })
+        .unwrap();
+    // What the robot cannot use: an encoding no depth camera sends, joint states without a
+    // joint the robot needs.
+    run(base(20, &["--encoding-override", "rgb8"]));
+    run(base(20, &["--drop-joint", "left_j3"]));
+    std::thread::sleep(Duration::from_secs(2));
+    let log = up.err();
+    assert!(
+        up.running(),
+        "the set ended on bad input:\n{}",
+        log.join("\n")
+    );
+    up.stop(Duration::from_secs(10));
+    listener.signal(nix::sys::signal::Signal::SIGTERM);
+    listener.wait_exit(Duration::from_secs(10));
+    let joined = log.join("\n");
+    for (what, needle) in [
+        ("stamps that went back", "stamps went back"),
+        ("the wrong encoding", "rgb8"),
+        ("the joint the readings lack", "left_j3"),
+    ] {
+        assert!(joined.contains(needle), "no line on {what}:\n{joined}");
+    }
+    assert!(
+        !joined.contains("restarting in"),
+        "a stage was restarted:\n{joined}"
+    );
+    let resumed = std::fs::read_to_string(&listened)
+        .unwrap()
+        .lines()
+        .map(|l| serde_json::from_str::<serde_json::Value>(l).unwrap())
+        .filter_map(|m| m["received_ns"].as_u64())
+        .filter(|&t| t > back && t >= first_sent)
+        .min()
+        .expect("no pose after the driver came back");
+    let after_ms = (resumed - first_sent) as f64 / 1e6;
+    eprintln!("poses resumed {after_ms:.0} ms after the driver's first image");
+    assert!(
+        after_ms < 1000.0,
+        "poses resumed {after_ms:.0} ms after the driver came back"
+    );
 }

@@ -25,8 +25,13 @@ use crate::tf::TfBuffer;
 use crate::{cdr, convert};
 
 /// How far from the identity (metres, radians) a camera's mount on its link may be and still be
-/// taken as none: the images are then in the camera link's own frame.
-pub const MOUNT_TOLERANCE: f64 = 1e-9;
+/// taken as none: the images are then in the camera link's own frame. Above rounding: a URDF
+/// written with `1.5707963` against a driver's exact pi/2 differs by 3e-8 rad.
+pub const MOUNT_TOLERANCE: f64 = 1e-6;
+
+/// How far a joint state may be stamped before the newest reading and still belong to the same
+/// sequence (readings of one sequence come out of order by milliseconds, not by a second).
+pub const JUMP_BACK_NS: u64 = 1_000_000_000;
 
 /// A message's stamp, nanoseconds since the Unix epoch: its header's, or its log time (when it was
 /// recorded or received) when the header has none.
@@ -217,7 +222,10 @@ impl FrameMapper {
     /// A `sensor_msgs/msg/JointState` on `topic`, recorded or received at `log_time_ns`: each
     /// named joint's position at the message's stamp ([`stamp_of`]), in any order of names and
     /// of arrival. Positions that are not finite are left out; a message whose names and
-    /// positions differ in number is refused.
+    /// positions differ in number is refused. A message stamped more than [`JUMP_BACK_NS`] before
+    /// the newest reading starts a new sequence (a driver restarted, a recording played in a
+    /// loop): the readings of the old one are forgotten, so that no frame of the new one takes
+    /// a joint's value from the old.
     pub fn joint_state(
         &mut self,
         topic: &str,
@@ -236,6 +244,14 @@ impl FrameMapper {
             ));
         }
         let t = stamp_of(&js.header, log_time_ns);
+        let newest = self
+            .joints
+            .values()
+            .filter_map(|h| h.last().map(|&(s, _)| s))
+            .max();
+        if newest.is_some_and(|n| t.saturating_add(JUMP_BACK_NS) < n) {
+            self.joints.clear();
+        }
         for (name, &q) in js.name.iter().zip(&js.position) {
             if !q.is_finite() {
                 continue;
@@ -315,6 +331,22 @@ impl FrameMapper {
             .iter()
             .map(|n| self.joints.get(n).and_then(|h| h.last()).map(|&(t, _)| t))
             .try_fold(u64::MAX, |least, t| t.map(|t| least.min(t)))
+    }
+
+    /// The joints the robot needs whose newest reading is older than `t_ns` (or that have none),
+    /// for a live source to say which joints hold an image back.
+    pub fn joints_read_before(&self, t_ns: u64) -> Vec<&str> {
+        self.robot
+            .needed
+            .iter()
+            .filter(|n| {
+                self.joints
+                    .get(n.as_str())
+                    .and_then(|h| h.last())
+                    .is_none_or(|&(t, _)| t < t_ns)
+            })
+            .map(String::as_str)
+            .collect()
     }
 
     /// Forgets what no frame stamped at or after `t_ns` needs (a bound on memory for a live
@@ -749,6 +781,8 @@ mod tests {
 
     #[test]
     fn joints_are_matched_by_name_in_any_order_and_interpolated_to_the_stamp() {
+        // Readings a tenth of a second apart: out of order, but of one sequence.
+        const T: u64 = S / 10;
         let r = robot(true);
         let mut m = FrameMapper::new(&r);
         assert_eq!(m.newest_joint_stamp(), None);
@@ -756,15 +790,15 @@ mod tests {
         // robot lacks; a non-finite position is left out.
         m.joint_state(
             "/js",
-            &joints(3 * S, &[("other", 9.0), ("j2", -1.0), ("j1", 0.4)]),
+            &joints(3 * T, &[("other", 9.0), ("j2", -1.0), ("j1", 0.4)]),
             0,
         )
         .unwrap();
-        m.joint_state("/js", &joints(S, &[("j1", 0.0), ("j2", 1.0)]), 0)
+        m.joint_state("/js", &joints(T, &[("j1", 0.0), ("j2", 1.0)]), 0)
             .unwrap();
-        m.joint_state("/js", &joints(2 * S, &[("j1", f64::NAN)]), 0)
+        m.joint_state("/js", &joints(2 * T, &[("j1", f64::NAN)]), 0)
             .unwrap();
-        let at = m.encoders_at(2 * S);
+        let at = m.encoders_at(2 * T);
         assert_eq!(
             at.keys().collect::<Vec<_>>(),
             ["j1", "j2"],
@@ -773,18 +807,18 @@ mod tests {
         assert!((at["j1"] - 0.2).abs() < 1e-12, "{at:?}");
         assert!(at["j2"].abs() < 1e-12, "{at:?}");
         assert_eq!(m.encoders_at(0)["j1"], 0.0, "before the first: the first");
-        assert_eq!(m.encoders_at(9 * S)["j2"], -1.0, "after the last: the last");
-        assert_eq!(m.newest_joint_stamp(), Some(3 * S));
-        m.joint_state("/js", &joints(5 * S, &[("j1", 1.0)]), 0)
+        assert_eq!(m.encoders_at(9 * T)["j2"], -1.0, "after the last: the last");
+        assert_eq!(m.newest_joint_stamp(), Some(3 * T));
+        m.joint_state("/js", &joints(5 * T, &[("j1", 1.0)]), 0)
             .unwrap();
-        assert_eq!(m.newest_joint_stamp(), Some(3 * S), "j2 is read up to 3 s");
+        assert_eq!(m.newest_joint_stamp(), Some(3 * T), "j2 is read up to 3 s");
 
         // Pruning keeps the reading before the time, so that frames from then on interpolate
         // as before.
-        let before = m.encoders_at(4 * S);
-        m.prune_before(4 * S);
+        let before = m.encoders_at(4 * T);
+        m.prune_before(4 * T);
         assert_eq!(m.joints["j1"].len(), 2);
-        assert_eq!(m.encoders_at(4 * S), before);
+        assert_eq!(m.encoders_at(4 * T), before);
 
         // As many names as positions, or the message is refused.
         let bad = cdr::encode(&JointState {
@@ -795,6 +829,31 @@ mod tests {
         .unwrap();
         let e = m.joint_state("/js", &bad, 0).unwrap_err().to_string();
         assert_eq!(e, "/js: a joint state of 2 names and 1 positions");
+    }
+
+    #[test]
+    fn readings_stamped_well_before_the_newest_start_a_new_sequence() {
+        let r = robot(true);
+        let mut m = FrameMapper::new(&r);
+        m.joint_state("/js", &joints(10 * S, &[("j1", 0.5), ("j2", 0.5)]), 0)
+            .unwrap();
+        // Out of order within a sequence: kept beside.
+        m.joint_state(
+            "/js",
+            &joints(10 * S - S / 2, &[("j1", 0.4), ("j2", 0.4)]),
+            0,
+        )
+        .unwrap();
+        assert_eq!(m.joints["j1"].len(), 2);
+        // A driver restarted, its stamps from the start again, and without j2 now: the old
+        // readings are gone, so j2 is lacking rather than held from the old sequence.
+        m.joint_state("/js", &joints(S, &[("j1", 0.1)]), 0).unwrap();
+        assert_eq!(m.encoders_at(S)["j1"], 0.1);
+        assert!(
+            m.lacking_joints("/js")
+                .is_some_and(|e| e.to_string().contains("j2"))
+        );
+        assert_eq!(m.joints_read_before(2 * S), ["j1", "j2"]);
     }
 
     #[test]

@@ -396,8 +396,9 @@ impl Ros2Source {
                         let why = match self.mapper.lacking_joints(&joints_topic) {
                             Some(e) => e.to_string(),
                             None => format!(
-                                "no joint reading on {joints_topic} at or after the image's stamp \
-                                 within {JOINT_WAIT:?}: frame skipped"
+                                "no reading of {} on {joints_topic} at or after the image's \
+                                 stamp within {JOINT_WAIT:?}: frame skipped",
+                                self.mapper.joints_read_before(stamp).join(", ")
                             ),
                         };
                         problems.entry("joints").or_default().skip(why);
