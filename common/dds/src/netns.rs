@@ -58,6 +58,10 @@ pub fn in_private_network(test_name: &str) -> bool {
         eprintln!("skipped: {test_name} needs a private network namespace ({why})");
         return false;
     }
+    // One namespace's test at a time per test binary: each runs whole processes (a service set,
+    // its peers) that a parallel one would starve of the machine's cores.
+    static ONE_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
+    let _turn = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
     let exe = std::env::current_exe().expect("the test binary's path");
     let out = Command::new("unshare")
         .args(["-n", "sh", "-c", SCRIPT])
