@@ -37,7 +37,7 @@ use armpose_e2e::{Proc, armpose, assert_success, bin, python_cyclonedds, repo_ro
 
 /// The recording's images: 30 Hz, as a depth camera gives them.
 const FPS: &str = "30";
-/// Images per run: 3 s of a camera.
+/// Images per run: 5 s of a camera.
 const FRAMES: usize = 150;
 /// The share of the images that must come back posed.
 const MIN_SHARE: f64 = 0.9;
