@@ -4,6 +4,7 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 use std::sync::OnceLock;
 
+pub mod live;
 pub mod netns;
 pub mod pipeline;
 mod proc;

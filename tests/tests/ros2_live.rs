@@ -5,16 +5,15 @@
 //! (loopback only, unicast only), so that nothing it sends leaves the machine.
 
 use std::collections::{BTreeMap, BTreeSet};
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::Command;
 use std::time::Duration;
 
+use armpose_e2e::live::{FPS, peer, sequence};
 use armpose_e2e::netns::{CYCLONEDDS_URI, in_private_network};
 use armpose_e2e::pipeline::{Namespace, write_config};
-use armpose_e2e::{Proc, armpose, assert_success, python_cyclonedds, repo_root};
+use armpose_e2e::{Proc, python_cyclonedds};
 
-/// The recording's images: 30 Hz, as a depth camera gives them.
-const FPS: &str = "30";
 /// Images per run: 5 s of a camera.
 const FRAMES: usize = 150;
 /// The arm joints whose errors are pooled.
@@ -23,39 +22,8 @@ const ARM: [&str; 14] = [
     "right_j2", "right_j3", "right_j4", "right_j5", "right_j6", "right_j7",
 ];
 
-fn peer() -> PathBuf {
-    repo_root().join("tests/python/dds_peer.py")
-}
-
 fn s(p: &Path) -> &str {
     p.to_str().expect("a UTF-8 path")
-}
-
-/// A held-out 30 Hz sequence of the default robot with biased encoders, as a dataset and as the
-/// ROS 2 recording `armpose export` makes of it.
-fn sequence(dir: &Path, frames: usize) -> (PathBuf, PathBuf) {
-    let ds = dir.join("seq");
-    let frames = frames.to_string();
-    let out = armpose(&[
-        "synth",
-        "--frames",
-        &frames,
-        "--fps",
-        FPS,
-        "--seed",
-        "101",
-        "--encoder-bias-deg",
-        "3",
-        "--out",
-        s(&ds),
-    ]);
-    assert_success(&out, "armpose synth");
-    let mcap = dir.join("seq.mcap");
-    assert_success(
-        &armpose(&["export", "--data", s(&ds), "--out", s(&mcap)]),
-        "armpose export",
-    );
-    (ds, mcap)
 }
 
 /// Per frame of the dataset, by its image's stamp in the recording: the true and the encoders'

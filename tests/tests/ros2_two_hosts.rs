@@ -27,16 +27,15 @@
 //! go with it. Otherwise a guard deletes both hosts when the test ends, also when it fails.
 
 use std::collections::{BTreeMap, BTreeSet};
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::Command;
 use std::time::{Duration, Instant};
 
+use armpose_e2e::live::{FPS, peer, sequence};
 use armpose_e2e::netns::in_private_network;
 use armpose_e2e::pipeline::{Namespace, write_config};
-use armpose_e2e::{Proc, armpose, assert_success, bin, python_cyclonedds, repo_root};
+use armpose_e2e::{Proc, assert_success, bin, python_cyclonedds};
 
-/// The recording's images: 30 Hz, as a depth camera gives them.
-const FPS: &str = "30";
 /// Images per run: 5 s of a camera.
 const FRAMES: usize = 150;
 /// The share of the images that must come back posed.
@@ -208,33 +207,6 @@ fn private_netns_names() {
     );
 }
 
-/// A held-out 30 Hz sequence of the default robot with biased encoders, as a dataset and as the
-/// ROS 2 recording `armpose export` makes of it.
-fn sequence(dir: &Path) -> (PathBuf, PathBuf) {
-    let ds = dir.join("seq");
-    let frames = FRAMES.to_string();
-    let out = armpose(&[
-        "synth",
-        "--frames",
-        &frames,
-        "--fps",
-        FPS,
-        "--seed",
-        "101",
-        "--encoder-bias-deg",
-        "3",
-        "--out",
-        s(&ds),
-    ]);
-    assert_success(&out, "armpose synth");
-    let mcap = dir.join("seq.mcap");
-    assert_success(
-        &armpose(&["export", "--data", s(&ds), "--out", s(&mcap)]),
-        "armpose export",
-    );
-    (ds, mcap)
-}
-
 /// The dataset's images' stamps in the recording (`armpose export` starts them at
 /// 1 700 000 000 s) and the robot's joint names (those its encoders record).
 fn stamps_and_joints(ds: &Path) -> (BTreeSet<u64>, BTreeSet<String>) {
@@ -326,7 +298,7 @@ fn a_robot_pc_and_a_compute_host_on_a_link_get_a_pose_for_the_images() {
     let armpose_bin = bin("armpose");
     let t0 = Instant::now();
     let dir = tempfile::tempdir().unwrap();
-    let (ds, mcap) = sequence(dir.path());
+    let (ds, mcap) = sequence(dir.path(), FRAMES);
     let (stamps, joints) = stamps_and_joints(&ds);
     assert_eq!(stamps.len(), FRAMES, "the dataset's frames");
     let made = t0.elapsed();
@@ -343,7 +315,7 @@ fn a_robot_pc_and_a_compute_host_on_a_link_get_a_pose_for_the_images() {
              [stages.classify]\nargs = [\"--stride\", \"2\", \"--max-stride\", \"4\", \"--budget-ms\", \"25\"]\n"
         ),
     );
-    let peer = repo_root().join("tests/python/dds_peer.py");
+    let peer = peer();
     let uri = robot_cyclonedds_uri();
     let listened = dir.path().join("listened.jsonl");
     let sent = dir.path().join("sent.jsonl");
