@@ -440,9 +440,10 @@ fn weighting_gains(wp: &[PartRow], up: &[PartRow]) -> WeightingGains {
 }
 
 /// Fig. 7's rule: weighting helps the small parts, i.e. raises their F1 on average, and by at
-/// least as much as the large parts' (agrees); otherwise, also without a gain, it differs.
+/// least as much as the large parts' (agrees); otherwise it differs; without the small parts'
+/// gain (no F1 defined for them) it cannot tell.
 fn fig7_agrees(small_gain: Option<f64>, large_gain: Option<f64>) -> Option<bool> {
-    Some(small_gain.is_some_and(|s| s > 0.0 && large_gain.is_none_or(|l| s >= l)))
+    small_gain.map(|s| s > 0.0 && large_gain.is_none_or(|l| s >= l))
 }
 
 /// Fig. 7: per-part F1 with and without class weighting.
@@ -636,9 +637,9 @@ fn fig8(page: &mut Page, out: &Path, e: &Evaluations) -> anyhow::Result<()> {
 }
 
 /// Fig. 9's rule: the pre-segmented forest's mean part F1 `pre` is above the one with a
-/// background class, `bg` (agrees); otherwise, also without an F1, it differs.
+/// background class, `bg` (agrees); otherwise it differs; without both F1s it cannot tell.
 fn fig9_agrees(pre: Option<f64>, bg: Option<f64>) -> Option<bool> {
-    Some(matches!((pre, bg), (Some(a), Some(b)) if a > b))
+    Some(pre? > bg?)
 }
 
 /// Fig. 9: per-part F1 with a background class on raw depth and on pre-segmented depth.
@@ -955,7 +956,8 @@ mod tests {
     }
 
     #[test]
-    fn fig7_agrees_where_weighting_helps_the_small_parts_most_and_differs_otherwise() {
+    fn fig7_agrees_where_weighting_helps_the_small_parts_most_differs_otherwise_and_cannot_tell_without_them()
+     {
         // Fingers (few pixels) and arms (many): the split goes by the weighted set's pixels.
         let weighted = [
             part("finger", 0.60, 100),
@@ -980,6 +982,8 @@ mod tests {
         assert_eq!(fig7_agrees(Some(-0.02), Some(-0.05)), Some(false));
         assert_eq!(fig7_agrees(Some(0.02), Some(0.05)), Some(false));
         assert_eq!(fig7_agrees(Some(0.0), None), Some(false));
+        // No F1 for the small parts: it cannot tell.
+        assert_eq!(fig7_agrees(None, Some(0.05)), None);
         let hurts_small = [
             part("finger", 0.70, 100),
             part("upper_arm", 0.90, 9000),
@@ -988,7 +992,7 @@ mod tests {
         ];
         let g = weighting_gains(&weighted, &hurts_small);
         assert_eq!(fig7_agrees(g.small_gain, g.large_gain), Some(false));
-        // Without an F1 on the small parts the rule says it differs; it never says it cannot tell.
+        // Without an F1 on the small parts it cannot tell.
         let no_f1 = [
             ("finger".to_string(), None, 100),
             part("upper_arm", 0.90, 9000),
@@ -997,7 +1001,7 @@ mod tests {
         ];
         let g = weighting_gains(&weighted, &no_f1);
         assert_eq!(g.small_gain, None);
-        assert_eq!(fig7_agrees(g.small_gain, g.large_gain), Some(false));
+        assert_eq!(fig7_agrees(g.small_gain, g.large_gain), None);
     }
 
     #[test]
@@ -1041,13 +1045,14 @@ mod tests {
     }
 
     #[test]
-    fn fig9_agrees_where_the_presegmented_forest_labels_better_and_differs_otherwise() {
+    fn fig9_agrees_where_the_presegmented_forest_labels_better_differs_otherwise_and_cannot_tell_without_both()
+     {
         assert_eq!(fig9_agrees(Some(0.80), Some(0.70)), Some(true));
         assert_eq!(fig9_agrees(Some(0.70), Some(0.70)), Some(false));
         assert_eq!(fig9_agrees(Some(0.60), Some(0.70)), Some(false));
-        // Without both F1s it differs; it never says it cannot tell.
-        assert_eq!(fig9_agrees(None, Some(0.70)), Some(false));
-        assert_eq!(fig9_agrees(Some(0.80), None), Some(false));
+        // Without both F1s it cannot tell.
+        assert_eq!(fig9_agrees(None, Some(0.70)), None);
+        assert_eq!(fig9_agrees(Some(0.80), None), None);
     }
 
     #[test]
