@@ -1,6 +1,7 @@
 //! The page of a paper run: a PNG per figure and `index.md`, each figure beside what the paper
 //! found for it and whether ours agrees, with the numbers; `paper.json` holds the same numbers.
 
+use rules::*;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
@@ -103,33 +104,6 @@ fn num(v: Option<f64>, d: usize) -> String {
 fn signed(v: Option<f64>, d: usize) -> String {
     v.filter(|v| v.is_finite())
         .map_or("n/a".into(), |v| format!("{v:+.d$}"))
-}
-
-/// The mean of the defined values.
-fn mean(values: impl IntoIterator<Item = Option<f64>>) -> Option<f64> {
-    let v: Vec<f64> = values
-        .into_iter()
-        .flatten()
-        .filter(|v| v.is_finite())
-        .collect();
-    (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64)
-}
-
-/// One figure's verdict: agrees, differs or cannot tell, and why, in numbers.
-struct Verdict {
-    /// None: this run cannot tell (e.g. its sets are too small for the paper's claim).
-    agrees: Option<bool>,
-    why: String,
-}
-
-impl Verdict {
-    fn word(&self) -> &'static str {
-        match self.agrees {
-            Some(true) => "agrees",
-            Some(false) => "differs",
-            None => "cannot tell",
-        }
-    }
 }
 
 /// The page's sections as they are written, and the numbers for paper.json.
@@ -360,46 +334,6 @@ fn fig6(page: &mut Page, out: &Path, e: &Evaluations) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// Fig. 6's rule: the paper's minimum samples per leaf (or the grid's value nearest it) scores
-/// within 0.01 mean F1 of the grid's best, `chosen` (agrees) or not (differs); without those F1s
-/// the run cannot tell. `rows`: per grid value, the mean part F1 on the validation set.
-fn fig6_verdict(chosen: u32, rows: &[(u32, Option<f64>)]) -> Verdict {
-    let best = rows.iter().find(|(l, _)| *l == chosen).and_then(|r| r.1);
-    // The grid value nearest the paper's.
-    let near = rows
-        .iter()
-        .min_by_key(|(l, _)| l.abs_diff(PAPER_LEAF))
-        .copied();
-    match (best, near) {
-        (Some(b), Some((l, Some(f)))) => {
-            let gap = b - f;
-            Verdict {
-                agrees: Some(gap <= 0.01),
-                why: format!(
-                    "the grid's best is {chosen} samples per leaf (F1 {b:.3}); {} scores {f:.3}, {gap:.3} below it{}",
-                    if l == PAPER_LEAF {
-                        format!("the paper's {PAPER_LEAF}")
-                    } else {
-                        format!("{l} (the nearest to the paper's {PAPER_LEAF})")
-                    },
-                    if gap <= 0.01 {
-                        " (within 0.01: the paper's choice is as good here)"
-                    } else {
-                        " (more than 0.01)"
-                    }
-                ),
-            }
-        }
-        _ => Verdict {
-            agrees: None,
-            why: "no F1 could be computed on the validation set".into(),
-        },
-    }
-}
-
-/// A part's name, F1 and true pixels, as [`Report::parts`] gives them.
-type PartRow = (String, Option<f64>, u64);
-
 /// Per-part F1 of two forests side by side (the parts named by the first); the part names.
 fn parts_chart(
     path: &Path,
@@ -413,37 +347,6 @@ fn parts_chart(
         .collect();
     grouped_bar_chart(path, title, "F1", &names, &series, (0.0, 1.0))?;
     Ok(names)
-}
-
-/// Fig. 7's numbers: the parts split by their true pixels in the test set (`small`: the half with
-/// the fewest, by index into the parts), and the mean F1 that weighting adds on each half.
-struct WeightingGains {
-    small: Vec<usize>,
-    large: Vec<usize>,
-    small_gain: Option<f64>,
-    large_gain: Option<f64>,
-}
-
-/// [`WeightingGains`] of the weighted forest's parts `wp` over the unweighted one's `up`.
-fn weighting_gains(wp: &[PartRow], up: &[PartRow]) -> WeightingGains {
-    // The small parts: the half with the fewest true pixels in the test set.
-    let mut by_size: Vec<usize> = (0..wp.len()).collect();
-    by_size.sort_by_key(|&i| wp[i].2);
-    let (small, large) = by_size.split_at(by_size.len() / 2);
-    let gain = |ids: &[usize]| mean(ids.iter().map(|&i| Some(wp[i].1? - up.get(i)?.1?)));
-    WeightingGains {
-        small_gain: gain(small),
-        large_gain: gain(large),
-        small: small.to_vec(),
-        large: large.to_vec(),
-    }
-}
-
-/// Fig. 7's rule: weighting helps the small parts, i.e. raises their F1 on average, and by at
-/// least as much as the large parts' (agrees); otherwise it differs; without the small parts'
-/// gain (no F1 defined for them) it cannot tell.
-fn fig7_agrees(small_gain: Option<f64>, large_gain: Option<f64>) -> Option<bool> {
-    small_gain.map(|s| s > 0.0 && large_gain.is_none_or(|l| s >= l))
 }
 
 /// Fig. 7: per-part F1 with and without class weighting.
@@ -504,57 +407,6 @@ fn fig7(page: &mut Page, out: &Path, w: &Report, u: &Report) -> anyhow::Result<(
         },
     );
     Ok(())
-}
-
-/// A training set's size, and the mean part F1 and mAP@0.05 of its forest on the test set.
-type SizeRow = (usize, Option<f64>, Option<f64>);
-
-/// Fig. 8's numbers: how the mean F1 grows with the training set (at least two sizes, smallest
-/// first).
-#[derive(Clone, Copy)]
-struct SizeTrend {
-    /// The F1 gained per doubling of the data between the two smallest sets.
-    first: Option<f64>,
-    /// The same between the two largest.
-    last: Option<f64>,
-    /// The largest set scores above the smallest.
-    rising: bool,
-    /// The gain per doubling falls to half of the first or less, or to at most 0.01.
-    flattens: bool,
-    /// The largest set reaches a few thousand images, where the paper's claim is.
-    big_enough: bool,
-}
-
-/// [`SizeTrend`] of `rows`.
-fn training_size_trend(rows: &[SizeRow]) -> SizeTrend {
-    // Gain in F1 per doubling of the data: over the first step and over the last.
-    let per_doubling =
-        |a: &SizeRow, b: &SizeRow| Some((b.1? - a.1?) / (b.0 as f64 / a.0 as f64).log2());
-    let k = rows.len();
-    let first = per_doubling(&rows[0], &rows[1]);
-    let last = per_doubling(&rows[k - 2], &rows[k - 1]);
-    let rising = match (rows[0].1, rows[k - 1].1) {
-        (Some(a), Some(b)) => b > a,
-        _ => false,
-    };
-    let flattens = match (first, last) {
-        (Some(f), Some(l)) => l <= 0.5 * f.max(0.0) || l <= 0.01,
-        _ => false,
-    };
-    SizeTrend {
-        first,
-        last,
-        rising,
-        flattens,
-        // The paper's claim is about a few thousand images and more.
-        big_enough: rows[k - 1].0 >= 2000,
-    }
-}
-
-/// Fig. 8's rule: accuracy rises with the training set and its gain flattens out (agrees), or
-/// not (differs); sets that stay below a few thousand images cannot tell.
-fn fig8_agrees(t: &SizeTrend) -> Option<bool> {
-    t.big_enough.then_some(t.rising && t.flattens)
 }
 
 /// Fig. 8: mean F1 and mAP@0.05 against the training set's size.
@@ -636,12 +488,6 @@ fn fig8(page: &mut Page, out: &Path, e: &Evaluations) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// Fig. 9's rule: the pre-segmented forest's mean part F1 `pre` is above the one with a
-/// background class, `bg` (agrees); otherwise it differs; without both F1s it cannot tell.
-fn fig9_agrees(pre: Option<f64>, bg: Option<f64>) -> Option<bool> {
-    Some(pre? > bg?)
-}
-
 /// Fig. 9: per-part F1 with a background class on raw depth and on pre-segmented depth.
 fn fig9(page: &mut Page, out: &Path, bg: &Report, pre: &Report) -> anyhow::Result<()> {
     let (bp, pp) = (bg.parts(), pre.parts());
@@ -685,13 +531,6 @@ fn fig9(page: &mut Page, out: &Path, bg: &Report, pre: &Report) -> anyhow::Resul
         },
     );
     Ok(())
-}
-
-/// Fig. 11's rule: the pre-segmented forest finds the joints about as well as the one with a
-/// background class: its mAP@0.05 is at most 0.05 from the other's either way, `gap` being the
-/// difference (agrees), or not (differs); without both mAPs the run cannot tell.
-fn fig11_agrees(gap: Option<f64>) -> Option<bool> {
-    gap.map(|g| g.abs() <= 0.05)
 }
 
 /// Fig. 11: AP per joint at 0.05 m and mAP against the threshold, for the two forests of Fig. 9.
@@ -919,150 +758,6 @@ fn git_commit() -> Option<String> {
     (out.status.success() && !s.is_empty()).then_some(s)
 }
 
+mod rules;
 #[cfg(test)]
-mod tests {
-    use super::*;
-
-    fn part(name: &str, f1: f64, pixels: u64) -> PartRow {
-        (name.to_string(), Some(f1), pixels)
-    }
-
-    #[test]
-    fn fig6_agrees_within_001_of_the_best_differs_beyond_and_cannot_tell_without_f1() {
-        // The grid chose the paper's own value.
-        let v = fig6_verdict(15, &[(5, Some(0.70)), (15, Some(0.75)), (40, Some(0.72))]);
-        assert_eq!((v.agrees, v.word()), (Some(true), "agrees"), "{}", v.why);
-        // The paper's 15 is off the grid: 20 is nearest, within 0.01 of the best.
-        let v = fig6_verdict(40, &[(5, Some(0.70)), (20, Some(0.745)), (40, Some(0.75))]);
-        assert_eq!(v.agrees, Some(true), "{}", v.why);
-        assert!(
-            v.why.contains("20 (the nearest to the paper's 15)"),
-            "{}",
-            v.why
-        );
-        // More than 0.01 below the best.
-        let v = fig6_verdict(40, &[(5, Some(0.70)), (15, Some(0.73)), (40, Some(0.75))]);
-        assert_eq!((v.agrees, v.word()), (Some(false), "differs"), "{}", v.why);
-        assert!(v.why.contains("more than 0.01"), "{}", v.why);
-        // No F1 at the chosen value, or at the paper's.
-        for rows in [
-            &[(15, Some(0.75)), (40, None)][..],
-            &[(15, None), (40, Some(0.75))][..],
-            &[][..],
-        ] {
-            let v = fig6_verdict(40, rows);
-            assert_eq!((v.agrees, v.word()), (None, "cannot tell"), "{rows:?}");
-        }
-    }
-
-    #[test]
-    fn fig7_agrees_where_weighting_helps_the_small_parts_most_differs_otherwise_and_cannot_tell_without_them()
-     {
-        // Fingers (few pixels) and arms (many): the split goes by the weighted set's pixels.
-        let weighted = [
-            part("finger", 0.60, 100),
-            part("upper_arm", 0.90, 9000),
-            part("wrist", 0.55, 300),
-            part("torso", 0.95, 20000),
-        ];
-        let helps_small = [
-            part("finger", 0.40, 100),
-            part("upper_arm", 0.91, 9000),
-            part("wrist", 0.45, 300),
-            part("torso", 0.95, 20000),
-        ];
-        let g = weighting_gains(&weighted, &helps_small);
-        assert_eq!((g.small, g.large), (vec![0, 2], vec![1, 3]));
-        assert!((g.small_gain.unwrap() - 0.15).abs() < 1e-12);
-        assert!((g.large_gain.unwrap() + 0.005).abs() < 1e-12);
-        assert_eq!(fig7_agrees(g.small_gain, g.large_gain), Some(true));
-        // No large part to compare with: a gain on the small ones is enough.
-        assert_eq!(fig7_agrees(Some(0.02), None), Some(true));
-        // Weighting costs the small parts, or helps the large ones more.
-        assert_eq!(fig7_agrees(Some(-0.02), Some(-0.05)), Some(false));
-        assert_eq!(fig7_agrees(Some(0.02), Some(0.05)), Some(false));
-        assert_eq!(fig7_agrees(Some(0.0), None), Some(false));
-        // No F1 for the small parts: it cannot tell.
-        assert_eq!(fig7_agrees(None, Some(0.05)), None);
-        let hurts_small = [
-            part("finger", 0.70, 100),
-            part("upper_arm", 0.90, 9000),
-            part("wrist", 0.60, 300),
-            part("torso", 0.95, 20000),
-        ];
-        let g = weighting_gains(&weighted, &hurts_small);
-        assert_eq!(fig7_agrees(g.small_gain, g.large_gain), Some(false));
-        // Without an F1 on the small parts it cannot tell.
-        let no_f1 = [
-            ("finger".to_string(), None, 100),
-            part("upper_arm", 0.90, 9000),
-            ("wrist".to_string(), None, 300),
-            part("torso", 0.95, 20000),
-        ];
-        let g = weighting_gains(&weighted, &no_f1);
-        assert_eq!(g.small_gain, None);
-        assert_eq!(fig7_agrees(g.small_gain, g.large_gain), None);
-    }
-
-    #[test]
-    fn fig8_agrees_where_the_gain_flattens_differs_where_it_keeps_rising_and_cannot_tell_below_2000()
-     {
-        let rows = |sizes: &[usize], f1: &[f64]| -> Vec<SizeRow> {
-            sizes
-                .iter()
-                .zip(f1)
-                .map(|(&n, &f)| (n, Some(f), Some(f - 0.1)))
-                .collect()
-        };
-        let sizes = [500, 1000, 2000, 4000];
-        // +0.10 per doubling at first, +0.005 at the end.
-        let t = training_size_trend(&rows(&sizes, &[0.50, 0.60, 0.62, 0.625]));
-        assert!(t.rising && t.flattens && t.big_enough);
-        assert!((t.first.unwrap() - 0.10).abs() < 1e-12);
-        assert!((t.last.unwrap() - 0.005).abs() < 1e-12);
-        assert_eq!(fig8_agrees(&t), Some(true));
-        // The gain falls to less than half of the first: flat enough.
-        let t = training_size_trend(&rows(&sizes, &[0.50, 0.54, 0.57, 0.585]));
-        assert_eq!(fig8_agrees(&t), Some(true));
-        // Still +0.05 per doubling between the two largest sets.
-        let t = training_size_trend(&rows(&sizes, &[0.50, 0.55, 0.60, 0.65]));
-        assert!(t.rising && !t.flattens);
-        assert_eq!(fig8_agrees(&t), Some(false));
-        // Flat from the start, or falling: it does not rise.
-        let t = training_size_trend(&rows(&sizes, &[0.60, 0.60, 0.60, 0.59]));
-        assert!(!t.rising && t.flattens);
-        assert_eq!(fig8_agrees(&t), Some(false));
-        // No F1 on the largest set.
-        let mut r = rows(&sizes, &[0.50, 0.60, 0.62, 0.625]);
-        r[3].1 = None;
-        assert_eq!(fig8_agrees(&training_size_trend(&r)), Some(false));
-        // Sets up to 1999 images, however the F1 goes.
-        for f1 in [[0.50, 0.60, 0.62, 0.625], [0.50, 0.55, 0.60, 0.65]] {
-            let t = training_size_trend(&rows(&[250, 500, 1000, 1999], &f1));
-            assert!(!t.big_enough);
-            assert_eq!(fig8_agrees(&t), None, "{f1:?}");
-        }
-    }
-
-    #[test]
-    fn fig9_agrees_where_the_presegmented_forest_labels_better_differs_otherwise_and_cannot_tell_without_both()
-     {
-        assert_eq!(fig9_agrees(Some(0.80), Some(0.70)), Some(true));
-        assert_eq!(fig9_agrees(Some(0.70), Some(0.70)), Some(false));
-        assert_eq!(fig9_agrees(Some(0.60), Some(0.70)), Some(false));
-        // Without both F1s it cannot tell.
-        assert_eq!(fig9_agrees(None, Some(0.70)), None);
-        assert_eq!(fig9_agrees(Some(0.80), None), None);
-    }
-
-    #[test]
-    fn fig11_agrees_within_005_map_either_way_differs_beyond_and_cannot_tell_without_both() {
-        for gap in [0.0, 0.03, -0.05, 0.05] {
-            assert_eq!(fig11_agrees(Some(gap)), Some(true), "{gap}");
-        }
-        for gap in [0.051, -0.08, 0.3] {
-            assert_eq!(fig11_agrees(Some(gap)), Some(false), "{gap}");
-        }
-        assert_eq!(fig11_agrees(None), None);
-    }
-}
+mod tests;
