@@ -836,6 +836,60 @@ def soak(R):
 
 
 # ---------------------------------------------------------------------------------------------
+# benches/README.md: live on a ROS 2 graph
+
+
+def dds(R):
+    d = R("dds.json")
+    fg, goals, st = d["figures"], d["goals"], d["setup"]
+    hop, e2e, shm = fg["dds_hop_ms"], fg["end_to_end_ms"], fg["shm_capture_time_to_pose_ms"]
+    g_hop, g_e2e, g_lost = goals["dds_hop_p99_ms"], goals["end_to_end_p99_over_shm_ms"], goals["images_lost"]
+
+    def row(label, key, strong=False):
+        s = fg[key]
+        return [label, ms(s.num("p50")), bold(ms(s.num("p99")), strong), ms(s.num("max"))]
+
+    rows = [
+        row("**DDS hop**: the peer's write of the image to the capture stage's publish of its frame into "
+            "shared memory", "dds_hop_ms", True),
+        row("the same hop from the return of the peer's write", "dds_hop_from_write_return_ms"),
+        row("the same hop from the image's stamp (the frame's send began: 5 joint readings and the camera "
+            "info go first)", "dds_hop_from_stamp_ms"),
+        row("**end to end**: the image's stamp to its `/armpose/joint_states` at the peer", "end_to_end_ms", True),
+        row("**the shared-memory path**: the frame's capture time (the image's stamp) to the kinematics "
+            "stage's publish", "shm_capture_time_to_pose_ms", True),
+        row("of which the pipeline alone: the capture stage's publish to the kinematics stage's",
+            "shm_capture_publish_to_pose_ms"),
+        row("the bridge's hop: the kinematics stage's publish to the peer's receipt", "bridge_hop_ms"),
+    ]
+    cs = fg.get("capture_status")
+    why = ("" if cs is None else
+           f" (the capture stage counted {cs.num('replaced_by_a_newer_frame')} replaced by a newer image before "
+           f"they were published, {cs.num('images_that_made_no_frame')} that made no frame)")
+    sk = fg["skipped_in_shared_memory"]
+    late, n_late = fg["bridge_hop_of_those_ms"], fg.num("poses_after_the_next_image")
+    late_text = ("No pose was published after the next image's write had begun." if not n_late else
+                 f"{n_late} poses were published after the next image's write had begun (their frame took "
+                 f"longer than the camera's period, so the next frame's stages ran beside the bridge); the "
+                 f"bridge's hop for those: p50 {ms(late.num('p50'))}, max {ms(late.num('max'))}.")
+    load = list(d["load_before"])
+    m = d["machine"]
+    return (f"Machine: {cpu_name(m.text('cpu'))}, {m.num('cores')} cores; {utc_date(d.text('date_utc'))}; 1-minute "
+            f"load {f(load[0], 2)} before the run; `net.core.rmem_max` {d.num('net_core_rmem_max') // 1024} KiB.\n\n"
+            + table([f"{thousands(st.num('images'))} images, {st.text('image')} at {st.num('rate_hz'):g} Hz "
+                     f"(latencies over {thousands(fg.num('latency_images'))}: the first {fg.num('warmup_s'):g} s "
+                     f"left out)", "p50", "p99", "max"], rows)
+            + f"\n\nImages sent {thousands(fg.num('images_sent'))}, frames the capture stage published "
+            f"{thousands(fg.num('frames_published'))}: {fg.num('images_lost')} lost on loopback{why}. Poses the peer "
+            f"received: {thousands(fg.num('poses_received_by_peer'))} (skipped by the stages c / v / k: "
+            f"{sk.num('classify')} / {sk.num('vote')} / {sk.num('kinematics')}). The goals: DDS hop p99 at most "
+            f"{ms(g_hop.num('goal'))}: {verdict(g_hop['met'])} ({ms(g_hop.num('measured'))}); end-to-end p99 within "
+            f"{ms(g_e2e.num('goal'))} of the shared-memory path's: {verdict(g_e2e['met'])} ({ms(e2e.num('p99'))} "
+            f"against {ms(shm.num('p99'))}: {g_e2e.num('measured'):+.1f} ms); {g_lost.num('goal')} images lost on "
+            f"loopback: {verdict(g_lost['met'])} ({g_lost.num('measured')}). " + late_text)
+
+
+# ---------------------------------------------------------------------------------------------
 
 BLOCKS = {
     "what-it-reaches": ("README.md", what_it_reaches),
@@ -855,6 +909,7 @@ BLOCKS = {
     "occluded-summary": ("benches/README.md", occluded_summary),
     "pipeline": ("benches/README.md", pipeline),
     "transport": ("benches/README.md", transport),
+    "dds": ("benches/README.md", dds),
     "fuzz": ("benches/README.md", fuzz),
     "soak": ("benches/README.md", soak),
 }

@@ -350,18 +350,29 @@ def drive(args):
     print(f"dds_peer: matched after {time.time() - t0:.2f} s; {len(depth_msgs)} images at {args.rate} Hz",
           file=sys.stderr, flush=True)
     # Real time: image i at start + (stamp_i - stamp_0); the joint readings in between, each at
-    # its own stamp's time, a reading at or after an image's stamp sent with the image.
+    # its own stamp's time, a reading at or after an image's stamp sent with the image. With
+    # --stamp-now each image (and its camera info) is stamped with the wall clock at its send and
+    # the readings sent with it are moved by as much, keeping their spacing from it.
     s0 = ns_of(images[0].header.stamp)
     period_ns = 1e9 / args.rate
     start = time.monotonic()
     j = 0
     sent = []
-    for i, msg in enumerate(depth_msgs):
+    shift = 0
+    for k, msg in enumerate(depth_msgs * args.passes):
+        i = k % len(depth_msgs)
+        if i == 0:
+            j = 0
         t_img = ns_of(msg.header.stamp)
-        due = start + i * period_ns / 1e9
+        due = start + k * period_ns / 1e9
+        if args.stamp_now:
+            time.sleep(max(0.0, due - time.monotonic()))
+            shift = time.time_ns() - t_img
+            msg = ImageBytes_(header_of(msg.header, t_img + shift), msg.height, msg.width, msg.encoding, 0,
+                              msg.step, msg.data)
         while j < len(readings) and readings[j][0] <= t_img + args.joint_lead_ns:
             t, names, positions = readings[j]
-            js_w.write(JointState_(Header_(time_of(t), ""), names, positions, [], []))
+            js_w.write(JointState_(Header_(time_of(t + shift), ""), names, positions, [], []))
             j += 1
         now = time.monotonic()
         if due > now:
@@ -375,12 +386,13 @@ def drive(args):
                                                        info.roi.width, info.roi.do_rectify)))
         if args.encoding_override:
             msg = ImageBytes_(msg.header, msg.height, msg.width, args.encoding_override, 0, msg.step, msg.data)
+        write_ns = time.time_ns()
         if depth_w is not None:
             depth_w.write(msg)
-        sent.append({"stamp_ns": t_img, "sent_ns": time.time_ns()})
+        sent.append({"stamp_ns": t_img + shift, "write_ns": write_ns, "sent_ns": time.time_ns()})
     while j < len(readings):
         t, names, positions = readings[j]
-        js_w.write(JointState_(Header_(time_of(t), ""), names, positions, [], []))
+        js_w.write(JointState_(Header_(time_of(t + shift), ""), names, positions, [], []))
         j += 1
     time.sleep(args.linger)
     if args.sent:
@@ -503,7 +515,12 @@ def main():
     d.add_argument("--match-timeout", type=float, default=60.0)
     d.add_argument("--settle", type=float, default=2.0, help="seconds after the match")
     d.add_argument("--linger", type=float, default=1.0)
-    d.add_argument("--sent", help="write each image's stamp and send time here (JSON lines)")
+    d.add_argument("--sent", help="write each image's stamp, the start of its write and its send time (when "
+                                  "the write returned) here (JSON lines)")
+    d.add_argument("--stamp-now", action="store_true",
+                   help="stamp each image, its camera info and its joint readings with the wall clock when the "
+                        "image's send begins (the readings keep their spacing from the image's recorded stamp)")
+    d.add_argument("--passes", type=int, default=1, help="play the images this many times over")
     d.set_defaults(run=drive)
     lst = sub.add_parser("listen")
     lst.add_argument("out")
