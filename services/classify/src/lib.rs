@@ -111,6 +111,17 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         n_joints,
         cleanup: !args.no_cleanup,
     };
+    // Compiled now for the camera the forest was trained for, so that the first frame does not
+    // wait for it (another camera's frames are skipped anyway).
+    if let Some(c) = stage.forest.header.camera {
+        stage.classifier = Some(make_classifier(
+            &stage.forest,
+            c.width,
+            c.height,
+            stage.control.stride(),
+            stage.cleanup,
+        ));
+    }
     Runner {
         ports: &ports,
         shutdown: &shutdown,
