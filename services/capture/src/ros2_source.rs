@@ -96,6 +96,9 @@ pub struct Ros2Source {
     readers: Readers,
     mapper: FrameMapper,
     camera: Intrinsics,
+    /// Camera infos that cannot be used (a driver sends one with every image: said at most
+    /// every few seconds).
+    info_problems: armpose_stage::SkipLog,
 }
 
 /// Says `what` in the log at most every [`SAY_EVERY`] (and the first time at once).
@@ -163,11 +166,6 @@ fn sibling_camera_info(depth: &str) -> String {
         Some((dir, _)) if !dir.is_empty() => format!("{dir}/camera_info"),
         _ => "/camera_info".to_string(),
     }
-}
-
-/// The wall clock, nanoseconds since the Unix epoch: when a message was taken.
-fn now_ns() -> u64 {
-    armpose_messages::now_ns()
 }
 
 impl Ros2Source {
@@ -264,6 +262,7 @@ impl Ros2Source {
             readers,
             mapper: FrameMapper::new(robot),
             camera: Intrinsics::xtion(),
+            info_problems: armpose_stage::SkipLog::default(),
         };
         // The camera: the first camera info.
         let mut say = Every::new();
@@ -300,11 +299,11 @@ impl Ros2Source {
                 Ok(Some(cdr)) => match self.mapper.camera_info(&topic, &cdr) {
                     Ok(CameraChange::First(c)) => first = Some(c),
                     Ok(CameraChange::Same) => {}
-                    Err(e) => tracing::error!("{e}"),
+                    Err(e) => self.info_problems.skip(e),
                 },
                 Ok(None) => return first,
                 Err(e) => {
-                    tracing::error!("reading {topic}: {e}");
+                    self.info_problems.skip(format!("reading {topic}: {e}"));
                     return first;
                 }
             }
@@ -355,7 +354,10 @@ impl Ros2Source {
             }
             while let Some(cdr) = take(&mut self.readers.joints, &mut problems) {
                 busy = true;
-                if let Err(e) = self.mapper.joint_state(&joints_topic, &cdr, now_ns()) {
+                if let Err(e) =
+                    self.mapper
+                        .joint_state(&joints_topic, &cdr, armpose_messages::now_ns())
+                {
                     problem(&mut problems, "joint state", e);
                 }
             }
@@ -374,7 +376,10 @@ impl Ros2Source {
             }
             while let Some(cdr) = take(&mut self.readers.depth, &mut problems) {
                 busy = true;
-                if pending.replace((cdr, now_ns(), Instant::now())).is_some() {
+                if pending
+                    .replace((cdr, armpose_messages::now_ns(), Instant::now()))
+                    .is_some()
+                {
                     latest.skipped.fetch_add(1, Ordering::Relaxed);
                 }
             }
